@@ -1,0 +1,365 @@
+"""Simulated teachers: an expert stands in for a person, with a model of human noise.
+
+The state-space teacher (for TIPS) gives, per feedback coordinate,
+``h_i = sign(g_i(s*) - g_i(ŝ))``, where ``s*`` is the next state after the expert's
+action and ``ŝ`` the next state after the agent's. The action-space teacher (for
+D-COACH) gives ``sign(a* - a)`` per action dimension. Both give nothing where the
+difference is at most a threshold, and both pass their feedback through the same
+:class:`NoiseModel`, so that state-space and action-space methods are compared on the
+same teacher.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from tips_gym.feedback.lookahead import Lookahead, SimulatorLookahead
+from tips_gym.spaces import FeedbackSpace
+
+__all__ = ["NOISE_PRESETS", "ActionTeacher", "NoiseModel", "StateTeacher", "resolve_noise"]
+
+Expert = Callable[[Any], Any]
+
+
+def _check_probability(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise TypeError(f"{name} must be a number in [0, 1], got {value!r}")
+    if not 0.0 <= float(value) <= 1.0:
+        raise ValueError(f"{name} must be a probability in [0, 1], got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """How a simulated teacher departs from a perfect one.
+
+    Args:
+        feedback_probability: ``p0``, the probability of giving feedback at a step.
+        decay: ``λ`` per step: at the teacher's ``t``-th judged step (counted across
+            episodes) the probability is ``p0 * exp(-λ t)``, as in D-COACH.
+        wrong_sign_probability: Each non-zero coordinate flips sign with this probability.
+        delay: Reaction delay in steps: the feedback given at step ``t`` is what the
+            teacher judged at step ``t - delay`` of the same episode; nothing during the
+            first ``delay`` steps of an episode.
+        one_key: Keep only the coordinate with the largest difference relative to its
+            threshold ("one key at a time").
+
+    Example:
+        >>> NoiseModel(feedback_probability=0.5, decay=0.01).probability(100)
+        0.18393972058572117
+
+    """
+
+    feedback_probability: float = 1.0
+    decay: float = 0.0
+    wrong_sign_probability: float = 0.0
+    delay: int = 0
+    one_key: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("feedback_probability", "wrong_sign_probability"):
+            object.__setattr__(self, name, _check_probability(name, getattr(self, name)))
+        decay = self.decay
+        if isinstance(decay, bool) or not isinstance(decay, int | float | np.integer | np.floating):
+            raise TypeError(f"decay must be a number >= 0 (per step), got {decay!r}")
+        if not (math.isfinite(decay) and decay >= 0):
+            raise ValueError(f"decay must be a finite number >= 0 (per step), got {decay!r}")
+        object.__setattr__(self, "decay", float(decay))
+        delay = self.delay
+        if isinstance(delay, bool) or not isinstance(delay, int | np.integer):
+            raise TypeError(f"delay must be an int number of steps >= 0, got {delay!r}")
+        if delay < 0:
+            raise ValueError(f"delay must be an int number of steps >= 0, got {delay!r}")
+        object.__setattr__(self, "delay", int(delay))
+        if not isinstance(self.one_key, bool | np.bool_):
+            raise TypeError(f"one_key must be a bool, got {self.one_key!r}")
+        object.__setattr__(self, "one_key", bool(self.one_key))
+
+    def probability(self, t: int) -> float:
+        """Return the probability of feedback at the teacher's ``t``-th step (from 0)."""
+        return self.feedback_probability * math.exp(-self.decay * t)
+
+
+NOISE_PRESETS: dict[str, NoiseModel] = {
+    "expert": NoiseModel(),
+    "non_expert": NoiseModel(feedback_probability=0.5, wrong_sign_probability=0.1, one_key=True),
+}
+
+
+def resolve_noise(noise: str | NoiseModel) -> NoiseModel:
+    """Return ``noise`` itself, or the preset of that name in :data:`NOISE_PRESETS`.
+
+    Raises:
+        ValueError: For an unknown preset name.
+        TypeError: For anything but a str or a NoiseModel.
+
+    """
+    if isinstance(noise, NoiseModel):
+        return noise
+    if isinstance(noise, str):
+        if noise not in NOISE_PRESETS:
+            raise ValueError(
+                f"unknown noise preset {noise!r}; accepted are {sorted(NOISE_PRESETS)} "
+                "or a NoiseModel"
+            )
+        return NOISE_PRESETS[noise]
+    raise TypeError(f"noise must be a preset name or a NoiseModel, got {noise!r}")
+
+
+def _check_threshold(threshold: Any, k: int | None) -> np.ndarray:
+    """``threshold`` as a float array: shape ``(k,)`` when ``k`` is known, else as given."""
+    try:
+        arr = np.array(threshold, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(
+            f"threshold must be a number or an array of numbers, got {threshold!r}"
+        ) from exc
+    if arr.ndim > 1 or (k is not None and arr.shape not in ((), (k,))):
+        expected = "(k,)" if k is None else f"({k},)"
+        raise ValueError(
+            f"threshold must be a scalar or have shape {expected}, one per feedback "
+            f"coordinate, got shape {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise ValueError(f"threshold must be finite and >= 0, got {arr.tolist()}")
+    return arr if k is None else np.broadcast_to(arr, (k,)).copy()
+
+
+def _signs(diff: np.ndarray, threshold: np.ndarray) -> np.ndarray:
+    """``sign(diff)`` where ``|diff| > threshold``, else 0, as int8."""
+    return np.where(np.abs(diff) > threshold, np.sign(diff), 0.0).astype(np.int8)
+
+
+def _keep_largest(h: np.ndarray, diff: np.ndarray, threshold: np.ndarray) -> np.ndarray:
+    """Keep the non-zero coordinate whose difference is largest relative to its threshold."""
+    if np.count_nonzero(h) <= 1:
+        return h
+    magnitude = np.abs(diff)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(h != 0, magnitude / threshold, -np.inf)
+    best = np.lexsort((magnitude, ratio))[-1]  # ties (zero thresholds) by magnitude
+    kept = np.zeros_like(h)
+    kept[best] = h[best]
+    return kept
+
+
+class _NoisyTeacher:
+    """The expert, thresholds, noise model and RNG shared by both simulated teachers.
+
+    Subclasses compute the raw difference for a step and call :meth:`_deliver`, which
+    applies the threshold and the noise pipeline: one key, wrong sign, probability
+    gate, then the delay queue.
+    """
+
+    def __init__(
+        self, expert: Expert, threshold: Any, noise: str | NoiseModel, seed: Any, k: int | None
+    ) -> None:
+        if not callable(expert):
+            raise TypeError(f"expert must be a callable obs -> action, got {expert!r}")
+        self.expert = expert
+        self.noise = resolve_noise(noise)
+        self._threshold = _check_threshold(threshold, k)
+        self._k = k
+        self._rng = np.random.default_rng(seed)
+        self._pending: deque[np.ndarray] = deque()
+        self.steps = 0  # steps judged so far, across episodes
+        self.given = 0  # steps at which non-zero feedback was given, across episodes
+
+    @property
+    def threshold(self) -> np.ndarray:
+        """The per-coordinate thresholds (as given, until the number of coordinates is known)."""
+        return self._threshold.copy()
+
+    def reset(self, obs: Any, info: dict[str, Any]) -> None:
+        """Start an episode: feedback still delayed from the last one is dropped."""
+        self._pending.clear()
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def _resolve_k(self, k: int) -> None:
+        if self._k is None:
+            self._threshold = _check_threshold(self._threshold, k)
+            self._k = k
+        elif k != self._k:
+            raise ValueError(
+                f"this teacher gives {self._k} coordinates, but got a difference of {k}"
+            )
+
+    def _deliver(self, diff: np.ndarray) -> np.ndarray:
+        """Feedback for this step from the raw difference ``diff`` (shape ``(k,)``)."""
+        self._resolve_k(diff.size)
+        h = _signs(diff, self._threshold)
+        if self.noise.one_key:
+            h = _keep_largest(h, diff, self._threshold)
+        gate, flips = self._rng.random(), self._rng.random(h.shape)
+        h = np.where(flips < self.noise.wrong_sign_probability, -h, h).astype(np.int8)
+        if gate >= self.noise.probability(self.steps):
+            h = np.zeros_like(h)
+        self.steps += 1
+        self._pending.append(h)
+        if len(self._pending) <= self.noise.delay:
+            return np.zeros_like(h)
+        out = self._pending.popleft()
+        self.given += int(out.any())
+        return out
+
+
+def _batch_of_one(obs: Any) -> Any:
+    if isinstance(obs, Mapping):
+        return {key: _batch_of_one(value) for key, value in obs.items()}
+    return np.asarray(obs)[None]
+
+
+class StateTeacher(_NoisyTeacher):
+    """A simulated teacher in state space, for TIPS.
+
+    At each step it asks the expert for ``a*``, looks ahead to ``s*`` (after ``a*``) and
+    ``ŝ`` (after the agent's proposed action) and gives
+    ``h_i = sign(g_i(s*) - g_i(ŝ))`` where ``|g_i(s*) - g_i(ŝ)| > threshold_i``, then
+    applies the noise model. When the agent proposes the expert's action it skips the
+    look-ahead (no feedback, before noise).
+
+    Args:
+        env: The env being taught; its simulator is copied for the look-ahead. May be
+            ``None`` when ``lookahead`` is given.
+        expert: A callable ``obs -> action`` that solves the task.
+        space: The feedback coordinates ``g``.
+        threshold: Differences at most this are not corrected: a scalar or shape ``(k,)``.
+        noise: A preset name from :data:`NOISE_PRESETS` or a :class:`NoiseModel`.
+        lookahead: A callable ``action -> next observation`` that leaves the env as it
+            was; defaults to :class:`SimulatorLookahead` on ``env``.
+        seed: Seeds the noise RNG (``np.random.default_rng``); :meth:`reset` does not
+            reseed, so a run is reproducible from its seed.
+
+    Attributes:
+        steps: Steps judged so far, across episodes.
+        given: Steps at which non-zero feedback was given, across episodes.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from tips_gym.experts import CartPoleExpert
+        >>> env = gym.make("CartPole-v1")
+        >>> obs, info = env.reset(seed=0)
+        >>> space = FeedbackSpace.from_indices([3], names=["pole_angular_velocity"])
+        >>> teacher = StateTeacher(env, CartPoleExpert(env), space, threshold=0.0,
+        ...                        noise="expert")
+        >>> teacher.reset(obs, info)
+        >>> CartPoleExpert(env)(obs)  # the expert pushes left ...
+        0
+        >>> teacher(obs, 1, info).tolist()  # ... so pushing right lowers the pole's velocity
+        [1]
+
+    """
+
+    def __init__(
+        self,
+        env: gym.Env[Any, Any] | None,
+        expert: Expert,
+        space: FeedbackSpace,
+        *,
+        threshold: Any,
+        noise: str | NoiseModel = "non_expert",
+        lookahead: Lookahead | None = None,
+        seed: Any = None,
+    ) -> None:
+        if not isinstance(space, FeedbackSpace):
+            raise TypeError(f"space must be a tips_gym.FeedbackSpace, got {space!r}")
+        super().__init__(expert, threshold, noise, seed, k=space.k)
+        if lookahead is None:
+            if env is None:
+                raise ValueError("StateTeacher needs an env to look ahead in, or a lookahead=")
+            lookahead = SimulatorLookahead(env)
+        elif not callable(lookahead):
+            raise TypeError(f"lookahead must be a callable action -> next obs, got {lookahead!r}")
+        self.env = env
+        self.space = space
+        self.lookahead = lookahead
+
+    def __call__(self, obs: Any, action: Any, info: dict[str, Any]) -> np.ndarray:
+        """Feedback ``h`` (int8, shape ``(k,)``) on the agent's proposed ``action``."""
+        expert_action = self.expert(obs)
+        if np.array_equal(np.asarray(action), np.asarray(expert_action)):
+            diff = np.zeros(self.space.k)
+        else:
+            diff = self._coordinates(self.lookahead(expert_action)) - self._coordinates(
+                self.lookahead(action)
+            )
+        return self._deliver(diff)
+
+    def _coordinates(self, obs: Any) -> np.ndarray:
+        out = self.space(_batch_of_one(obs))
+        if out.shape != (1, self.space.k):
+            raise ValueError(
+                f"the FeedbackSpace returned shape {out.shape} for a batch of one look-ahead "
+                f"observation; expected (1, {self.space.k}) for {self.space.names}"
+            )
+        return out[0]
+
+
+class ActionTeacher(_NoisyTeacher):
+    """A simulated teacher in action space, for D-COACH.
+
+    It gives ``h_j = sign(a*_j - a_j)`` per action dimension where
+    ``|a*_j - a_j| > threshold_j``, with the same noise pipeline as
+    :class:`StateTeacher`.
+
+    Args:
+        expert: A callable ``obs -> action`` that solves the task (continuous actions).
+        threshold: A scalar or one value per (flattened) action dimension.
+        noise: A preset name from :data:`NOISE_PRESETS` or a :class:`NoiseModel`.
+        seed: Seeds the noise RNG; :meth:`reset` does not reseed.
+        action_space: The env's ``Box`` action space; fixes the number of dimensions up
+            front (else it is taken from the first action).
+
+    Attributes:
+        steps: Steps judged so far, across episodes.
+        given: Steps at which non-zero feedback was given, across episodes.
+
+    Example:
+        >>> import numpy as np
+        >>> teacher = ActionTeacher(lambda obs: np.array([0.5, -0.5]), threshold=0.1,
+        ...                         noise="expert")
+        >>> teacher(None, np.array([0.0, -0.45]), {}).tolist()
+        [1, 0]
+
+    """
+
+    def __init__(
+        self,
+        expert: Expert,
+        *,
+        threshold: Any,
+        noise: str | NoiseModel = "non_expert",
+        seed: Any = None,
+        action_space: spaces.Space[Any] | None = None,
+    ) -> None:
+        k = None
+        if action_space is not None:
+            if not isinstance(action_space, spaces.Box):
+                raise TypeError(
+                    f"ActionTeacher needs a continuous action space; accepted is a Box, got "
+                    f"{action_space}"
+                )
+            k = int(np.prod(action_space.shape))
+        super().__init__(expert, threshold, noise, seed, k=k)
+        self.action_space = action_space
+
+    def __call__(self, obs: Any, action: Any, info: dict[str, Any]) -> np.ndarray:
+        """Feedback ``h`` (int8, one per action dimension) on the proposed ``action``."""
+        expert_action = np.asarray(self.expert(obs), dtype=np.float64).ravel()
+        agent_action = np.asarray(action, dtype=np.float64).ravel()
+        if expert_action.shape != agent_action.shape:
+            raise ValueError(
+                f"the expert's action has {expert_action.size} dimensions but the agent's "
+                f"has {agent_action.size}; both must have the action space's shape"
+            )
+        return self._deliver(expert_action - agent_action)

@@ -1,0 +1,101 @@
+"""Training: the policy from the demonstration buffer, the FDM from the experience buffer."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from tips_gym.actions import ActionCodec
+from tips_gym.buffers import DemonstrationBuffer, ExperienceBuffer
+from tips_gym.models import ForwardDynamicsModel, Policy
+
+__all__ = ["DynamicsLearner", "PolicyLearner"]
+
+
+class PolicyLearner:
+    """Adam on the policy: one step on a new demonstration, and steps on batches of D."""
+
+    def __init__(
+        self, policy: Policy, codec: ActionCodec, learning_rate: float, batch_size: int
+    ) -> None:
+        self.policy = policy
+        self.codec = codec
+        self.batch_size = batch_size
+        self.optimizer = torch.optim.Adam(policy.parameters(), lr=learning_rate)
+
+    def targets(self, raw_actions: np.ndarray) -> torch.Tensor:
+        """Training targets: action indices (Discrete) or actions scaled to [-1, 1] (Box)."""
+        raw = torch.as_tensor(raw_actions)
+        if self.codec.discrete:
+            return raw - self.codec.start
+        return self.codec.encode(raw).clamp(-1.0, 1.0)
+
+    def step(self, obs: np.ndarray, raw_actions: np.ndarray) -> float:
+        """One gradient step on demonstrated pairs; returns the loss before the step."""
+        loss = self.policy.loss(torch.as_tensor(obs), self.targets(raw_actions))
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+        return float(loss.detach())
+
+    def batch_step(self, buffer: DemonstrationBuffer, rng: np.random.Generator) -> float:
+        """One gradient step on a batch sampled from the demonstration buffer."""
+        batch = buffer.sample(self.batch_size, rng)
+        return self.step(batch.observations, batch.actions)
+
+
+class DynamicsLearner:
+    """Adam on the forward dynamics model, on batches from the experience buffer."""
+
+    def __init__(
+        self, fdm: ForwardDynamicsModel, codec: ActionCodec, learning_rate: float, batch_size: int
+    ) -> None:
+        self.fdm = fdm
+        self.codec = codec
+        self.batch_size = batch_size
+        self.optimizer = torch.optim.Adam(fdm.parameters(), lr=learning_rate)
+
+    def fit_normalisers(self, buffer: ExperienceBuffer) -> None:
+        """Set the FDM's input and target statistics from every transition in E."""
+        data = buffer.all()
+        self.fdm.fit_normalisers(data.observations, data.next_observations)
+
+    def train(
+        self,
+        buffer: ExperienceBuffer,
+        n_updates: int,
+        rng: np.random.Generator,
+        *,
+        progress: bool = False,
+        description: str = "training the forward dynamics model",
+    ) -> float:
+        """``n_updates`` gradient steps; returns the mean loss of the last tenth of them."""
+        losses = []
+        bar = tqdm(range(n_updates), desc=description, disable=not progress, leave=False)
+        for i in bar:
+            batch = buffer.sample(self.batch_size, rng)
+            loss = self.fdm.loss(
+                torch.as_tensor(batch.observations),
+                self.codec.encode(torch.as_tensor(batch.actions)),
+                torch.as_tensor(batch.next_observations),
+            )
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            self.optimizer.step()
+            losses.append(float(loss.detach()))
+            if progress and i % 100 == 0:
+                bar.set_postfix(loss=f"{losses[-1]:.4f}")
+        tail = losses[-max(1, n_updates // 10) :]
+        return float(np.mean(tail)) if tail else float("nan")
+
+    @torch.no_grad()
+    def validation_error(self, buffer: ExperienceBuffer) -> float:
+        """Mean squared normalised error of the FDM over every transition in ``buffer``."""
+        data = buffer.all()
+        loss = self.fdm.loss(
+            torch.as_tensor(data.observations),
+            self.codec.encode(torch.as_tensor(data.actions)),
+            torch.as_tensor(data.next_observations),
+        )
+        return float(loss)

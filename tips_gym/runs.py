@@ -1,0 +1,397 @@
+"""Teaching runs: the loop behind ``tips-gym teach``, its run folder, resuming, evaluating."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from tqdm.auto import tqdm
+
+from tips_gym import presets
+from tips_gym.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from tips_gym.feedback.base import FeedbackSource, NoFeedback
+from tips_gym.feedback.replay import FeedbackLog
+from tips_gym.wrapper import TIPSWrapper
+
+__all__ = [
+    "METRICS",
+    "evaluate",
+    "evaluate_policy",
+    "load_run",
+    "plot_learning_curve",
+    "resume",
+    "teach",
+]
+
+CONFIG, METRICS_FILE, LOG, CHECKPOINT, FIGURE = (
+    "config.json",
+    "metrics.csv",
+    "feedback.jsonl",
+    "checkpoint.pt",
+    "learning_curve.png",
+)
+METRICS = [
+    "episode", "return", "normalised_return", "steps", "feedback_steps", "feedback_rate",
+    "fdm_loss", "policy_loss", "demonstrations", "skipped_nonfinite", "seconds",
+    "eval_return_mean", "eval_return_std", "eval_normalised_return",
+]  # fmt: skip
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """The reset seed of a teaching episode, so a resumed run starts where it would have."""
+    return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
+
+
+def teach(
+    env_id: str,
+    *,
+    teacher: str = "non_expert",
+    episodes: int = 10,
+    seed: int = 0,
+    out: str | os.PathLike[str] | None = None,
+    eval_episodes: int = 0,
+    feedback: FeedbackSource | None = None,
+    quiet: bool = False,
+    echo: Callable[[str], None] | None = None,
+) -> Path:
+    """Teach ``env_id`` with its preset and a simulated teacher, writing a run folder.
+
+    Args:
+        env_id: An id with a preset (:func:`tips_gym.presets.names`).
+        teacher: The simulated teacher's noise preset (``expert``, ``non_expert``).
+        episodes: Teaching episodes.
+        seed: Seeds the env, the wrapper and the teacher.
+        out: The run folder; default ``runs/<env>-<teacher>-seed<seed>``. It must not
+            already hold a run (resume that one with :func:`resume`).
+        eval_episodes: After every teaching episode, evaluate the policy alone this often.
+        feedback: Another feedback source instead of the simulated teacher.
+        quiet: No progress bars.
+        echo: Where episode lines go (default: above the progress bar).
+
+    Returns:
+        The run folder.
+
+    """
+    _check_positive("episodes", episodes)
+    _check_positive("eval_episodes", eval_episodes, minimum=0)
+    preset = presets.get(env_id)
+    run = Path(out) if out is not None else Path("runs") / f"{_slug(env_id)}-{teacher}-seed{seed}"
+    if (run / CONFIG).exists() or (run / CHECKPOINT).exists():
+        raise ValueError(
+            f"{run} already holds a run; continue it with `tips-gym teach --resume {run}` "
+            "or choose another --out"
+        )
+    run.mkdir(parents=True, exist_ok=True)
+    wrapper = presets.make_wrapper(
+        env_id, teacher, seed=seed, feedback=feedback, progress=not quiet
+    )
+    config = {
+        "env_id": env_id,
+        "teacher": teacher if feedback is None else type(feedback).__name__,
+        "episodes": episodes,
+        "seed": seed,
+        "eval_episodes": eval_episodes,
+        "feedback_space": list(wrapper.space.names),
+        "return_range": list(preset.return_range),
+        "wrapper": wrapper.config,
+        "tips_gym_version": _version(),
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+    }
+    _write_json(run / CONFIG, config)
+    return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo)
+
+
+def resume(
+    run: str | os.PathLike[str],
+    *,
+    episodes: int | None = None,
+    feedback: FeedbackSource | None = None,
+    quiet: bool = False,
+    echo: Callable[[str], None] | None = None,
+) -> Path:
+    """Continue a run from its last checkpoint (an interrupted episode is taught again).
+
+    Args:
+        run: The run folder.
+        episodes: A new total number of teaching episodes (default: the run's own).
+        feedback: Another feedback source instead of the run's simulated teacher.
+        quiet: No progress bars.
+        echo: Where episode lines go.
+
+    """
+    run = Path(run)
+    config = _read_config(run)
+    if episodes is not None:
+        _check_positive("episodes", episodes)
+        config["episodes"] = episodes
+        _write_json(run / CONFIG, config)
+    env_id = config["env_id"]
+    if not (run / CHECKPOINT).exists():
+        wrapper = presets.make_wrapper(
+            env_id, config["teacher"], seed=config["seed"], feedback=feedback, progress=not quiet
+        )
+        return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo)
+    done = int(load_checkpoint(run / CHECKPOINT)["counters"]["episodes"])
+    env = gym.make(env_id)
+    if feedback is None:
+        feedback = presets.make_teacher(
+            env, env_id, config["teacher"], seed=episode_seed(config["seed"] + 7919, done)
+        )
+    wrapper = TIPSWrapper.load(
+        run / CHECKPOINT, env, feedback, presets.get(env_id).space(), progress=not quiet
+    )
+    return _loop(run, wrapper, config, start=done, quiet=quiet, echo=echo)
+
+
+def _loop(
+    run: Path,
+    wrapper: TIPSWrapper,
+    config: dict[str, Any],
+    *,
+    start: int,
+    quiet: bool,
+    echo: Callable[[str], None] | None,
+) -> Path:
+    """Teach episodes ``start .. config['episodes'] - 1``, checkpointing after each."""
+    preset = presets.get(config["env_id"])
+    metrics = _Metrics(run / METRICS_FILE, keep=start)
+    log = FeedbackLog(run / LOG, wrapper.space.names)
+    log.truncate(start)
+    say = echo or tqdm.write
+    total = config["episodes"]
+    bar = tqdm(range(start, total), desc="teaching", unit="episode", disable=quiet, initial=0)
+    try:
+        for episode in bar:
+            t0 = time.perf_counter()
+            _run_episode(wrapper, log, episode, seed=episode_seed(config["seed"], episode))
+            row = {**wrapper.last_episode, "seconds": time.perf_counter() - t0}
+            row["normalised_return"] = preset.normalise(row["return"])
+            if config.get("eval_episodes"):
+                row.update(_eval_columns(wrapper, config, preset))
+            metrics.append(row)
+            log.end_episode(episode, row["steps"])
+            save_checkpoint(run / CHECKPOINT, {**wrapper.state_dict(), "run": _run_info(config)})
+            say(_episode_line(row, total))
+            if wrapper.quit_requested:
+                break
+    finally:
+        bar.close()
+        wrapper.close()
+        plot_learning_curve(run)
+    return run
+
+
+def _run_episode(wrapper: TIPSWrapper, log: FeedbackLog, episode: int, *, seed: int) -> None:
+    obs, _ = wrapper.reset(seed=seed)
+    step, done = 0, False
+    while not done:
+        obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs))
+        log.record(episode, step, info["tips"])
+        step += 1
+        done = terminated or truncated
+
+
+def _eval_columns(wrapper: TIPSWrapper, config: dict[str, Any], preset: Any) -> dict[str, float]:
+    result = evaluate_policy(
+        wrapper.predict,
+        config["env_id"],
+        episodes=config["eval_episodes"],
+        seed=10_000 + config["seed"],
+    )
+    return {
+        "eval_return_mean": result["return_mean"],
+        "eval_return_std": result["return_std"],
+        "eval_normalised_return": preset.normalise(result["return_mean"]),
+    }
+
+
+def _episode_line(row: dict[str, Any], total: int) -> str:
+    line = (
+        f"episode {row['episode'] + 1:>3}/{total}  return {row['return']:8.1f}  "
+        f"feedback {100 * row['feedback_rate']:5.1f}%  {row['seconds']:6.1f} s"
+    )
+    if "eval_return_mean" in row:
+        line += f"  eval {row['eval_return_mean']:.1f} ± {row['eval_return_std']:.1f}"
+    return line
+
+
+def evaluate_policy(
+    predict: Callable[[Any], Any], env_id: str, *, episodes: int = 10, seed: int = 0
+) -> dict[str, Any]:
+    """Run a policy alone (no feedback, no learning) for ``episodes`` on ``gym.make(env_id)``."""
+    _check_positive("episodes", episodes)
+    env = gym.make(env_id)
+    returns = []
+    try:
+        for i in range(episodes):
+            obs, _ = env.reset(seed=seed + i)
+            total, done = 0.0, False
+            while not done:
+                obs, reward, terminated, truncated, _ = env.step(predict(obs))
+                total += float(reward)
+                done = terminated or truncated
+            returns.append(total)
+    finally:
+        env.close()
+    return {
+        "returns": returns,
+        "return_mean": float(np.mean(returns)),
+        "return_std": float(np.std(returns)),
+    }
+
+
+def load_run(path: str | os.PathLike[str]) -> tuple[TIPSWrapper, dict[str, Any]]:
+    """A wrapper (with no feedback) rebuilt from a run folder or a checkpoint file."""
+    path = Path(path)
+    checkpoint = path / CHECKPOINT if path.is_dir() else path
+    if path.is_dir() and not checkpoint.exists():
+        raise CheckpointError(
+            f"run {path} has no {CHECKPOINT} yet (no episode finished); nothing to load"
+        )
+    info = load_checkpoint(checkpoint).get("run")
+    if not isinstance(info, dict) or "env_id" not in info:
+        raise CheckpointError(f"checkpoint {checkpoint} does not say which env it was made on")
+    env_id = str(info["env_id"])
+    space = presets.get(env_id).space()
+    wrapper = TIPSWrapper.load(
+        checkpoint, gym.make(env_id), NoFeedback(space.k), space, progress=False
+    )
+    return wrapper, {**info, "checkpoint": str(checkpoint)}
+
+
+def evaluate(
+    path: str | os.PathLike[str], *, episodes: int = 10, seed: int = 10_000
+) -> dict[str, Any]:
+    """Evaluate the policy of a run folder or checkpoint; returns returns and their summary."""
+    wrapper, info = load_run(path)
+    result = evaluate_policy(wrapper.predict, info["env_id"], episodes=episodes, seed=seed)
+    preset = presets.get(info["env_id"])
+    result.update(
+        env_id=info["env_id"],
+        teaching_episodes=wrapper.episodes,
+        normalised_return=preset.normalise(result["return_mean"]),
+        return_range=list(preset.return_range),
+    )
+    return result
+
+
+def plot_learning_curve(run: str | os.PathLike[str]) -> Path | None:
+    """Draw return and feedback rate per episode from ``metrics.csv`` into the run folder."""
+    run = Path(run)
+    rows = _Metrics.read(run / METRICS_FILE)
+    if not rows:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    episodes = [int(r["episode"]) + 1 for r in rows]
+    fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(6.4, 5.2))
+    top.plot(episodes, [float(r["return"]) for r in rows], "o-", label="teaching episode")
+    evals = [(e, float(r["eval_return_mean"]), float(r["eval_return_std"]))
+             for e, r in zip(episodes, rows, strict=True) if r.get("eval_return_mean")]  # fmt: skip
+    if evals:
+        x, mean, std = (np.array(v) for v in zip(*evals, strict=True))
+        top.errorbar(x, mean, yerr=std, fmt="s--", capsize=3, label="evaluation (policy alone)")
+    top.set_ylabel("return")
+    top.legend(loc="best")
+    top.grid(alpha=0.3)
+    bottom.plot(episodes, [100 * float(r["feedback_rate"]) for r in rows], "o-", color="C2")
+    bottom.set_ylabel("feedback rate (% of steps)")
+    bottom.set_xlabel("episode")
+    bottom.grid(alpha=0.3)
+    fig.suptitle(run.name)
+    fig.tight_layout()
+    tmp = run / f".{FIGURE}.tmp.png"
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    os.replace(tmp, run / FIGURE)
+    return run / FIGURE
+
+
+class _Metrics:
+    """``metrics.csv``: one row per finished episode, flushed to disk as it is written."""
+
+    def __init__(self, path: Path, keep: int) -> None:
+        self.path = path
+        rows = self.read(path)[:keep]
+        self._rewrite(rows)
+
+    @staticmethod
+    def read(path: Path) -> list[dict[str, str]]:
+        if not path.exists():
+            return []
+        with path.open(newline="") as handle:
+            return list(csv.DictReader(handle))
+
+    def _rewrite(self, rows: list[dict[str, str]]) -> None:
+        tmp = self.path.with_suffix(".tmp")
+        with tmp.open("w", newline="") as handle:
+            writer = csv.DictWriter(handle, METRICS)
+            writer.writeheader()
+            writer.writerows(rows)
+        os.replace(tmp, self.path)
+
+    def append(self, row: dict[str, Any]) -> None:
+        values = {key: _cell(row.get(key)) for key in METRICS}
+        with self.path.open("a", newline="") as handle:
+            csv.DictWriter(handle, METRICS).writerow(values)
+            handle.flush()
+            os.fsync(handle.fileno())
+
+
+def _cell(value: Any) -> Any:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return "" if math.isnan(value) else f"{value:.6g}"
+    return value
+
+
+def _run_info(config: dict[str, Any]) -> dict[str, Any]:
+    return {key: config[key] for key in ("env_id", "teacher", "seed")}
+
+
+def _read_config(run: Path) -> dict[str, Any]:
+    path = run / CONFIG
+    if not path.is_file():
+        raise ValueError(f"{run} is not a run folder: it has no {CONFIG}")
+    try:
+        config = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path} is not valid JSON: {exc}") from exc
+    missing = [key for key in ("env_id", "teacher", "episodes", "seed") if key not in config]
+    if missing:
+        raise ValueError(f"{path} lacks the entries {missing}")
+    return dict(config)
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def _check_positive(name: str, value: Any, minimum: int = 1) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
+
+
+def _slug(env_id: str) -> str:
+    return env_id.replace("/", "_").replace(":", "_")
+
+
+def _version() -> str:
+    from tips_gym import __version__
+
+    return __version__

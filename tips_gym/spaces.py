@@ -1,0 +1,188 @@
+"""The feedback space: which functions of the observation a teacher gives feedback on."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+__all__ = ["FeedbackSpace", "batch_unflatten", "check_observation_space"]
+
+FeedbackFn = Callable[[Any], np.ndarray]
+
+
+class FeedbackSpace:
+    """The ``k`` feedback coordinates ``g(s)`` of a task.
+
+    A teacher says, per coordinate, whether it should increase (+1), decrease (-1) or
+    stay (0). ``fn`` is vectorised: it maps a batch of observations (an array of shape
+    ``(n, ...)``, or for ``Dict`` observations a dict of such arrays) to an array of
+    shape ``(n, k)``.
+
+    Args:
+        names: One name per coordinate, e.g. ``("tip_x", "tip_y")``.
+        fn: The vectorised map from observations to feedback coordinates.
+        indices: Set by :meth:`from_indices`; the flat observation indices, when the
+            coordinates are raw state dimensions.
+
+    Example:
+        >>> import numpy as np
+        >>> space = FeedbackSpace(["sum"], lambda obs: obs.sum(axis=1, keepdims=True))
+        >>> space(np.ones((3, 4), dtype=np.float32)).tolist()
+        [[4.0], [4.0], [4.0]]
+        >>> FeedbackSpace.from_indices([3], names=["pole_velocity"]).names
+        ('pole_velocity',)
+
+    """
+
+    def __init__(
+        self,
+        names: Sequence[str],
+        fn: FeedbackFn,
+        *,
+        indices: Sequence[int] | None = None,
+    ) -> None:
+        if isinstance(names, str) or not isinstance(names, Sequence):
+            raise TypeError(
+                f"names must be a sequence of coordinate names such as ('x', 'y'), got {names!r}"
+            )
+        names = tuple(names)
+        if not names:
+            raise ValueError("a FeedbackSpace needs at least one coordinate name, got none")
+        for name in names:
+            if not isinstance(name, str) or not name:
+                raise TypeError(f"every coordinate name must be a non-empty str, got {name!r}")
+        if len(set(names)) != len(names):
+            raise ValueError(f"coordinate names must be unique, got {names!r}")
+        if not callable(fn):
+            raise TypeError(f"fn must be callable (a batch of observations -> (n, k)), got {fn!r}")
+        self.names: tuple[str, ...] = names
+        self.fn = fn
+        self.indices: tuple[int, ...] | None = None if indices is None else tuple(indices)
+
+    @classmethod
+    def from_indices(
+        cls, indices: Sequence[int], names: Sequence[str] | None = None
+    ) -> FeedbackSpace:
+        """Feedback on raw dimensions of a (flattened) ``Box`` observation.
+
+        Args:
+            indices: Positions in the flattened observation vector.
+            names: One name per index; defaults to ``("s3",)`` style names.
+
+        """
+        if isinstance(indices, int | np.integer):
+            indices = [int(indices)]
+        idx = [int(i) for i in indices]
+        if not idx:
+            raise ValueError("from_indices needs at least one index, got none")
+        if len(set(idx)) != len(idx):
+            raise ValueError(f"indices must be unique, got {idx!r}")
+        if names is None:
+            names = [f"s{i}" for i in idx]
+        if len(names) != len(idx):
+            raise ValueError(
+                f"from_indices got {len(idx)} indices but {len(names)} names; "
+                "give one name per index"
+            )
+        columns = np.asarray(idx, dtype=np.intp)
+
+        def select(obs: np.ndarray) -> np.ndarray:
+            return np.asarray(obs).reshape(len(obs), -1)[:, columns]
+
+        return cls(names, select, indices=idx)
+
+    @property
+    def k(self) -> int:
+        """The number of feedback coordinates."""
+        return len(self.names)
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        """Map a batch of observations to their feedback coordinates, shape ``(n, k)``."""
+        return np.asarray(self.fn(obs), dtype=np.float64)
+
+    def validate(self, observation_space: spaces.Space[Any], sample: Any) -> None:
+        """Check the map against one observation of the environment it will be used with.
+
+        Raises:
+            ValueError: When the map's output does not have shape ``(1, k)``, is not
+                finite, or an index lies outside the flattened observation.
+
+        """
+        if self.indices is not None:
+            dim = spaces.flatdim(observation_space)
+            bad = [i for i in self.indices if not -dim <= i < dim]
+            if bad:
+                raise ValueError(
+                    f"FeedbackSpace indices {bad} lie outside the flattened observation of "
+                    f"size {dim}; accepted are indices in [0, {dim})"
+                )
+        batch = _batch_of_one(observation_space, sample)
+        try:
+            out = np.asarray(self.fn(batch))
+        except Exception as exc:
+            raise ValueError(
+                f"the FeedbackSpace map failed on a batch of one observation: {exc!r}; it must "
+                "accept a batch of shape (n, ...) (a dict of such arrays for Dict observations)"
+            ) from exc
+        if out.shape != (1, self.k):
+            raise ValueError(
+                f"the FeedbackSpace map returned shape {out.shape} for a batch of one "
+                f"observation; expected (1, {self.k}) for the names {self.names}"
+            )
+        if not np.all(np.isfinite(out.astype(np.float64))):
+            raise ValueError(f"the FeedbackSpace map returned non-finite values {out!r}")
+
+    def __repr__(self) -> str:
+        if self.indices is not None:
+            return f"FeedbackSpace.from_indices({list(self.indices)}, names={list(self.names)})"
+        return f"FeedbackSpace(names={list(self.names)}, fn={self.fn!r})"
+
+
+def _batch_of_one(observation_space: spaces.Space[Any], sample: Any) -> Any:
+    if isinstance(observation_space, spaces.Dict):
+        return {key: np.asarray(value)[None] for key, value in sample.items()}
+    return np.asarray(sample)[None]
+
+
+def batch_unflatten(observation_space: spaces.Space[Any], flat: np.ndarray) -> Any:
+    """Undo :func:`gymnasium.spaces.flatten` for a batch of shape ``(n, flatdim)``.
+
+    ``Box`` spaces give an array of shape ``(n, *shape)``; ``Dict`` spaces a dict of
+    such arrays (nested dicts allowed).
+    """
+    if isinstance(observation_space, spaces.Box):
+        return flat.reshape((len(flat), *observation_space.shape))
+    if isinstance(observation_space, spaces.Dict):
+        out: dict[str, Any] = {}
+        start = 0
+        for key, sub in observation_space.spaces.items():
+            size = spaces.flatdim(sub)
+            out[key] = batch_unflatten(sub, flat[:, start : start + size])
+            start += size
+        return out
+    raise TypeError(
+        f"observations of type {type(observation_space).__name__} are not supported; "
+        "accepted are Box and Dict (of Box) observation spaces"
+    )
+
+
+def check_observation_space(observation_space: spaces.Space[Any]) -> None:
+    """Raise a clear error for observation spaces the wrapper cannot model."""
+    if isinstance(observation_space, spaces.Box):
+        return
+    if isinstance(observation_space, spaces.Dict):
+        for key, sub in observation_space.spaces.items():
+            if not isinstance(sub, spaces.Box | spaces.Dict):
+                raise TypeError(
+                    f"Dict observation entry {key!r} is a {type(sub).__name__}; accepted are "
+                    "Box entries (and nested Dicts of Box)"
+                )
+            check_observation_space(sub)
+        return
+    raise TypeError(
+        f"observation space {observation_space} is not supported; accepted are Box and "
+        "Dict (of Box) observation spaces"
+    )

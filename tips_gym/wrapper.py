@@ -1,0 +1,625 @@
+"""TIPSWrapper: Teaching Imitative Policies in State-space, as a Gymnasium wrapper."""
+
+from __future__ import annotations
+
+import os
+import warnings
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium import spaces
+from tqdm.auto import trange
+
+from tips_gym.actions import Bounds, make_codec
+from tips_gym.buffers import DemonstrationBuffer, ExperienceBuffer
+from tips_gym.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from tips_gym.feedback.base import Control, FeedbackSource, check_feedback
+from tips_gym.learners import DynamicsLearner, PolicyLearner
+from tips_gym.models import ForwardDynamicsModel, Policy
+from tips_gym.selection import UniformSelector, unrealisable
+from tips_gym.spaces import FeedbackSpace, batch_unflatten, check_observation_space
+
+__all__ = ["TIPSWrapper"]
+
+_MAY_BE_ZERO = {"n_exploration_steps", "fdm_initial_updates", "fdm_updates_per_episode"}
+
+
+class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
+    """Learn a policy online from binary corrective feedback in state space.
+
+    At every step the feedback source says, per feedback coordinate, whether the state
+    should move up (+1), down (-1) or stay (0). When it says anything, the wrapper asks
+    its forward dynamics model (FDM) which of ``n_action_samples`` candidate actions best
+    realises ``g_des = g(s) + h * error_constant``, executes that action instead of the
+    agent's, stores it as a demonstration and trains the policy on it. The first
+    ``reset`` runs the model-learning phase (random exploration, FDM training); the FDM
+    is re-trained on the experience buffer after every episode.
+
+    Args:
+        env: Any Gymnasium env with a ``Box`` or ``Discrete`` action space and ``Box`` or
+            ``Dict`` (of ``Box``) observations.
+        feedback: The :class:`~tips_gym.feedback.FeedbackSource`.
+        space: The :class:`FeedbackSpace` the feedback refers to.
+        error_constant: ``e``, how far one unit of feedback moves a coordinate (scalar or
+            one per coordinate).
+        n_action_samples: ``N_a``, candidates scored per selection (``Discrete``: all).
+        candidate_bounds: Where ``Box`` candidates and exploration actions are drawn: a
+            number ``b`` for ``[-b, b]`` or ``(low, high)``; default the action space.
+        n_exploration_steps: ``N_e``, random steps of the model-learning phase.
+        fdm_hidden: Hidden layer sizes of the FDM.
+        policy_hidden: Hidden layer sizes of the policy.
+        learning_rate: Adam's learning rate for the policy.
+        fdm_learning_rate: Adam's learning rate for the FDM.
+        batch_size: Demonstrations per policy batch update.
+        fdm_batch_size: Transitions per FDM update.
+        t_update: ``T_update``, steps between policy updates on a batch of D.
+        fdm_initial_updates: FDM gradient steps after exploration.
+        fdm_updates_per_episode: FDM gradient steps after every episode.
+        experience_capacity: Size of the experience buffer E (oldest overwritten first).
+        demonstration_capacity: Size of the demonstration buffer D.
+        seed: Seeds network initialisation, exploration, candidates and batches.
+        device: Torch device of the networks.
+        fdm: An already-trained FDM; the model-learning phase is then skipped.
+        progress: Show progress bars during model learning.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from tips_gym import FeedbackSpace, TIPSWrapper
+        >>> from tips_gym.feedback import NoFeedback
+        >>> env = TIPSWrapper(gym.make("CartPole-v1"), NoFeedback(1),
+        ...                   FeedbackSpace.from_indices([3]), n_exploration_steps=50,
+        ...                   fdm_initial_updates=10, seed=0, progress=False)
+        >>> obs, info = env.reset(seed=0)
+        >>> obs, *_, info = env.step(env.predict(obs))
+        >>> info["tips"]["substituted"]
+        False
+
+    """
+
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        feedback: FeedbackSource,
+        space: FeedbackSpace,
+        error_constant: float | Sequence[float] = 0.1,
+        n_action_samples: int = 10,
+        *,
+        candidate_bounds: Bounds = None,
+        n_exploration_steps: int = 500,
+        fdm_hidden: Sequence[int] = (64, 64),
+        policy_hidden: Sequence[int] = (32, 32),
+        learning_rate: float = 5e-3,
+        fdm_learning_rate: float = 1e-3,
+        batch_size: int = 32,
+        fdm_batch_size: int = 64,
+        t_update: int = 10,
+        fdm_initial_updates: int = 2000,
+        fdm_updates_per_episode: int = 200,
+        experience_capacity: int = 100_000,
+        demonstration_capacity: int = 20_000,
+        seed: int | None = None,
+        device: str | torch.device = "cpu",
+        fdm: ForwardDynamicsModel | None = None,
+        progress: bool = True,
+    ) -> None:
+        gym.Wrapper.__init__(self, env)
+        _check_source(feedback)
+        if not isinstance(space, FeedbackSpace):
+            raise TypeError(f"space must be a tips_gym.FeedbackSpace, got {type(space).__name__}")
+        check_observation_space(env.observation_space)
+        self._codec = make_codec(env.action_space, candidate_bounds)
+        self._space = space
+        self._error = _error_constant(error_constant, space)
+        ints = {
+            "n_action_samples": n_action_samples,
+            "n_exploration_steps": n_exploration_steps,
+            "batch_size": batch_size,
+            "fdm_batch_size": fdm_batch_size,
+            "t_update": t_update,
+            "fdm_initial_updates": fdm_initial_updates,
+            "fdm_updates_per_episode": fdm_updates_per_episode,
+            "experience_capacity": experience_capacity,
+            "demonstration_capacity": demonstration_capacity,
+        }
+        for name, value in ints.items():
+            _check_int(name, value, minimum=0 if name in _MAY_BE_ZERO else 1)
+        for name, rate in (
+            ("learning_rate", learning_rate),
+            ("fdm_learning_rate", fdm_learning_rate),
+        ):
+            if not isinstance(rate, int | float) or not 0 < rate < 1:
+                raise ValueError(f"{name} must be a number in (0, 1), got {rate!r}")
+        if fdm is None and n_exploration_steps < 1:
+            raise ValueError(
+                "n_exploration_steps must be at least 1 unless an already-trained fdm is given"
+            )
+        if seed is None:
+            seed = int(np.random.default_rng().integers(2**31))
+        _check_int("seed", seed, minimum=0)
+        self.config: dict[str, Any] = {
+            "error_constant": self._error.tolist(),
+            "candidate_bounds": None
+            if self._codec.discrete
+            else [self._codec.low.tolist(), self._codec.high.tolist()],
+            **ints,
+            "fdm_hidden": [int(h) for h in fdm_hidden],
+            "policy_hidden": [int(h) for h in policy_hidden],
+            "learning_rate": float(learning_rate),
+            "fdm_learning_rate": float(fdm_learning_rate),
+            "seed": int(seed),
+            "device": str(device),
+        }
+        gym.utils.RecordConstructorArgs.__init__(self, **self.config)
+        self._progress = progress
+        self._device = torch.device(device)
+        self._source = feedback
+        self._control: Callable[[], Control] | None = getattr(feedback, "control", None)
+        self._build(fdm)
+        self._sample_obs = env.observation_space.sample()
+        space.validate(env.observation_space, self._sample_obs)
+
+    # ------------------------------------------------------------------ construction
+    def _build(self, fdm: ForwardDynamicsModel | None) -> None:
+        cfg, codec = self.config, self._codec
+        obs_space = self.env.observation_space
+        self._obs_dim = spaces.flatdim(obs_space)
+        self._flatten = _flattener(obs_space)
+        self._coordinates = _coordinates(obs_space, self._space)
+        self._rng = np.random.default_rng(cfg["seed"])
+        self._generator = torch.Generator().manual_seed(cfg["seed"])
+        given = fdm is not None
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(cfg["seed"])
+            if fdm is None:
+                fdm = ForwardDynamicsModel(self._obs_dim, codec.encoded_dim, cfg["fdm_hidden"])
+            policy_out = codec.n if codec.discrete else codec.encoded_dim
+            policy = Policy(
+                self._obs_dim, policy_out, cfg["policy_hidden"], discrete=codec.discrete
+            )
+        _check_fdm(fdm, self._obs_dim, codec.encoded_dim)
+        self.fdm = fdm.to(self._device)
+        self.policy = policy.to(self._device)
+        self.experience = ExperienceBuffer(cfg["experience_capacity"], self._obs_dim, codec.raw_dim)
+        self.demonstrations = DemonstrationBuffer(
+            cfg["demonstration_capacity"], self._obs_dim, codec.raw_dim
+        )
+        self._policy_learner = PolicyLearner(
+            self.policy, codec, cfg["learning_rate"], cfg["batch_size"]
+        )
+        self._fdm_learner = DynamicsLearner(
+            self.fdm, codec, cfg["fdm_learning_rate"], cfg["fdm_batch_size"]
+        )
+        self._selector = UniformSelector(
+            codec, cfg["n_action_samples"], self._coordinates, self._generator
+        )
+        self.model_ready = given
+        if self.model_ready:
+            self.policy.normaliser.load_state_dict(self.fdm.state_normaliser.state_dict())
+        self.episodes = 0
+        self.total_steps = 0
+        self.last_episode: dict[str, Any] = {}
+        self.quit_requested = False
+        self._episode_open = False
+        self._warned: set[str] = set()
+        self._skipped = 0
+        self._obs: Any = None
+        self._flat = np.zeros(self._obs_dim, dtype=np.float32)
+        self._info: dict[str, Any] = {}
+
+    @property
+    def feedback(self) -> FeedbackSource:
+        """The feedback source."""
+        return self._source
+
+    @property
+    def space(self) -> FeedbackSpace:
+        """The feedback space."""
+        return self._space
+
+    @property
+    def error_constant(self) -> np.ndarray:
+        """``e``, one entry per feedback coordinate."""
+        return self._error.copy()
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Start an episode; the first call runs the model-learning phase."""
+        if self._episode_open:
+            self._end_episode()
+        if not self.model_ready:
+            self._learn_model()
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._start_episode(obs, info)
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Ask for feedback, substitute the realising action if any, step, learn."""
+        if not self._episode_open:
+            raise RuntimeError("call reset() before step(), and after an episode ends")
+        h = check_feedback(self._source(self._obs, action, self._info), self._space.k)
+        control = self._control() if self._control is not None else Control.NONE
+        desired = None
+        if h is None:
+            self._skipped += 1
+        if h is not None and h.any() and np.isfinite(self._flat).all():
+            raw, desired = self._realise(h)
+            action = self._codec.to_env(raw)
+        else:
+            raw = self._codec.to_raw(action)
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._record(raw, obs, float(reward))
+        if control is Control.END_EPISODE or control is Control.QUIT:
+            truncated = True
+            self.quit_requested = control is Control.QUIT
+        info["tips"] = {
+            "feedback": h if h is not None else np.zeros(self._space.k, np.int8),
+            "substituted": desired is not None,
+            "action": action,
+            "desired": desired,
+            "control": control.value,
+        }
+        self._obs, self._info = obs, info
+        if terminated or truncated:
+            self._end_episode()
+        return obs, reward, terminated, truncated, info
+
+    @torch.no_grad()
+    def predict(self, obs: Any) -> Any:
+        """The policy's action for one observation (numpy in, env action out)."""
+        flat = torch.as_tensor(self._flatten(obs), device=self._device)[None]
+        out = self.policy(flat)[0]
+        if self._codec.discrete:
+            return int(out.argmax()) + self._codec.start
+        return self._codec.to_env(self._codec.decode(out.cpu()).numpy())
+
+    def close(self) -> None:
+        """Close the feedback source and the env."""
+        self._source.close()
+        super().close()
+
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue teaching: models, optimisers, buffers, counters."""
+        return {
+            "config": self.config,
+            "spaces": self._spaces_spec(),
+            "fdm": {"config": self.fdm.config, "state": self.fdm.state_dict()},
+            "policy": {"config": self.policy.config, "state": self.policy.state_dict()},
+            "fdm_optimizer": self._fdm_learner.optimizer.state_dict(),
+            "policy_optimizer": self._policy_learner.optimizer.state_dict(),
+            "experience": self.experience.state_dict(),
+            "demonstrations": self.demonstrations.state_dict(),
+            "counters": {
+                "episodes": self.episodes,
+                "total_steps": self.total_steps,
+                "model_ready": self.model_ready,
+                "skipped_nonfinite": self._skipped,
+            },
+            "rng": {
+                "numpy": self._rng.bit_generator.state,
+                "torch": self._generator.get_state(),
+            },
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` saved.
+
+        Raises:
+            ValueError: When the state was saved for other observation, action or
+                feedback spaces, or other network sizes.
+
+        """
+        _check_spaces(state.get("spaces", {}), self._spaces_spec())
+        for name, model in (("fdm", self.fdm), ("policy", self.policy)):
+            if state[name]["config"] != model.config:
+                raise ValueError(
+                    f"the checkpoint's {name} has configuration {state[name]['config']}, "
+                    f"this wrapper's has {model.config}"
+                )
+            model.load_state_dict(state[name]["state"])
+        self._fdm_learner.optimizer.load_state_dict(state["fdm_optimizer"])
+        self._policy_learner.optimizer.load_state_dict(state["policy_optimizer"])
+        self.experience.load_state_dict(state["experience"])
+        self.demonstrations.load_state_dict(state["demonstrations"])
+        counters = state["counters"]
+        self.episodes = int(counters["episodes"])
+        self.total_steps = int(counters["total_steps"])
+        self.model_ready = bool(counters["model_ready"])
+        self._skipped = int(counters["skipped_nonfinite"])
+        self._rng.bit_generator.state = state["rng"]["numpy"]
+        self._generator.set_state(state["rng"]["torch"])
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write a checkpoint atomically (see :func:`tips_gym.checkpoint.save_checkpoint`)."""
+        return save_checkpoint(path, self.state_dict())
+
+    @classmethod
+    def load(
+        cls,
+        path: str | os.PathLike[str],
+        env: gym.Env[Any, Any],
+        feedback: FeedbackSource,
+        space: FeedbackSpace,
+        **overrides: Any,
+    ) -> TIPSWrapper:
+        """Rebuild a wrapper from a checkpoint on ``env``, ready to continue teaching.
+
+        Args:
+            path: The checkpoint file.
+            env: An env with the same spaces as the one the checkpoint was made on.
+            feedback: The feedback source to continue with.
+            space: The feedback space (same names as the checkpoint's).
+            **overrides: Settings that may differ (``progress``, ``device``).
+
+        Raises:
+            tips_gym.checkpoint.CheckpointError: A missing, truncated or corrupted file.
+            ValueError: A checkpoint made for other spaces.
+
+        """
+        state = load_checkpoint(path)
+        try:
+            saved = _plain(state["spaces"])
+        except KeyError as exc:
+            raise CheckpointError(f"checkpoint {path} lacks its spaces: {exc!r}") from exc
+        current = {
+            "observation": _space_spec(env.observation_space),
+            "action": make_codec(env.action_space).spec()
+            if isinstance(env.action_space, spaces.Discrete)
+            else {"type": "Box", "shape": list(env.action_space.shape or ())},
+        }
+        saved_action = dict(saved.get("action", {}))
+        saved_action.pop("bounds", None)
+        _check_spaces({**saved, "action": saved_action}, current)
+        config = dict(state["config"])
+        bounds = config.pop("candidate_bounds")
+        config.update(overrides)
+        fdm_config = state["fdm"]["config"]
+        fdm = ForwardDynamicsModel(
+            fdm_config["obs_dim"], fdm_config["action_dim"], fdm_config["hidden"]
+        )
+        wrapper = cls(env, feedback, space, candidate_bounds=_bounds(bounds), fdm=fdm, **config)
+        try:
+            wrapper.load_state_dict(state)
+        except (KeyError, TypeError) as exc:
+            raise CheckpointError(f"checkpoint {path} lacks or mangles an entry: {exc!r}") from exc
+        return wrapper
+
+    def _spaces_spec(self) -> dict[str, Any]:
+        return {
+            "observation": _space_spec(self.env.observation_space),
+            "action": self._codec.spec(),
+            "feedback": list(self._space.names),
+        }
+
+    # ------------------------------------------------------------------ the TIPS step
+    def _realise(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Choose, execute-ready, the action that best realises the desired coordinates."""
+        obs = torch.as_tensor(self._flat, device=self._device)[None]
+        desired = self._coordinates(self._flat[None])[0] + h * self._error
+        selection = self._selector(self.fdm, obs, desired)
+        self._check_realisable(h, selection.spread)
+        self._demonstrate(selection.action)
+        return selection.action, desired
+
+    def _demonstrate(self, raw: np.ndarray) -> None:
+        self.demonstrations.add(self._flat, raw)
+        stats = self._stats
+        stats["policy_loss"] += self._policy_learner.step(self._flat[None], raw[None])
+        stats["policy_loss"] += self._policy_learner.batch_step(self.demonstrations, self._rng)
+        stats["policy_updates"] += 2
+        stats["feedback_steps"] += 1
+
+    def _record(self, raw: np.ndarray, obs: Any, reward: float) -> None:
+        flat = self._flatten(obs)
+        if np.isfinite(flat).all() and np.isfinite(self._flat).all() and np.isfinite(raw).all():
+            self.experience.add(self._flat, raw, flat)
+        else:
+            self._skipped += 1
+        self._flat = flat
+        self.total_steps += 1
+        stats = self._stats
+        stats["steps"] += 1
+        stats["return"] += reward
+        if self.total_steps % self.config["t_update"] == 0 and len(self.demonstrations):
+            stats["policy_loss"] += self._policy_learner.batch_step(self.demonstrations, self._rng)
+            stats["policy_updates"] += 1
+
+    # ------------------------------------------------------------------ episodes
+    def _start_episode(self, obs: Any, info: dict[str, Any]) -> None:
+        self._obs, self._info = obs, info
+        self._flat = self._flatten(obs)
+        self._stats: dict[str, Any] = {
+            "steps": 0,
+            "return": 0.0,
+            "feedback_steps": 0,
+            "policy_loss": 0.0,
+            "policy_updates": 0,
+        }
+        self._episode_open = True
+        self._source.reset(obs, info)
+
+    def _end_episode(self) -> None:
+        self._episode_open = False
+        stats = self._stats
+        fdm_loss = float("nan")
+        if self.config["fdm_updates_per_episode"] and len(self.experience):
+            fdm_loss = self._fdm_learner.train(
+                self.experience, self.config["fdm_updates_per_episode"], self._rng
+            )
+        steps = max(stats["steps"], 1)
+        self.last_episode = {
+            "episode": self.episodes,
+            "return": stats["return"],
+            "steps": stats["steps"],
+            "feedback_steps": stats["feedback_steps"],
+            "feedback_rate": stats["feedback_steps"] / steps,
+            "policy_loss": stats["policy_loss"] / stats["policy_updates"]
+            if stats["policy_updates"]
+            else float("nan"),
+            "fdm_loss": fdm_loss,
+            "demonstrations": len(self.demonstrations),
+            "skipped_nonfinite": self._skipped,
+        }
+        self.episodes += 1
+        if self._skipped and "nonfinite" not in self._warned:
+            self._warned.add("nonfinite")
+            warnings.warn(
+                f"TIPSWrapper skipped {self._skipped} steps with NaN or inf in the observation "
+                "or the feedback; they were not trained on (running count in "
+                "last_episode['skipped_nonfinite'])",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+
+    def _learn_model(self) -> None:
+        """The model-learning phase: random exploration into E, then FDM training."""
+        cfg = self.config
+        obs, _ = self.env.reset(seed=cfg["seed"] + 1_000_003)
+        flat = self._flatten(obs)
+        for _ in trange(
+            cfg["n_exploration_steps"],
+            desc="model learning: exploring",
+            disable=not self._progress,
+            leave=False,
+        ):
+            action = self._codec.random(self._rng)
+            obs, _, terminated, truncated, _ = self.env.step(action)
+            nxt = self._flatten(obs)
+            if np.isfinite(flat).all() and np.isfinite(nxt).all():
+                self.experience.add(flat, self._codec.to_raw(action), nxt)
+            else:
+                self._skipped += 1
+            if terminated or truncated:
+                obs, _ = self.env.reset()
+                nxt = self._flatten(obs)
+            flat = nxt
+        if not len(self.experience):
+            raise RuntimeError("the exploration phase produced no finite transition to learn from")
+        self._fdm_learner.fit_normalisers(self.experience)
+        self.policy.normaliser.load_state_dict(self.fdm.state_normaliser.state_dict())
+        self.initial_fdm_loss = self._fdm_learner.train(
+            self.experience,
+            cfg["fdm_initial_updates"],
+            self._rng,
+            progress=self._progress,
+            description="model learning: training the forward dynamics model",
+        )
+        self.model_ready = True
+
+    # ------------------------------------------------------------------ warnings
+    def _check_realisable(self, h: np.ndarray, spread: np.ndarray) -> None:
+        if "unrealisable" in self._warned:
+            return
+        active = h != 0
+        names = tuple(n for n, a in zip(self._space.names, active, strict=True) if a)
+        stuck = unrealisable(names, spread[active], self._error[active])
+        if stuck:
+            self._warned.add("unrealisable")
+            warnings.warn(
+                f"the feedback on {stuck} cannot be realised: the forward dynamics model "
+                f"predicts the same value of these coordinates for every candidate action "
+                f"(spread {spread[active].tolist()} against error constant "
+                f"{self._error[active].tolist()}). Give feedback on coordinates that respond to "
+                "the action within one step (e.g. a velocity instead of a position).",
+                RuntimeWarning,
+                stacklevel=4,
+            )
+
+
+def _check_source(feedback: Any) -> None:
+    missing = [
+        name
+        for name in ("reset", "__call__", "close")
+        if not callable(getattr(feedback, name, None))
+    ]
+    if missing:
+        raise TypeError(
+            f"feedback must be a FeedbackSource with reset(obs, info), __call__(obs, action, "
+            f"info) and close(); {type(feedback).__name__} lacks {missing}"
+        )
+
+
+def _check_int(name: str, value: Any, *, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
+
+
+def _check_fdm(fdm: Any, obs_dim: int, action_dim: int) -> None:
+    if not isinstance(fdm, ForwardDynamicsModel):
+        raise TypeError(f"fdm must be a tips_gym ForwardDynamicsModel, got {type(fdm).__name__}")
+    got = (fdm.config["obs_dim"], fdm.config["action_dim"])
+    if got != (obs_dim, action_dim):
+        raise ValueError(
+            f"the given fdm takes observations of size {got[0]} and encoded actions of size "
+            f"{got[1]}; this env needs {obs_dim} and {action_dim}"
+        )
+
+
+def _error_constant(value: Any, space: FeedbackSpace) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = np.full(space.k, float(arr))
+    if arr.shape != (space.k,):
+        raise ValueError(
+            f"error_constant must be a number or have one entry per feedback coordinate "
+            f"{space.names} (shape ({space.k},)), got shape {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)) or not np.all(arr > 0):
+        raise ValueError(f"error_constant must be finite and positive, got {arr.tolist()}")
+    return arr
+
+
+def _flattener(space: spaces.Space[Any]) -> Callable[[Any], np.ndarray]:
+    if isinstance(space, spaces.Box):
+        return lambda obs: np.asarray(obs, dtype=np.float32).reshape(-1)
+    return lambda obs: np.asarray(spaces.flatten(space, obs), dtype=np.float32)
+
+
+def _coordinates(
+    obs_space: spaces.Space[Any], space: FeedbackSpace
+) -> Callable[[np.ndarray], np.ndarray]:
+    """``g`` on a batch of flat observations."""
+    if space.indices is not None:
+        columns = np.asarray(space.indices, dtype=np.intp)
+        return lambda flat: flat[:, columns].astype(np.float64)
+    return lambda flat: space(batch_unflatten(obs_space, flat))
+
+
+def _space_spec(space: spaces.Space[Any]) -> dict[str, Any]:
+    if isinstance(space, spaces.Dict):
+        return {"type": "Dict", "spaces": {k: _space_spec(v) for k, v in space.spaces.items()}}
+    assert isinstance(space, spaces.Box)
+    return {"type": "Box", "shape": list(space.shape)}
+
+
+def _check_spaces(saved: Any, current: dict[str, Any]) -> None:
+    for key, value in current.items():
+        if _plain(saved.get(key)) != _plain(value):
+            raise ValueError(
+                f"the checkpoint was made for {key} space {saved.get(key)}, but this env has "
+                f"{value}; load it on an env with the same spaces"
+            )
+
+
+def _plain(obj: Any) -> Any:
+    """Tensors and tuples to lists, so specs compare by value after a round trip."""
+    if isinstance(obj, torch.Tensor):
+        return obj.tolist()
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_plain(v) for v in obj]
+    return obj
+
+
+def _bounds(saved: Any) -> Any:
+    if saved is None:
+        return None
+    low, high = _plain(saved)
+    return (np.asarray(low, dtype=np.float32), np.asarray(high, dtype=np.float32))
