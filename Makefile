@@ -17,9 +17,13 @@ DEMO_RUN := runs/demo-$(shell date +%Y%m%d-%H%M%S)
 
 # No screen needed: MuJoCo and PyOpenGL render offscreen through OSMesa,
 # pygame uses SDL's dummy video driver, matplotlib writes files only.
+# OSMesa (Debian libosmesa6) is used when installed; .ci/run installs it.
 HEADLESS_TARGETS := demo test bench
+HAVE_OSMESA := $(shell ldconfig -p 2>/dev/null | grep -q libOSMesa && echo yes)
+ifeq ($(HAVE_OSMESA),yes)
 $(HEADLESS_TARGETS): export MUJOCO_GL := osmesa
 $(HEADLESS_TARGETS): export PYOPENGL_PLATFORM := osmesa
+endif
 $(HEADLESS_TARGETS): export SDL_VIDEODRIVER := dummy
 $(HEADLESS_TARGETS): export MPLBACKEND := Agg
 

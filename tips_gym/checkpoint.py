@@ -85,7 +85,8 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise CheckpointError(
             f"checkpoint {path} is corrupted: its content does not match the stored digest"
         )
-    assert isinstance(content, dict)
+    if not isinstance(content, dict):
+        raise CheckpointError(f"{path} is not a tips_gym checkpoint (its content is not a dict)")
     return content
 
 

@@ -23,7 +23,7 @@ def _parser() -> argparse.ArgumentParser:
     teach.add_argument(
         "--teacher",
         choices=TEACHERS,
-        default="non_expert",
+        default=None,
         help="the simulated teacher's noise preset (default: non_expert)",
     )
     teach.add_argument(
@@ -32,13 +32,15 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="teaching episodes (default 10; with --resume: the new total)",
     )
-    teach.add_argument("--seed", type=int, default=0, help="seed of env, wrapper and teacher")
+    teach.add_argument(
+        "--seed", type=int, default=None, help="seed of env, wrapper and teacher (default 0)"
+    )
     teach.add_argument("--out", help="run folder (default runs/<env>-<teacher>-seed<seed>)")
     teach.add_argument("--resume", metavar="RUN", help="continue the run in folder RUN")
     teach.add_argument(
         "--eval-episodes",
         type=int,
-        default=0,
+        default=None,
         help="evaluate the policy alone this many episodes after each episode",
     )
     teach.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -82,19 +84,27 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from tips_gym import runs
 
     if args.resume:
-        if args.env_id or args.out:
-            parser.error("--resume RUN takes neither ENV_ID nor --out: the run folder has both")
+        given = [
+            name
+            for name in ("env_id", "out", "teacher", "seed", "eval_episodes")
+            if getattr(args, name) is not None
+        ]
+        if given:
+            flags = ", ".join(
+                "ENV_ID" if n == "env_id" else "--" + n.replace("_", "-") for n in given
+            )
+            parser.error(f"--resume RUN keeps the run's own settings; drop {flags}")
         run = runs.resume(args.resume, episodes=args.episodes, quiet=args.quiet)
     else:
         if not args.env_id:
             parser.error("teach needs ENV_ID (or --resume RUN)")
         run = runs.teach(
             args.env_id,
-            teacher=args.teacher,
+            teacher=args.teacher or "non_expert",
             episodes=10 if args.episodes is None else args.episodes,
-            seed=args.seed,
+            seed=0 if args.seed is None else args.seed,
             out=args.out,
-            eval_episodes=args.eval_episodes,
+            eval_episodes=args.eval_episodes or 0,
             quiet=args.quiet,
         )
     print(f"run folder: {run}")

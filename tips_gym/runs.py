@@ -20,6 +20,7 @@ from tips_gym import presets
 from tips_gym.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from tips_gym.feedback.base import FeedbackSource, NoFeedback
 from tips_gym.feedback.replay import FeedbackLog
+from tips_gym.feedback.teachers import NOISE_PRESETS
 from tips_gym.wrapper import TIPSWrapper
 
 __all__ = [
@@ -136,11 +137,20 @@ def resume(
         _write_json(run / CONFIG, config)
     env_id = config["env_id"]
     if not (run / CHECKPOINT).exists():
+        if feedback is None and config["teacher"] not in NOISE_PRESETS:
+            raise ValueError(
+                f"{run} was taught with {config['teacher']}; pass that feedback source to resume it"
+            )
         wrapper = presets.make_wrapper(
             env_id, config["teacher"], seed=config["seed"], feedback=feedback, progress=not quiet
         )
         return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo)
     done = int(load_checkpoint(run / CHECKPOINT)["counters"]["episodes"])
+    if feedback is None and config["teacher"] not in NOISE_PRESETS:
+        raise ValueError(
+            f"{run} was taught with {config['teacher']}, not a simulated teacher; pass that "
+            f"feedback source to resume it (e.g. a ReplayFeedback with first_episode={done})"
+        )
     env = gym.make(env_id)
     if feedback is None:
         feedback = presets.make_teacher(

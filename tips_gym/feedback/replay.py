@@ -40,7 +40,7 @@ class FeedbackLog:
             header = {"format": FORMAT, "version": 1, "names": self.names}
             self._write([json.dumps(header)])
         else:
-            saved = read_log(self.path)["names"]
+            saved = _read_header(self.path, self.path.read_text().splitlines()[:1])["names"]
             if saved != self.names:
                 raise ValueError(
                     f"feedback log {self.path} has coordinates {saved}, not {self.names}"
@@ -66,9 +66,7 @@ class FeedbackLog:
     def truncate(self, episodes: int) -> None:
         """Keep only the first ``episodes`` finished episodes (used when resuming)."""
         lines = self.path.read_text().splitlines()
-        kept = [lines[0]] + [
-            line for line in lines[1:] if line.strip() and json.loads(line)["episode"] < episodes
-        ]
+        kept = [lines[0]] + [line for line in lines[1:] if _episode_of(line) < episodes]
         tmp = self.path.with_suffix(".tmp")
         tmp.write_text("\n".join(kept) + "\n")
         os.replace(tmp, self.path)
@@ -81,6 +79,14 @@ class FeedbackLog:
             os.fsync(handle.fileno())
 
 
+def _episode_of(line: str) -> float:
+    """The episode a log line belongs to; a torn or foreign line counts as never finished."""
+    try:
+        return int(json.loads(line)["episode"])
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+        return float("inf")
+
+
 def read_log(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Parse a feedback log into its names and, per episode, ``{step: (h, control)}``.
 
@@ -91,12 +97,7 @@ def read_log(path: str | os.PathLike[str]) -> dict[str, Any]:
     """
     path = Path(path)
     lines = path.read_text().splitlines()
-    try:
-        header = json.loads(lines[0])
-    except (IndexError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path} is not a tips_gym feedback log (no header line)") from exc
-    if not isinstance(header, dict) or header.get("format") != FORMAT:
-        raise ValueError(f"{path} is not a tips_gym feedback log (header {lines[0][:80]!r})")
+    header = _read_header(path, lines)
     episodes: dict[int, dict[int, tuple[np.ndarray, str]]] = {}
     ended: dict[int, int] = {}
     k = len(header["names"])
@@ -109,14 +110,29 @@ def read_log(path: str | os.PathLike[str]) -> dict[str, Any]:
             if "end" in entry:
                 ended[episode] = int(entry["end"])
                 continue
-            h = np.asarray(entry["h"], dtype=np.int8)
-            if h.shape != (k,) or not np.all(np.abs(h) <= 1):
-                raise ValueError(f"h must be {k} values in {{-1, 0, 1}}, got {entry['h']}")
-            control = str(entry.get("control", Control.NONE.value))
+            h = _feedback(entry["h"], k)
+            control = Control(entry.get("control", Control.NONE.value)).value
             episodes.setdefault(episode, {})[int(entry["step"])] = (h, control)
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"{path}, line {number} is malformed: {exc}") from exc
     return {"names": header["names"], "episodes": episodes, "ended": ended}
+
+
+def _feedback(raw: Any, k: int) -> np.ndarray:
+    valid = isinstance(raw, list) and len(raw) == k
+    if not valid or not all(type(v) is int and v in (-1, 0, 1) for v in raw):
+        raise ValueError(f"h must be a list of {k} integers in {{-1, 0, 1}}, got {raw!r}")
+    return np.asarray(raw, dtype=np.int8)
+
+
+def _read_header(path: Path, lines: list[str]) -> dict[str, Any]:
+    try:
+        header = json.loads(lines[0])
+    except (IndexError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path} is not a tips_gym feedback log (no header line)") from exc
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        raise ValueError(f"{path} is not a tips_gym feedback log (header {lines[0][:80]!r})")
+    return header
 
 
 class ReplayFeedback:

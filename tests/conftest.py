@@ -1,0 +1,39 @@
+"""Shared fixtures: one short CartPole teaching run that several test files read."""
+
+from __future__ import annotations
+
+import ctypes.util
+import os
+from pathlib import Path
+
+import pytest
+import torch
+
+# Headless rendering for anything that imports a simulator or matplotlib, and one thread.
+# MuJoCo renders offscreen through OSMesa where it is installed (Debian libosmesa6).
+_osmesa = {"MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"}
+for _name, _value in {
+    **(_osmesa if ctypes.util.find_library("OSMesa") else {}),
+    "SDL_VIDEODRIVER": "dummy",
+    "MPLBACKEND": "Agg",
+    # The networks are tiny: more than one torch thread only adds contention, which on a
+    # busy 2-core machine made a 3 s teaching run take 40 s. Subprocesses inherit this.
+    "OMP_NUM_THREADS": "1",
+}.items():
+    os.environ.setdefault(_name, _value)
+
+torch.set_num_threads(1)
+
+TAUGHT_SEED = 3
+TAUGHT_EPISODES = 2
+
+
+@pytest.fixture(scope="session")
+def taught_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``runs.teach("CartPole-v1", episodes=2, seed=3)``; tests must only read it."""
+    from tips_gym import runs
+
+    out = tmp_path_factory.mktemp("taught") / "run"
+    return runs.teach(
+        "CartPole-v1", episodes=TAUGHT_EPISODES, seed=TAUGHT_SEED, out=out, quiet=True
+    )

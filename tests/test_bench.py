@@ -1,0 +1,106 @@
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from tips_gym.bench import PointMassEnv, TimedEnv, format_table, run_benchmark
+
+N_SAMPLES = (10, 100)
+
+
+@pytest.fixture(scope="module")
+def bench(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], Path]:
+    out = tmp_path_factory.mktemp("bench") / "b.json"
+    result = run_benchmark(steps=120, n_samples=N_SAMPLES, out=out, progress=False)
+    return result, out
+
+
+def test_point_mass_passes_the_env_checker() -> None:
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*render modes.*")
+        check_env(PointMassEnv())
+
+
+def test_point_mass_is_seeded_and_truncates_at_max_steps() -> None:
+    env = PointMassEnv()
+    first, _ = env.reset(seed=3)
+    again, _ = env.reset(seed=3)
+    np.testing.assert_array_equal(first, again)
+    truncated = False
+    for step in range(1, env.max_steps + 1):
+        obs, reward, terminated, truncated, _ = env.step(np.ones(2, dtype=np.float32))
+        assert not terminated
+        assert truncated == (step == env.max_steps)
+        assert env.observation_space.contains(obs)
+        assert float(reward) == pytest.approx(-np.hypot(obs[0], obs[1]), rel=1e-5)
+    assert truncated
+
+
+def test_point_mass_rejects_no_damping() -> None:
+    with pytest.raises(ValueError, match="damping"):
+        PointMassEnv(damping=0.0)
+
+
+def test_timed_env_records_each_inner_step() -> None:
+    env = TimedEnv(PointMassEnv())
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(env.action_space.sample())
+    assert len(env.durations) == 3
+    assert all(d >= 0 for d in env.durations)
+
+
+def test_json_written_with_the_expected_keys(bench: tuple[dict[str, Any], Path]) -> None:
+    result, out = bench
+    assert json.loads(out.read_text()) == json.loads(json.dumps(result))
+    assert {"machine", "settings", "notes", "point_mass", "cartpole"} <= set(result)
+    machine = result["machine"]
+    for key in ("platform", "python", "torch", "torch_threads", "cpu_count", "date"):
+        assert key in machine
+    modes = {(r["n_action_samples"], r["feedback"]) for r in result["point_mass"]}
+    assert modes == {(n, fb) for n in N_SAMPLES for fb in (True, False)}
+    cart = result["cartpole"]
+    assert cart["n_exploration_steps"] > 0 and cart["fdm_initial_updates"] > 0
+
+
+def _positive(value: Any) -> bool:
+    return isinstance(value, float) and math.isfinite(value) and value > 0
+
+
+def test_times_are_positive_and_p95_at_least_median(
+    bench: tuple[dict[str, Any], Path],
+) -> None:
+    result, _ = bench
+    for record in result["point_mass"]:
+        assert record["steps_measured"] == 120 - 50
+        for key in ("wrapper_ms", "predict_ms", "inner_env_ms"):
+            stats = record[key]
+            assert _positive(stats["median"]) and _positive(stats["p95"]), (key, stats)
+            assert stats["p95"] >= stats["median"]
+        assert _positive(record["ratio"])
+        assert _positive(record["initial_training_s"])
+        ends = record["episode_end_ms"]
+        assert ends["count"] == 0 and ends["median"] is None  # 120 steps < one episode
+    assert _positive(result["cartpole"]["initial_training_s"])
+
+
+def test_table_mentions_each_n_a(bench: tuple[dict[str, Any], Path]) -> None:
+    result, _ = bench
+    table = format_table(result)
+    rows = [line.split()[0] for line in table.splitlines() if line.strip()]
+    for n in N_SAMPLES:
+        assert str(n) in rows
+    assert "CartPole-v1" in table
+    assert max(len(line) for line in table.splitlines()) <= 100
+
+
+def test_rejects_too_few_steps() -> None:
+    with pytest.raises(ValueError, match="warm-up"):
+        run_benchmark(steps=50, out=None, progress=False)

@@ -1,0 +1,144 @@
+from __future__ import annotations
+
+import csv
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tips_gym.cli import main
+
+
+def rows(run: Path) -> list[dict[str, str]]:
+    with (run / "metrics.csv").open(newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_teach_prints_episode_lines_and_the_run_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    status = main(["teach", "CartPole-v1", "--episodes", "1", "--out", str(run), "--quiet"])
+    out = capsys.readouterr().out
+    assert status == 0
+    assert re.search(r"episode   1/1  return +\d+\.\d  feedback +\d+\.\d%", out), out
+    assert f"run folder: {run}" in out
+    assert len(rows(run)) == 1
+
+    # --resume continues it to a new total
+    status = main(["teach", "--resume", str(run), "--episodes", "2", "--quiet"])
+    out = capsys.readouterr().out
+    assert status == 0
+    assert "episode   2/2  return" in out
+    assert "episode   1/2" not in out  # the finished episode is not taught again
+    assert [r["episode"] for r in rows(run)] == ["0", "1"]
+
+
+def test_teach_with_evaluation_prints_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    argv = ["teach", "CartPole-v1", "--episodes", "1", "--eval-episodes", "1", "--seed", "2"]
+    assert main([*argv, "--out", str(run), "--quiet"]) == 0
+    assert re.search(r"eval \d+\.\d ± \d+\.\d", capsys.readouterr().out)
+    assert rows(run)[0]["eval_return_mean"] != ""
+
+
+def test_evaluate_prints_return_and_normalised_return(
+    taught_run: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["evaluate", str(taught_run), "--episodes", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "CartPole-v1 after 2 teaching episodes, 2 evaluation episodes" in out
+    match = re.search(r"return (\d+\.\d) ± (\d+\.\d) \(mean ± std\)", out)
+    assert match, out
+    mean = float(match.group(1))
+    normalised = re.search(r"normalised return (\d+\.\d{3}) \(range 0 to 500\)", out)
+    assert normalised, out
+    assert float(normalised.group(1)) == pytest.approx(mean / 500, abs=1e-3)
+
+
+def error_of(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.err.startswith("tips-gym: error: "), captured.err
+    return captured.err
+
+
+def test_unknown_env_is_an_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    err = error_of(["teach", "NoSuchEnv-v0", "--out", str(tmp_path / "x"), "--quiet"], capsys)
+    assert "NoSuchEnv-v0" in err and "CartPole-v1" in err
+
+
+def test_teaching_into_an_existing_run_is_an_error(
+    taught_run: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    err = error_of(["teach", "CartPole-v1", "--out", str(taught_run), "--quiet"], capsys)
+    assert "--resume" in err
+
+
+def test_evaluating_a_missing_path_is_an_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    missing = tmp_path / "no_such_run"
+    err = error_of(["evaluate", str(missing)], capsys)
+    assert str(missing) in err
+
+
+def test_bad_episode_count_is_an_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    err = error_of(["teach", "CartPole-v1", "--episodes", "0", "--out", str(tmp_path)], capsys)
+    assert "episodes" in err
+
+
+def test_resuming_a_folder_that_is_not_a_run_is_an_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    err = error_of(["teach", "--resume", str(tmp_path), "--quiet"], capsys)
+    assert "not a run folder" in err
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["teach", "CartPole-v1", "--resume", "runs/x"],
+        ["teach", "--resume", "runs/x", "--out", "elsewhere"],
+        ["teach", "--resume", "runs/x", "--seed", "3"],
+        ["teach", "--resume", "runs/x", "--teacher", "expert"],
+        ["teach", "--resume", "runs/x", "--eval-episodes", "2"],
+        ["teach"],
+        ["teach", "CartPole-v1", "--teacher", "genius"],
+        ["teach", "CartPole-v1", "--episodes", "many"],
+        ["evaluate"],
+        ["fly"],
+        [],
+    ],
+)
+def test_usage_errors_exit_with_status_2(
+    argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert "usage: tips-gym" in capsys.readouterr().err
+
+
+def test_console_script_help() -> None:
+    script = Path(sys.executable).parent / "tips-gym"
+    found = str(script) if script.exists() else shutil.which("tips-gym")
+    assert found, "the tips-gym console script is not installed"
+    done = subprocess.run(
+        [found, "--help"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "usage: tips-gym" in done.stdout
+    for command in ("teach", "evaluate", "bench"):
+        assert command in done.stdout

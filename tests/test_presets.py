@@ -1,0 +1,118 @@
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from tips_gym import TIPSWrapper, presets
+from tips_gym.feedback import NoFeedback, StateTeacher
+
+
+def test_names_include_cartpole() -> None:
+    names = presets.names()
+    assert "CartPole-v1" in names
+    assert names == sorted(names)
+    for name in names:
+        assert presets.get(name).env_id == name
+
+
+def test_unknown_id_lists_the_presets() -> None:
+    with pytest.raises(ValueError, match="NoSuchEnv-v0") as exc:
+        presets.get("NoSuchEnv-v0")
+    for name in presets.names():
+        assert name in str(exc.value)
+
+
+def test_cartpole_settings_are_table_1() -> None:
+    preset = presets.get("CartPole-v1")
+    assert preset.wrapper == {
+        "error_constant": 0.1,
+        "n_action_samples": 10,
+        "n_exploration_steps": 500,
+        "t_update": 10,
+        "fdm_hidden": (16, 16),
+        "policy_hidden": (16, 16),
+        "learning_rate": 0.005,
+        "batch_size": 16,
+    }
+    assert preset.return_range == (0.0, 500.0)
+    assert preset.space().names == ("pole_tip_velocity",)
+
+
+def cartpole_states() -> list[np.ndarray]:
+    rng = np.random.default_rng(0)
+    states = [np.zeros(4)]
+    states += [rng.uniform([-2, -1, -0.2, -1.5], [2, 1, 0.2, 1.5]) for _ in range(6)]
+    return states
+
+
+def step_from(env: gym.Env[Any, Any], state: np.ndarray, action: int) -> np.ndarray:
+    env.reset(seed=0)
+    env.unwrapped.state = state.copy()  # type: ignore[attr-defined]
+    obs, *_ = env.step(action)
+    return np.asarray(obs, dtype=np.float64)
+
+
+@pytest.mark.parametrize("state", cartpole_states(), ids=lambda s: np.array2string(s, 2))
+def test_cartpole_feedback_coordinate_responds_within_one_step(state: np.ndarray) -> None:
+    preset = presets.get("CartPole-v1")
+    space = preset.space()
+    env = gym.make("CartPole-v1")
+    left, right = step_from(env, state, 0), step_from(env, state, 1)
+    tip = space(np.stack([left, right]))
+    assert tip.shape == (2, 1)
+    assert abs(tip[1, 0] - tip[0, 0]) > 10 * preset.teacher_threshold
+    # ... and beats the error constant, so one unit of feedback can be realised
+    assert abs(tip[1, 0] - tip[0, 0]) > preset.wrapper["error_constant"]
+    # Why a velocity: explicit Euler leaves the next positions equal for both actions.
+    np.testing.assert_allclose(left[[0, 2]], right[[0, 2]])
+
+
+def test_cartpole_tip_velocity_is_cart_plus_pole_rotation() -> None:
+    space = presets.get("CartPole-v1").space()
+    obs = np.array([[0.0, 0.5, 0.0, 2.0], [1.0, -0.5, np.pi / 3, 1.0]])
+    np.testing.assert_allclose(space(obs)[:, 0], [2.5, -0.5 + 0.5 * 1.0], atol=1e-12)
+
+
+def test_normalise_maps_the_return_range_onto_0_1() -> None:
+    preset = presets.get("CartPole-v1")
+    assert preset.normalise(500) == 1
+    assert preset.normalise(0) == 0
+    assert preset.normalise(250) == pytest.approx(0.5)
+
+
+def test_make_wrapper_uses_the_preset_and_a_state_teacher() -> None:
+    wrapper = presets.make_wrapper("CartPole-v1", seed=4, progress=False)
+    assert isinstance(wrapper, TIPSWrapper)
+    assert isinstance(wrapper.feedback, StateTeacher)
+    assert wrapper.space.names == ("pole_tip_velocity",)
+    assert wrapper.config["n_action_samples"] == 10
+    assert wrapper.config["fdm_hidden"] == [16, 16]
+    assert wrapper.config["policy_hidden"] == [16, 16]
+    assert wrapper.config["batch_size"] == 16
+    assert wrapper.config["seed"] == 4
+    assert wrapper.error_constant.tolist() == [0.1]
+    assert wrapper.unwrapped.spec is not None and wrapper.unwrapped.spec.id == "CartPole-v1"
+    wrapper.close()
+
+
+def test_make_wrapper_overrides_and_other_feedback() -> None:
+    source = NoFeedback(1)
+    wrapper = presets.make_wrapper(
+        "CartPole-v1", feedback=source, n_exploration_steps=50, progress=False
+    )
+    assert wrapper.feedback is source
+    assert wrapper.config["n_exploration_steps"] == 50
+    assert wrapper.config["t_update"] == 10
+    wrapper.close()
+
+
+def test_make_teacher_follows_the_noise_preset() -> None:
+    env = gym.make("CartPole-v1")
+    expert = presets.make_teacher(env, "CartPole-v1", "expert", seed=0)
+    non_expert = presets.make_teacher(env, "CartPole-v1", "non_expert", seed=0)
+    assert isinstance(expert, StateTeacher) and isinstance(non_expert, StateTeacher)
+    assert expert.noise != non_expert.noise
+    np.testing.assert_allclose(expert.threshold, [presets.get("CartPole-v1").teacher_threshold])
