@@ -178,6 +178,8 @@ def _loop(
     log.truncate(start)
     say = echo or tqdm.write
     total = config["episodes"]
+    if not wrapper.model_ready:
+        wrapper.learn_model()
     bar = tqdm(range(start, total), desc="teaching", unit="episode", disable=quiet, initial=0)
     try:
         for episode in bar:
@@ -314,10 +316,19 @@ def plot_learning_curve(run: str | os.PathLike[str]) -> Path | None:
         x, mean, std = (np.array(v) for v in zip(*evals, strict=True))
         top.errorbar(x, mean, yerr=std, fmt="s--", capsize=3, label="evaluation (policy alone)")
     top.set_ylabel("return")
+    config_path = run / CONFIG
+    if config_path.exists():
+        low, high = json.loads(config_path.read_text()).get("return_range", (None, None))
+        if low is not None and high is not None:
+            margin = 0.05 * (high - low)
+            top.set_ylim(
+                min(low, top.get_ylim()[0]) - margin, max(high, top.get_ylim()[1]) + margin
+            )
     top.legend(loc="best")
     top.grid(alpha=0.3)
     bottom.plot(episodes, [100 * float(r["feedback_rate"]) for r in rows], "o-", color="C2")
     bottom.set_ylabel("feedback rate (% of steps)")
+    bottom.set_ylim(bottom=0)
     bottom.set_xlabel("episode")
     bottom.grid(alpha=0.3)
     fig.suptitle(run.name)

@@ -111,56 +111,43 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         if not isinstance(space, FeedbackSpace):
             raise TypeError(f"space must be a tips_gym.FeedbackSpace, got {type(space).__name__}")
         check_observation_space(env.observation_space)
-        self._codec = make_codec(env.action_space, candidate_bounds)
-        self._space = space
-        self._error = _error_constant(error_constant, space)
-        ints = {
-            "n_action_samples": n_action_samples,
-            "n_exploration_steps": n_exploration_steps,
-            "batch_size": batch_size,
-            "fdm_batch_size": fdm_batch_size,
-            "t_update": t_update,
-            "fdm_initial_updates": fdm_initial_updates,
-            "fdm_updates_per_episode": fdm_updates_per_episode,
-            "experience_capacity": experience_capacity,
-            "demonstration_capacity": demonstration_capacity,
-        }
-        for name, value in ints.items():
-            _check_int(name, value, minimum=0 if name in _MAY_BE_ZERO else 1)
-        for name, rate in (
-            ("learning_rate", learning_rate),
-            ("fdm_learning_rate", fdm_learning_rate),
-        ):
-            if not isinstance(rate, int | float) or not 0 < rate < 1:
-                raise ValueError(f"{name} must be a number in (0, 1), got {rate!r}")
-        if fdm is None and n_exploration_steps < 1:
+        space.validate(env.observation_space, env.observation_space.sample())
+        if fdm is None and n_exploration_steps == 0:
             raise ValueError(
                 "n_exploration_steps must be at least 1 unless an already-trained fdm is given"
             )
-        if seed is None:
-            seed = int(np.random.default_rng().integers(2**31))
-        _check_int("seed", seed, minimum=0)
+        self._codec = make_codec(env.action_space, candidate_bounds)
+        self._space = space
+        self._error = _error_constant(error_constant, space)
         self.config: dict[str, Any] = {
             "error_constant": self._error.tolist(),
             "candidate_bounds": None
             if self._codec.discrete
             else [self._codec.low.tolist(), self._codec.high.tolist()],
-            **ints,
-            "fdm_hidden": [int(h) for h in fdm_hidden],
-            "policy_hidden": [int(h) for h in policy_hidden],
-            "learning_rate": float(learning_rate),
-            "fdm_learning_rate": float(fdm_learning_rate),
-            "seed": int(seed),
-            "device": str(device),
+            **_settings(
+                n_action_samples=n_action_samples,
+                n_exploration_steps=n_exploration_steps,
+                batch_size=batch_size,
+                fdm_batch_size=fdm_batch_size,
+                t_update=t_update,
+                fdm_initial_updates=fdm_initial_updates,
+                fdm_updates_per_episode=fdm_updates_per_episode,
+                experience_capacity=experience_capacity,
+                demonstration_capacity=demonstration_capacity,
+                fdm_hidden=fdm_hidden,
+                policy_hidden=policy_hidden,
+                learning_rate=learning_rate,
+                fdm_learning_rate=fdm_learning_rate,
+                seed=seed,
+                device=device,
+            ),
         }
         gym.utils.RecordConstructorArgs.__init__(self, **self.config)
         self._progress = progress
-        self._device = torch.device(device)
+        self._device = torch.device(self.config["device"])
         self._source = feedback
         self._control: Callable[[], Control] | None = getattr(feedback, "control", None)
         self._build(fdm)
-        self._sample_obs = env.observation_space.sample()
-        space.validate(env.observation_space, self._sample_obs)
 
     # ------------------------------------------------------------------ construction
     def _build(self, fdm: ForwardDynamicsModel | None) -> None:
@@ -233,7 +220,7 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         if self._episode_open:
             self._end_episode()
         if not self.model_ready:
-            self._learn_model()
+            self.learn_model()
         obs, info = self.env.reset(seed=seed, options=options)
         self._start_episode(obs, info)
         return obs, info
@@ -477,8 +464,12 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
                 stacklevel=3,
             )
 
-    def _learn_model(self) -> None:
-        """The model-learning phase: random exploration into E, then FDM training."""
+    def learn_model(self) -> None:
+        """Run the model-learning phase now: random exploration into E, then FDM training.
+
+        The first :meth:`reset` calls it when the model is not ready yet; call it earlier
+        to choose when the time is spent.
+        """
         cfg = self.config
         obs, _ = self.env.reset(seed=cfg["seed"] + 1_000_003)
         flat = self._flatten(obs)
@@ -543,6 +534,36 @@ def _check_source(feedback: Any) -> None:
             f"feedback must be a FeedbackSource with reset(obs, info), __call__(obs, action, "
             f"info) and close(); {type(feedback).__name__} lacks {missing}"
         )
+
+
+def _settings(**given: Any) -> dict[str, Any]:
+    """Check the numeric settings and return them as plain, JSON-able values."""
+    out: dict[str, Any] = {}
+    for name, value in given.items():
+        if name.endswith("_hidden"):
+            sizes = list(value) if isinstance(value, Sequence) else None
+            if sizes is None or not all(isinstance(h, int) and h > 0 for h in sizes):
+                raise ValueError(f"{name} must be a sequence of positive ints, got {value!r}")
+            out[name] = sizes
+        elif name.endswith("learning_rate"):
+            if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < 1:
+                raise ValueError(f"{name} must be a number in (0, 1), got {value!r}")
+            out[name] = float(value)
+        elif name == "device":
+            try:
+                out[name] = str(torch.device(value))
+            except (RuntimeError, TypeError) as exc:
+                raise ValueError(
+                    f"device must be a torch device such as 'cpu', got {value!r}"
+                ) from exc
+        elif name == "seed":
+            value = int(np.random.default_rng().integers(2**31)) if value is None else value
+            _check_int(name, value, minimum=0)
+            out[name] = int(value)
+        else:
+            _check_int(name, value, minimum=0 if name in _MAY_BE_ZERO else 1)
+            out[name] = int(value)
+    return out
 
 
 def _check_int(name: str, value: Any, *, minimum: int) -> None:
