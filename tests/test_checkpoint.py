@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import os
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +12,7 @@ import torch
 
 from tips_gym import FeedbackSpace, TIPSWrapper, presets
 from tips_gym.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from tips_gym.feedback import NoFeedback
 
 # ----------------------------------------------------------------------------- files
 
@@ -390,3 +392,29 @@ def test_loading_a_corrupted_wrapper_checkpoint_raises(
     with pytest.raises(CheckpointError) as exc:
         load(broken)
     assert str(broken) in str(exc.value)
+
+
+def test_checkpoint_has_the_usual_file_mode_and_stale_temporaries_go(tmp_path: Path) -> None:
+    stale = tmp_path / ".c.pt.abc123.tmp"
+    stale.write_bytes(b"half a checkpoint")
+    path = save_checkpoint(tmp_path / "c.pt", {"x": 1})
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask
+    assert not stale.exists()
+
+
+def test_load_accepts_new_candidate_bounds(tmp_path: Path) -> None:
+    space = FeedbackSpace.from_indices([2], names=["angular_velocity"])
+    wrapper = TIPSWrapper(
+        gym.make("Pendulum-v1"), NoFeedback(1), space, n_exploration_steps=20,
+        fdm_initial_updates=2, progress=False, seed=0,
+    )  # fmt: skip
+    wrapper.reset(seed=0)
+    wrapper.save(tmp_path / "c.pt")
+    loaded = TIPSWrapper.load(
+        tmp_path / "c.pt", gym.make("Pendulum-v1"), NoFeedback(1), space, candidate_bounds=0.5
+    )
+    np.testing.assert_allclose(loaded.config["candidate_bounds"], [[-0.5], [0.5]])
+    same = TIPSWrapper.load(tmp_path / "c.pt", gym.make("Pendulum-v1"), NoFeedback(1), space)
+    np.testing.assert_allclose(same.config["candidate_bounds"], [[-2.0], [2.0]])

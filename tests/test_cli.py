@@ -81,6 +81,16 @@ def test_teaching_into_an_existing_run_is_an_error(
     assert "--resume" in err
 
 
+def test_teaching_into_a_file_is_an_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    file = tmp_path / "notes.txt"
+    file.write_text("mine")
+    err = error_of(["teach", "CartPole-v1", "--out", str(file), "--quiet"], capsys)
+    assert str(file) in err
+    assert file.read_text() == "mine"
+
+
 def test_evaluating_a_missing_path_is_an_error(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -52,8 +52,11 @@ def test_codec_box_round_trip_and_bounds():
     raw = torch.tensor([[0.5, -0.5], [0.0, 0.25]])
     np.testing.assert_allclose(codec.encode(raw).numpy(), [[1, -1], [0, 0.5]])
     np.testing.assert_allclose(codec.decode(codec.encode(raw)).numpy(), raw.numpy())
-    candidates = codec.candidates(1000, torch.Generator().manual_seed(0))
+    encoded = codec.candidates(1000, torch.Generator().manual_seed(0))
+    candidates = torch.stack([torch.as_tensor(codec.from_encoded(row)) for row in encoded])
     assert candidates.shape == (1000, 2) and candidates.abs().max() <= 0.5
+    assert candidates.min(dim=0).values.max() < -0.45  # they fill the box
+    np.testing.assert_allclose(codec.encode(candidates).numpy(), encoded.numpy(), atol=1e-6)
 
 
 def test_codec_clips_bounds_to_the_action_space():
@@ -64,7 +67,8 @@ def test_codec_clips_bounds_to_the_action_space():
 
 def test_codec_discrete_with_start():
     codec = make_codec(spaces.Discrete(3, start=-1))
-    np.testing.assert_array_equal(codec.candidates(10, torch.Generator())[:, 0].numpy(), [-1, 0, 1])
+    encoded = codec.candidates(10, torch.Generator())
+    assert [codec.from_encoded(row)[0] for row in encoded] == [-1, 0, 1]
     np.testing.assert_array_equal(codec.encode(torch.tensor([[1.0]])).numpy(), [[0, 0, 1]])
     assert codec.to_env(np.array([1.0])) == 1
     with pytest.raises(ValueError, match="Box actions only"):

@@ -92,7 +92,9 @@ def test_teach_writes_a_complete_run_folder(taught_run: Path) -> None:
 
     checkpoint = load_checkpoint(taught_run / "checkpoint.pt")
     assert checkpoint["counters"]["episodes"] == 2
-    assert checkpoint["run"] == {"env_id": "CartPole-v1", "teacher": "non_expert", "seed": 3}
+    described = {k: v for k, v in checkpoint["run"].items() if k != "feedback_state"}
+    assert described == {"env_id": "CartPole-v1", "teacher": "non_expert", "seed": 3}
+    assert checkpoint["run"]["feedback_state"]["steps"] == sum(int(r["steps"]) for r in rows)
 
     png = (taught_run / "learning_curve.png").read_bytes()
     assert png.startswith(b"\x89PNG\r\n\x1a\n")
@@ -172,6 +174,15 @@ def test_resume_continues_to_the_new_total(tmp_path: Path) -> None:
     assert end_markers(run) == [0, 1, 2, 3]
     assert json.loads((run / "config.json").read_text())["episodes"] == 4
     assert int(rows[-1]["demonstrations"]) == sum(int(r["feedback_steps"]) for r in rows)
+
+
+def test_a_resumed_run_continues_as_an_uninterrupted_one(tmp_path: Path) -> None:
+    straight = runs.teach("CartPole-v1", episodes=3, seed=4, out=tmp_path / "a", quiet=True)
+    split = runs.teach("CartPole-v1", episodes=2, seed=4, out=tmp_path / "b", quiet=True)
+    runs.resume(split, episodes=3, quiet=True)
+    # the teacher's random state, the wrapper's and the env seeds all continue exactly
+    assert without_seconds(metrics(split)) == without_seconds(metrics(straight))
+    assert (split / "feedback.jsonl").read_text() == (straight / "feedback.jsonl").read_text()
 
 
 def test_resume_after_a_crash_between_metrics_and_checkpoint(

@@ -62,7 +62,8 @@ def test_executed_box_action_is_the_argmin_over_the_candidates():
     obs, _ = wrapper.reset(seed=1)
     generator = torch.Generator()
     generator.set_state(wrapper._generator.get_state())
-    candidates = wrapper._codec.candidates(64, generator).numpy().astype(np.float64)
+    encoded = wrapper._codec.candidates(64, generator)
+    candidates = wrapper._codec.decode(encoded).numpy().astype(np.float64)
     desired = obs + np.array([0.3, -0.3])
     predicted = obs + candidates @ B.T
     expected = candidates[np.argmin(np.linalg.norm(predicted - desired, axis=1))]
@@ -151,6 +152,7 @@ def counting_env() -> FakeEnv:
     return env
 
 
+@pytest.mark.filterwarnings("ignore:the feedback on")  # the step count ignores the action
 def test_no_transition_crosses_a_reset():
     wrapper = TIPSWrapper(
         counting_env(),
@@ -416,3 +418,75 @@ def test_works_on_a_real_gymnasium_env():
         obs, _, _, _, info = wrapper.step(wrapper.predict(obs))
         assert env.action_space.contains(info["tips"]["action"])
     assert wrapper.config["candidate_bounds"] == [[-2.0], [2.0]]
+
+
+# ---------------------------------------------------------------- episodes and models
+def test_reset_without_steps_does_not_count_an_episode():
+    wrapper, _ = linear_wrapper([[0, 0]], fdm_updates_per_episode=5)
+    wrapper.reset(seed=0)
+    before = [p.clone() for p in wrapper.fdm.parameters()]
+    wrapper.reset(seed=1)
+    assert wrapper.episodes == 0
+    assert all(torch.equal(a, b) for a, b in zip(before, wrapper.fdm.parameters(), strict=True))
+    wrapper.step(np.zeros(2, np.float32))
+    wrapper.reset(seed=2)  # an episode cut short by reset still counts and trains the FDM
+    assert wrapper.episodes == 1 and wrapper.last_episode["steps"] == 1
+
+
+def test_learn_model_mid_episode_is_refused():
+    wrapper, _ = linear_wrapper([[0, 0]])
+    wrapper.reset(seed=0)
+    with pytest.raises(RuntimeError, match="mid-episode"):
+        wrapper.learn_model()
+
+
+def test_a_given_fdm_is_copied_not_shared():
+    fdm = perfect_fdm(B)
+    wrapper = TIPSWrapper(linear_env(B), NoFeedback(2), FeedbackSpace.from_indices([0, 1]), fdm=fdm)
+    assert wrapper.fdm is not fdm
+    original = [p.clone() for p in fdm.parameters()]
+    obs, _ = wrapper.reset(seed=0)
+    for _ in range(20):
+        obs, *_ = wrapper.step(wrapper.predict(obs))
+    assert all(torch.equal(a, b) for a, b in zip(original, fdm.parameters(), strict=True))
+
+
+def test_a_step_with_nan_feedback_and_nan_observation_counts_once():
+    wrapper, _ = linear_wrapper(lambda i: np.array([np.nan, 0.0]) if i == 2 else np.zeros(2))
+    wrapper.reset(seed=0)
+    wrapper.step(np.zeros(2, np.float32))
+    wrapper.step(np.zeros(2, np.float32))
+    wrapper.env.unwrapped.state = np.array([np.nan, 0], np.float32)
+    wrapper.step(np.zeros(2, np.float32))  # NaN feedback, and its next observation is NaN
+    assert wrapper._skipped == 1
+
+
+def test_from_indices_on_dict_observations_uses_the_flat_order():
+    obs_space = spaces.Dict(
+        {"a": spaces.Box(-1, 1, (2,), np.float32), "b": spaces.Box(-1, 1, (1,), np.float32)}
+    )
+    env = FakeEnv(
+        obs_space, spaces.Box(-1, 1, (1,), np.float32),
+        lambda s, a: {"a": s["a"], "b": np.clip(s["b"] + a, -1, 1).astype(np.float32)},
+        lambda rng: {"a": np.zeros(2, np.float32), "b": np.zeros(1, np.float32)},
+    )  # fmt: skip
+    space = FeedbackSpace.from_indices([2], names=["b"])
+    batch = {"a": np.zeros((3, 2)), "b": np.arange(3.0)[:, None]}
+    np.testing.assert_array_equal(space(batch)[:, 0], [0, 1, 2])
+    wrapper = TIPSWrapper(env, ScriptedFeedback([[1]]), space, 0.3, 50, **SMALL)
+    obs, _ = wrapper.reset(seed=0)
+    _, _, _, _, info = wrapper.step(wrapper.predict(obs))
+    assert info["tips"]["substituted"]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"error_constant": "abc"}, "error_constant"),
+        ({"candidate_bounds": (np.zeros(3), np.ones(3))}, "one entry per action dimension"),
+        ({"candidate_bounds": ("low", "high")}, "candidate_bounds"),
+    ],
+)
+def test_more_bad_options_name_the_option(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        TIPSWrapper(linear_env(B), NoFeedback(2), FeedbackSpace.from_indices([0, 1]), **kwargs)

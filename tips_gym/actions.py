@@ -45,6 +45,12 @@ class ActionCodec:
         self._center = torch.as_tensor(center, dtype=torch.float32)
         self._half = torch.as_tensor(half, dtype=torch.float32)
 
+    def to(self, device: torch.device) -> ActionCodec:
+        """Keep the scaling constants on ``device`` (where the networks are)."""
+        self._center = self._center.to(device)
+        self._half = self._half.to(device)
+        return self
+
     def encode(self, raw: torch.Tensor) -> torch.Tensor:
         """Raw stored actions of shape ``(n, raw_dim)`` to network inputs ``(n, encoded_dim)``."""
         if self.discrete:
@@ -67,11 +73,22 @@ class ActionCodec:
         return np.asarray(raw, dtype=self.action_space.dtype).reshape(self.shape)
 
     def candidates(self, n: int, generator: torch.Generator) -> torch.Tensor:
-        """Raw candidate actions: all of a ``Discrete`` space, or ``n`` uniform in the bounds."""
+        """Encoded candidate actions, the FDM's inputs.
+
+        Every action of a ``Discrete`` space (one-hot), or ``n`` drawn uniformly in the
+        bounds (scaled to ``[-1, 1]``).
+        """
+        device = self._center.device
         if self.discrete:
-            return torch.arange(self.start, self.start + self.n, dtype=torch.float32)[:, None]
+            return torch.eye(self.n, device=device)
         unit = torch.rand((n, self.raw_dim), generator=generator) * 2 - 1
-        return self.decode(unit)
+        return unit.to(device)
+
+    def from_encoded(self, encoded: torch.Tensor) -> np.ndarray:
+        """One encoded action (a row of :meth:`candidates`) as a raw flat float32 vector."""
+        if self.discrete:
+            return np.array([self.start + int(encoded.argmax())], dtype=np.float32)
+        return self.decode(encoded).cpu().numpy().astype(np.float32)
 
     def random(self, rng: np.random.Generator) -> Any:
         """One uniform random action (the exploration policy)."""
@@ -111,8 +128,7 @@ def _resolve_bounds(space: spaces.Box, bounds: Bounds) -> tuple[np.ndarray, np.n
                 "[-b, b]) or candidate_bounds=(low, high) to say where candidates are drawn"
             )
     elif isinstance(bounds, tuple) and len(bounds) == 2 and not _numbers(bounds):
-        low = np.broadcast_to(np.asarray(bounds[0], dtype=np.float32).reshape(-1), shape).copy()
-        high = np.broadcast_to(np.asarray(bounds[1], dtype=np.float32).reshape(-1), shape).copy()
+        low, high = (_bound_array(b, space, shape) for b in bounds)
     elif isinstance(bounds, int | float | np.number) and not isinstance(bounds, bool):
         b = float(bounds)
         low, high = np.full(shape, -b, np.float32), np.full(shape, b, np.float32)
@@ -141,3 +157,20 @@ def _resolve_bounds(space: spaces.Box, bounds: Bounds) -> tuple[np.ndarray, np.n
 
 def _numbers(values: tuple[Any, ...]) -> bool:
     return all(isinstance(v, int | float | np.number) and not isinstance(v, bool) for v in values)
+
+
+def _bound_array(value: Any, space: spaces.Box, shape: tuple[int]) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float32).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"candidate_bounds entries must be numbers or arrays, got {value!r}"
+        ) from exc
+    if arr.size == 1:
+        return np.full(shape, arr[0], np.float32)
+    if arr.shape != shape:
+        raise ValueError(
+            f"candidate_bounds arrays must have one entry per action dimension "
+            f"({shape[0]} for the action space {space}), got {arr.size}"
+        )
+    return arr

@@ -36,8 +36,11 @@ def save_checkpoint(path: str | os.PathLike[str], content: dict[str, Any]) -> Pa
     buffer = io.BytesIO()
     torch.save(payload, buffer)
     path.parent.mkdir(parents=True, exist_ok=True)
+    for stale in path.parent.glob(f".{path.name}.*.tmp"):  # left by a killed writer
+        stale.unlink(missing_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; use the usual mode
         with os.fdopen(fd, "wb") as handle:
             handle.write(buffer.getvalue())
             handle.flush()
@@ -88,6 +91,12 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     if not isinstance(content, dict):
         raise CheckpointError(f"{path} is not a tips_gym checkpoint (its content is not a dict)")
     return content
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def _to_tensors(obj: Any) -> Any:

@@ -7,7 +7,7 @@ import torch
 from tqdm.auto import tqdm
 
 from tips_gym.actions import ActionCodec
-from tips_gym.buffers import DemonstrationBuffer, ExperienceBuffer
+from tips_gym.buffers import DemonstrationBuffer, ExperienceBatch, ExperienceBuffer
 from tips_gym.models import ForwardDynamicsModel, Policy
 
 __all__ = ["DynamicsLearner", "PolicyLearner"]
@@ -22,18 +22,19 @@ class PolicyLearner:
         self.policy = policy
         self.codec = codec
         self.batch_size = batch_size
+        self.device = next(policy.parameters()).device
         self.optimizer = torch.optim.Adam(policy.parameters(), lr=learning_rate)
 
     def targets(self, raw_actions: np.ndarray) -> torch.Tensor:
         """Training targets: action indices (Discrete) or actions scaled to [-1, 1] (Box)."""
-        raw = torch.as_tensor(raw_actions)
+        raw = torch.as_tensor(raw_actions, device=self.device)
         if self.codec.discrete:
             return raw - self.codec.start
         return self.codec.encode(raw).clamp(-1.0, 1.0)
 
     def step(self, obs: np.ndarray, raw_actions: np.ndarray) -> float:
         """One gradient step on demonstrated pairs; returns the loss before the step."""
-        loss = self.policy.loss(torch.as_tensor(obs), self.targets(raw_actions))
+        loss = self.policy.loss(torch.as_tensor(obs, device=self.device), self.targets(raw_actions))
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         self.optimizer.step()
@@ -54,6 +55,7 @@ class DynamicsLearner:
         self.fdm = fdm
         self.codec = codec
         self.batch_size = batch_size
+        self.device = next(fdm.parameters()).device
         self.optimizer = torch.optim.Adam(fdm.parameters(), lr=learning_rate)
 
     def fit_normalisers(self, buffer: ExperienceBuffer) -> None:
@@ -74,12 +76,7 @@ class DynamicsLearner:
         losses = []
         bar = tqdm(range(n_updates), desc=description, disable=not progress, leave=False)
         for i in bar:
-            batch = buffer.sample(self.batch_size, rng)
-            loss = self.fdm.loss(
-                torch.as_tensor(batch.observations),
-                self.codec.encode(torch.as_tensor(batch.actions)),
-                torch.as_tensor(batch.next_observations),
-            )
+            loss = self._loss(buffer.sample(self.batch_size, rng))
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             self.optimizer.step()
@@ -92,10 +89,11 @@ class DynamicsLearner:
     @torch.no_grad()
     def validation_error(self, buffer: ExperienceBuffer) -> float:
         """Mean squared normalised error of the FDM over every transition in ``buffer``."""
-        data = buffer.all()
-        loss = self.fdm.loss(
-            torch.as_tensor(data.observations),
-            self.codec.encode(torch.as_tensor(data.actions)),
-            torch.as_tensor(data.next_observations),
-        )
-        return float(loss)
+        return float(self._loss(buffer.all()))
+
+    def _loss(self, batch: ExperienceBatch) -> torch.Tensor:
+        def tensor(x: np.ndarray) -> torch.Tensor:
+            return torch.as_tensor(x, device=self.device)
+
+        actions = self.codec.encode(tensor(batch.actions))
+        return self.fdm.loss(tensor(batch.observations), actions, tensor(batch.next_observations))

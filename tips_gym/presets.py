@@ -39,6 +39,10 @@ class Preset:
     notes: str = ""
     make_kwargs: dict[str, Any] = field(default_factory=dict)
 
+    def make_env(self, render_mode: str | None = None) -> gym.Env[Any, Any]:
+        """``gym.make`` of the task with the preset's keyword arguments."""
+        return gym.make(self.env_id, render_mode=render_mode, **self.make_kwargs)
+
     def normalise(self, episode_return: float) -> float:
         """Map a return onto ``[0, 1]`` by the task's return range (not clipped)."""
         low, high = self.return_range
@@ -142,7 +146,7 @@ def make_wrapper(
         teacher: A noise preset of the simulated teacher (``"expert"``, ``"non_expert"``)
             or a :class:`~tips_gym.feedback.teachers.NoiseModel`; ignored when
             ``feedback`` is given.
-        seed: Seeds the wrapper and the teacher.
+        seed: Seeds the wrapper; the teacher gets ``seed + 7919``.
         feedback: Another feedback source (a keyboard, a replayed log).
         render_mode: Passed to ``gym.make``.
         **overrides: Replace preset wrapper settings.
@@ -151,7 +155,7 @@ def make_wrapper(
     from tips_gym.wrapper import TIPSWrapper
 
     preset = get(env_id)
-    env = gym.make(env_id, render_mode=render_mode, **preset.make_kwargs)
+    env = preset.make_env(render_mode)
     if feedback is None:
         feedback = make_teacher(env, env_id, teacher, seed=seed + 7919)
     kwargs = {**preset.wrapper, **overrides}

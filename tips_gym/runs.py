@@ -145,17 +145,19 @@ def resume(
             env_id, config["teacher"], seed=config["seed"], feedback=feedback, progress=not quiet
         )
         return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo)
-    done = int(load_checkpoint(run / CHECKPOINT)["counters"]["episodes"])
+    saved = load_checkpoint(run / CHECKPOINT)
+    done = int(saved["counters"]["episodes"])
     if feedback is None and config["teacher"] not in NOISE_PRESETS:
         raise ValueError(
             f"{run} was taught with {config['teacher']}, not a simulated teacher; pass that "
             f"feedback source to resume it (e.g. a ReplayFeedback with first_episode={done})"
         )
-    env = gym.make(env_id)
+    env = presets.get(env_id).make_env()
     if feedback is None:
-        feedback = presets.make_teacher(
-            env, env_id, config["teacher"], seed=episode_seed(config["seed"] + 7919, done)
-        )
+        feedback = presets.make_teacher(env, env_id, config["teacher"], seed=config["seed"] + 7919)
+        feedback_state = saved.get("run", {}).get("feedback_state")
+        if feedback_state is not None:
+            feedback.load_state_dict(feedback_state)  # type: ignore[attr-defined]
     wrapper = TIPSWrapper.load(
         run / CHECKPOINT, env, feedback, presets.get(env_id).space(), progress=not quiet
     )
@@ -191,7 +193,7 @@ def _loop(
                 row.update(_eval_columns(wrapper, config, preset))
             metrics.append(row)
             log.end_episode(episode, row["steps"])
-            save_checkpoint(run / CHECKPOINT, {**wrapper.state_dict(), "run": _run_info(config)})
+            save_checkpoint(run / CHECKPOINT, _checkpoint(wrapper, config))
             say(_episode_line(row, total))
             if wrapper.quit_requested:
                 break
@@ -239,9 +241,9 @@ def _episode_line(row: dict[str, Any], total: int) -> str:
 def evaluate_policy(
     predict: Callable[[Any], Any], env_id: str, *, episodes: int = 10, seed: int = 0
 ) -> dict[str, Any]:
-    """Run a policy alone (no feedback, no learning) for ``episodes`` on ``gym.make(env_id)``."""
+    """Run a policy alone (no feedback, no learning) for ``episodes`` on ``env_id``."""
     _check_positive("episodes", episodes)
-    env = gym.make(env_id)
+    env = presets.get(env_id).make_env() if env_id in presets.names() else gym.make(env_id)
     returns = []
     try:
         for i in range(episodes):
@@ -275,7 +277,7 @@ def load_run(path: str | os.PathLike[str]) -> tuple[TIPSWrapper, dict[str, Any]]
     env_id = str(info["env_id"])
     space = presets.get(env_id).space()
     wrapper = TIPSWrapper.load(
-        checkpoint, gym.make(env_id), NoFeedback(space.k), space, progress=False
+        checkpoint, presets.get(env_id).make_env(), NoFeedback(space.k), space, progress=False
     )
     return wrapper, {**info, "checkpoint": str(checkpoint)}
 
@@ -379,8 +381,13 @@ def _cell(value: Any) -> Any:
     return value
 
 
-def _run_info(config: dict[str, Any]) -> dict[str, Any]:
-    return {key: config[key] for key in ("env_id", "teacher", "seed")}
+def _checkpoint(wrapper: TIPSWrapper, config: dict[str, Any]) -> dict[str, Any]:
+    """The wrapper's state, the run's description and, if it has one, the source's state."""
+    run = {key: config[key] for key in ("env_id", "teacher", "seed")}
+    source_state = getattr(wrapper.feedback, "state_dict", None)
+    if callable(source_state):
+        run["feedback_state"] = source_state()
+    return {**wrapper.state_dict(), "run": run}
 
 
 def _read_config(run: Path) -> dict[str, Any]:

@@ -51,16 +51,12 @@ class UniformSelector:
         self.n_samples = n_samples
         self.coordinates = coordinates
         self.generator = generator
-        self._fixed: tuple[torch.Tensor, torch.Tensor] | None = None
-        if codec.discrete:
-            raw = codec.candidates(0, generator)
-            self._fixed = (raw, codec.encode(raw))
+        self._fixed = codec.candidates(0, generator) if codec.discrete else None
 
-    def _draw(self) -> tuple[torch.Tensor, torch.Tensor]:
+    def _draw(self) -> torch.Tensor:
         if self._fixed is not None:
             return self._fixed
-        raw = self.codec.candidates(self.n_samples, self.generator)
-        return raw, self.codec.encode(raw)
+        return self.codec.candidates(self.n_samples, self.generator)
 
     @torch.inference_mode()
     def __call__(
@@ -74,14 +70,15 @@ class UniformSelector:
             desired: ``g_des``, shape ``(k,)``.
 
         """
-        raw, encoded = self._draw()
-        predicted = fdm.predict(obs.expand(len(raw), -1), encoded)
-        g = self.coordinates(predicted.numpy())
+        encoded = self._draw()
+        predicted = fdm.predict(obs.expand(len(encoded), -1), encoded)
+        g = self.coordinates(predicted.cpu().numpy())
         distance = np.linalg.norm(g - desired, axis=1)
         best = int(np.argmin(distance))
-        return Selection(raw[best].numpy().copy(), float(distance[best]), np.ptp(g, axis=0))
+        action = self.codec.from_encoded(encoded[best])
+        return Selection(action, float(distance[best]), np.ptp(g, axis=0))
 
 
 def unrealisable(names: tuple[str, ...], spread: np.ndarray, error: np.ndarray) -> list[str]:
-    """Names of the coordinates whose predictions barely differ across candidates."""
-    return [name for name, s, e in zip(names, spread, error, strict=True) if s < 1e-3 * e]
+    """Names of the coordinates whose predictions differ by less than a tenth of ``e``."""
+    return [name for name, s, e in zip(names, spread, error, strict=True) if s < 0.1 * e]

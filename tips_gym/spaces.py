@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
-__all__ = ["FeedbackSpace", "batch_unflatten", "check_observation_space"]
+__all__ = ["FeedbackSpace", "batch_of_one", "batch_unflatten", "check_observation_space"]
 
 FeedbackFn = Callable[[Any], np.ndarray]
 
@@ -89,8 +89,8 @@ class FeedbackSpace:
             )
         columns = np.asarray(idx, dtype=np.intp)
 
-        def select(obs: np.ndarray) -> np.ndarray:
-            return np.asarray(obs).reshape(len(obs), -1)[:, columns]
+        def select(obs: Any) -> np.ndarray:
+            return _flat_batch(obs)[:, columns]
 
         return cls(names, select, indices=idx)
 
@@ -119,7 +119,7 @@ class FeedbackSpace:
                     f"FeedbackSpace indices {bad} lie outside the flattened observation of "
                     f"size {dim}; accepted are indices in [0, {dim})"
                 )
-        batch = _batch_of_one(observation_space, sample)
+        batch = batch_of_one(sample)
         try:
             out = np.asarray(self.fn(batch))
         except Exception as exc:
@@ -141,10 +141,19 @@ class FeedbackSpace:
         return f"FeedbackSpace(names={list(self.names)}, fn={self.fn!r})"
 
 
-def _batch_of_one(observation_space: spaces.Space[Any], sample: Any) -> Any:
-    if isinstance(observation_space, spaces.Dict):
-        return {key: np.asarray(value)[None] for key, value in sample.items()}
-    return np.asarray(sample)[None]
+def _flat_batch(obs: Any) -> np.ndarray:
+    """A batch of observations as rows of the flattened observation (Dicts in key order)."""
+    if isinstance(obs, Mapping):
+        return np.concatenate([_flat_batch(value) for value in obs.values()], axis=1)
+    obs = np.asarray(obs)
+    return obs.reshape(len(obs), -1)
+
+
+def batch_of_one(obs: Any) -> Any:
+    """One observation as a batch of one: ``(1, ...)`` arrays, dicts of them for Dicts."""
+    if isinstance(obs, Mapping):
+        return {key: batch_of_one(value) for key, value in obs.items()}
+    return np.asarray(obs)[None]
 
 
 def batch_unflatten(observation_space: spaces.Space[Any], flat: np.ndarray) -> Any:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import os
 import warnings
 from collections.abc import Callable, Sequence
@@ -145,6 +146,7 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         gym.utils.RecordConstructorArgs.__init__(self, **self.config)
         self._progress = progress
         self._device = torch.device(self.config["device"])
+        self._codec.to(self._device)
         self._source = feedback
         self._control: Callable[[], Control] | None = getattr(feedback, "control", None)
         self._build(fdm)
@@ -163,11 +165,13 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
             torch.manual_seed(cfg["seed"])
             if fdm is None:
                 fdm = ForwardDynamicsModel(self._obs_dim, codec.encoded_dim, cfg["fdm_hidden"])
+            else:
+                _check_fdm(fdm, self._obs_dim, codec.encoded_dim)
+                fdm = copy.deepcopy(fdm)
             policy_out = codec.n if codec.discrete else codec.encoded_dim
             policy = Policy(
                 self._obs_dim, policy_out, cfg["policy_hidden"], discrete=codec.discrete
             )
-        _check_fdm(fdm, self._obs_dim, codec.encoded_dim)
         self.fdm = fdm.to(self._device)
         self.policy = policy.to(self._device)
         self.experience = ExperienceBuffer(cfg["experience_capacity"], self._obs_dim, codec.raw_dim)
@@ -195,6 +199,7 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         self._skipped = 0
         self._obs: Any = None
         self._flat = np.zeros(self._obs_dim, dtype=np.float32)
+        self._flat_finite = True
         self._info: dict[str, Any] = {}
 
     @property
@@ -217,8 +222,9 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
         """Start an episode; the first call runs the model-learning phase."""
-        if self._episode_open:
+        if self._episode_open and self._stats["steps"]:
             self._end_episode()
+        self._episode_open = False
         if not self.model_ready:
             self.learn_model()
         obs, info = self.env.reset(seed=seed, options=options)
@@ -232,15 +238,13 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         h = check_feedback(self._source(self._obs, action, self._info), self._space.k)
         control = self._control() if self._control is not None else Control.NONE
         desired = None
-        if h is None:
-            self._skipped += 1
-        if h is not None and h.any() and np.isfinite(self._flat).all():
+        if h is not None and h.any() and self._flat_finite:
             raw, desired = self._realise(h)
             action = self._codec.to_env(raw)
         else:
             raw = self._codec.to_raw(action)
         obs, reward, terminated, truncated, info = self.env.step(action)
-        self._record(raw, obs, float(reward))
+        self._record(raw, obs, float(reward), skipped=h is None)
         if control is Control.END_EPISODE or control is Control.QUIT:
             truncated = True
             self.quit_requested = control is Control.QUIT
@@ -287,6 +291,7 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
                 "total_steps": self.total_steps,
                 "model_ready": self.model_ready,
                 "skipped_nonfinite": self._skipped,
+                "warned": sorted(self._warned),
             },
             "rng": {
                 "numpy": self._rng.bit_generator.state,
@@ -319,6 +324,7 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         self.total_steps = int(counters["total_steps"])
         self.model_ready = bool(counters["model_ready"])
         self._skipped = int(counters["skipped_nonfinite"])
+        self._warned = set(counters.get("warned", []))
         self._rng.bit_generator.state = state["rng"]["numpy"]
         self._generator.set_state(state["rng"]["torch"])
 
@@ -364,13 +370,13 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         saved_action.pop("bounds", None)
         _check_spaces({**saved, "action": saved_action}, current)
         config = dict(state["config"])
-        bounds = config.pop("candidate_bounds")
+        bounds = overrides.pop("candidate_bounds", _bounds(config.pop("candidate_bounds")))
         config.update(overrides)
         fdm_config = state["fdm"]["config"]
         fdm = ForwardDynamicsModel(
             fdm_config["obs_dim"], fdm_config["action_dim"], fdm_config["hidden"]
         )
-        wrapper = cls(env, feedback, space, candidate_bounds=_bounds(bounds), fdm=fdm, **config)
+        wrapper = cls(env, feedback, space, candidate_bounds=bounds, fdm=fdm, **config)
         try:
             wrapper.load_state_dict(state)
         except (KeyError, TypeError) as exc:
@@ -380,7 +386,7 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
     def _spaces_spec(self) -> dict[str, Any]:
         return {
             "observation": _space_spec(self.env.observation_space),
-            "action": self._codec.spec(),
+            "action": {k: v for k, v in self._codec.spec().items() if k != "bounds"},
             "feedback": list(self._space.names),
         }
 
@@ -402,13 +408,15 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         stats["policy_updates"] += 2
         stats["feedback_steps"] += 1
 
-    def _record(self, raw: np.ndarray, obs: Any, reward: float) -> None:
+    def _record(self, raw: np.ndarray, obs: Any, reward: float, *, skipped: bool) -> None:
         flat = self._flatten(obs)
-        if np.isfinite(flat).all() and np.isfinite(self._flat).all() and np.isfinite(raw).all():
+        finite = bool(np.isfinite(flat).all())
+        if finite and self._flat_finite and np.isfinite(raw).all():
             self.experience.add(self._flat, raw, flat)
         else:
-            self._skipped += 1
-        self._flat = flat
+            skipped = True
+        self._skipped += skipped
+        self._flat, self._flat_finite = flat, finite
         self.total_steps += 1
         stats = self._stats
         stats["steps"] += 1
@@ -421,6 +429,7 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
     def _start_episode(self, obs: Any, info: dict[str, Any]) -> None:
         self._obs, self._info = obs, info
         self._flat = self._flatten(obs)
+        self._flat_finite = bool(np.isfinite(self._flat).all())
         self._stats: dict[str, Any] = {
             "steps": 0,
             "return": 0.0,
@@ -469,7 +478,15 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
 
         The first :meth:`reset` calls it when the model is not ready yet; call it earlier
         to choose when the time is spent.
+
+        Raises:
+            RuntimeError: During an episode (exploration resets the env).
+
         """
+        if self._episode_open:
+            raise RuntimeError(
+                "learn_model() resets the env; call it before reset(), not mid-episode"
+            )
         cfg = self.config
         obs, _ = self.env.reset(seed=cfg["seed"] + 1_000_003)
         flat = self._flatten(obs)
@@ -513,10 +530,10 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         if stuck:
             self._warned.add("unrealisable")
             warnings.warn(
-                f"the feedback on {stuck} cannot be realised: the forward dynamics model "
-                f"predicts the same value of these coordinates for every candidate action "
-                f"(spread {spread[active].tolist()} against error constant "
-                f"{self._error[active].tolist()}). Give feedback on coordinates that respond to "
+                f"the feedback on {stuck} cannot be realised: over all candidate actions the "
+                f"forward dynamics model's predictions of these coordinates differ by "
+                f"{spread[active].tolist()}, less than a tenth of the error constant "
+                f"{self._error[active].tolist()}. Give feedback on coordinates that respond to "
                 "the action within one step (e.g. a velocity instead of a position).",
                 RuntimeWarning,
                 stacklevel=4,
@@ -552,7 +569,8 @@ def _settings(**given: Any) -> dict[str, Any]:
         elif name == "device":
             try:
                 out[name] = str(torch.device(value))
-            except (RuntimeError, TypeError) as exc:
+                torch.empty(1, device=value)
+            except (RuntimeError, TypeError, AssertionError) as exc:
                 raise ValueError(
                     f"device must be a torch device such as 'cpu', got {value!r}"
                 ) from exc
@@ -583,7 +601,13 @@ def _check_fdm(fdm: Any, obs_dim: int, action_dim: int) -> None:
 
 
 def _error_constant(value: Any, space: FeedbackSpace) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"error_constant must be a positive number or one per feedback coordinate "
+            f"{space.names}, got {value!r}"
+        ) from exc
     if arr.ndim == 0:
         arr = np.full(space.k, float(arr))
     if arr.shape != (space.k,):

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -22,7 +22,7 @@ import numpy as np
 from gymnasium import spaces
 
 from tips_gym.feedback.lookahead import Lookahead, SimulatorLookahead
-from tips_gym.spaces import FeedbackSpace
+from tips_gym.spaces import FeedbackSpace, batch_of_one
 
 __all__ = ["NOISE_PRESETS", "ActionTeacher", "NoiseModel", "StateTeacher", "resolve_noise"]
 
@@ -182,6 +182,15 @@ class _NoisyTeacher:
         """Start an episode: feedback still delayed from the last one is dropped."""
         self._pending.clear()
 
+    def state_dict(self) -> dict[str, Any]:
+        """The random state and counters, so a resumed run continues as it would have."""
+        return {"rng": self._rng.bit_generator.state, "steps": self.steps, "given": self.given}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` saved."""
+        self._rng.bit_generator.state = state["rng"]
+        self.steps, self.given = int(state["steps"]), int(state["given"])
+
     def close(self) -> None:
         """Nothing to release."""
 
@@ -211,12 +220,6 @@ class _NoisyTeacher:
         out = self._pending.popleft()
         self.given += int(out.any())
         return out
-
-
-def _batch_of_one(obs: Any) -> Any:
-    if isinstance(obs, Mapping):
-        return {key: _batch_of_one(value) for key, value in obs.items()}
-    return np.asarray(obs)[None]
 
 
 class StateTeacher(_NoisyTeacher):
@@ -296,7 +299,7 @@ class StateTeacher(_NoisyTeacher):
         return self._deliver(diff)
 
     def _coordinates(self, obs: Any) -> np.ndarray:
-        out = self.space(_batch_of_one(obs))
+        out = self.space(batch_of_one(obs))
         if out.shape != (1, self.space.k):
             raise ValueError(
                 f"the FeedbackSpace returned shape {out.shape} for a batch of one look-ahead "
