@@ -34,8 +34,11 @@ __all__ = ["PointMassEnv", "format_table", "run_benchmark"]
 WARMUP_STEPS = 50
 """Steps at the start of each run that are not measured."""
 
+FEEDBACK_INDICES, FEEDBACK_NAMES = (2, 3), ("vx", "vy")
+"""Feedback on the velocity: one step moves it by up to 0.05 per unit of force."""
+
 WRAPPER_SETTINGS: dict[str, Any] = {
-    "error_constant": 0.05,
+    "error_constant": 0.02,
     "fdm_hidden": (64, 64),
     "policy_hidden": (32, 32),
     "batch_size": 32,
@@ -167,7 +170,7 @@ def _make(n_samples: int, with_feedback: bool) -> tuple[TIPSWrapper, TimedEnv]:
     """The benchmarked wrapper on a timed point mass."""
     timed = TimedEnv(PointMassEnv())
     source = _RandomFeedback(2, seed=12345) if with_feedback else NoFeedback(2)
-    space = FeedbackSpace.from_indices([0, 1], names=["x", "y"])
+    space = FeedbackSpace.from_indices(FEEDBACK_INDICES, names=FEEDBACK_NAMES)
     wrapper = TIPSWrapper(timed, source, space, n_action_samples=n_samples, **WRAPPER_SETTINGS)
     return wrapper, timed
 
@@ -318,7 +321,7 @@ def _settings(steps: int) -> dict[str, Any]:
         "env": "PointMassEnv",
         "steps": steps,
         "warmup_steps": WARMUP_STEPS,
-        "feedback_space": ["x", "y"],
+        "feedback_space": list(FEEDBACK_NAMES),
         "wrapper": wrapper,
     }
 
