@@ -291,6 +291,34 @@ def test_sigkill_loses_at_most_the_episode_in_progress(tmp_path: Path) -> None:
     assert (run / "learning_curve.png").exists()
 
 
+def test_ctrl_c_exits_130_and_keeps_every_finished_episode(tmp_path: Path) -> None:
+    run = tmp_path / "interrupted"
+    command = [sys.executable, "-m", "tips_gym.cli", "teach", "CartPole-v1"]
+    command += ["--episodes", "50", "--seed", "2", "--out", str(run), "--quiet"]
+    process = subprocess.Popen(
+        command, env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not ((run / "metrics.csv").exists() and len(metrics(run)) >= 1):
+            assert process.poll() is None, process.stderr.read().decode()  # type: ignore[union-attr]
+            assert time.monotonic() < deadline, "no episode within 120 s"
+            time.sleep(0.05)
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert process.returncode == 130
+    assert b"--resume" in err and b"Traceback" not in err
+    done = episodes_done(run)
+    assert done >= 1
+    assert [int(r["episode"]) for r in metrics(run)] == list(range(done))
+    assert end_markers(run) == list(range(done))
+    assert (run / "learning_curve.png").exists()
+
+
 def test_resume_without_a_checkpoint_starts_over(tmp_path: Path) -> None:
     run = tmp_path / "fresh"
     runs.teach("CartPole-v1", episodes=1, seed=4, out=run, quiet=True)

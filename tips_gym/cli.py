@@ -73,7 +73,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _evaluate(args)
         return _bench(args)
     except KeyboardInterrupt:
-        print("\ninterrupted; the run folder keeps every finished episode", file=sys.stderr)
+        print("tips-gym: interrupted", file=sys.stderr)
         return 130
     except (ValueError, TypeError, OSError) as exc:
         print(f"tips-gym: error: {exc}", file=sys.stderr)

@@ -6,6 +6,7 @@ import csv
 import json
 import math
 import os
+import sys
 import time
 from collections.abc import Callable
 from datetime import datetime, timezone
@@ -197,6 +198,13 @@ def _loop(
             say(_episode_line(row, total))
             if wrapper.quit_requested:
                 break
+    except KeyboardInterrupt:
+        print(
+            f"\ninterrupted: {run} keeps its {wrapper.episodes} finished episodes; continue "
+            f"with `tips-gym teach --resume {run}`",
+            file=sys.stderr,
+        )
+        raise
     finally:
         bar.close()
         wrapper.close()
