@@ -236,22 +236,29 @@ def test_resume_survives_a_torn_feedback_log_line(tmp_path: Path) -> None:
     assert end_markers(run) == [0, 1]
 
 
+def start_teaching(run: Path, *, episodes: int, seed: int) -> subprocess.Popen[bytes]:
+    """``tips-gym teach CartPole-v1`` in a child process (headless variables from conftest)."""
+    command = [sys.executable, "-m", "tips_gym.cli", "teach", "CartPole-v1", "--quiet"]
+    command += ["--episodes", str(episodes), "--seed", str(seed), "--out", str(run)]
+    return subprocess.Popen(
+        command, env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+
+
+def wait_for_episodes(process: subprocess.Popen[bytes], run: Path, n: int) -> None:
+    """Poll until the child has written ``n`` metric rows (at most 120 s)."""
+    deadline = time.monotonic() + 120
+    while not ((run / "metrics.csv").exists() and len(metrics(run)) >= n):
+        assert process.poll() is None, process.stderr.read().decode()  # type: ignore[union-attr]
+        assert time.monotonic() < deadline, f"fewer than {n} episodes within 120 s"
+        time.sleep(0.05)
+
+
 def test_sigkill_loses_at_most_the_episode_in_progress(tmp_path: Path) -> None:
     run = tmp_path / "killed"
-    command = [sys.executable, "-m", "tips_gym.cli", "teach", "CartPole-v1"]
-    command += ["--episodes", "8", "--seed", "1", "--out", str(run), "--quiet"]
-    process = subprocess.Popen(
-        command,
-        env=dict(os.environ),  # conftest.py set the headless variables
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-    )
+    process = start_teaching(run, episodes=8, seed=1)
     try:
-        deadline = time.monotonic() + 120
-        while not ((run / "metrics.csv").exists() and len(metrics(run)) >= 2):
-            assert process.poll() is None, process.stderr.read().decode()  # type: ignore[union-attr]
-            assert time.monotonic() < deadline, "no two episodes within 120 s"
-            time.sleep(0.05)
+        wait_for_episodes(process, run, 2)
         time.sleep(0.2)  # inside the next episode
         # Freeze the process, and kill it only at a moment where the checkpoint is as far
         # as the metrics; in the few milliseconds between the two (the window tested by
@@ -293,17 +300,9 @@ def test_sigkill_loses_at_most_the_episode_in_progress(tmp_path: Path) -> None:
 
 def test_ctrl_c_exits_130_and_keeps_every_finished_episode(tmp_path: Path) -> None:
     run = tmp_path / "interrupted"
-    command = [sys.executable, "-m", "tips_gym.cli", "teach", "CartPole-v1"]
-    command += ["--episodes", "50", "--seed", "2", "--out", str(run), "--quiet"]
-    process = subprocess.Popen(
-        command, env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
-    )
+    process = start_teaching(run, episodes=50, seed=2)
     try:
-        deadline = time.monotonic() + 120
-        while not ((run / "metrics.csv").exists() and len(metrics(run)) >= 1):
-            assert process.poll() is None, process.stderr.read().decode()  # type: ignore[union-attr]
-            assert time.monotonic() < deadline, "no episode within 120 s"
-            time.sleep(0.05)
+        wait_for_episodes(process, run, 1)
         process.send_signal(signal.SIGINT)
         _, err = process.communicate(timeout=60)
     finally:
@@ -437,3 +436,14 @@ def test_resume_refuses_a_bad_new_total(taught_run: Path) -> None:
     with pytest.raises(ValueError, match="episodes"):
         runs.resume(taught_run, episodes=0, quiet=True)
     assert (taught_run / "config.json").read_text() == config
+
+
+def test_ctrl_c_while_an_episode_is_written_waits_for_the_writes() -> None:
+    written = []
+    with pytest.raises(KeyboardInterrupt):
+        with runs._interrupts_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            written.append("checkpoint")  # still reached: the interrupt was held back
+    assert written == ["checkpoint"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

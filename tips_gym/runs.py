@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
 import os
+import signal
 import sys
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -192,9 +195,10 @@ def _loop(
             row["normalised_return"] = preset.normalise(row["return"])
             if config.get("eval_episodes"):
                 row.update(_eval_columns(wrapper, config, preset))
-            metrics.append(row)
-            log.end_episode(episode, row["steps"])
-            save_checkpoint(run / CHECKPOINT, _checkpoint(wrapper, config))
+            with _interrupts_deferred():  # a finished episode is written whole
+                metrics.append(row)
+                log.end_episode(episode, row["steps"])
+                save_checkpoint(run / CHECKPOINT, _checkpoint(wrapper, config))
             say(_episode_line(row, total))
             if wrapper.quit_requested:
                 break
@@ -210,6 +214,22 @@ def _loop(
         wrapper.close()
         plot_learning_curve(run)
     return run
+
+
+@contextlib.contextmanager
+def _interrupts_deferred() -> Iterator[None]:
+    """Hold back Ctrl-C (SIGINT) until the block is done; raise it afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda number, frame: received.append(number))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if received:
+        raise KeyboardInterrupt
 
 
 def _run_episode(wrapper: TIPSWrapper, log: FeedbackLog, episode: int, *, seed: int) -> None:
