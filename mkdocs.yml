@@ -36,6 +36,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Concepts: concepts.md
+  - Teaching with the keyboard: keyboard.md
   - Command line: cli.md
   - API: api.md
 

@@ -152,3 +152,59 @@ def test_console_script_help() -> None:
     assert "usage: tips-gym" in done.stdout
     for command in ("teach", "evaluate", "bench"):
         assert command in done.stdout
+
+
+def test_keyboard_without_a_display_is_refused_with_a_reason(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.delenv("SDL_VIDEODRIVER", raising=False)
+    argv = ["teach", "CartPole-v1", "--feedback", "keyboard", "--out", str(tmp_path / "r")]
+    assert main(argv) == 2
+    assert "needs a display" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_simulated_teacher_and_the_keyboard_exclude_each_other(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    with pytest.raises(SystemExit) as exited:
+        main(["teach", "CartPole-v1", "--feedback", "keyboard", "--teacher", "expert"])
+    assert exited.value.code == 2
+    assert "--teacher names a simulated teacher" in capsys.readouterr().err
+
+
+def test_without_a_display_teach_falls_back_to_the_simulated_teacher(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    run = tmp_path / "run"
+    assert main(["teach", "CartPole-v1", "--episodes", "1", "--out", str(run), "--quiet"]) == 0
+    config = (run / "config.json").read_text()
+    assert '"teacher": "non_expert"' in config
+
+
+def test_replay_prints_whether_the_run_is_reproduced(
+    taught_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["replay", str(taught_run), "--out", str(tmp_path / "same"), "--quiet"]) == 0
+    assert "reproduces every metric" in capsys.readouterr().out
+
+    changed = tmp_path / "changed"
+    changed.mkdir()
+    for name in ("config.json", "feedback.jsonl"):
+        shutil.copy(taught_run / name, changed / name)
+    text = (taught_run / "metrics.csv").read_text().splitlines()
+    cells = text[1].split(",")
+    cells[3] = str(int(cells[3]) + 1)  # steps of the first episode
+    (changed / "metrics.csv").write_text("\n".join([text[0], ",".join(cells), *text[2:]]) + "\n")
+    assert main(["replay", str(changed), "--out", str(tmp_path / "other"), "--quiet"]) == 1
+    assert "episode 0: steps was" in capsys.readouterr().out
+
+
+def test_replay_of_a_folder_that_is_no_run_exits_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["replay", str(tmp_path)]) == 2
+    assert "is not a run folder" in capsys.readouterr().err

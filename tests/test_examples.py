@@ -36,9 +36,21 @@ def check_custom_feedback(capsys: pytest.CaptureFixture[str]) -> None:
     assert len(two) == 2
 
 
-CHECKS: dict[str, Callable[[pytest.CaptureFixture[str]], None]] = {
+def check_window_screenshot(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    import pygame
+
+    module = load("window_screenshot.py")
+    out = tmp_path / "window.png"
+    saved = module["main"](module["Args"](episodes=1, screenshot_step=4, out=str(out)))
+    assert saved == out
+    assert pygame.image.load(out).get_size() == (960, 560)
+    assert f"screenshot: {out}" in capsys.readouterr().out
+
+
+CHECKS: dict[str, Callable[..., None]] = {
     "teach_cartpole.py": check_teach_cartpole,
     "custom_feedback.py": check_custom_feedback,
+    "window_screenshot.py": check_window_screenshot,
 }
 
 
@@ -47,8 +59,12 @@ def test_every_example_is_checked() -> None:
 
 
 @pytest.mark.parametrize("name", sorted(CHECKS))
-def test_example_runs(name: str, capsys: pytest.CaptureFixture[str]) -> None:
-    CHECKS[name](capsys)
+def test_example_runs(name: str, capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    check = CHECKS[name]
+    if "tmp_path" in check.__code__.co_varnames[: check.__code__.co_argcount]:
+        check(capsys, tmp_path)
+    else:
+        check(capsys)
 
 
 def test_importing_an_example_runs_nothing(capsys: pytest.CaptureFixture[str]) -> None:

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import gymnasium as gym
@@ -116,3 +117,44 @@ def test_make_teacher_follows_the_noise_preset() -> None:
     assert isinstance(expert, StateTeacher) and isinstance(non_expert, StateTeacher)
     assert expert.noise != non_expert.noise
     np.testing.assert_allclose(expert.threshold, [presets.get("CartPole-v1").teacher_threshold])
+
+
+def test_register_resolves_an_entry_point_on_first_use(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+    import types
+
+    calls: list[str] = []
+    module = types.ModuleType("fake_preset_module")
+
+    def preset() -> presets.Preset:
+        calls.append("built")
+        return dataclasses.replace(presets.get("CartPole-v1"), env_id="Fake-v0")
+
+    module.preset = preset  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "fake_preset_module", module)
+    monkeypatch.setattr(presets, "_PRESETS", dict(presets._PRESETS))
+    presets.register("Fake-v0", "fake_preset_module:preset")
+    assert "Fake-v0" in presets.names()
+    assert calls == []  # nothing is imported or built at registration
+    assert presets.get("Fake-v0").env_id == "Fake-v0"
+    assert presets.get("Fake-v0") is presets.get("Fake-v0")
+    assert calls == ["built"]
+    with pytest.raises(ValueError, match="already has a preset"):
+        presets.register("Fake-v0", "fake_preset_module:preset")
+    with pytest.raises(ValueError, match="module:function"):
+        presets.register("Other-v0", "no_colon")
+
+
+def test_an_entry_point_that_returns_another_preset_is_refused(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import sys
+    import types
+
+    module = types.ModuleType("wrong_preset_module")
+    module.preset = lambda: presets.get("CartPole-v1")  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "wrong_preset_module", module)
+    monkeypatch.setattr(presets, "_PRESETS", dict(presets._PRESETS))
+    presets.register("Wrong-v0", "wrong_preset_module:preset")
+    with pytest.raises(TypeError, match="returned"):
+        presets.get("Wrong-v0")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from tips_gym import envs as _envs  # noqa: F401  (registers the TIPS/... ids)
 from tips_gym.spaces import FeedbackSpace
 from tips_gym.wrapper import TIPSWrapper
 

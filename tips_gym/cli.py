@@ -1,14 +1,17 @@
-"""The ``tips-gym`` command: teach, evaluate, bench."""
+"""The ``tips-gym`` command: teach, replay, evaluate, bench."""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 __all__ = ["main"]
 
 TEACHERS = ("expert", "non_expert")
+FEEDBACK = ("keyboard", "gamepad", "teacher")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -18,8 +21,17 @@ def _parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    teach = sub.add_parser("teach", help="teach an env with a simulated teacher; writes a run")
+    teach = sub.add_parser(
+        "teach", help="teach an env (keyboard, gamepad or simulated teacher); writes a run"
+    )
     teach.add_argument("env_id", nargs="?", help="a Gymnasium id with a preset, e.g. CartPole-v1")
+    teach.add_argument(
+        "--feedback",
+        choices=FEEDBACK,
+        default=None,
+        help="who gives feedback: keyboard or gamepad in a window, or a simulated teacher "
+        "(default: keyboard when a display exists and no --teacher is named, else teacher)",
+    )
     teach.add_argument(
         "--teacher",
         choices=TEACHERS,
@@ -44,6 +56,33 @@ def _parser() -> argparse.ArgumentParser:
         help="evaluate the policy alone this many episodes after each episode",
     )
     teach.add_argument("--quiet", action="store_true", help="no progress bars")
+    window = teach.add_argument_group("teaching window (--feedback keyboard or gamepad)")
+    window.add_argument(
+        "--fps", type=float, default=None, help="steps per second (default: the task's rate)"
+    )
+    window.add_argument(
+        "--countdown",
+        type=float,
+        default=3.0,
+        help="seconds of countdown before each episode (default 3)",
+    )
+    window.add_argument("--no-countdown", action="store_true", help="start every episode at once")
+    window.add_argument(
+        "--keys",
+        default=None,
+        metavar="SPEC",
+        help="remap keys: 'name=minus_key,plus_key;...' with pygame key names",
+    )
+    window.add_argument(
+        "--window-size", default="960x560", metavar="WxH", help="window size (default 960x560)"
+    )
+
+    replay = sub.add_parser(
+        "replay", help="re-teach a run headless from its feedback log and compare its metrics"
+    )
+    replay.add_argument("run", metavar="RUN")
+    replay.add_argument("--out", help="the replay's run folder (default RUN-replay)")
+    replay.add_argument("--quiet", action="store_true", help="no progress bars")
 
     evaluate = sub.add_parser("evaluate", help="run a taught policy alone and report its return")
     evaluate.add_argument("run", metavar="RUN_OR_CHECKPOINT")
@@ -62,13 +101,18 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status (0 ok, 2 bad input, 130 interrupted)."""
+    """Entry point; returns the exit status.
+
+    0 ok, 1 a replay that differs from its run, 2 bad input, 130 interrupted.
+    """
     parser = _parser()
     args = parser.parse_args(argv)
     _single_thread()
     try:
         if args.command == "teach":
             return _teach(parser, args)
+        if args.command == "replay":
+            return _replay(args)
         if args.command == "evaluate":
             return _evaluate(args)
         return _bench(args)
@@ -83,6 +127,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from tips_gym import runs
 
+    mode = _feedback_mode(parser, args)
     if args.resume:
         given = [
             name
@@ -94,20 +139,124 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                 "ENV_ID" if n == "env_id" else "--" + n.replace("_", "-") for n in given
             )
             parser.error(f"--resume RUN keeps the run's own settings; drop {flags}")
-        run = runs.resume(args.resume, episodes=args.episodes, quiet=args.quiet)
+        source, window = _person(args, _run_env_id(args.resume), mode)
+        run = runs.resume(
+            args.resume, episodes=args.episodes, feedback=source, window=window, quiet=args.quiet
+        )
     else:
         if not args.env_id:
             parser.error("teach needs ENV_ID (or --resume RUN)")
+        source, window = _person(args, args.env_id, mode)
         run = runs.teach(
             args.env_id,
-            teacher=args.teacher or "non_expert",
+            teacher=mode if source is not None else args.teacher or "non_expert",
             episodes=10 if args.episodes is None else args.episodes,
             seed=0 if args.seed is None else args.seed,
             out=args.out,
             eval_episodes=args.eval_episodes or 0,
+            feedback=source,
+            window=window,
             quiet=args.quiet,
         )
+    if window is not None:
+        _report_window(window.summary())
     print(f"run folder: {run}")
+    return 0
+
+
+def _feedback_mode(parser: argparse.ArgumentParser, args: argparse.Namespace) -> str:
+    """keyboard, gamepad or teacher, from the flags and whether a display exists."""
+    if args.feedback in ("keyboard", "gamepad") and args.teacher is not None:
+        parser.error(
+            f"--teacher names a simulated teacher; drop it to teach with the {args.feedback}"
+        )
+    if args.feedback is not None:
+        if args.feedback != "teacher" and not _has_display():
+            if os.environ.get("SDL_VIDEODRIVER") not in ("dummy", "offscreen"):
+                raise ValueError(
+                    f"--feedback {args.feedback} needs a display, and none is set (DISPLAY or "
+                    "WAYLAND_DISPLAY); run on a desktop, under `xvfb-run`, or with a simulated "
+                    "--teacher"
+                )
+            print(
+                "tips-gym: SDL_VIDEODRIVER is set to a driver without a screen; the window "
+                "is invisible",
+                file=sys.stderr,
+            )
+        return str(args.feedback)
+    if args.teacher is None and _has_display() and args.resume is None:
+        return "keyboard"
+    return "teacher"
+
+
+def _has_display() -> bool:
+    if os.environ.get("SDL_VIDEODRIVER") in ("dummy", "offscreen"):
+        return False
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _run_env_id(run: str) -> str:
+    from tips_gym import runs
+
+    return str(runs.read_config(run)["env_id"])
+
+
+def _person(args: argparse.Namespace, env_id: str, mode: str) -> tuple[Any, Any]:
+    """The person's input source and the teaching window, or (None, None) for a teacher."""
+    if mode == "teacher":
+        return None, None
+    from tips_gym import presets
+    from tips_gym.session import TeachingWindow
+
+    preset = presets.get(env_id)
+    names = preset.space().names
+    if mode == "keyboard":
+        from tips_gym.feedback.keyboard import KeyboardFeedback
+
+        source: Any = KeyboardFeedback(names, args.keys)
+    else:
+        from tips_gym.feedback.gamepad import GamepadFeedback
+
+        source = GamepadFeedback(names)
+    window = TeachingWindow(
+        source,
+        fps=args.fps if args.fps is not None else preset.fps,
+        countdown=0.0 if args.no_countdown else args.countdown,
+        size=_size(args.window_size),
+        title=f"tips_gym: teaching {env_id} ({mode})",
+    )
+    return source, window
+
+
+def _size(text: str) -> tuple[int, int]:
+    width, sep, height = text.lower().partition("x")
+    if not sep or not width.isdigit() or not height.isdigit():
+        raise ValueError(f"--window-size must look like 960x560, got {text!r}")
+    return int(width), int(height)
+
+
+def _report_window(summary: dict[str, Any]) -> None:
+    print(
+        f"window: held {summary['held_fps']:.1f} fps (target {summary['target_fps']:g}, "
+        f"{summary['late_frames']} late of {summary['frames']} frames); key-to-action "
+        f"latency median {summary['latency_median_ms']:.1f} ms, max "
+        f"{summary['latency_max_ms']:.1f} ms over {summary['presses']} presses"
+    )
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from tips_gym import runs
+
+    replayed, differences = runs.replay(args.run, out=args.out, quiet=args.quiet)
+    print(f"replay folder: {replayed}")
+    if differences:
+        print(f"the replay differs from {args.run} in {len(differences)} values:")
+        for line in differences[:20]:
+            print(f"  {line}")
+        return 1
+    print(f"the replay reproduces every metric of {args.run} (wall time aside)")
     return 0
 
 

@@ -10,9 +10,10 @@ import gymnasium as gym
 import numpy as np
 
 from tips_gym.feedback.base import FeedbackSource
+from tips_gym.feedback.lookahead import Lookahead
 from tips_gym.spaces import FeedbackSpace
 
-__all__ = ["Preset", "get", "make_teacher", "make_wrapper", "names"]
+__all__ = ["Preset", "get", "make_teacher", "make_wrapper", "names", "register"]
 
 
 @dataclass(frozen=True)
@@ -27,6 +28,11 @@ class Preset:
         expert: Builds the simulated teacher's expert from the env.
         teacher_threshold: Differences below this give no simulated feedback.
         notes: How the settings were chosen.
+        make_kwargs: Keyword arguments of ``gym.make``.
+        fps: The task's control rate in steps per second (a teaching window paces at it).
+        lookahead: Builds the simulated teacher's look-ahead (``action -> next
+            observation``, leaving the env as it was) from the env; default
+            :class:`~tips_gym.feedback.lookahead.SimulatorLookahead`.
 
     """
 
@@ -38,6 +44,8 @@ class Preset:
     teacher_threshold: float
     notes: str = ""
     make_kwargs: dict[str, Any] = field(default_factory=dict)
+    fps: float = 30.0
+    lookahead: Callable[[gym.Env[Any, Any]], Lookahead] | None = None
 
     def make_env(self, render_mode: str | None = None) -> gym.Env[Any, Any]:
         """``gym.make`` of the task with the preset's keyword arguments."""
@@ -65,7 +73,7 @@ def _cartpole_expert(env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
     return CartPoleExpert(env)
 
 
-_PRESETS: dict[str, Preset] = {
+_PRESETS: dict[str, Preset | str] = {
     "CartPole-v1": Preset(
         env_id="CartPole-v1",
         space=_cartpole_space,
@@ -82,6 +90,7 @@ _PRESETS: dict[str, Preset] = {
         return_range=(0.0, 500.0),
         expert=_cartpole_expert,
         teacher_threshold=0.01,
+        fps=50.0,
         notes=(
             "Table 1 of the paper. The feedback coordinate is the pole tip's horizontal "
             "velocity: Gymnasium integrates CartPole with explicit Euler, so the tip's "
@@ -92,8 +101,29 @@ _PRESETS: dict[str, Preset] = {
 }
 
 
+def register(env_id: str, preset: Preset | str) -> None:
+    """Add a preset: a :class:`Preset`, or ``"module:function"`` that returns one.
+
+    The string form is resolved on first use, so that registering a task does not
+    import its simulator.
+
+    Raises:
+        ValueError: When ``env_id`` already has a preset, or ``preset`` is neither form.
+
+    """
+    if env_id in _PRESETS:
+        raise ValueError(f"{env_id!r} already has a preset")
+    if isinstance(preset, str) and preset.count(":") != 1:
+        raise ValueError(f"a preset entry point looks like 'module:function', got {preset!r}")
+    if not isinstance(preset, Preset | str):
+        raise ValueError(f"preset must be a Preset or 'module:function', got {preset!r}")
+    _PRESETS[env_id] = preset
+
+
 def names() -> list[str]:
     """The env ids that have a preset."""
+    import tips_gym.envs  # noqa: F401  (registers the TIPS/... presets)
+
     return sorted(_PRESETS)
 
 
@@ -104,13 +134,24 @@ def get(env_id: str) -> Preset:
         ValueError: When there is none; the message lists the ids that have one.
 
     """
+    import tips_gym.envs  # noqa: F401  (registers the TIPS/... presets)
+
     try:
-        return _PRESETS[env_id]
+        entry = _PRESETS[env_id]
     except KeyError:
         raise ValueError(
             f"no TIPS preset for {env_id!r}; presets exist for {names()}. Build a "
             "TIPSWrapper with your own FeedbackSpace and settings for other envs."
         ) from None
+    if isinstance(entry, str):
+        import importlib
+
+        module, function = entry.split(":")
+        entry = getattr(importlib.import_module(module), function)()
+        if not isinstance(entry, Preset) or entry.env_id != env_id:
+            raise TypeError(f"the preset entry point of {env_id!r} returned {entry!r}")
+        _PRESETS[env_id] = entry
+    return entry
 
 
 def make_teacher(
@@ -126,6 +167,7 @@ def make_teacher(
         preset.space(),
         threshold=preset.teacher_threshold,
         noise=noise,
+        lookahead=None if preset.lookahead is None else preset.lookahead(env),
         seed=seed,
     )
 

@@ -14,7 +14,7 @@ import time
 from collections.abc import Callable, Iterator
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -23,16 +23,22 @@ from tqdm.auto import tqdm
 from tips_gym import presets
 from tips_gym.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from tips_gym.feedback.base import FeedbackSource, NoFeedback
-from tips_gym.feedback.replay import FeedbackLog
+from tips_gym.feedback.replay import FeedbackLog, ReplayFeedback
 from tips_gym.feedback.teachers import NOISE_PRESETS
 from tips_gym.wrapper import TIPSWrapper
 
+if TYPE_CHECKING:
+    from tips_gym.session import TeachingWindow
+
 __all__ = [
     "METRICS",
+    "compare_metrics",
     "evaluate",
     "evaluate_policy",
     "load_run",
     "plot_learning_curve",
+    "read_config",
+    "replay",
     "resume",
     "teach",
 ]
@@ -65,6 +71,7 @@ def teach(
     out: str | os.PathLike[str] | None = None,
     eval_episodes: int = 0,
     feedback: FeedbackSource | None = None,
+    window: TeachingWindow | None = None,
     quiet: bool = False,
     echo: Callable[[str], None] | None = None,
 ) -> Path:
@@ -79,6 +86,8 @@ def teach(
             already hold a run (resume that one with :func:`resume`).
         eval_episodes: After every teaching episode, evaluate the policy alone this often.
         feedback: Another feedback source instead of the simulated teacher.
+        window: A :class:`~tips_gym.session.TeachingWindow` to teach in (a person's
+            input); the env then renders ``rgb_array`` frames into it.
         quiet: No progress bars.
         echo: Where episode lines go (default: above the progress bar).
 
@@ -97,7 +106,12 @@ def teach(
         )
     run.mkdir(parents=True, exist_ok=True)
     wrapper = presets.make_wrapper(
-        env_id, teacher, seed=seed, feedback=feedback, progress=not quiet
+        env_id,
+        teacher,
+        seed=seed,
+        feedback=feedback,
+        render_mode="rgb_array" if window is not None else None,
+        progress=not quiet,
     )
     config = {
         "env_id": env_id,
@@ -112,7 +126,7 @@ def teach(
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }
     _write_json(run / CONFIG, config)
-    return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo)
+    return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window)
 
 
 def resume(
@@ -120,6 +134,7 @@ def resume(
     *,
     episodes: int | None = None,
     feedback: FeedbackSource | None = None,
+    window: TeachingWindow | None = None,
     quiet: bool = False,
     echo: Callable[[str], None] | None = None,
 ) -> Path:
@@ -129,26 +144,33 @@ def resume(
         run: The run folder.
         episodes: A new total number of teaching episodes (default: the run's own).
         feedback: Another feedback source instead of the run's simulated teacher.
+        window: A teaching window for a person's input (see :func:`teach`).
         quiet: No progress bars.
         echo: Where episode lines go.
 
     """
     run = Path(run)
-    config = _read_config(run)
+    config = read_config(run)
     if episodes is not None:
         _check_positive("episodes", episodes)
         config["episodes"] = episodes
         _write_json(run / CONFIG, config)
     env_id = config["env_id"]
+    render_mode = "rgb_array" if window is not None else None
     if not (run / CHECKPOINT).exists():
         if feedback is None and config["teacher"] not in NOISE_PRESETS:
             raise ValueError(
                 f"{run} was taught with {config['teacher']}; pass that feedback source to resume it"
             )
         wrapper = presets.make_wrapper(
-            env_id, config["teacher"], seed=config["seed"], feedback=feedback, progress=not quiet
+            env_id,
+            config["teacher"],
+            seed=config["seed"],
+            feedback=feedback,
+            render_mode=render_mode,
+            progress=not quiet,
         )
-        return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo)
+        return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window)
     saved = load_checkpoint(run / CHECKPOINT)
     done = int(saved["counters"]["episodes"])
     if feedback is None and config["teacher"] not in NOISE_PRESETS:
@@ -156,7 +178,7 @@ def resume(
             f"{run} was taught with {config['teacher']}, not a simulated teacher; pass that "
             f"feedback source to resume it (e.g. a ReplayFeedback with first_episode={done})"
         )
-    env = presets.get(env_id).make_env()
+    env = presets.get(env_id).make_env(render_mode)
     if feedback is None:
         feedback = presets.make_teacher(env, env_id, config["teacher"], seed=config["seed"] + 7919)
         feedback_state = saved.get("run", {}).get("feedback_state")
@@ -165,7 +187,75 @@ def resume(
     wrapper = TIPSWrapper.load(
         run / CHECKPOINT, env, feedback, presets.get(env_id).space(), progress=not quiet
     )
-    return _loop(run, wrapper, config, start=done, quiet=quiet, echo=echo)
+    return _loop(run, wrapper, config, start=done, quiet=quiet, echo=echo, window=window)
+
+
+def replay(
+    run: str | os.PathLike[str],
+    *,
+    out: str | os.PathLike[str] | None = None,
+    quiet: bool = False,
+    echo: Callable[[str], None] | None = None,
+) -> tuple[Path, list[str]]:
+    """Teach a run again, headless, from its feedback log; compare the metrics.
+
+    The replay uses the run's env, preset and seed and gives, step by step, the feedback
+    (and the episode ends and quits) the log recorded, for as many episodes as the run
+    finished.
+
+    Args:
+        run: The run folder to replay.
+        out: The replay's run folder (default: ``<run>-replay`` beside it).
+        quiet: No progress bars.
+        echo: Where episode lines go.
+
+    Returns:
+        The replay's folder and the differences from the run's metrics (empty when
+        every column but the wall time matches exactly).
+
+    """
+    run = Path(run)
+    config = read_config(run)
+    original = _Metrics.read(run / METRICS_FILE)
+    if not original:
+        raise ValueError(f"{run} has no finished episode to replay")
+    out = Path(out) if out is not None else run.with_name(f"{run.name}-replay")
+    replayed = teach(
+        config["env_id"],
+        episodes=len(original),
+        seed=int(config["seed"]),
+        out=out,
+        eval_episodes=int(config.get("eval_episodes", 0)),
+        feedback=ReplayFeedback(run / LOG),
+        quiet=quiet,
+        echo=echo,
+    )
+    if read_config(replayed)["wrapper"] != config["wrapper"]:
+        raise ValueError(
+            f"{run} was taught with other wrapper settings than its preset has now; "
+            "its replay cannot match"
+        )
+    return replayed, compare_metrics(original, _Metrics.read(replayed / METRICS_FILE))
+
+
+def compare_metrics(
+    expected: list[dict[str, str]],
+    got: list[dict[str, str]],
+    *,
+    ignore: tuple[str, ...] = ("seconds",),
+) -> list[str]:
+    """The differences between two runs' metrics rows, one sentence each."""
+    out = []
+    if len(expected) != len(got):
+        out.append(f"{len(expected)} episodes expected, {len(got)} replayed")
+    for want, have in zip(expected, got, strict=False):
+        for key in METRICS:
+            if key not in ignore and want.get(key, "") != have.get(key, ""):
+                out.append(
+                    f"episode {want['episode']}: {key} was {want.get(key)!r}, "
+                    f"replayed {have.get(key)!r}"
+                )
+    return out
 
 
 def _loop(
@@ -176,6 +266,7 @@ def _loop(
     start: int,
     quiet: bool,
     echo: Callable[[str], None] | None,
+    window: TeachingWindow | None = None,
 ) -> Path:
     """Teach episodes ``start .. config['episodes'] - 1``, checkpointing after each."""
     preset = presets.get(config["env_id"])
@@ -186,11 +277,19 @@ def _loop(
     total = config["episodes"]
     if not wrapper.model_ready:
         wrapper.learn_model()
+    if window is not None:
+        window.run = run
     bar = tqdm(range(start, total), desc="teaching", unit="episode", disable=quiet, initial=0)
     try:
         for episode in bar:
             t0 = time.perf_counter()
-            _run_episode(wrapper, log, episode, seed=episode_seed(config["seed"], episode))
+            seed = episode_seed(config["seed"], episode)
+            if window is None:
+                _run_episode(wrapper, log, episode, seed=seed)
+            else:
+                window.hud["episode"] = f"{episode + 1}/{total}"
+                if not window.run_episode(wrapper, log, episode, seed=seed):
+                    break
             row = {**wrapper.last_episode, "seconds": time.perf_counter() - t0}
             row["normalised_return"] = preset.normalise(row["return"])
             if config.get("eval_episodes"):
@@ -200,7 +299,9 @@ def _loop(
                 log.end_episode(episode, row["steps"])
                 save_checkpoint(run / CHECKPOINT, _checkpoint(wrapper, config))
             say(_episode_line(row, total))
-            if wrapper.quit_requested:
+            if window is not None:
+                window.after_episode(wrapper, row, preset.normalise)
+            if wrapper.quit_requested or (window is not None and window.quit):
                 break
     except KeyboardInterrupt:
         print(
@@ -212,6 +313,8 @@ def _loop(
     finally:
         bar.close()
         wrapper.close()
+        if window is not None:
+            window.close()
         plot_learning_curve(run)
     return run
 
@@ -418,8 +521,9 @@ def _checkpoint(wrapper: TIPSWrapper, config: dict[str, Any]) -> dict[str, Any]:
     return {**wrapper.state_dict(), "run": run}
 
 
-def _read_config(run: Path) -> dict[str, Any]:
-    path = run / CONFIG
+def read_config(run: str | os.PathLike[str]) -> dict[str, Any]:
+    """A run folder's ``config.json``, checked for the entries a run needs."""
+    path = Path(run) / CONFIG
     if not path.is_file():
         raise ValueError(f"{run} is not a run folder: it has no {CONFIG}")
     try:
