@@ -14,6 +14,7 @@ from contextlib import contextmanager
 from typing import Any, Protocol, runtime_checkable
 
 import gymnasium as gym
+import numpy as np
 from gymnasium.envs.classic_control import (
     AcrobotEnv,
     CartPoleEnv,
@@ -76,13 +77,18 @@ class _AttributeSnapshot:
 
 
 class _MujocoSnapshot:
-    """Copies the whole ``MjData`` (state and derived quantities) and the env's RNG.
+    """Copies ``MjData`` (the state and the derived quantities) and the env's RNG.
 
     ``mj_getState``/``mj_setState`` followed by ``mj_forward`` is not exact here:
     Gymnasium's MuJoCo step leaves the derived quantities (body positions, which some
     observations read) from the last sub-step's forward pass, before integration, and a
-    fresh ``mj_forward`` recomputes them for the integrated state. ``mj_copyData``
-    restores every field bit for bit.
+    fresh ``mj_forward`` recomputes them for the integrated state. So the snapshot
+    restores the integration state with ``mj_setState`` (everything the next
+    ``mj_step`` starts from, warm start included) and then every array of ``MjData``
+    as it was, field by field (MuJoCo 3.3's Python bindings have no ``mj_copyData``).
+    Arrays whose size changed during the look-ahead (constraint rows, contacts) and the
+    island solver's scratch (arena memory the bindings hand out as copies) are the next
+    step's to recompute, and it does: ``mj_step`` starts with a forward pass.
     """
 
     def __init__(self, env: gym.Env[Any, Any]) -> None:
@@ -90,17 +96,39 @@ class _MujocoSnapshot:
 
         self._mujoco = mujoco
         self._env = env
-        self._scratch = mujoco.MjData(env.model)  # type: ignore[attr-defined]
+        data = env.data  # type: ignore[attr-defined]
+        self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        self._state = np.empty(mujoco.mj_stateSize(env.model, self._spec))  # type: ignore[attr-defined]
+        self._fields = [name for name in dir(data) if _is_array_field(data, name)]
 
     def save(self) -> Any:
         env = self._env
-        self._mujoco.mj_copyData(self._scratch, env.model, env.data)  # type: ignore[attr-defined]
-        return _rng_state(env)
+        data = env.data  # type: ignore[attr-defined]
+        self._mujoco.mj_getState(env.model, data, self._state, self._spec)  # type: ignore[attr-defined]
+        arrays = {name: getattr(data, name).copy() for name in self._fields}
+        return self._state.copy(), arrays, _rng_state(env)
 
     def restore(self, saved: Any) -> None:
         env = self._env
-        self._mujoco.mj_copyData(env.data, env.model, self._scratch)  # type: ignore[attr-defined]
-        _set_rng_state(env, saved)
+        state, arrays, rng = saved
+        data = env.data  # type: ignore[attr-defined]
+        self._mujoco.mj_setState(env.model, data, state, self._spec)  # type: ignore[attr-defined]
+        for name, value in arrays.items():
+            target = getattr(data, name)
+            if target.shape == value.shape:
+                target[...] = value
+        _set_rng_state(env, rng)
+
+
+def _is_array_field(data: Any, name: str) -> bool:
+    """Whether ``data.name`` is a writable numpy array (a field of ``MjData``)."""
+    if name.startswith("_"):
+        return False
+    try:
+        value = getattr(data, name)
+    except Exception:  # some properties raise for models without the feature
+        return False
+    return isinstance(value, np.ndarray) and value.flags.writeable
 
 
 def _rng_state(env: gym.Env[Any, Any]) -> dict[str, Any] | None:
