@@ -104,3 +104,30 @@ def test_table_mentions_each_n_a(bench: tuple[dict[str, Any], Path]) -> None:
 def test_rejects_too_few_steps() -> None:
     with pytest.raises(ValueError, match="warm-up"):
         run_benchmark(steps=50, out=None, progress=False)
+
+
+def test_env_bench_times_each_env_without_rendering(tmp_path, capsys) -> None:
+    import json
+
+    from tips_gym.cli import main
+
+    out = tmp_path / "envs.json"
+    assert (
+        main(["bench", "--envs", "CartPole-v1", "Pendulum-v1", "--steps", "40", "--out", str(out)])
+        == 0
+    )
+    records = json.loads(out.read_text())
+    assert [r["env_id"] for r in records] == ["CartPole-v1", "Pendulum-v1"]
+    assert all(r["steps"] == 40 and r["step_ms"]["median"] > 0 for r in records)
+    assert records[0]["reset_ms"]["count"] >= 1
+    printed = capsys.readouterr().out
+    assert "CartPole-v1" in printed and "step median" in printed
+
+
+def test_env_bench_refuses_zero_steps() -> None:
+    import pytest
+
+    from tips_gym.env_bench import time_env
+
+    with pytest.raises(ValueError, match="steps"):
+        time_env("CartPole-v1", steps=0)
