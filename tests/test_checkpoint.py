@@ -418,3 +418,29 @@ def test_load_accepts_new_candidate_bounds(tmp_path: Path) -> None:
     np.testing.assert_allclose(loaded.config["candidate_bounds"], [[-0.5], [0.5]])
     same = TIPSWrapper.load(tmp_path / "c.pt", gym.make("Pendulum-v1"), NoFeedback(1), space)
     np.testing.assert_allclose(same.config["candidate_bounds"], [[-2.0], [2.0]])
+
+
+NEW_SELECTION_KEYS = (
+    "selector", "horizon", "fdm_members", "uncertainty_weight", "exploration",
+    "exploration_interval", "cem_population", "cem_iterations", "cem_elites",
+    "gradient_starts", "gradient_steps", "gradient_step_size",
+)  # fmt: skip
+
+
+def test_checkpoint_without_selection_settings_loads_as_the_defaults(
+    saved: tuple[TIPSWrapper, Path], tmp_path: Path
+) -> None:
+    original, path = saved
+    content = load_checkpoint(path)
+    for key in NEW_SELECTION_KEYS:  # as a checkpoint written before these settings existed
+        content["config"].pop(key)
+    old = save_checkpoint(tmp_path / "old.pt", content)
+    loaded = load(old)
+    defaults = TIPSWrapper(cartpole(), NoFeedback(1), presets.get("CartPole-v1").space()).config
+    for key in NEW_SELECTION_KEYS:
+        assert loaded.config[key] == defaults[key]
+    assert loaded.config["selector"] == "uniform" and loaded.config["fdm_members"] == 1
+    obs = torch.zeros(3, 4)
+    actions = torch.eye(2)[[0, 1, 0]]
+    with torch.no_grad():
+        assert torch.equal(loaded.fdm(obs, actions), original.fdm(obs, actions))

@@ -490,3 +490,14 @@ def test_from_indices_on_dict_observations_uses_the_flat_order():
 def test_more_bad_options_name_the_option(kwargs, match):
     with pytest.raises(ValueError, match=match):
         TIPSWrapper(linear_env(B), NoFeedback(2), FeedbackSpace.from_indices([0, 1]), **kwargs)
+
+
+def test_selection_defaults_are_the_papers():
+    wrapper, _ = linear_wrapper([[1, 0]])
+    cfg = wrapper.config
+    assert (cfg["selector"], cfg["horizon"], cfg["fdm_members"]) == ("uniform", 1, 1)
+    assert cfg["uncertainty_weight"] == 0.0 and cfg["exploration"] == "random"
+    assert isinstance(wrapper.fdm, ForwardDynamicsModel)
+    wrapper.reset(seed=0)
+    _, _, _, _, info = wrapper.step(np.zeros(2, np.float32))
+    assert np.isnan(info["tips"]["disagreement"])  # one model: no disagreement

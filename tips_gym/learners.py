@@ -8,7 +8,8 @@ from tqdm.auto import tqdm
 
 from tips_gym.actions import ActionCodec
 from tips_gym.buffers import DemonstrationBuffer, ExperienceBatch, ExperienceBuffer
-from tips_gym.models import ForwardDynamicsModel, Policy
+from tips_gym.ensemble import DynamicsModel, EnsembleDynamicsModel, members_of
+from tips_gym.models import Policy
 
 __all__ = ["DynamicsLearner", "PolicyLearner"]
 
@@ -47,10 +48,14 @@ class PolicyLearner:
 
 
 class DynamicsLearner:
-    """Adam on the forward dynamics model, on batches from the experience buffer."""
+    """Adam on the forward dynamics model, on batches from the experience buffer.
+
+    An ensemble's members each get their own batch of ``batch_size`` transitions drawn
+    with replacement at every update (an online bootstrap of E).
+    """
 
     def __init__(
-        self, fdm: ForwardDynamicsModel, codec: ActionCodec, learning_rate: float, batch_size: int
+        self, fdm: DynamicsModel, codec: ActionCodec, learning_rate: float, batch_size: int
     ) -> None:
         self.fdm = fdm
         self.codec = codec
@@ -75,8 +80,9 @@ class DynamicsLearner:
         """``n_updates`` gradient steps; returns the mean loss of the last tenth of them."""
         losses = []
         bar = tqdm(range(n_updates), desc=description, disable=not progress, leave=False)
+        members = members_of(self.fdm)
         for i in bar:
-            loss = self._loss(buffer.sample(self.batch_size, rng))
+            loss = self._loss(buffer.sample(self.batch_size * members, rng), members)
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             self.optimizer.step()
@@ -88,12 +94,23 @@ class DynamicsLearner:
 
     @torch.no_grad()
     def validation_error(self, buffer: ExperienceBuffer) -> float:
-        """Mean squared normalised error of the FDM over every transition in ``buffer``."""
-        return float(self._loss(buffer.all()))
+        """Mean squared normalised error of the FDM's (mean) prediction over ``buffer``."""
+        obs, actions, next_obs = self._tensors(buffer.all())
+        if isinstance(self.fdm, EnsembleDynamicsModel):
+            return float(self.fdm.mean_loss(obs, actions, next_obs))
+        return float(self.fdm.loss(obs, actions, next_obs))
 
-    def _loss(self, batch: ExperienceBatch) -> torch.Tensor:
+    def _tensors(self, batch: ExperienceBatch) -> tuple[torch.Tensor, ...]:
         def tensor(x: np.ndarray) -> torch.Tensor:
             return torch.as_tensor(x, device=self.device)
 
         actions = self.codec.encode(tensor(batch.actions))
-        return self.fdm.loss(tensor(batch.observations), actions, tensor(batch.next_observations))
+        return tensor(batch.observations), actions, tensor(batch.next_observations)
+
+    def _loss(self, batch: ExperienceBatch, members: int = 1) -> torch.Tensor:
+        obs, actions, next_obs = self._tensors(batch)
+        if members > 1:  # member i trains on its own rows [i]
+            obs, actions, next_obs = (
+                x.reshape(members, -1, x.shape[-1]) for x in (obs, actions, next_obs)
+            )
+        return self.fdm.loss(obs, actions, next_obs)

@@ -18,15 +18,23 @@ from tqdm.auto import trange
 from tips_gym.actions import Bounds, make_codec
 from tips_gym.buffers import DemonstrationBuffer, ExperienceBuffer
 from tips_gym.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from tips_gym.ensemble import (
+    DynamicsModel,
+    EnsembleDynamicsModel,
+    build_dynamics_model,
+    members_of,
+)
+from tips_gym.exploration import EXPLORATIONS, DisagreementExplorer
 from tips_gym.feedback.base import Control, FeedbackSource, check_feedback
 from tips_gym.learners import DynamicsLearner, PolicyLearner
 from tips_gym.models import ForwardDynamicsModel, Policy
-from tips_gym.selection import UniformSelector, unrealisable
+from tips_gym.selection import SELECTORS, make_selector, torch_coordinates, unrealisable
 from tips_gym.spaces import FeedbackSpace, batch_unflatten, check_observation_space
 
 __all__ = ["TIPSWrapper"]
 
 _MAY_BE_ZERO = {"n_exploration_steps", "fdm_initial_updates", "fdm_updates_per_episode"}
+_CHOICES = {"selector": SELECTORS, "exploration": EXPLORATIONS}
 
 
 class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
@@ -64,8 +72,28 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         demonstration_capacity: Size of the demonstration buffer D.
         seed: Seeds network initialisation, exploration, candidates and batches.
         device: Torch device of the networks.
-        fdm: An already-trained FDM; the model-learning phase is then skipped.
+        fdm: An already-trained FDM (or ensemble); the model-learning phase is then skipped.
         progress: Show progress bars during model learning.
+        selector: How the realising action is chosen: ``"uniform"`` (the paper's:
+            ``n_action_samples`` uniform candidates), ``"cem"`` (cross-entropy method) or
+            ``"gradient"`` (projected gradient descent through the FDM; needs
+            differentiable feedback coordinates). ``Discrete`` actions: all are scored.
+        horizon: FDM steps rolled with the candidate held; the coordinates are scored
+            at the last one (for coordinates that lag the action).
+        fdm_members: ``K``, members of the FDM ensemble (1: a single model).
+        uncertainty_weight: ``λ``: selection minimises error + λ · disagreement.
+        exploration: The model-learning phase's policy: ``"random"`` (uniform actions)
+            or ``"disagreement"`` (the candidate the ensemble disagrees most on; needs
+            ``fdm_members >= 2``).
+        exploration_interval: With ``"disagreement"``: random steps before the first
+            fit, then steps between re-fits of the ensemble (``fdm_updates_per_episode``
+            updates each).
+        cem_population: CEM candidates per iteration.
+        cem_iterations: CEM populations per selection (the first uniform).
+        cem_elites: CEM's best candidates the next Gaussian is fitted to.
+        gradient_starts: Gradient selection's starting actions.
+        gradient_steps: Gradient steps from each start.
+        gradient_step_size: Adam's initial step size, in the action box scaled to [-1, 1].
 
     Example:
         >>> import gymnasium as gym
@@ -104,8 +132,20 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         demonstration_capacity: int = 20_000,
         seed: int | None = None,
         device: str | torch.device = "cpu",
-        fdm: ForwardDynamicsModel | None = None,
+        fdm: DynamicsModel | None = None,
         progress: bool = True,
+        selector: str = "uniform",
+        horizon: int = 1,
+        fdm_members: int = 1,
+        uncertainty_weight: float = 0.0,
+        exploration: str = "random",
+        exploration_interval: int = 100,
+        cem_population: int = 100,
+        cem_iterations: int = 10,
+        cem_elites: int = 10,
+        gradient_starts: int = 16,
+        gradient_steps: int = 10,
+        gradient_step_size: float = 0.1,
     ) -> None:
         gym.Wrapper.__init__(self, env)
         _check_source(feedback)
@@ -141,8 +181,21 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
                 fdm_learning_rate=fdm_learning_rate,
                 seed=seed,
                 device=device,
+                selector=selector,
+                horizon=horizon,
+                fdm_members=fdm_members,
+                uncertainty_weight=uncertainty_weight,
+                exploration=exploration,
+                exploration_interval=exploration_interval,
+                cem_population=cem_population,
+                cem_iterations=cem_iterations,
+                cem_elites=cem_elites,
+                gradient_starts=gradient_starts,
+                gradient_steps=gradient_steps,
+                gradient_step_size=gradient_step_size,
             ),
         }
+        _check_combination(self.config)
         gym.utils.RecordConstructorArgs.__init__(self, **self.config)
         self._progress = progress
         self._device = torch.device(self.config["device"])
@@ -152,7 +205,7 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         self._build(fdm)
 
     # ------------------------------------------------------------------ construction
-    def _build(self, fdm: ForwardDynamicsModel | None) -> None:
+    def _build(self, fdm: DynamicsModel | None) -> None:
         cfg, codec = self.config, self._codec
         obs_space = self.env.observation_space
         self._obs_dim = spaces.flatdim(obs_space)
@@ -164,9 +217,16 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(cfg["seed"])
             if fdm is None:
-                fdm = ForwardDynamicsModel(self._obs_dim, codec.encoded_dim, cfg["fdm_hidden"])
+                fdm = build_dynamics_model(
+                    {
+                        "obs_dim": self._obs_dim,
+                        "action_dim": codec.encoded_dim,
+                        "hidden": cfg["fdm_hidden"],
+                        "members": cfg["fdm_members"],
+                    }
+                )
             else:
-                _check_fdm(fdm, self._obs_dim, codec.encoded_dim)
+                _check_fdm(fdm, self._obs_dim, codec.encoded_dim, cfg["fdm_members"])
                 fdm = copy.deepcopy(fdm)
             policy_out = codec.n if codec.discrete else codec.encoded_dim
             policy = Policy(
@@ -184,9 +244,7 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         self._fdm_learner = DynamicsLearner(
             self.fdm, codec, cfg["fdm_learning_rate"], cfg["fdm_batch_size"]
         )
-        self._selector = UniformSelector(
-            codec, cfg["n_action_samples"], self._coordinates, self._generator
-        )
+        self._selector = self._make_selector()
         self.model_ready = given
         if self.model_ready:
             self.policy.normaliser.load_state_dict(self.fdm.state_normaliser.state_dict())
@@ -201,6 +259,37 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         self._flat = np.zeros(self._obs_dim, dtype=np.float32)
         self._flat_finite = True
         self._info: dict[str, Any] = {}
+
+    def _make_selector(self) -> Any:
+        cfg = self.config
+        differentiable = None
+        if cfg["selector"] == "gradient":
+            differentiable = torch_coordinates(self.env.observation_space, self._space)
+        return make_selector(
+            cfg["selector"],
+            self._codec,
+            self._coordinates,
+            self._generator,
+            n_samples=cfg["n_action_samples"],
+            horizon=cfg["horizon"],
+            uncertainty_weight=cfg["uncertainty_weight"],
+            differentiable=differentiable,
+            cem={
+                "population": cfg["cem_population"],
+                "iterations": cfg["cem_iterations"],
+                "elites": cfg["cem_elites"],
+            },
+            gradient={
+                "starts": cfg["gradient_starts"],
+                "steps": cfg["gradient_steps"],
+                "step_size": cfg["gradient_step_size"],
+            },
+        )
+
+    @property
+    def selector(self) -> Any:
+        """The action selector (``selector=``), callable ``(fdm, obs, desired) -> Selection``."""
+        return self._selector
 
     @property
     def feedback(self) -> FeedbackSource:
@@ -237,9 +326,9 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
             raise RuntimeError("call reset() before step(), and after an episode ends")
         h = check_feedback(self._source(self._obs, action, self._info), self._space.k)
         control = self._control() if self._control is not None else Control.NONE
-        desired = None
+        desired, disagreement = None, float("nan")
         if h is not None and h.any() and self._flat_finite:
-            raw, desired = self._realise(h)
+            raw, desired, disagreement = self._realise(h)
             action = self._codec.to_env(raw)
         else:
             raw = self._codec.to_raw(action)
@@ -254,6 +343,7 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
             "action": action,
             "desired": desired,
             "control": control.value,
+            "disagreement": disagreement,
         }
         self._obs, self._info = obs, info
         if terminated or truncated:
@@ -372,10 +462,7 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         config = dict(state["config"])
         bounds = overrides.pop("candidate_bounds", _bounds(config.pop("candidate_bounds")))
         config.update(overrides)
-        fdm_config = state["fdm"]["config"]
-        fdm = ForwardDynamicsModel(
-            fdm_config["obs_dim"], fdm_config["action_dim"], fdm_config["hidden"]
-        )
+        fdm = build_dynamics_model(state["fdm"]["config"])
         wrapper = cls(env, feedback, space, candidate_bounds=bounds, fdm=fdm, **config)
         try:
             wrapper.load_state_dict(state)
@@ -391,14 +478,14 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         }
 
     # ------------------------------------------------------------------ the TIPS step
-    def _realise(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _realise(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """Choose, execute-ready, the action that best realises the desired coordinates."""
         obs = torch.as_tensor(self._flat, device=self._device)[None]
         desired = self._coordinates(self._flat[None])[0] + h * self._error
         selection = self._selector(self.fdm, obs, desired)
         self._check_realisable(h, selection.spread)
         self._demonstrate(selection.action)
-        return selection.action, desired
+        return selection.action, desired, selection.disagreement
 
     def _demonstrate(self, raw: np.ndarray) -> None:
         self.demonstrations.add(self._flat, raw)
@@ -490,13 +577,14 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         cfg = self.config
         obs, _ = self.env.reset(seed=cfg["seed"] + 1_000_003)
         flat = self._flatten(obs)
-        for _ in trange(
+        explore = self._explorer()
+        for step in trange(
             cfg["n_exploration_steps"],
             desc="model learning: exploring",
             disable=not self._progress,
             leave=False,
         ):
-            action = self._codec.random(self._rng)
+            action = explore(step, flat)
             obs, _, terminated, truncated, _ = self.env.step(action)
             nxt = self._flatten(obs)
             if np.isfinite(flat).all() and np.isfinite(nxt).all():
@@ -519,6 +607,26 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
             description="model learning: training the forward dynamics model",
         )
         self.model_ready = True
+
+    def _explorer(self) -> Callable[[int, np.ndarray], Any]:
+        """The exploration policy ``(step, flat obs) -> env action`` (see ``exploration=``)."""
+        cfg = self.config
+        if cfg["exploration"] == "random":
+            return lambda step, flat: self._codec.random(self._rng)
+        n = cfg["n_action_samples"]
+        chooser = DisagreementExplorer(self._codec, n, self._generator)
+        interval = cfg["exploration_interval"]
+
+        def explore(step: int, flat: np.ndarray) -> Any:
+            if step < interval or not len(self.experience):
+                return self._codec.random(self._rng)
+            if step % interval == 0:
+                self._fdm_learner.fit_normalisers(self.experience)
+                self._fdm_learner.train(self.experience, cfg["fdm_updates_per_episode"], self._rng)
+            assert isinstance(self.fdm, EnsembleDynamicsModel)
+            return chooser(self.fdm, torch.as_tensor(flat, device=self._device)[None])
+
+        return explore
 
     # ------------------------------------------------------------------ warnings
     def _check_realisable(self, h: np.ndarray, spread: np.ndarray) -> None:
@@ -557,7 +665,19 @@ def _settings(**given: Any) -> dict[str, Any]:
     """Check the numeric settings and return them as plain, JSON-able values."""
     out: dict[str, Any] = {}
     for name, value in given.items():
-        if name.endswith("_hidden"):
+        if name in _CHOICES:
+            if value not in _CHOICES[name]:
+                raise ValueError(f"{name} must be one of {_CHOICES[name]}, got {value!r}")
+            out[name] = str(value)
+        elif name in ("uncertainty_weight", "gradient_step_size"):
+            if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+                raise ValueError(f"{name} must be a number, got {value!r}")
+            low_ok = value >= 0 if name == "uncertainty_weight" else value > 0
+            if not (np.isfinite(value) and low_ok):
+                bound = ">= 0" if name == "uncertainty_weight" else "> 0"
+                raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
+            out[name] = float(value)
+        elif name.endswith("_hidden"):
             sizes = list(value) if isinstance(value, Sequence) else None
             if sizes is None or not all(isinstance(h, int) and h > 0 for h in sizes):
                 raise ValueError(f"{name} must be a sequence of positive ints, got {value!r}")
@@ -589,9 +709,31 @@ def _check_int(name: str, value: Any, *, minimum: int) -> None:
         raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
 
 
-def _check_fdm(fdm: Any, obs_dim: int, action_dim: int) -> None:
-    if not isinstance(fdm, ForwardDynamicsModel):
-        raise TypeError(f"fdm must be a tips_gym ForwardDynamicsModel, got {type(fdm).__name__}")
+def _check_combination(cfg: dict[str, Any]) -> None:
+    """Settings that are valid alone but not together."""
+    if cfg["exploration"] == "disagreement" and cfg["fdm_members"] < 2:
+        raise ValueError(
+            "exploration='disagreement' needs an FDM ensemble: set fdm_members >= 2 "
+            f"(got {cfg['fdm_members']})"
+        )
+    if cfg["cem_elites"] > cfg["cem_population"]:
+        raise ValueError(
+            f"cem_elites ({cfg['cem_elites']}) must not exceed cem_population "
+            f"({cfg['cem_population']})"
+        )
+
+
+def _check_fdm(fdm: Any, obs_dim: int, action_dim: int, members: int) -> None:
+    if not isinstance(fdm, ForwardDynamicsModel | EnsembleDynamicsModel):
+        raise TypeError(
+            f"fdm must be a tips_gym ForwardDynamicsModel or EnsembleDynamicsModel, got "
+            f"{type(fdm).__name__}"
+        )
+    if members_of(fdm) != members:
+        raise ValueError(
+            f"the given fdm has {members_of(fdm)} member(s) but fdm_members={members}; "
+            "pass fdm_members equal to the given model's"
+        )
     got = (fdm.config["obs_dim"], fdm.config["action_dim"])
     if got != (obs_dim, action_dim):
         raise ValueError(
