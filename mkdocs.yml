@@ -37,6 +37,10 @@ nav:
   - Getting started: getting-started.md
   - Concepts: concepts.md
   - Teaching with the keyboard: keyboard.md
+  - Tasks:
+      - iiwa fishing: tasks/fishing.md
+      - iiwa laser drawing: tasks/laser-drawing.md
+  - Selection, horizon and ensembles: selection.md
   - Command line: cli.md
   - API: api.md
 

@@ -208,3 +208,17 @@ def test_replay_of_a_folder_that_is_no_run_exits_2(
 ) -> None:
     assert main(["replay", str(tmp_path)]) == 2
     assert "is not a run folder" in capsys.readouterr().err
+
+
+def test_teach_with_dcoach_names_the_method_and_resume_keeps_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    argv = ["teach", "CartPole-v1", "--method", "dcoach", "--episodes", "1", "--out", str(run)]
+    assert main([*argv, "--quiet"]) == 0
+    assert '"method": "dcoach"' in (run / "config.json").read_text()
+    with pytest.raises(SystemExit):
+        main(["teach", "--resume", str(run), "--method", "tips"])
+    assert "drop --method" in capsys.readouterr().err
+    assert main(["teach", "--resume", str(run), "--episodes", "2", "--quiet"]) == 0
+    assert len(rows(run)) == 2

@@ -97,3 +97,49 @@ def test_non_cartpole_env_raises() -> None:
 def test_bad_costs_raise(kwargs: dict[str, object], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         CartPoleExpert(**kwargs)  # type: ignore[arg-type]
+
+
+def test_reacher_expert_puts_the_fingertip_on_the_fixed_target() -> None:
+    import tips_gym  # noqa: F401  (registers TIPS/ReacherFixedTarget-v0)
+    from tips_gym.experts import ReacherExpert
+
+    env = gym.make("TIPS/ReacherFixedTarget-v0")
+    expert = ReacherExpert()
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        start = np.linalg.norm(obs[8:10])
+        done = False
+        while not done:
+            obs, _, terminated, truncated, _ = env.step(expert(obs))
+            done = terminated or truncated
+        assert start > 0.05
+        assert np.linalg.norm(obs[8:10]) < 0.005  # within 5 mm after 50 steps
+
+
+def test_reacher_expert_refuses_other_observations() -> None:
+    from tips_gym.experts import ReacherExpert
+
+    with pytest.raises(ValueError, match="shape \\(10,\\)"):
+        ReacherExpert()(np.zeros(11))
+    with pytest.raises(ValueError, match="kp"):
+        ReacherExpert(kp=0.0)
+
+
+def test_lunar_lander_expert_is_gymnasiums_heuristic() -> None:
+    from gymnasium.envs.box2d.lunar_lander import heuristic
+
+    from tips_gym.experts import LunarLanderExpert
+
+    env = gym.make("LunarLanderContinuous-v3")
+    expert = LunarLanderExpert()
+    obs, _ = env.reset(seed=3)
+    total, done = 0.0, False
+    while not done:
+        action = expert(obs)
+        np.testing.assert_allclose(action, heuristic(env, obs), atol=1e-6)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        total += float(reward)
+        done = terminated or truncated
+    assert total > 200  # it lands
+    with pytest.raises(ValueError, match="shape \\(8,\\)"):
+        expert.corrections(np.zeros(4))

@@ -158,3 +158,63 @@ def test_an_entry_point_that_returns_another_preset_is_refused(
     presets.register("Wrong-v0", "wrong_preset_module:preset")
     with pytest.raises(TypeError, match="returned"):
         presets.get("Wrong-v0")
+
+
+@pytest.mark.parametrize(
+    ("env_id", "n_e", "e", "n_a"),
+    [
+        ("TIPS/ReacherFixedTarget-v0", 10_000, 0.008, 500),
+        ("LunarLanderContinuous-v3", 20_000, 0.15, 500),
+    ],
+)
+def test_continuous_tasks_have_table_1_settings(env_id: str, n_e: int, e: float, n_a: int) -> None:
+    preset = presets.get(env_id)
+    assert preset.wrapper == {
+        "error_constant": e,
+        "n_action_samples": n_a,
+        "n_exploration_steps": n_e,
+        "t_update": 10,
+        "fdm_hidden": (64, 64),
+        "policy_hidden": (32, 32),
+        "learning_rate": 0.005,
+        "batch_size": 32,
+    }
+    low, high = preset.return_range
+    assert low < high
+
+
+def test_reacher_target_is_fixed_and_its_fingertip_coordinates_are_the_tips() -> None:
+    from tips_gym.envs.reacher import TARGET
+
+    env = gym.make("TIPS/ReacherFixedTarget-v0")
+    space = presets.get("TIPS/ReacherFixedTarget-v0").space()
+    starts = []
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        np.testing.assert_allclose(obs[4:6], TARGET)
+        tip = env.unwrapped.get_body_com("fingertip")[:2]  # type: ignore[attr-defined]
+        np.testing.assert_allclose(space(obs[None])[0], tip, atol=1e-9)
+        starts.append(obs[:4])
+    assert not np.allclose(starts[0], starts[1])  # the arm's start is still random
+    again, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(again[:4], starts[0])
+
+
+def test_reacher_torques_move_the_fingertip_within_one_step() -> None:
+    """Opposite torques move the tip apart by more than the teacher's threshold at once.
+
+    From the stretched start pose the tip moves tangentially (mostly in y); which
+    coordinate responds depends on the pose.
+    """
+    from tips_gym.feedback.lookahead import SimulatorLookahead
+
+    preset = presets.get("TIPS/ReacherFixedTarget-v0")
+    env = gym.make("TIPS/ReacherFixedTarget-v0")
+    space = preset.space()
+    for seed in range(3):
+        env.reset(seed=seed)
+        look = SimulatorLookahead(env)
+        for torque in ([1, 0], [0, 1]):
+            a = np.array(torque, np.float32)
+            apart = space(look(a)[None])[0] - space(look(-a)[None])[0]
+            assert np.linalg.norm(apart) > 10 * preset.teacher_threshold

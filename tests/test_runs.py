@@ -93,7 +93,12 @@ def test_teach_writes_a_complete_run_folder(taught_run: Path) -> None:
     checkpoint = load_checkpoint(taught_run / "checkpoint.pt")
     assert checkpoint["counters"]["episodes"] == 2
     described = {k: v for k, v in checkpoint["run"].items() if k != "feedback_state"}
-    assert described == {"env_id": "CartPole-v1", "teacher": "non_expert", "seed": 3}
+    assert described == {
+        "env_id": "CartPole-v1",
+        "teacher": "non_expert",
+        "seed": 3,
+        "method": "tips",
+    }
     assert checkpoint["run"]["feedback_state"]["steps"] == sum(int(r["steps"]) for r in rows)
 
     png = (taught_run / "learning_curve.png").read_bytes()

@@ -72,10 +72,15 @@ def constant_teacher(noise: NoiseModel | str, seed: int = 0, k: int = 1) -> Stat
 # --- the look-ahead -----------------------------------------------------------------------
 
 
+#: Scratch of MuJoCo's island solver: arena memory that every forward pass rewrites and
+#: that the Python bindings hand out as copies, so it cannot be written back.
+ISLAND_SCRATCH = {"dof_island", "iLD", "iM", "iM_colind", "map_dof2idof", "map_idof2dof"}
+
+
 def mjdata_arrays(data: mujoco.MjData) -> dict[str, np.ndarray]:
     out = {}
     for name in dir(data):
-        if name.startswith("_"):
+        if name.startswith("_") or name in ISLAND_SCRATCH:
             continue
         try:
             value = getattr(data, name)
@@ -570,3 +575,41 @@ def test_action_teacher_bad_arguments_raise() -> None:
     teacher = ActionTeacher(lambda obs: np.zeros(2), threshold=[0.1, 0.1, 0.1])
     with pytest.raises(ValueError, match="threshold"):
         teacher(None, np.ones(2), {})
+
+
+def test_target_teacher_gives_the_sign_of_the_experts_correction() -> None:
+    from tips_gym.feedback import TargetTeacher
+
+    teacher = TargetTeacher(
+        lambda obs: np.asarray(obs), lambda obs: 0, threshold=[0.1, 0.2], noise="expert"
+    )
+    assert teacher(np.array([0.5, -0.5]), None, {}).tolist() == [1, -1]
+    assert teacher(np.array([-0.05, 0.15]), None, {}).tolist() == [0, 0]
+    with pytest.raises(TypeError, match="corrections"):
+        TargetTeacher(None, lambda obs: 0, threshold=0.1)  # type: ignore[arg-type]
+
+
+def test_lunar_lander_teacher_follows_the_heuristics_targets() -> None:
+    from tips_gym import presets
+    from tips_gym.feedback import TargetTeacher
+
+    env = gym.make("LunarLanderContinuous-v3")
+    teacher = presets.make_teacher(env, "LunarLanderContinuous-v3", "expert", seed=0)
+    assert isinstance(teacher, TargetTeacher)
+    high = np.array([0.0, 1.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
+    tilted = np.array([0.0, 0.0, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0], dtype=np.float32)
+    assert teacher(high, None, {}).tolist() == [-1, 0]  # come down
+    assert teacher(tilted, None, {}).tolist() == [0, -1]  # turn back upright
+
+
+def test_reacher_action_teacher_shares_the_expert() -> None:
+    import tips_gym  # noqa: F401
+    from tips_gym import presets
+    from tips_gym.experts import ReacherExpert
+
+    env = gym.make("TIPS/ReacherFixedTarget-v0")
+    obs, _ = env.reset(seed=0)
+    teacher = presets.make_action_teacher(env, "TIPS/ReacherFixedTarget-v0", "expert", seed=0)
+    expert = ReacherExpert()(obs)
+    h = teacher(obs, expert - 0.5, {})
+    assert h.tolist() == [1, 1]

@@ -33,6 +33,12 @@ def _parser() -> argparse.ArgumentParser:
         "(default: keyboard when a display exists and no --teacher is named, else teacher)",
     )
     teach.add_argument(
+        "--method",
+        choices=("tips", "dcoach"),
+        default=None,
+        help="tips (feedback in state space, default) or dcoach (feedback in action space)",
+    )
+    teach.add_argument(
         "--teacher",
         choices=TEACHERS,
         default=None,
@@ -96,7 +102,28 @@ def _parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="measure the wrapper's own time per step")
     bench.add_argument("--out", default="bench.json", help="JSON file (default bench.json)")
-    bench.add_argument("--steps", type=int, default=2000, help="steps per configuration")
+    bench.add_argument(
+        "--steps", type=int, default=None, help="steps per configuration (default 2000)"
+    )
+    bench.add_argument(
+        "--envs",
+        nargs="+",
+        metavar="ENV_ID",
+        help="time these environments' own steps instead, without rendering "
+        "(default out: bench-envs.json; --steps default 300)",
+    )
+    bench.add_argument(
+        "--selection",
+        action="store_true",
+        help="benchmark the action selectors on a known model instead "
+        "(default out: bench-selection.json)",
+    )
+    bench.add_argument(
+        "--problems",
+        type=int,
+        default=50,
+        help="with --selection: problems per action dimension (default 50)",
+    )
     return parser
 
 
@@ -131,7 +158,7 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.resume:
         given = [
             name
-            for name in ("env_id", "out", "teacher", "seed", "eval_episodes")
+            for name in ("env_id", "out", "teacher", "seed", "eval_episodes", "method")
             if getattr(args, name) is not None
         ]
         if given:
@@ -139,14 +166,15 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                 "ENV_ID" if n == "env_id" else "--" + n.replace("_", "-") for n in given
             )
             parser.error(f"--resume RUN keeps the run's own settings; drop {flags}")
-        source, window = _person(args, _run_env_id(args.resume), mode)
+        saved = _run_config(args.resume)
+        source, window = _person(args, saved["env_id"], mode, saved.get("method", "tips"))
         run = runs.resume(
             args.resume, episodes=args.episodes, feedback=source, window=window, quiet=args.quiet
         )
     else:
         if not args.env_id:
             parser.error("teach needs ENV_ID (or --resume RUN)")
-        source, window = _person(args, args.env_id, mode)
+        source, window = _person(args, args.env_id, mode, args.method or "tips")
         run = runs.teach(
             args.env_id,
             teacher=mode if source is not None else args.teacher or "non_expert",
@@ -156,6 +184,7 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             eval_episodes=args.eval_episodes or 0,
             feedback=source,
             window=window,
+            method=args.method or "tips",
             quiet=args.quiet,
         )
     if window is not None:
@@ -197,14 +226,17 @@ def _has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-def _run_env_id(run: str) -> str:
+def _run_config(run: str) -> dict[str, Any]:
     from tips_gym import runs
 
-    return str(runs.read_config(run)["env_id"])
+    return runs.read_config(run)
 
 
-def _person(args: argparse.Namespace, env_id: str, mode: str) -> tuple[Any, Any]:
-    """The person's input source and the teaching window, or (None, None) for a teacher."""
+def _person(args: argparse.Namespace, env_id: str, mode: str, method: str) -> tuple[Any, Any]:
+    """The person's input source and the teaching window, or (None, None) for a teacher.
+
+    For D-COACH the keys act on the action's dimensions instead of the feedback space.
+    """
     if mode == "teacher":
         return None, None
     from tips_gym import presets
@@ -212,6 +244,12 @@ def _person(args: argparse.Namespace, env_id: str, mode: str) -> tuple[Any, Any]
 
     preset = presets.get(env_id)
     names = preset.space().names
+    if method == "dcoach":
+        from tips_gym.feedback.teleop import action_names
+
+        env = preset.make_env()
+        names = tuple(action_names(env.action_space))
+        env.close()
     if mode == "keyboard":
         from tips_gym.feedback.keyboard import KeyboardFeedback
 
@@ -275,11 +313,38 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
+    if args.envs:
+        return _bench_envs(args)
+    if args.selection:
+        return _bench_selection(args)
     from tips_gym import bench
 
-    result = bench.run_benchmark(steps=args.steps, out=args.out)
+    result = bench.run_benchmark(steps=2000 if args.steps is None else args.steps, out=args.out)
     print(bench.format_table(result))
     print(f"written to {args.out}")
+    return 0
+
+
+def _bench_selection(args: argparse.Namespace) -> int:
+    from tips_gym import selection_bench
+
+    if args.problems < 1:
+        raise ValueError(f"--problems must be at least 1, got {args.problems}")
+    out = "bench-selection.json" if args.out == "bench.json" else args.out
+    result = selection_bench.run_benchmark(problems=args.problems, out=out)
+    print(selection_bench.format_table(result))
+    print(f"written to {out}")
+    return 0
+
+
+def _bench_envs(args: argparse.Namespace) -> int:
+    from tips_gym import env_bench
+
+    steps = 300 if args.steps is None else args.steps
+    out = "bench-envs.json" if args.out == "bench.json" else args.out
+    records = env_bench.time_envs(args.envs, steps=steps, out=out)
+    print(env_bench.format_table(records))
+    print(f"written to {out}")
     return 0
 
 

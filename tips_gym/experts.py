@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-__all__ = ["CartPoleExpert", "CartPoleParameters"]
+__all__ = ["CartPoleExpert", "CartPoleParameters", "LunarLanderExpert", "ReacherExpert"]
 
 
 @dataclass(frozen=True)
@@ -150,3 +150,96 @@ class CartPoleExpert:
 
     def __repr__(self) -> str:
         return f"CartPoleExpert(gain={np.round(self.gain, 3).tolist()})"
+
+
+class ReacherExpert:
+    """A joint-space PD controller for Reacher that puts the fingertip on the target.
+
+    Two-link inverse kinematics (link lengths 0.1 m and 0.11 m, elbow chosen nearest
+    the current one) gives the joint angles that place the fingertip on the target
+    read from the observation; the torque is ``kp (q* - q) - kd q'``, clipped to the
+    action bounds.
+
+    Args:
+        kp: Proportional gain (torque per radian).
+        kd: Derivative gain (torque per radian per second).
+
+    Example:
+        >>> import numpy as np
+        >>> q = np.zeros(2)  # arm stretched along +x, target straight above the shoulder
+        >>> obs = np.r_[np.cos(q), np.sin(q), 0.0, 0.15, 0.0, 0.0, 0.21, -0.15]
+        >>> bool(ReacherExpert()(obs)[0] > 0)  # turn the shoulder anticlockwise
+        True
+
+    """
+
+    links = (0.1, 0.11)
+
+    def __init__(self, kp: float = 0.3, kd: float = 0.05) -> None:
+        if not (kp > 0 and kd >= 0):
+            raise ValueError(f"kp must be > 0 and kd >= 0, got kp={kp!r}, kd={kd!r}")
+        self.kp, self.kd = float(kp), float(kd)
+
+    def joint_targets(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The current joint angles and those that put the fingertip on the target."""
+        obs = np.asarray(obs, dtype=np.float64)
+        if obs.shape != (10,):
+            raise ValueError(
+                f"ReacherExpert takes one Reacher observation of shape (10,), got {obs.shape}"
+            )
+        q = np.arctan2(obs[2:4], obs[0:2])
+        x, y = obs[4:6]
+        l1, l2 = self.links
+        cos_elbow = np.clip((x * x + y * y - l1 * l1 - l2 * l2) / (2 * l1 * l2), -1.0, 1.0)
+        elbow = np.arccos(cos_elbow) * (1.0 if q[1] >= 0 else -1.0)
+        shoulder = np.arctan2(y, x) - np.arctan2(l2 * np.sin(elbow), l1 + l2 * np.cos(elbow))
+        return q, np.array([shoulder, elbow])
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """The torques, in ``[-1, 1]``, for one observation."""
+        q, target = self.joint_targets(obs)
+        error = np.angle(np.exp(1j * (target - q)))  # wrapped to (-pi, pi]
+        torque = self.kp * error - self.kd * np.asarray(obs, dtype=np.float64)[6:8]
+        return np.clip(torque, -1.0, 1.0).astype(np.float32)
+
+
+class LunarLanderExpert:
+    """Gymnasium's heuristic lander for ``LunarLanderContinuous-v3``, with its targets.
+
+    The heuristic steers the lander's angle toward ``angle_target`` (pointing at the
+    pad, at most 0.4 rad) and its height toward ``hover_target`` (0.55 times the
+    horizontal offset); :meth:`corrections` returns the signed changes it asks for
+    (``hover_todo``, ``angle_todo``, damped by the velocities), which a simulated
+    state-space teacher turns into feedback on the vertical position and the angle.
+
+    Example:
+        >>> import numpy as np
+        >>> expert = LunarLanderExpert()
+        >>> obs = np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
+        >>> bool(expert.corrections(obs)[0] < 0)  # hovering above the pad: come down
+        True
+        >>> expert(obs).shape
+        (2,)
+
+    """
+
+    def corrections(self, obs: np.ndarray) -> np.ndarray:
+        """``(hover_todo, angle_todo)``: how the height and the angle should change."""
+        s = np.asarray(obs, dtype=np.float64)
+        if s.shape != (8,):
+            raise ValueError(
+                f"LunarLanderExpert takes one observation of shape (8,), got {s.shape}"
+            )
+        angle_target = np.clip(s[0] * 0.5 + s[2] * 1.0, -0.4, 0.4)
+        hover_target = 0.55 * abs(s[0])
+        angle_todo = (angle_target - s[4]) * 0.5 - s[5] * 1.0
+        hover_todo = (hover_target - s[1]) * 0.5 - s[3] * 0.5
+        if s[6] or s[7]:  # legs touch down: only slow the fall
+            angle_todo, hover_todo = 0.0, -s[3] * 0.5
+        return np.array([hover_todo, angle_todo])
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """The heuristic's action (main engine, side engines) in ``[-1, 1]``."""
+        hover_todo, angle_todo = self.corrections(obs)
+        action = np.array([hover_todo * 20 - 1, -angle_todo * 20])
+        return np.clip(action, -1.0, 1.0).astype(np.float32)

@@ -13,7 +13,16 @@ from tips_gym.feedback.base import FeedbackSource
 from tips_gym.feedback.lookahead import Lookahead
 from tips_gym.spaces import FeedbackSpace
 
-__all__ = ["Preset", "get", "make_teacher", "make_wrapper", "names", "register"]
+__all__ = [
+    "Preset",
+    "get",
+    "make_action_teacher",
+    "make_dcoach",
+    "make_teacher",
+    "make_wrapper",
+    "names",
+    "register",
+]
 
 
 @dataclass(frozen=True)
@@ -33,6 +42,11 @@ class Preset:
         lookahead: Builds the simulated teacher's look-ahead (``action -> next
             observation``, leaving the env as it was) from the env; default
             :class:`~tips_gym.feedback.lookahead.SimulatorLookahead`.
+        teacher: Builds the state-space teacher from ``(env, noise, seed)`` instead of a
+            :class:`~tips_gym.feedback.teachers.StateTeacher` with look-ahead (for experts
+            that compute their targets, such as the heuristic lander).
+        action_threshold: The action-space teacher's threshold (D-COACH).
+        dcoach_error_constant: D-COACH's ``e`` in action units (Box actions).
 
     """
 
@@ -46,10 +60,13 @@ class Preset:
     make_kwargs: dict[str, Any] = field(default_factory=dict)
     fps: float = 30.0
     lookahead: Callable[[gym.Env[Any, Any]], Lookahead] | None = None
+    teacher: Callable[[gym.Env[Any, Any], Any, Any], FeedbackSource] | None = None
+    action_threshold: float = 0.05
+    dcoach_error_constant: float = 0.5
 
-    def make_env(self, render_mode: str | None = None) -> gym.Env[Any, Any]:
-        """``gym.make`` of the task with the preset's keyword arguments."""
-        return gym.make(self.env_id, render_mode=render_mode, **self.make_kwargs)
+    def make_env(self, render_mode: str | None = None, **env_kwargs: Any) -> gym.Env[Any, Any]:
+        """``gym.make`` of the task with the preset's keyword arguments (and ``env_kwargs``)."""
+        return gym.make(self.env_id, render_mode=render_mode, **{**self.make_kwargs, **env_kwargs})
 
     def normalise(self, episode_return: float) -> float:
         """Map a return onto ``[0, 1]`` by the task's return range (not clipped)."""
@@ -91,6 +108,7 @@ _PRESETS: dict[str, Preset | str] = {
         expert=_cartpole_expert,
         teacher_threshold=0.01,
         fps=50.0,
+        action_threshold=0.5,
         notes=(
             "Table 1 of the paper. The feedback coordinate is the pole tip's horizontal "
             "velocity: Gymnasium integrates CartPole with explicit Euler, so the tip's "
@@ -118,6 +136,98 @@ def register(env_id: str, preset: Preset | str) -> None:
     if not isinstance(preset, Preset | str):
         raise ValueError(f"preset must be a Preset or 'module:function', got {preset!r}")
     _PRESETS[env_id] = preset
+
+
+def _reacher_space() -> FeedbackSpace:
+    from tips_gym.envs.reacher import fingertip
+
+    return FeedbackSpace(["fingertip_x", "fingertip_y"], fingertip)
+
+
+def _reacher_expert(env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
+    from tips_gym.experts import ReacherExpert
+
+    return ReacherExpert()
+
+
+def _lunar_lander_space() -> FeedbackSpace:
+    return FeedbackSpace.from_indices([1, 4], names=["vertical_position", "angle"])
+
+
+def _lunar_lander_expert(env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
+    from tips_gym.experts import LunarLanderExpert
+
+    return LunarLanderExpert()
+
+
+def _lunar_lander_teacher(env: gym.Env[Any, Any], noise: Any, seed: Any) -> FeedbackSource:
+    from tips_gym.experts import LunarLanderExpert
+    from tips_gym.feedback.teachers import TargetTeacher
+
+    expert = LunarLanderExpert()
+    return TargetTeacher(
+        expert.corrections, expert, threshold=_LUNAR_THRESHOLD, noise=noise, seed=seed, k=2
+    )
+
+
+#: The heuristic lander acts on corrections above 0.05 (its discrete version's rule).
+_LUNAR_THRESHOLD = 0.05
+
+_TABLE_1_CONTINUOUS = {
+    "t_update": 10,
+    "fdm_hidden": (64, 64),
+    "policy_hidden": (32, 32),
+    "learning_rate": 0.005,
+    "batch_size": 32,
+}
+
+_PRESETS["TIPS/ReacherFixedTarget-v0"] = Preset(
+    env_id="TIPS/ReacherFixedTarget-v0",
+    space=_reacher_space,
+    wrapper={
+        "error_constant": 0.008,
+        "n_action_samples": 500,
+        "n_exploration_steps": 10_000,
+        **_TABLE_1_CONTINUOUS,
+    },
+    return_range=(-7.4, -2.5),
+    expert=_reacher_expert,
+    teacher_threshold=0.0008,
+    fps=50.0,
+    action_threshold=0.05,
+    notes=(
+        "Table 1 of the paper. Feedback on the fingertip's x-y (target position plus the "
+        "observed fingertip offset). Candidates span the whole torque box [-1, 1]^2. "
+        "Return range: -7.4 is the mean return of leaving the arm alone (zero torque, "
+        "50 seeds), -2.5 that of the expert (ReacherExpert, 50 seeds: -2.45). The "
+        "teacher's threshold is a tenth of e: one step moves the fingertip by a few mm."
+    ),
+)
+
+_PRESETS["LunarLanderContinuous-v3"] = Preset(
+    env_id="LunarLanderContinuous-v3",
+    space=_lunar_lander_space,
+    wrapper={
+        "error_constant": 0.15,
+        "n_action_samples": 500,
+        "n_exploration_steps": 20_000,
+        **_TABLE_1_CONTINUOUS,
+    },
+    return_range=(-240.0, 285.0),
+    expert=_lunar_lander_expert,
+    teacher_threshold=_LUNAR_THRESHOLD,
+    fps=50.0,
+    teacher=_lunar_lander_teacher,
+    action_threshold=0.1,
+    notes=(
+        "Table 1 of the paper. Feedback on the vertical position and the angle "
+        "(observation entries 1 and 4). Box2D cannot be copied for a look-ahead, so the "
+        "state-space teacher follows the heuristic lander's own corrections toward its "
+        "hover height and angle (TargetTeacher). Return range: -240 is the mean return "
+        "of uniformly random actions, 285 that of the heuristic lander (30 seeds each: "
+        "-239 and 286)."
+    ),
+)
 
 
 def names() -> list[str]:
@@ -161,6 +271,8 @@ def make_teacher(
     from tips_gym.feedback.teachers import StateTeacher
 
     preset = get(env_id)
+    if preset.teacher is not None:
+        return preset.teacher(env, noise, seed)
     return StateTeacher(
         env,
         preset.expert(env),
@@ -172,6 +284,28 @@ def make_teacher(
     )
 
 
+def make_action_teacher(
+    env: gym.Env[Any, Any], env_id: str, noise: Any = "non_expert", seed: int | None = None
+) -> FeedbackSource:
+    """The task's simulated action-space teacher (for D-COACH), sharing expert and noise.
+
+    It gives ``sign(a* - a)`` per action dimension where the difference exceeds the
+    preset's ``action_threshold``; for CartPole's two actions, +1 asks for the push to
+    the right (action 1) and -1 for the push to the left (action 0).
+    """
+    from tips_gym.feedback.teachers import ActionTeacher
+
+    preset = get(env_id)
+    box = env.action_space if isinstance(env.action_space, gym.spaces.Box) else None
+    return ActionTeacher(
+        preset.expert(env),
+        threshold=preset.action_threshold,
+        noise=noise,
+        seed=seed,
+        action_space=box,
+    )
+
+
 def make_wrapper(
     env_id: str,
     teacher: Any = "non_expert",
@@ -179,6 +313,7 @@ def make_wrapper(
     seed: int = 0,
     feedback: FeedbackSource | None = None,
     render_mode: str | None = None,
+    env_kwargs: dict[str, Any] | None = None,
     **overrides: Any,
 ) -> Any:
     """A :class:`~tips_gym.TIPSWrapper` on ``gym.make(env_id)`` with the paper's settings.
@@ -191,14 +326,59 @@ def make_wrapper(
         seed: Seeds the wrapper; the teacher gets ``seed + 7919``.
         feedback: Another feedback source (a keyboard, a replayed log).
         render_mode: Passed to ``gym.make``.
+        env_kwargs: More keyword arguments of ``gym.make`` (e.g. ``{"character": "S"}``).
         **overrides: Replace preset wrapper settings.
 
     """
     from tips_gym.wrapper import TIPSWrapper
 
     preset = get(env_id)
-    env = preset.make_env(render_mode)
+    env = preset.make_env(render_mode, **(env_kwargs or {}))
     if feedback is None:
         feedback = make_teacher(env, env_id, teacher, seed=seed + 7919)
     kwargs = {**preset.wrapper, **overrides}
     return TIPSWrapper(env, feedback, preset.space(), seed=seed, **kwargs)
+
+
+def make_dcoach(
+    env_id: str,
+    teacher: Any = "non_expert",
+    *,
+    seed: int = 0,
+    feedback: FeedbackSource | None = None,
+    render_mode: str | None = None,
+    **overrides: Any,
+) -> Any:
+    """A :class:`~tips_gym.dcoach.DCOACHWrapper` with the task's policy settings.
+
+    The policy's size, learning rate, batch size and ``T_update`` are TIPS's (Table 1);
+    the simulated teacher is :func:`make_action_teacher`, with the same expert, noise and
+    seed offset as TIPS's teacher; the input statistics come from as many random steps
+    as TIPS explores.
+
+    Args:
+        env_id: An id from :func:`names`.
+        teacher: The action-space teacher's noise preset; ignored when ``feedback`` is given.
+        seed: Seeds the wrapper; the teacher gets ``seed + 7919``.
+        feedback: Another source with one coordinate per action dimension.
+        render_mode: Passed to ``gym.make``.
+        **overrides: Replace D-COACH settings.
+
+    """
+    from tips_gym.dcoach import DCOACHWrapper
+
+    preset = get(env_id)
+    env = preset.make_env(render_mode)
+    if feedback is None:
+        feedback = make_action_teacher(env, env_id, teacher, seed=seed + 7919)
+    table = preset.wrapper
+    kwargs: dict[str, Any] = {
+        "error_constant": preset.dcoach_error_constant,
+        "policy_hidden": table["policy_hidden"],
+        "learning_rate": table["learning_rate"],
+        "batch_size": table["batch_size"],
+        "t_update": table["t_update"],
+        "n_normalisation_steps": table["n_exploration_steps"],
+        **overrides,
+    }
+    return DCOACHWrapper(env, feedback, seed=seed, **kwargs)

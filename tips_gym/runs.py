@@ -31,6 +31,7 @@ if TYPE_CHECKING:
     from tips_gym.session import TeachingWindow
 
 __all__ = [
+    "METHODS",
     "METRICS",
     "compare_metrics",
     "evaluate",
@@ -42,6 +43,9 @@ __all__ = [
     "resume",
     "teach",
 ]
+
+#: Learning methods a run can use: TIPS (state space) and D-COACH (action space).
+METHODS = ("tips", "dcoach")
 
 CONFIG, METRICS_FILE, LOG, CHECKPOINT, FIGURE = (
     "config.json",
@@ -72,6 +76,7 @@ def teach(
     eval_episodes: int = 0,
     feedback: FeedbackSource | None = None,
     window: TeachingWindow | None = None,
+    method: str = "tips",
     quiet: bool = False,
     echo: Callable[[str], None] | None = None,
 ) -> Path:
@@ -88,6 +93,8 @@ def teach(
         feedback: Another feedback source instead of the simulated teacher.
         window: A :class:`~tips_gym.session.TeachingWindow` to teach in (a person's
             input); the env then renders ``rgb_array`` frames into it.
+        method: ``"tips"`` (feedback in state space) or ``"dcoach"`` (feedback in action
+            space, :class:`~tips_gym.dcoach.DCOACHWrapper`, with the action-space teacher).
         quiet: No progress bars.
         echo: Where episode lines go (default: above the progress bar).
 
@@ -97,29 +104,27 @@ def teach(
     """
     _check_positive("episodes", episodes)
     _check_positive("eval_episodes", eval_episodes, minimum=0)
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")
     preset = presets.get(env_id)
-    run = Path(out) if out is not None else Path("runs") / f"{_slug(env_id)}-{teacher}-seed{seed}"
+    name = f"{_slug(env_id)}-{'' if method == 'tips' else method + '-'}{teacher}-seed{seed}"
+    run = Path(out) if out is not None else Path("runs") / name
     if (run / CONFIG).exists() or (run / CHECKPOINT).exists():
         raise ValueError(
             f"{run} already holds a run; continue it with `tips-gym teach --resume {run}` "
             "or choose another --out"
         )
     run.mkdir(parents=True, exist_ok=True)
-    wrapper = presets.make_wrapper(
-        env_id,
-        teacher,
-        seed=seed,
-        feedback=feedback,
-        render_mode="rgb_array" if window is not None else None,
-        progress=not quiet,
-    )
+    render_mode = "rgb_array" if window is not None else None
+    wrapper = _make_wrapper(method, env_id, teacher, seed, feedback, render_mode, quiet)
     config = {
         "env_id": env_id,
+        "method": method,
         "teacher": teacher if feedback is None else type(feedback).__name__,
         "episodes": episodes,
         "seed": seed,
         "eval_episodes": eval_episodes,
-        "feedback_space": list(wrapper.space.names),
+        "feedback_space": list(_feedback_names(wrapper)),
         "return_range": list(preset.return_range),
         "wrapper": wrapper.config,
         "tips_gym_version": _version(),
@@ -156,19 +161,15 @@ def resume(
         config["episodes"] = episodes
         _write_json(run / CONFIG, config)
     env_id = config["env_id"]
+    method = str(config.get("method", "tips"))
     render_mode = "rgb_array" if window is not None else None
     if not (run / CHECKPOINT).exists():
         if feedback is None and config["teacher"] not in NOISE_PRESETS:
             raise ValueError(
                 f"{run} was taught with {config['teacher']}; pass that feedback source to resume it"
             )
-        wrapper = presets.make_wrapper(
-            env_id,
-            config["teacher"],
-            seed=config["seed"],
-            feedback=feedback,
-            render_mode=render_mode,
-            progress=not quiet,
+        wrapper = _make_wrapper(
+            method, env_id, config["teacher"], config["seed"], feedback, render_mode, quiet
         )
         return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window)
     saved = load_checkpoint(run / CHECKPOINT)
@@ -178,10 +179,18 @@ def resume(
             f"{run} was taught with {config['teacher']}, not a simulated teacher; pass that "
             f"feedback source to resume it (e.g. a ReplayFeedback with first_episode={done})"
         )
+    feedback_state = saved.get("run", {}).get("feedback_state")
+    if method == "dcoach":
+        dcoach = _make_wrapper(
+            method, env_id, config["teacher"], config["seed"], feedback, render_mode, quiet
+        )
+        if feedback is None and feedback_state is not None:
+            dcoach.feedback.load_state_dict(feedback_state)
+        dcoach.load_state_dict(saved)
+        return _loop(run, dcoach, config, start=done, quiet=quiet, echo=echo, window=window)
     env = presets.get(env_id).make_env(render_mode)
     if feedback is None:
         feedback = presets.make_teacher(env, env_id, config["teacher"], seed=config["seed"] + 7919)
-        feedback_state = saved.get("run", {}).get("feedback_state")
         if feedback_state is not None:
             feedback.load_state_dict(feedback_state)  # type: ignore[attr-defined]
     wrapper = TIPSWrapper.load(
@@ -227,6 +236,7 @@ def replay(
         out=out,
         eval_episodes=int(config.get("eval_episodes", 0)),
         feedback=ReplayFeedback(run / LOG),
+        method=str(config.get("method", "tips")),
         quiet=quiet,
         echo=echo,
     )
@@ -271,7 +281,7 @@ def _loop(
     """Teach episodes ``start .. config['episodes'] - 1``, checkpointing after each."""
     preset = presets.get(config["env_id"])
     metrics = _Metrics(run / METRICS_FILE, keep=start)
-    log = FeedbackLog(run / LOG, wrapper.space.names)
+    log = FeedbackLog(run / LOG, _feedback_names(wrapper))
     log.truncate(start)
     say = echo or tqdm.write
     total = config["episodes"]
@@ -406,6 +416,13 @@ def load_run(path: str | os.PathLike[str]) -> tuple[TIPSWrapper, dict[str, Any]]
     if not isinstance(info, dict) or "env_id" not in info:
         raise CheckpointError(f"checkpoint {checkpoint} does not say which env it was made on")
     env_id = str(info["env_id"])
+    if info.get("method") == "dcoach":
+        saved = load_checkpoint(checkpoint)
+        action = saved["spaces"]["action"]
+        k = 1 if action["type"] == "Discrete" else int(np.prod(action["shape"]))
+        dcoach = presets.make_dcoach(env_id, feedback=NoFeedback(k))
+        dcoach.load_state_dict(saved)
+        return dcoach, {**info, "checkpoint": str(checkpoint)}
     space = presets.get(env_id).space()
     wrapper = TIPSWrapper.load(
         checkpoint, presets.get(env_id).make_env(), NoFeedback(space.k), space, progress=False
@@ -515,10 +532,35 @@ def _cell(value: Any) -> Any:
 def _checkpoint(wrapper: TIPSWrapper, config: dict[str, Any]) -> dict[str, Any]:
     """The wrapper's state, the run's description and, if it has one, the source's state."""
     run = {key: config[key] for key in ("env_id", "teacher", "seed")}
+    run["method"] = config.get("method", "tips")
     source_state = getattr(wrapper.feedback, "state_dict", None)
     if callable(source_state):
         run["feedback_state"] = source_state()
     return {**wrapper.state_dict(), "run": run}
+
+
+def _make_wrapper(
+    method: str,
+    env_id: str,
+    teacher: str,
+    seed: int,
+    feedback: FeedbackSource | None,
+    render_mode: str | None,
+    quiet: bool,
+) -> Any:
+    """The method's wrapper with the task's preset (and its simulated teacher)."""
+    if method == "dcoach":
+        return presets.make_dcoach(
+            env_id, teacher, seed=seed, feedback=feedback, render_mode=render_mode
+        )
+    return presets.make_wrapper(
+        env_id, teacher, seed=seed, feedback=feedback, render_mode=render_mode, progress=not quiet
+    )
+
+
+def _feedback_names(wrapper: Any) -> tuple[str, ...]:
+    names = getattr(wrapper, "feedback_names", None)
+    return tuple(names) if names is not None else tuple(wrapper.space.names)
 
 
 def read_config(run: str | os.PathLike[str]) -> dict[str, Any]:

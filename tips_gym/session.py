@@ -150,6 +150,9 @@ class TeachingWindow:
         """Open the window (the first draw does it too)."""
         if self._screen is not None:
             return
+        # The window is a software surface. SDL would otherwise present it through
+        # OpenGL, which crashes beside MuJoCo's OSMesa context (MUJOCO_GL=osmesa).
+        os.environ.setdefault("SDL_FRAMEBUFFER_ACCELERATION", "0")
         import pygame
 
         pygame.display.init()

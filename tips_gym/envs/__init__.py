@@ -12,8 +12,23 @@ from gymnasium.envs.registration import register, registry
 
 from tips_gym import presets
 
-_ENVS: list[tuple[str, str, str]] = [
+_ENVS = [
     # (id, entry point, preset entry point)
+    (
+        "TIPS/IiwaFishing-v0",
+        "tips_gym.envs.fishing:IiwaFishingEnv",
+        "tips_gym.envs.fishing:preset",
+    ),
+    (
+        "TIPS/IiwaLaserDrawing-v0",
+        "tips_gym.envs.laser_drawing:IiwaLaserDrawingEnv",
+        "tips_gym.envs.laser_drawing:preset",
+    ),
+    (
+        "TIPS/IiwaReach-v0",
+        "tips_gym.envs.reach:IiwaReachEnv",
+        "tips_gym.envs.reach:preset",
+    ),
 ]
 
 for _id, _entry_point, _preset in _ENVS:
@@ -21,3 +36,14 @@ for _id, _entry_point, _preset in _ENVS:
         register(id=_id, entry_point=_entry_point)
         presets.register(_id, _preset)
 
+# Gymnasium MuJoCo tasks changed for the paper; the preset lives in tips_gym.presets.
+if "TIPS/ReacherFixedTarget-v0" not in registry:
+    register(
+        id="TIPS/ReacherFixedTarget-v0",
+        entry_point="tips_gym.envs.reacher:ReacherFixedTargetEnv",
+        max_episode_steps=50,
+    )
+
+# Presets for other packages' ids (registered there, not here).
+if "FetchReach-v4" not in presets._PRESETS:
+    presets.register("FetchReach-v4", "tips_gym.envs.fetch_reach:preset")

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 from tips_gym.feedback.base import Control, FeedbackSource, NoFeedback, check_feedback
 from tips_gym.feedback.replay import FeedbackLog, ReplayFeedback, read_log
-from tips_gym.feedback.teachers import NOISE_PRESETS, ActionTeacher, NoiseModel, StateTeacher
+from tips_gym.feedback.teachers import (
+    NOISE_PRESETS,
+    ActionTeacher,
+    NoiseModel,
+    StateTeacher,
+    TargetTeacher,
+)
 
 __all__ = [
     "NOISE_PRESETS",
@@ -16,6 +22,7 @@ __all__ = [
     "NoiseModel",
     "ReplayFeedback",
     "StateTeacher",
+    "TargetTeacher",
     "check_feedback",
     "read_log",
 ]

@@ -24,7 +24,14 @@ from gymnasium import spaces
 from tips_gym.feedback.lookahead import Lookahead, SimulatorLookahead
 from tips_gym.spaces import FeedbackSpace, batch_of_one
 
-__all__ = ["NOISE_PRESETS", "ActionTeacher", "NoiseModel", "StateTeacher", "resolve_noise"]
+__all__ = [
+    "NOISE_PRESETS",
+    "ActionTeacher",
+    "NoiseModel",
+    "StateTeacher",
+    "TargetTeacher",
+    "resolve_noise",
+]
 
 Expert = Callable[[Any], Any]
 
@@ -366,3 +373,53 @@ class ActionTeacher(_NoisyTeacher):
                 f"has {agent_action.size}; both must have the action space's shape"
             )
         return self._deliver(expert_action - agent_action)
+
+
+class TargetTeacher(_NoisyTeacher):
+    """A simulated state-space teacher whose expert says where the state should go.
+
+    Some experts compute the change they want directly: Gymnasium's heuristic lander
+    steers toward a hover height and an angle. This teacher gives
+    ``h_i = sign(c_i)`` for the expert's correction ``c = corrections(obs)`` where
+    ``|c_i| > threshold_i``, through the same noise pipeline as :class:`StateTeacher`;
+    it needs no look-ahead.
+
+    Args:
+        corrections: A callable ``obs -> (k,)`` signed changes of the feedback
+            coordinates the expert asks for.
+        expert: The expert's ``obs -> action`` (kept for the action-space teacher and
+            tele-operation that share it).
+        threshold: Corrections at most this are not given: a scalar or shape ``(k,)``.
+        noise: A preset name from :data:`NOISE_PRESETS` or a :class:`NoiseModel`.
+        seed: Seeds the noise RNG.
+        k: The number of feedback coordinates, if known up front.
+
+    Example:
+        >>> import numpy as np
+        >>> teacher = TargetTeacher(lambda obs: np.array([0.3, -0.01]), lambda obs: 0,
+        ...                         threshold=0.05, noise="expert")
+        >>> teacher(None, 0, {}).tolist()
+        [1, 0]
+
+    """
+
+    def __init__(
+        self,
+        corrections: Callable[[Any], Any],
+        expert: Expert,
+        *,
+        threshold: Any,
+        noise: str | NoiseModel = "non_expert",
+        seed: Any = None,
+        k: int | None = None,
+    ) -> None:
+        if not callable(corrections):
+            raise TypeError(
+                f"corrections must be a callable obs -> (k,) array, got {corrections!r}"
+            )
+        super().__init__(expert, threshold, noise, seed, k=k)
+        self.corrections = corrections
+
+    def __call__(self, obs: Any, action: Any, info: dict[str, Any]) -> np.ndarray:
+        """Feedback ``h`` (int8, shape ``(k,)``) toward the expert's targets."""
+        return self._deliver(np.asarray(self.corrections(obs), dtype=np.float64).ravel())
