@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes.util
 import os
+import signal
 from pathlib import Path
 
 import pytest
@@ -23,6 +24,11 @@ for _name, _value in {
     os.environ.setdefault(_name, _value)
 
 torch.set_num_threads(1)
+
+# A test run started in the background (`cmd &` in a script) inherits SIGINT ignored,
+# and so would every tips-gym process it starts: the Ctrl-C tests need Python's handler.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 TAUGHT_SEED = 3
 TAUGHT_EPISODES = 2
