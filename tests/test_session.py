@@ -216,3 +216,15 @@ def test_replay_reports_a_run_it_does_not_reproduce(taught_run: Path, tmp_path: 
 def test_a_simulated_teachers_run_replays_exactly(taught_run: Path, tmp_path: Path) -> None:
     _, differences = runs.replay(taught_run, out=tmp_path / "replay", quiet=True)
     assert differences == []
+
+
+def test_a_window_session_resumes_with_the_same_input(tmp_path: Path) -> None:
+    run, _ = teach_in_window(tmp_path, {(0, 1): [key(pygame.KEYDOWN, pygame.K_RIGHT)]})
+    with pytest.raises(ValueError, match="pass that feedback source"):
+        runs.resume(run, episodes=3, quiet=True)
+    source = KeyboardFeedback(presets.get("CartPole-v1").space().names)
+    window = ScheduledWindow({}, source=source, fps=240, countdown=0)
+    runs.resume(run, episodes=3, feedback=source, window=window, quiet=True)
+    rows = list(csv.DictReader((run / runs.METRICS_FILE).open()))
+    assert [int(r["episode"]) for r in rows] == [0, 1, 2]
+    assert sum(1 for e in trace(run) if e["event"] == "summary") == 2  # one per session
