@@ -22,6 +22,7 @@ from tips_gym.buffers import DemonstrationBuffer
 from tips_gym.feedback.base import Control, FeedbackSource, check_feedback
 from tips_gym.learners import PolicyLearner
 from tips_gym.models import Policy
+from tips_gym.wrapper import _check_source
 
 __all__ = ["DCOACHWrapper"]
 
@@ -86,13 +87,7 @@ class DCOACHWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
         gym.Wrapper.__init__(self, env)
         if not isinstance(env.observation_space, spaces.Box):
             raise TypeError(f"DCOACHWrapper takes Box observations, got {env.observation_space}")
-        missing = [
-            n for n in ("reset", "__call__", "close") if not callable(getattr(feedback, n, None))
-        ]
-        if missing:
-            raise TypeError(
-                f"feedback must be a FeedbackSource; {type(feedback).__name__} lacks {missing}"
-            )
+        _check_source(feedback)
         self._codec = make_codec(env.action_space)
         self._k = 1 if self._codec.discrete else self._codec.raw_dim
         self._error = _error_constant(error_constant, self._k)

@@ -44,7 +44,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-__all__ = ["RobosuiteEnv"]
+__all__ = ["RobosuiteEnv", "lookahead_of"]
 
 #: What a look-ahead saves and restores: everything that mj_step integrates from.
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -239,3 +239,16 @@ class RobosuiteEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def lookahead_of(env: gym.Env[Any, Any]) -> Any:
+    """The exact look-ahead of a (wrapped) :class:`RobosuiteEnv`, for a preset's teacher.
+
+    Raises:
+        TypeError: When ``env`` is not a robosuite task behind this adapter.
+
+    """
+    unwrapped = env.unwrapped
+    if not isinstance(unwrapped, RobosuiteEnv):
+        raise TypeError(f"a robosuite look-ahead needs a RobosuiteEnv, got {env!r}")
+    return unwrapped.lookahead

@@ -35,9 +35,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from tips_gym.envs.adapter import RobosuiteEnv
+from tips_gym.envs.adapter import RobosuiteEnv, lookahead_of
 from tips_gym.envs.iiwa import IiwaPlanarJointEnv
-from tips_gym.feedback.lookahead import Lookahead
 from tips_gym.presets import Preset
 from tips_gym.spaces import FeedbackSpace
 
@@ -442,13 +441,6 @@ def _expert(env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
     return FishingExpert(env)
 
 
-def _lookahead(env: gym.Env[Any, Any]) -> Lookahead:
-    unwrapped = env.unwrapped
-    if not isinstance(unwrapped, IiwaFishingEnv):
-        raise TypeError(f"the fishing look-ahead needs a TIPS/IiwaFishing-v0 env, got {env!r}")
-    return unwrapped.lookahead
-
-
 def preset() -> Preset:
     """The TIPS settings of ``TIPS/IiwaFishing-v0`` (paper Table 1)."""
     return Preset(
@@ -468,7 +460,7 @@ def preset() -> Preset:
         expert=_expert,
         teacher_threshold=TEACHER_THRESHOLD,
         fps=10.0,
-        lookahead=_lookahead,
+        lookahead=lookahead_of,
         notes=(
             "Table 1 of the paper. Feedback on the end effector's x and z (observation "
             "entries 8 and 9). The simulated teacher looks ahead exactly (the adapter steps "

@@ -30,10 +30,9 @@ import mujoco
 import numpy as np
 from scipy.spatial.distance import directed_hausdorff
 
-from tips_gym.envs.adapter import RobosuiteEnv
+from tips_gym.envs.adapter import RobosuiteEnv, lookahead_of
 from tips_gym.envs.characters import CHARACTERS, character_path, resample
 from tips_gym.envs.iiwa import IiwaPlanarJointEnv
-from tips_gym.feedback.lookahead import Lookahead
 
 __all__ = [
     "IiwaLaserDrawing",
@@ -436,10 +435,6 @@ def _expert(env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
     return LaserDrawingExpert(env)
 
 
-def _lookahead(env: gym.Env[Any, Any]) -> Lookahead:
-    return env.unwrapped.lookahead  # type: ignore[attr-defined]
-
-
 def preset() -> Any:
     """The TIPS preset of ``TIPS/IiwaLaserDrawing-v0`` (Table 1 settings)."""
     from tips_gym.presets import Preset
@@ -461,7 +456,7 @@ def preset() -> Any:
         expert=_expert,
         teacher_threshold=0.005,
         fps=10.0,
-        lookahead=_lookahead,
+        lookahead=lookahead_of,
         notes=(
             "Table 1 of the paper. Feedback coordinates: the laser point's x-y on the board "
             "(m). The observation carries the phase t/50, so that a state-feedback policy "

@@ -22,9 +22,8 @@ import mujoco
 import numpy as np
 from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
 
-from tips_gym.envs.adapter import RobosuiteEnv
+from tips_gym.envs.adapter import RobosuiteEnv, lookahead_of
 from tips_gym.envs.iiwa import N_JOINTS, IiwaPlanarJointEnv
-from tips_gym.feedback.lookahead import Lookahead
 from tips_gym.presets import Preset
 from tips_gym.spaces import FeedbackSpace
 
@@ -207,13 +206,6 @@ def _expert(env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
     return ReachExpert(env)
 
 
-def _lookahead(env: gym.Env[Any, Any]) -> Lookahead:
-    unwrapped = env.unwrapped
-    if not isinstance(unwrapped, IiwaReachEnv):
-        raise TypeError(f"the reach look-ahead needs a TIPS/IiwaReach-v0 env, got {env!r}")
-    return unwrapped.lookahead
-
-
 def preset() -> Preset:
     """The TIPS settings of ``TIPS/IiwaReach-v0`` (chosen here; not in the paper)."""
     return Preset(
@@ -234,7 +226,7 @@ def preset() -> Preset:
         expert=_expert,
         teacher_threshold=0.001,
         fps=10.0,
-        lookahead=_lookahead,
+        lookahead=lookahead_of,
         notes=(
             "Not in the paper: all seven joint velocities as the action, feedback on the end "
             "effector's x-y-z (observation entries 14-16), an error constant of 3 cm, CEM "
