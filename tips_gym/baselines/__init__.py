@@ -1,0 +1,1 @@
+"""The paper's comparisons: tele-operation, behavioural cloning and GAIL."""

@@ -1,0 +1,1 @@
+"""Studies that reproduce the paper's comparisons: jobs, backends, tables and figures."""
