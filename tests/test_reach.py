@@ -21,13 +21,14 @@ def env():
 
 
 def test_spaces_and_seeded_targets(env):
-    assert env.action_space.shape == (7,) and env.observation_space.shape == (20,)
+    assert env.action_space.shape == (7,) and env.observation_space.shape == (23,)
     first, _ = env.reset(seed=3)
     again, _ = env.reset(seed=3)
     other, _ = env.reset(seed=4)
     np.testing.assert_array_equal(first, again)
     assert not np.allclose(first[17:20], other[17:20])  # the target is drawn per reset
     assert env.observation_space.contains(first)
+    np.testing.assert_allclose(first[20:23], first[17:20] - first[14:17], atol=1e-6)
 
 
 def test_all_seven_joints_move(env):

@@ -192,3 +192,41 @@ def test_cli_bench_selection(tmp_path, capsys, monkeypatch):
     printed = capsys.readouterr().out
     assert "| 2 | cem |" in printed and out.exists()
     assert main(["bench", "--selection", "--problems", "0"]) == 2
+
+
+@pytest.mark.parametrize("name", ["uniform", "cem", "gradient"])
+def test_proximity_picks_the_realising_action_nearest_the_reference(name):
+    # Coordinate 0 is (a0 + a1) / 2: every action on the line a0 + a1 = 0.5 realises it.
+    B = np.zeros((3, 2))
+    B[0] = [0.5, 0.5]
+    fdm, obs, desired = linear_fdm(B), torch.zeros(1, 3), np.array([0.25])
+    # Points off the line whose nearest point on it lies inside the box.
+    references = [torch.tensor(r) for r in ([0.9, -0.4], [-0.5, 0.6], [0.2, 0.5], [0.7, 0.1])]
+    distance = {}
+    for weight in (0.0, 0.05):
+        select = make_selector(
+            name, box(2), columns(0), torch.Generator().manual_seed(0), n_samples=2000,
+            proximity_weight=weight, differentiable=differentiable((0,)),
+        )
+        gaps = []
+        for reference in references:
+            selection = select(fdm, obs, desired, reference)
+            assert selection.error < 0.02
+            nearest = reference.numpy() + (0.5 - reference.numpy().sum()) / 2
+            gaps.append(np.linalg.norm(selection.action - nearest))
+        distance[weight] = float(np.mean(gaps))
+    assert distance[0.05] < 0.15
+    assert distance[0.05] < 0.5 * distance[0.0]
+
+
+def test_wrapper_rejects_a_negative_proximity_weight():
+    import gymnasium as gym
+
+    from tips_gym import TIPSWrapper
+    from tips_gym.feedback.base import NoFeedback
+
+    with pytest.raises(ValueError, match="proximity_weight must be a finite number >= 0"):
+        TIPSWrapper(
+            gym.make("Pendulum-v1"), NoFeedback(1), FeedbackSpace.from_indices([0]),
+            proximity_weight=-1.0,
+        )

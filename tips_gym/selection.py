@@ -10,7 +10,17 @@ member ``k`` predicts at the last step,
   the error constant: the paper's objective);
 * the **disagreement** is ``‖std_k g_k‖`` (population std per coordinate, then the
   Euclidean norm: the same units as the error); it is ``NaN`` for a single model;
-* the selector minimises ``error + uncertainty_weight · disagreement``.
+* the **proximity** is ``‖a − a_ref‖``, the distance (in the action box scaled to
+  ``[-1, 1]``) of the candidate from a reference action, the agent's own action when
+  the wrapper selects;
+* the selector minimises
+  ``error + uncertainty_weight · disagreement + proximity_weight · proximity``.
+
+With redundant actions (more action dimensions than feedback coordinates, as seven
+joints for an end effector's x-y-z) many actions realise the desired coordinates
+equally well, and a selector picks among them at random; a small ``proximity_weight``
+picks the one nearest what the agent already does, so that successive demonstrations
+of a similar correction agree and the policy can fit them.
 
 :class:`UniformSelector` scores ``N_a`` uniform candidates (the paper's), :class:`CEMSelector`
 refines a Gaussian over the action box by the cross-entropy method, and
@@ -105,6 +115,7 @@ class Objective:
         horizon: FDM steps rolled with the candidate held.
         uncertainty_weight: ``λ``, the weight of the disagreement.
         torch_coordinates: ``g`` on torch tensors (differentiable), when available.
+        proximity_weight: ``μ``, the weight of the distance to the reference action.
 
     """
 
@@ -114,11 +125,22 @@ class Objective:
         horizon: int = 1,
         uncertainty_weight: float = 0.0,
         torch_coordinates: TorchCoordinates | None = None,
+        proximity_weight: float = 0.0,
     ) -> None:
         self.coordinates = coordinates
         self.horizon = horizon
         self.uncertainty_weight = uncertainty_weight
         self.torch_coordinates = torch_coordinates
+        self.proximity_weight = proximity_weight
+
+    def proximity(
+        self, encoded: torch.Tensor, reference: torch.Tensor | None
+    ) -> torch.Tensor | None:
+        """``μ · ‖a − a_ref‖`` per candidate, or ``None`` without a reference or weight."""
+        if reference is None or self.proximity_weight == 0:
+            return None
+        diff = encoded - reference.reshape(1, -1)
+        return self.proximity_weight * torch.sqrt((diff * diff).sum(dim=1) + 1e-12)
 
     def predict(self, fdm: DynamicsModel, obs: torch.Tensor, encoded: torch.Tensor) -> np.ndarray:
         """Every member's predicted coordinates, a numpy array ``(K, n, k)``."""
@@ -128,17 +150,34 @@ class Objective:
         return g.reshape(k_members, n, -1)
 
     def score(
-        self, g: np.ndarray, desired: np.ndarray
+        self,
+        g: np.ndarray,
+        desired: np.ndarray,
+        encoded: torch.Tensor | None = None,
+        reference: torch.Tensor | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(objective, error, disagreement)`` per candidate from ``(K, n, k)`` predictions."""
+        """``(objective, error, disagreement)`` per candidate from ``(K, n, k)`` predictions.
+
+        ``encoded`` (the candidates) and ``reference`` add the proximity term.
+        """
         error = np.linalg.norm(g.mean(axis=0) - desired, axis=1)
         if len(g) == 1:
-            return error, error, np.full(len(error), math.nan)
-        disagreement = np.linalg.norm(g.std(axis=0), axis=1)
-        return error + self.uncertainty_weight * disagreement, error, disagreement
+            objective, disagreement = error, np.full(len(error), math.nan)
+        else:
+            disagreement = np.linalg.norm(g.std(axis=0), axis=1)
+            objective = error + self.uncertainty_weight * disagreement
+        near = None if encoded is None else self.proximity(encoded, reference)
+        if near is not None:
+            objective = objective + near.detach().cpu().numpy()
+        return objective, error, disagreement
 
     def torch_score(
-        self, fdm: DynamicsModel, obs: torch.Tensor, encoded: torch.Tensor, desired: torch.Tensor
+        self,
+        fdm: DynamicsModel,
+        obs: torch.Tensor,
+        encoded: torch.Tensor,
+        desired: torch.Tensor,
+        reference: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """``(objective, error)`` per candidate as differentiable tensors."""
         if self.torch_coordinates is None:
@@ -148,10 +187,14 @@ class Objective:
         g = self.torch_coordinates(states.reshape(k_members * n, dim)).reshape(k_members, n, -1)
         diff = g.mean(dim=0) - desired
         error = torch.sqrt((diff * diff).sum(dim=1) + 1e-12)
-        if k_members == 1 or self.uncertainty_weight == 0:
-            return error, error
-        std = g.std(dim=0, unbiased=False)
-        return error + self.uncertainty_weight * torch.sqrt((std * std).sum(dim=1) + 1e-12), error
+        objective = error
+        if k_members > 1 and self.uncertainty_weight != 0:
+            std = g.std(dim=0, unbiased=False)
+            objective = objective + self.uncertainty_weight * torch.sqrt(
+                (std * std).sum(dim=1) + 1e-12
+            )
+        near = self.proximity(encoded, reference)
+        return (objective if near is None else objective + near), error
 
 
 def _chosen(
@@ -173,6 +216,7 @@ class UniformSelector:
         generator: The torch generator candidates are drawn with.
         horizon: FDM steps rolled with the candidate held.
         uncertainty_weight: ``λ``, the weight of the ensemble's disagreement.
+        proximity_weight: ``μ``, the weight of the distance to the reference action.
 
     Example:
         >>> import numpy as np, torch
@@ -197,12 +241,15 @@ class UniformSelector:
         *,
         horizon: int = 1,
         uncertainty_weight: float = 0.0,
+        proximity_weight: float = 0.0,
     ) -> None:
         self.codec = codec
         self.n_samples = n_samples
         self.coordinates = coordinates
         self.generator = generator
-        self.objective = Objective(coordinates, horizon, uncertainty_weight)
+        self.objective = Objective(
+            coordinates, horizon, uncertainty_weight, proximity_weight=proximity_weight
+        )
         self._fixed = codec.candidates(0, generator) if codec.discrete else None
 
     def _draw(self) -> torch.Tensor:
@@ -211,19 +258,27 @@ class UniformSelector:
         return self.codec.candidates(self.n_samples, self.generator)
 
     @torch.inference_mode()
-    def __call__(self, fdm: DynamicsModel, obs: torch.Tensor, desired: np.ndarray) -> Selection:
+    def __call__(
+        self,
+        fdm: DynamicsModel,
+        obs: torch.Tensor,
+        desired: np.ndarray,
+        reference: torch.Tensor | None = None,
+    ) -> Selection:
         """Choose ``a_des = argmin_i objective(a_i)`` over the candidates.
 
         Args:
             fdm: The forward dynamics model (or ensemble).
             obs: The current flat observation, shape ``(1, D)``.
             desired: ``g_des``, shape ``(k,)``.
+            reference: The encoded reference action of the proximity term, ``(A,)``.
 
         """
         encoded = self._draw()
         g = self.objective.predict(fdm, obs, encoded)
         spread = np.ptp(g.mean(axis=0), axis=0)
-        return _chosen(self.codec, encoded, self.objective.score(g, desired), spread)
+        scores = self.objective.score(g, desired, encoded, reference)
+        return _chosen(self.codec, encoded, scores, spread)
 
 
 class CEMSelector:
@@ -243,6 +298,7 @@ class CEMSelector:
         elites: Best candidates the next Gaussian is fitted to.
         horizon: FDM steps rolled with the candidate held.
         uncertainty_weight: ``λ``, the weight of the ensemble's disagreement.
+        proximity_weight: ``μ``, the weight of the distance to the reference action.
 
     """
 
@@ -257,16 +313,25 @@ class CEMSelector:
         elites: int = 10,
         horizon: int = 1,
         uncertainty_weight: float = 0.0,
+        proximity_weight: float = 0.0,
     ) -> None:
         if elites > population:
             raise ValueError(f"cem_elites ({elites}) must not exceed cem_population ({population})")
         self.codec = codec
         self.generator = generator
         self.population, self.iterations, self.elites = population, iterations, elites
-        self.objective = Objective(coordinates, horizon, uncertainty_weight)
+        self.objective = Objective(
+            coordinates, horizon, uncertainty_weight, proximity_weight=proximity_weight
+        )
 
     @torch.inference_mode()
-    def __call__(self, fdm: DynamicsModel, obs: torch.Tensor, desired: np.ndarray) -> Selection:
+    def __call__(
+        self,
+        fdm: DynamicsModel,
+        obs: torch.Tensor,
+        desired: np.ndarray,
+        reference: torch.Tensor | None = None,
+    ) -> Selection:
         """Choose the best action the cross-entropy method finds (arguments as uniform)."""
         pop = self.codec.candidates(self.population, self.generator)
         dim = pop.shape[1]
@@ -280,7 +345,7 @@ class CEMSelector:
             g = self.objective.predict(fdm, obs, pop)
             if not it:
                 spread = np.ptp(g.mean(axis=0), axis=0)
-            objective, error, disagreement = self.objective.score(g, desired)
+            objective, error, disagreement = self.objective.score(g, desired, pop, reference)
             order = np.argsort(objective, kind="stable")
             i = int(order[0])
             if best is None or objective[i] < best[0]:
@@ -310,6 +375,7 @@ class GradientSelector:
         step_size: Adam's initial step size, in the box scaled to ``[-1, 1]``.
         horizon: FDM steps rolled with the candidate held.
         uncertainty_weight: ``λ``, the weight of the ensemble's disagreement.
+        proximity_weight: ``μ``, the weight of the distance to the reference action.
 
     """
 
@@ -328,22 +394,31 @@ class GradientSelector:
         step_size: float = 0.1,
         horizon: int = 1,
         uncertainty_weight: float = 0.0,
+        proximity_weight: float = 0.0,
     ) -> None:
         self.codec = codec
         self.generator = generator
         self.starts, self.steps, self.step_size = starts, steps, step_size
-        self.objective = Objective(coordinates, horizon, uncertainty_weight, torch_coordinates)
+        self.objective = Objective(
+            coordinates, horizon, uncertainty_weight, torch_coordinates, proximity_weight
+        )
 
-    def __call__(self, fdm: DynamicsModel, obs: torch.Tensor, desired: np.ndarray) -> Selection:
+    def __call__(
+        self,
+        fdm: DynamicsModel,
+        obs: torch.Tensor,
+        desired: np.ndarray,
+        reference: torch.Tensor | None = None,
+    ) -> Selection:
         """Choose the best action projected gradient descent finds (arguments as uniform)."""
-        a, spread = self._starts(fdm, obs, desired)
+        a, spread = self._starts(fdm, obs, desired, reference)
         a.requires_grad_(True)
         target = torch.as_tensor(desired, dtype=obs.dtype, device=obs.device)
         optimizer = torch.optim.Adam([a], lr=self.step_size, foreach=False)
         decay = 0.05 ** (1.0 / max(self.steps, 1))
         best_value, best_action = math.inf, a.detach()[0].clone()
         for step in range(self.steps + 1):
-            value, _ = self.objective.torch_score(fdm, obs, a, target)
+            value, _ = self.objective.torch_score(fdm, obs, a, target, reference)
             detached = value.detach()
             i = int(detached.argmin())
             if float(detached[i]) < best_value:
@@ -364,12 +439,16 @@ class GradientSelector:
 
     @torch.no_grad()
     def _starts(
-        self, fdm: DynamicsModel, obs: torch.Tensor, desired: np.ndarray
+        self,
+        fdm: DynamicsModel,
+        obs: torch.Tensor,
+        desired: np.ndarray,
+        reference: torch.Tensor | None,
     ) -> tuple[torch.Tensor, np.ndarray]:
         """The best ``starts`` of ``SCREEN * starts`` uniform candidates, and their spread."""
         pool = self.codec.candidates(self.SCREEN * self.starts, self.generator)
         g = self.objective.predict(fdm, obs, pool)
-        objective, _, _ = self.objective.score(g, desired)
+        objective, _, _ = self.objective.score(g, desired, pool, reference)
         order = np.argsort(objective, kind="stable")[: self.starts]
         chosen = pool[torch.as_tensor(order.copy(), device=pool.device)].clone()
         return chosen, np.ptp(g.mean(axis=0), axis=0)
@@ -414,6 +493,7 @@ def make_selector(
     n_samples: int = 10,
     horizon: int = 1,
     uncertainty_weight: float = 0.0,
+    proximity_weight: float = 0.0,
     differentiable: TorchCoordinates | None = None,
     cem: dict[str, int] | None = None,
     gradient: dict[str, Any] | None = None,
@@ -431,7 +511,11 @@ def make_selector(
     """
     if name not in SELECTORS:
         raise ValueError(f"selector must be one of {SELECTORS}, got {name!r}")
-    common: dict[str, Any] = {"horizon": horizon, "uncertainty_weight": uncertainty_weight}
+    common: dict[str, Any] = {
+        "horizon": horizon,
+        "uncertainty_weight": uncertainty_weight,
+        "proximity_weight": proximity_weight,
+    }
     if name == "uniform" or codec.discrete:
         return UniformSelector(codec, n_samples, coordinates, generator, **common)
     if name == "cem":

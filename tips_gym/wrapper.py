@@ -82,6 +82,9 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
             at the last one (for coordinates that lag the action).
         fdm_members: ``K``, members of the FDM ensemble (1: a single model).
         uncertainty_weight: ``λ``: selection minimises error + λ · disagreement.
+        proximity_weight: ``μ``: selection also adds ``μ · ‖a − a_agent‖`` (in the action
+            box scaled to ``[-1, 1]``), preferring, among actions that realise the
+            desired coordinates, the one nearest the agent's own; for redundant actions.
         exploration: The model-learning phase's policy: ``"random"`` (uniform actions)
             or ``"disagreement"`` (the candidate the ensemble disagrees most on; needs
             ``fdm_members >= 2``).
@@ -138,6 +141,7 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         horizon: int = 1,
         fdm_members: int = 1,
         uncertainty_weight: float = 0.0,
+        proximity_weight: float = 0.0,
         exploration: str = "random",
         exploration_interval: int = 100,
         cem_population: int = 100,
@@ -185,6 +189,7 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
                 horizon=horizon,
                 fdm_members=fdm_members,
                 uncertainty_weight=uncertainty_weight,
+                proximity_weight=proximity_weight,
                 exploration=exploration,
                 exploration_interval=exploration_interval,
                 cem_population=cem_population,
@@ -245,6 +250,7 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
             self.fdm, codec, cfg["fdm_learning_rate"], cfg["fdm_batch_size"]
         )
         self._selector = self._make_selector()
+        self._proximity = cfg.get("proximity_weight", 0.0) > 0
         self.model_ready = given
         if self.model_ready:
             self.policy.normaliser.load_state_dict(self.fdm.state_normaliser.state_dict())
@@ -273,6 +279,7 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
             n_samples=cfg["n_action_samples"],
             horizon=cfg["horizon"],
             uncertainty_weight=cfg["uncertainty_weight"],
+            proximity_weight=cfg.get("proximity_weight", 0.0),
             differentiable=differentiable,
             cem={
                 "population": cfg["cem_population"],
@@ -328,7 +335,7 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         control = self._control() if self._control is not None else Control.NONE
         desired, disagreement = None, float("nan")
         if h is not None and h.any() and self._flat_finite:
-            raw, desired, disagreement = self._realise(h)
+            raw, desired, disagreement = self._realise(h, action)
             action = self._codec.to_env(raw)
         else:
             raw = self._codec.to_raw(action)
@@ -478,11 +485,20 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         }
 
     # ------------------------------------------------------------------ the TIPS step
-    def _realise(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        """Choose, execute-ready, the action that best realises the desired coordinates."""
+    def _realise(
+        self, h: np.ndarray, action: Any = None
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """Choose, execute-ready, the action that best realises the desired coordinates.
+
+        ``action`` (the agent's) is the proximity term's reference, when that is on.
+        """
         obs = torch.as_tensor(self._flat, device=self._device)[None]
         desired = self._coordinates(self._flat[None])[0] + h * self._error
-        selection = self._selector(self.fdm, obs, desired)
+        reference = None
+        if self._proximity and action is not None:
+            raw = torch.as_tensor(self._codec.to_raw(action), device=self._device)
+            reference = self._codec.encode(raw[None])[0]
+        selection = self._selector(self.fdm, obs, desired, reference)
         self._check_realisable(h, selection.spread)
         self._demonstrate(selection.action)
         return selection.action, desired, selection.disagreement
@@ -669,12 +685,12 @@ def _settings(**given: Any) -> dict[str, Any]:
             if value not in _CHOICES[name]:
                 raise ValueError(f"{name} must be one of {_CHOICES[name]}, got {value!r}")
             out[name] = str(value)
-        elif name in ("uncertainty_weight", "gradient_step_size"):
+        elif name in ("uncertainty_weight", "proximity_weight", "gradient_step_size"):
             if isinstance(value, bool) or not isinstance(value, int | float | np.number):
                 raise ValueError(f"{name} must be a number, got {value!r}")
-            low_ok = value >= 0 if name == "uncertainty_weight" else value > 0
+            low_ok = value >= 0 if name != "gradient_step_size" else value > 0
             if not (np.isfinite(value) and low_ok):
-                bound = ">= 0" if name == "uncertainty_weight" else "> 0"
+                bound = ">= 0" if name != "gradient_step_size" else "> 0"
                 raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
             out[name] = float(value)
         elif name.endswith("_hidden"):

@@ -32,9 +32,10 @@ __all__ = ["EEF_INDICES", "IiwaReach", "IiwaReachEnv", "ReachExpert", "preset"]
 ALL_JOINTS = tuple(range(N_JOINTS))
 
 #: Observation layout: joint positions 0-6, joint velocities 7-13, end effector 14-16,
-#: target 17-19.
+#: target 17-19, and the target relative to the end effector 20-22.
 EEF_INDICES = (14, 15, 16)
 TARGET_INDICES = (17, 18, 19)
+RELATIVE_INDICES = (20, 21, 22)
 
 
 class IiwaReach(IiwaPlanarJointEnv):
@@ -112,15 +113,22 @@ class IiwaReach(IiwaPlanarJointEnv):
         return jacp[:, self._qvel_index]
 
     def gym_observation(self) -> np.ndarray:
-        """Joint positions and velocities, end effector and target positions (20)."""
+        """Joint positions and velocities, end effector, target, target − end effector (23).
+
+        The relative position repeats what the two positions imply; it is there because
+        a small policy learns ``command ≈ f(q, target − eef)`` from a few demonstrations
+        far more easily when the difference is an input (robosuite's own tasks observe
+        such relative positions too, e.g. ``gripper_to_cube_pos``).
+        """
         qvel = np.array(self.sim.data._data.qvel[self._qvel_index])
-        return np.concatenate([self.joint_positions(), qvel, self.eef_position(), self.target])
+        eef = self.eef_position()
+        return np.concatenate([self.joint_positions(), qvel, eef, self.target, self.target - eef])
 
     def gym_observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Joint limits, a generous speed bound, and a 2 m box for the positions."""
         limits = self.sim.model._model.jnt_range[self.robots[0]._ref_joint_indexes]
         speed = np.full(N_JOINTS, 3.0 * self.max_joint_speed + 1.0)
-        box = np.full(6, 2.0)
+        box = np.full(9, 2.0)
         return (
             np.concatenate([limits[:, 0], -speed, -box]),
             np.concatenate([limits[:, 1], speed, box]),
@@ -147,7 +155,7 @@ class IiwaReachEnv(RobosuiteEnv):
         >>> env = IiwaReachEnv()  # doctest: +SKIP
         >>> obs, info = env.reset(seed=0)  # doctest: +SKIP
         >>> obs.shape, env.action_space.shape  # doctest: +SKIP
-        ((20,), (7,))
+        ((23,), (7,))
 
     """
 
@@ -215,12 +223,13 @@ def preset() -> Preset:
             "error_constant": 0.03,
             "n_action_samples": 1000,
             "n_exploration_steps": 4000,
-            "t_update": 10,
+            "t_update": 2,
             "fdm_hidden": (64, 64),
             "policy_hidden": (64, 64),
             "learning_rate": 0.005,
             "batch_size": 32,
             "selector": "cem",
+            "proximity_weight": 0.003,
         },
         return_range=(-10.0, 0.0),
         expert=_expert,
@@ -230,7 +239,9 @@ def preset() -> Preset:
         notes=(
             "Not in the paper: all seven joint velocities as the action, feedback on the end "
             "effector's x-y-z (observation entries 14-16), an error constant of 3 cm, CEM "
-            "selection (see docs/selection.md). The episode ends when the end effector is "
-            "within 5 cm of the target, else after 100 steps (10 s)."
+            "selection with a proximity weight of 0.003 (seven joints realise a 3-D move in "
+            "many ways; the weight picks the one nearest the policy's action) and a policy "
+            "batch update every 2 steps (see docs/selection.md). The episode ends when the "
+            "end effector is within 5 cm of the target, else after 100 steps (10 s)."
         ),
     )
