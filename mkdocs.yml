@@ -41,6 +41,11 @@ nav:
       - iiwa fishing: tasks/fishing.md
       - iiwa laser drawing: tasks/laser-drawing.md
   - Selection, horizon and ensembles: selection.md
+  - The paper's comparison:
+      - Tele-operation and demonstrations: teleoperation.md
+      - BC and GAIL: baselines.md
+      - Running the study: study.md
+      - Results: results.md
   - Command line: cli.md
   - API: api.md
 

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import os
 import re
 import shutil
@@ -222,3 +223,22 @@ def test_teach_with_dcoach_names_the_method_and_resume_keeps_it(
     assert "drop --method" in capsys.readouterr().err
     assert main(["teach", "--resume", str(run), "--episodes", "2", "--quiet"]) == 0
     assert len(rows(run)) == 2
+
+
+def test_export_then_imitate_with_bc(tmp_path, capsys):
+    run = tmp_path / "teleop"
+    assert main(["teach", "CartPole-v1", "--method", "teleop-action", "--teacher", "expert",
+                 "--episodes", "3", "--quiet", "--out", str(run)]) == 0  # fmt: skip
+    datasets = tmp_path / "datasets"
+    assert main(["export", str(run), "--minari", "tips/cartpole-expert-v0",
+                 "--dir", str(datasets)]) == 0  # fmt: skip
+    out = tmp_path / "bc"
+    dataset = ["tips/cartpole-expert-v0", "--dir", str(datasets), "--env", "CartPole-v1"]
+    assert main(["imitate", *dataset, "--out", str(out), "--eval-episodes", "2", "--quiet"]) == 0
+    result = json.loads((out / "result.json").read_text())
+    assert result["method"] == "bc" and result["episodes_used"] == 3
+    assert "bc on 3 of 3 episodes" in capsys.readouterr().out
+    # Nothing reaches a normalised return of 2: a clear error, exit code 2.
+    code = main(["imitate", *dataset, "--out", str(tmp_path / "none"), "--success-threshold", "2"])
+    assert code == 2
+    assert "no episode of the dataset reaches" in capsys.readouterr().err

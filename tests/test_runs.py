@@ -55,6 +55,7 @@ def test_teach_writes_a_complete_run_folder(taught_run: Path) -> None:
         "feedback.jsonl",
         "checkpoint.pt",
         "learning_curve.png",
+        "demonstrations",
     }
 
     config = json.loads((taught_run / "config.json").read_text())

@@ -34,9 +34,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     teach.add_argument(
         "--method",
-        choices=("tips", "dcoach"),
+        choices=("tips", "dcoach", "teleop-action", "teleop-state"),
         default=None,
-        help="tips (feedback in state space, default) or dcoach (feedback in action space)",
+        help="tips (feedback in state space, default), dcoach (feedback in action space), "
+        "teleop-action (the demonstrator commands the action) or teleop-state (it commands "
+        "the change of state, the model picks the action; nothing is learnt)",
     )
     teach.add_argument(
         "--teacher",
@@ -100,6 +102,46 @@ def _parser() -> argparse.ArgumentParser:
         help="seed of the first evaluation episode (default 10000)",
     )
 
+    export = sub.add_parser(
+        "export", help="write a run's recorded episodes (demonstrations/) as a Minari dataset"
+    )
+    export.add_argument("run", metavar="RUN")
+    export.add_argument(
+        "--minari", required=True, metavar="NAME", help="dataset id: [namespace/]name-v<version>"
+    )
+    export.add_argument(
+        "--dir", default=None, help="datasets folder (default MINARI_DATASETS_PATH or ~/.minari)"
+    )
+    export.add_argument(
+        "--successful-only",
+        action="store_true",
+        help="only episodes whose normalised return is at least 0.4",
+    )
+
+    imitate = sub.add_parser(
+        "imitate",
+        help="train behavioural cloning or GAIL on a Minari dataset's successful episodes",
+    )
+    imitate.add_argument("dataset", metavar="DATASET", help="a Minari dataset id or folder")
+    imitate.add_argument("--env", required=True, metavar="ENV_ID", help="the task (a preset)")
+    imitate.add_argument("--method", choices=("bc", "gail"), default="bc")
+    imitate.add_argument("--out", required=True, help="the output folder (must be new)")
+    imitate.add_argument("--seed", type=int, default=0)
+    imitate.add_argument(
+        "--dir", default=None, help="datasets folder (default MINARI_DATASETS_PATH or ~/.minari)"
+    )
+    imitate.add_argument(
+        "--success-threshold",
+        type=float,
+        default=0.4,
+        help="episodes below this normalised return are left out (default 0.4)",
+    )
+    imitate.add_argument(
+        "--timesteps", type=int, default=None, help="GAIL: PPO steps (default: per task)"
+    )
+    imitate.add_argument("--eval-episodes", type=int, default=10)
+    imitate.add_argument("--quiet", action="store_true", help="no progress bars")
+
     bench = sub.add_parser("bench", help="measure the wrapper's own time per step")
     bench.add_argument("--out", default="bench.json", help="JSON file (default bench.json)")
     bench.add_argument(
@@ -124,6 +166,9 @@ def _parser() -> argparse.ArgumentParser:
         default=50,
         help="with --selection: problems per action dimension (default 50)",
     )
+    from tips_gym.experiments.reproduce import add_parser as add_reproduce
+
+    add_reproduce(sub)
     return parser
 
 
@@ -142,11 +187,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _replay(args)
         if args.command == "evaluate":
             return _evaluate(args)
+        if args.command == "export":
+            return _export(args)
+        if args.command == "imitate":
+            return _imitate(args)
+        if args.command == "reproduce":
+            from tips_gym.experiments.reproduce import main as reproduce
+
+            return reproduce(args, sys.argv[1:] if argv is None else list(argv))
         return _bench(args)
     except KeyboardInterrupt:
         print("tips-gym: interrupted", file=sys.stderr)
         return 130
-    except (ValueError, TypeError, OSError) as exc:
+    except (ValueError, TypeError, OSError, ImportError) as exc:
         print(f"tips-gym: error: {exc}", file=sys.stderr)
         return 2
 
@@ -235,7 +288,8 @@ def _run_config(run: str) -> dict[str, Any]:
 def _person(args: argparse.Namespace, env_id: str, mode: str, method: str) -> tuple[Any, Any]:
     """The person's input source and the teaching window, or (None, None) for a teacher.
 
-    For D-COACH the keys act on the action's dimensions instead of the feedback space.
+    For D-COACH the keys act on the action's dimensions instead of the feedback space;
+    for action tele-operation the keys (or the stick) command the action itself.
     """
     if mode == "teacher":
         return None, None
@@ -250,10 +304,18 @@ def _person(args: argparse.Namespace, env_id: str, mode: str, method: str) -> tu
         env = preset.make_env()
         names = tuple(action_names(env.action_space))
         env.close()
-    if mode == "keyboard":
+    if method == "teleop-action":
+        from tips_gym.feedback.teleop import GamepadTeleop, KeyboardTeleop
+
+        env = preset.make_env()
+        space = env.action_space
+        env.close()
+        keys = args.keys
+        source: Any = KeyboardTeleop(space, keys) if mode == "keyboard" else GamepadTeleop(space)
+    elif mode == "keyboard":
         from tips_gym.feedback.keyboard import KeyboardFeedback
 
-        source: Any = KeyboardFeedback(names, args.keys)
+        source = KeyboardFeedback(names, args.keys)
     else:
         from tips_gym.feedback.gamepad import GamepadFeedback
 
@@ -312,6 +374,18 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    from tips_gym.demonstrations import export_minari, load_demonstrations
+
+    path = export_minari(args.run, args.minari, root=args.dir, successful_only=args.successful_only)
+    dataset = load_demonstrations(path)
+    print(
+        f"Minari dataset {args.minari}: {dataset.total_episodes} episodes, "
+        f"{dataset.total_steps} steps, in {path}"
+    )
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     if args.envs:
         return _bench_envs(args)
@@ -357,3 +431,31 @@ def _single_thread() -> None:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+def _imitate(args: argparse.Namespace) -> int:
+    from tips_gym.demonstrations import load_demonstrations
+
+    dataset = load_demonstrations(args.dataset, root=args.dir)
+    common = {
+        "seed": args.seed,
+        "out": args.out,
+        "success_threshold": args.success_threshold,
+        "eval_episodes": args.eval_episodes,
+        "progress": not args.quiet,
+    }
+    if args.method == "bc":
+        from tips_gym.baselines.bc import train_bc
+
+        result = train_bc(dataset, args.env, **common).result
+    else:
+        from tips_gym.baselines.gail import train_gail
+
+        result = train_gail(dataset, args.env, total_timesteps=args.timesteps, **common).result
+    print(
+        f"{args.method} on {result['episodes_used']} of {result['episodes_in_dataset']} episodes "
+        f"({result['steps_used']} steps), {args.eval_episodes} evaluation episodes: return "
+        f"{result['eval_return_mean']:.1f}, normalised {result['eval_normalised_return']:.3f}; "
+        f"{args.out}"
+    )
+    return 0

@@ -18,11 +18,17 @@ __all__ = [
     "get",
     "make_action_teacher",
     "make_dcoach",
+    "make_demonstrator",
     "make_teacher",
+    "make_teleop",
     "make_wrapper",
     "names",
     "register",
 ]
+
+
+#: Wraps a bare env (e.g. in a trajectory recorder) before the method's wrapper goes on.
+EnvWrapper = Callable[[gym.Env[Any, Any]], gym.Env[Any, Any]]
 
 
 @dataclass(frozen=True)
@@ -314,6 +320,7 @@ def make_wrapper(
     feedback: FeedbackSource | None = None,
     render_mode: str | None = None,
     env_kwargs: dict[str, Any] | None = None,
+    wrap_env: EnvWrapper | None = None,
     **overrides: Any,
 ) -> Any:
     """A :class:`~tips_gym.TIPSWrapper` on ``gym.make(env_id)`` with the paper's settings.
@@ -327,6 +334,8 @@ def make_wrapper(
         feedback: Another feedback source (a keyboard, a replayed log).
         render_mode: Passed to ``gym.make``.
         env_kwargs: More keyword arguments of ``gym.make`` (e.g. ``{"character": "S"}``).
+        wrap_env: Wraps the env under the TIPS wrapper, after the simulated teacher is
+            built on the bare env (a run puts its trajectory recorder there).
         **overrides: Replace preset wrapper settings.
 
     """
@@ -337,7 +346,8 @@ def make_wrapper(
     if feedback is None:
         feedback = make_teacher(env, env_id, teacher, seed=seed + 7919)
     kwargs = {**preset.wrapper, **overrides}
-    return TIPSWrapper(env, feedback, preset.space(), seed=seed, **kwargs)
+    inner = env if wrap_env is None else wrap_env(env)
+    return TIPSWrapper(inner, feedback, preset.space(), seed=seed, **kwargs)
 
 
 def make_dcoach(
@@ -347,6 +357,7 @@ def make_dcoach(
     seed: int = 0,
     feedback: FeedbackSource | None = None,
     render_mode: str | None = None,
+    wrap_env: EnvWrapper | None = None,
     **overrides: Any,
 ) -> Any:
     """A :class:`~tips_gym.dcoach.DCOACHWrapper` with the task's policy settings.
@@ -362,6 +373,7 @@ def make_dcoach(
         seed: Seeds the wrapper; the teacher gets ``seed + 7919``.
         feedback: Another source with one coordinate per action dimension.
         render_mode: Passed to ``gym.make``.
+        wrap_env: Wraps the env under the D-COACH wrapper, after the teacher is built.
         **overrides: Replace D-COACH settings.
 
     """
@@ -381,4 +393,84 @@ def make_dcoach(
         "n_normalisation_steps": table["n_exploration_steps"],
         **overrides,
     }
-    return DCOACHWrapper(env, feedback, seed=seed, **kwargs)
+    inner = env if wrap_env is None else wrap_env(env)
+    return DCOACHWrapper(inner, feedback, seed=seed, **kwargs)
+
+
+def make_demonstrator(
+    env: gym.Env[Any, Any], env_id: str, noise: Any = "non_expert", seed: int | None = None
+) -> Any:
+    """The task's simulated action-space demonstrator for tele-operation.
+
+    A :class:`~tips_gym.baselines.teleoperation.SimulatedDemonstrator` with the task's
+    expert, the action-space teacher's threshold (``action_threshold``) and the same
+    noise presets as the simulated teachers.
+    """
+    from tips_gym.baselines.teleoperation import SimulatedDemonstrator
+
+    preset = get(env_id)
+    return SimulatedDemonstrator(
+        preset.expert(env),
+        env.action_space,
+        threshold=preset.action_threshold,
+        noise=noise,
+        seed=seed,
+    )
+
+
+def make_teleop(
+    env_id: str,
+    mode: str,
+    teacher: Any = "non_expert",
+    *,
+    seed: int,
+    feedback: Any = None,
+    render_mode: str | None = None,
+    wrap_env: EnvWrapper | None = None,
+    **overrides: Any,
+) -> Any:
+    """A tele-operation wrapper for ``env_id``: ``mode`` is ``"action"`` or ``"state"``.
+
+    - ``"action"``: an :class:`~tips_gym.baselines.teleoperation.ActionTeleopWrapper`
+      driven by :func:`make_demonstrator` (the task's expert with the noise preset
+      ``teacher``), or by ``feedback``, a demonstrator ``obs -> action | None`` such as
+      :class:`~tips_gym.feedback.teleop.KeyboardTeleop`.
+    - ``"state"``: a :class:`~tips_gym.baselines.teleoperation.StateTeleopWrapper` with
+      the task's TIPS settings (Table 1) and its simulated state-space teacher
+      (:func:`make_teacher`), or ``feedback``, a feedback source such as
+      :class:`~tips_gym.feedback.keyboard.KeyboardFeedback`.
+
+    Args:
+        env_id: An id from :func:`names`.
+        mode: ``"action"`` or ``"state"`` (``"teleop-action"``/``"teleop-state"`` too).
+        teacher: The simulated demonstrator's noise preset (or a NoiseModel); ignored
+            when ``feedback`` is given.
+        seed: Seeds the wrapper (state mode); the demonstrator gets ``seed + 7919``.
+        feedback: A person's input instead of the simulated demonstrator.
+        render_mode: Passed to ``gym.make``.
+        wrap_env: Wraps the env under the tele-operation wrapper, after the simulated
+            demonstrator is built on the bare env.
+        **overrides: Replace wrapper settings (state mode: TIPS's, e.g.
+            ``n_exploration_steps``; both: ``neutral_action``).
+
+    Raises:
+        ValueError: An unknown mode.
+
+    """
+    from tips_gym.baselines.teleoperation import ActionTeleopWrapper, StateTeleopWrapper
+
+    mode = mode.removeprefix("teleop-")
+    if mode not in ("action", "state"):
+        raise ValueError(f"mode must be 'action' or 'state', got {mode!r}")
+    preset = get(env_id)
+    env = preset.make_env(render_mode)
+    if mode == "action":
+        if feedback is None:
+            feedback = make_demonstrator(env, env_id, teacher, seed=seed + 7919)
+        inner = env if wrap_env is None else wrap_env(env)
+        return ActionTeleopWrapper(inner, feedback, **overrides)
+    if feedback is None:
+        feedback = make_teacher(env, env_id, teacher, seed=seed + 7919)
+    kwargs = {**preset.wrapper, **overrides}
+    inner = env if wrap_env is None else wrap_env(env)
+    return StateTeleopWrapper(inner, feedback, preset.space(), seed=seed, **kwargs)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import inspect
 import json
 import math
 import os
@@ -22,6 +23,8 @@ from tqdm.auto import tqdm
 
 from tips_gym import presets
 from tips_gym.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from tips_gym.demonstrations import FOLDER as DEMONSTRATIONS
+from tips_gym.demonstrations import TrajectoryRecorder, find_recorder, truncate_episodes
 from tips_gym.feedback.base import FeedbackSource, NoFeedback
 from tips_gym.feedback.replay import FeedbackLog, ReplayFeedback
 from tips_gym.feedback.teachers import NOISE_PRESETS
@@ -44,8 +47,15 @@ __all__ = [
     "teach",
 ]
 
-#: Learning methods a run can use: TIPS (state space) and D-COACH (action space).
-METHODS = ("tips", "dcoach")
+#: Methods a run can use: TIPS (feedback in state space), D-COACH (feedback in action
+#: space), and the tele-operation baselines (the demonstrator commands the action, or the
+#: desired change of state; nothing is learnt).
+METHODS = ("tips", "dcoach", "teleop-action", "teleop-state")
+TELEOP = ("teleop-action", "teleop-state")
+
+#: Wrapper arguments a run sets itself, which ``overrides`` cannot replace.
+_RESERVED = {"self", "env", "feedback", "demonstrator", "space", "seed", "fdm", "progress",
+             "kwargs"}  # fmt: skip
 
 CONFIG, METRICS_FILE, LOG, CHECKPOINT, FIGURE = (
     "config.json",
@@ -79,6 +89,7 @@ def teach(
     method: str = "tips",
     quiet: bool = False,
     echo: Callable[[str], None] | None = None,
+    overrides: dict[str, Any] | None = None,
 ) -> Path:
     """Teach ``env_id`` with its preset and a simulated teacher, writing a run folder.
 
@@ -93,19 +104,39 @@ def teach(
         feedback: Another feedback source instead of the simulated teacher.
         window: A :class:`~tips_gym.session.TeachingWindow` to teach in (a person's
             input); the env then renders ``rgb_array`` frames into it.
-        method: ``"tips"`` (feedback in state space) or ``"dcoach"`` (feedback in action
-            space, :class:`~tips_gym.dcoach.DCOACHWrapper`, with the action-space teacher).
+        method: ``"tips"`` (feedback in state space), ``"dcoach"`` (feedback in action
+            space, :class:`~tips_gym.dcoach.DCOACHWrapper`, with the action-space
+            teacher), ``"teleop-action"`` (the demonstrator commands the action:
+            :func:`tips_gym.presets.make_teleop`'s simulated demonstrator, or ``feedback``,
+            an ``obs -> action`` input such as ``KeyboardTeleop``) or ``"teleop-state"``
+            (the demonstrator commands the desired change of the feedback coordinates,
+            the FDM picks the action, no policy is learnt).
         quiet: No progress bars.
         echo: Where episode lines go (default: above the progress bar).
+        overrides: Wrapper settings replacing the preset's (e.g.
+            ``{"n_exploration_steps": 200}``); stored in ``config.json`` and used again
+            by :func:`resume` and :func:`replay`. JSON values only.
 
     Returns:
-        The run folder.
+        The run folder. Every finished episode is also recorded in
+        ``<run>/demonstrations/`` (see :mod:`tips_gym.demonstrations`).
+
+    Raises:
+        ValueError: Bad counts, an unknown method or env, an existing run, an
+            evaluation asked of a tele-operation run (it has no policy), unknown or
+            invalid overrides.
 
     """
     _check_positive("episodes", episodes)
     _check_positive("eval_episodes", eval_episodes, minimum=0)
     if method not in METHODS:
         raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")
+    if method in TELEOP and eval_episodes:
+        raise ValueError(
+            f"{method} runs have no policy to evaluate (the demonstrator acts; its returns "
+            "are in metrics.csv): use eval_episodes=0"
+        )
+    overrides = _check_overrides(method, overrides)
     preset = presets.get(env_id)
     name = f"{_slug(env_id)}-{'' if method == 'tips' else method + '-'}{teacher}-seed{seed}"
     run = Path(out) if out is not None else Path("runs") / name
@@ -114,9 +145,9 @@ def teach(
             f"{run} already holds a run; continue it with `tips-gym teach --resume {run}` "
             "or choose another --out"
         )
-    run.mkdir(parents=True, exist_ok=True)
     render_mode = "rgb_array" if window is not None else None
-    wrapper = _make_wrapper(method, env_id, teacher, seed, feedback, render_mode, quiet)
+    wrapper = _make_wrapper(method, env_id, teacher, seed, feedback, render_mode, quiet, overrides)
+    run.mkdir(parents=True, exist_ok=True)
     config = {
         "env_id": env_id,
         "method": method,
@@ -126,6 +157,7 @@ def teach(
         "eval_episodes": eval_episodes,
         "feedback_space": list(_feedback_names(wrapper)),
         "return_range": list(preset.return_range),
+        "overrides": overrides,
         "wrapper": wrapper.config,
         "tips_gym_version": _version(),
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
@@ -162,6 +194,7 @@ def resume(
         _write_json(run / CONFIG, config)
     env_id = config["env_id"]
     method = str(config.get("method", "tips"))
+    overrides = _check_overrides(method, config.get("overrides"))
     render_mode = "rgb_array" if window is not None else None
     if not (run / CHECKPOINT).exists():
         if feedback is None and config["teacher"] not in NOISE_PRESETS:
@@ -169,32 +202,44 @@ def resume(
                 f"{run} was taught with {config['teacher']}; pass that feedback source to resume it"
             )
         wrapper = _make_wrapper(
-            method, env_id, config["teacher"], config["seed"], feedback, render_mode, quiet
-        )
+            method, env_id, config["teacher"], config["seed"], feedback, render_mode, quiet,
+            overrides,
+        )  # fmt: skip
         return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window)
     saved = load_checkpoint(run / CHECKPOINT)
     done = int(saved["counters"]["episodes"])
     if feedback is None and config["teacher"] not in NOISE_PRESETS:
+        replayer = "ReplayDemonstrator" if method == "teleop-action" else "ReplayFeedback"
         raise ValueError(
             f"{run} was taught with {config['teacher']}, not a simulated teacher; pass that "
-            f"feedback source to resume it (e.g. a ReplayFeedback with first_episode={done})"
+            f"feedback source to resume it (e.g. a {replayer} with first_episode={done})"
         )
     feedback_state = saved.get("run", {}).get("feedback_state")
-    if method == "dcoach":
-        dcoach = _make_wrapper(
-            method, env_id, config["teacher"], config["seed"], feedback, render_mode, quiet
-        )
+    if method in ("dcoach", "teleop-action"):
+        rebuilt = _make_wrapper(
+            method, env_id, config["teacher"], config["seed"], feedback, render_mode, quiet,
+            overrides,
+        )  # fmt: skip
         if feedback is None and feedback_state is not None:
-            dcoach.feedback.load_state_dict(feedback_state)
-        dcoach.load_state_dict(saved)
-        return _loop(run, dcoach, config, start=done, quiet=quiet, echo=echo, window=window)
+            rebuilt.feedback.load_state_dict(feedback_state)
+        rebuilt.load_state_dict(saved)
+        return _loop(run, rebuilt, config, start=done, quiet=quiet, echo=echo, window=window)
     env = presets.get(env_id).make_env(render_mode)
     if feedback is None:
         feedback = presets.make_teacher(env, env_id, config["teacher"], seed=config["seed"] + 7919)
         if feedback_state is not None:
             feedback.load_state_dict(feedback_state)  # type: ignore[attr-defined]
-    wrapper = TIPSWrapper.load(
-        run / CHECKPOINT, env, feedback, presets.get(env_id).space(), progress=not quiet
+    cls = TIPSWrapper
+    if method == "teleop-state":
+        from tips_gym.baselines.teleoperation import StateTeleopWrapper
+
+        cls = StateTeleopWrapper
+    wrapper = cls.load(
+        run / CHECKPOINT,
+        TrajectoryRecorder(env),
+        feedback,
+        presets.get(env_id).space(),
+        progress=not quiet,
     )
     return _loop(run, wrapper, config, start=done, quiet=quiet, echo=echo, window=window)
 
@@ -229,16 +274,23 @@ def replay(
     if not original:
         raise ValueError(f"{run} has no finished episode to replay")
     out = Path(out) if out is not None else run.with_name(f"{run.name}-replay")
+    method = str(config.get("method", "tips"))
+    source: Any = ReplayFeedback(run / LOG)
+    if method == "teleop-action":  # the commands are actions: replay the recorded ones
+        from tips_gym.baselines.teleoperation import ReplayDemonstrator
+
+        source = ReplayDemonstrator(run)
     replayed = teach(
         config["env_id"],
         episodes=len(original),
         seed=int(config["seed"]),
         out=out,
         eval_episodes=int(config.get("eval_episodes", 0)),
-        feedback=ReplayFeedback(run / LOG),
-        method=str(config.get("method", "tips")),
+        feedback=source,
+        method=method,
         quiet=quiet,
         echo=echo,
+        overrides=config.get("overrides"),
     )
     if read_config(replayed)["wrapper"] != config["wrapper"]:
         raise ValueError(
@@ -283,10 +335,14 @@ def _loop(
     metrics = _Metrics(run / METRICS_FILE, keep=start)
     log = FeedbackLog(run / LOG, _feedback_names(wrapper))
     log.truncate(start)
+    truncate_episodes(run / DEMONSTRATIONS, start)
+    recorder = find_recorder(wrapper)
     say = echo or tqdm.write
     total = config["episodes"]
     if not wrapper.model_ready:
         wrapper.learn_model()
+    if recorder is not None:
+        recorder.recording = True  # after model learning: its random steps are no demonstrations
     if window is not None:
         window.run = run
     bar = tqdm(range(start, total), desc="teaching", unit="episode", disable=quiet, initial=0)
@@ -307,6 +363,8 @@ def _loop(
             with _interrupts_deferred():  # a finished episode is written whole
                 metrics.append(row)
                 log.end_episode(episode, row["steps"])
+                if recorder is not None and recorder.steps:
+                    recorder.save(run / DEMONSTRATIONS, episode)
                 save_checkpoint(run / CHECKPOINT, _checkpoint(wrapper, config))
             say(_episode_line(row, total))
             if window is not None:
@@ -416,6 +474,12 @@ def load_run(path: str | os.PathLike[str]) -> tuple[TIPSWrapper, dict[str, Any]]
     if not isinstance(info, dict) or "env_id" not in info:
         raise CheckpointError(f"checkpoint {checkpoint} does not say which env it was made on")
     env_id = str(info["env_id"])
+    if info.get("method") in TELEOP:
+        raise ValueError(
+            f"{path} is a {info['method']} run: tele-operation learns no policy, so there is "
+            "nothing to load or evaluate; the episodes' returns are the demonstrator's own "
+            f"(in {METRICS_FILE}), and its demonstrations are in {DEMONSTRATIONS}/"
+        )
     if info.get("method") == "dcoach":
         saved = load_checkpoint(checkpoint)
         action = saved["spaces"]["action"]
@@ -547,15 +611,72 @@ def _make_wrapper(
     feedback: FeedbackSource | None,
     render_mode: str | None,
     quiet: bool,
+    overrides: dict[str, Any] | None = None,
 ) -> Any:
-    """The method's wrapper with the task's preset (and its simulated teacher)."""
+    """The method's wrapper with the task's preset (and its simulated teacher).
+
+    A :class:`~tips_gym.demonstrations.TrajectoryRecorder` goes directly on the env,
+    under the method's wrapper.
+    """
+    common: dict[str, Any] = {
+        "seed": seed,
+        "feedback": feedback,
+        "render_mode": render_mode,
+        "wrap_env": TrajectoryRecorder,
+        **(overrides or {}),
+    }
     if method == "dcoach":
-        return presets.make_dcoach(
-            env_id, teacher, seed=seed, feedback=feedback, render_mode=render_mode
+        return presets.make_dcoach(env_id, teacher, **common)
+    if method == "teleop-action":
+        return presets.make_teleop(env_id, "action", teacher, **common)
+    if method == "teleop-state":
+        return presets.make_teleop(env_id, "state", teacher, progress=not quiet, **common)
+    return presets.make_wrapper(env_id, teacher, progress=not quiet, **common)
+
+
+def _check_overrides(method: str, overrides: Any) -> dict[str, Any] | None:
+    """Wrapper settings as plain JSON values, with their names checked for ``method``.
+
+    Raises:
+        ValueError: Not a dict of JSON values, or a setting the method's wrapper lacks.
+
+    """
+    if overrides is None:
+        return None
+    if not isinstance(overrides, dict) or not all(isinstance(k, str) for k in overrides):
+        raise ValueError(f"overrides must be a dict of wrapper settings, got {overrides!r}")
+    accepted = _accepted_settings(method)
+    unknown = sorted(set(overrides) - accepted)
+    if unknown:
+        reserved = sorted(set(unknown) & _RESERVED)
+        why = f" ({reserved} are set by the run itself)" if reserved else ""
+        raise ValueError(
+            f"unknown wrapper setting(s) {unknown} for method {method!r}{why}; accepted "
+            f"are {sorted(accepted)}"
         )
-    return presets.make_wrapper(
-        env_id, teacher, seed=seed, feedback=feedback, render_mode=render_mode, progress=not quiet
-    )
+    try:
+        plain = json.loads(json.dumps(overrides))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"overrides must be JSON values (numbers, lists, ...): {exc}") from exc
+    return dict(plain)
+
+
+def _accepted_settings(method: str) -> set[str]:
+    from tips_gym.baselines.teleoperation import ActionTeleopWrapper, StateTeleopWrapper
+    from tips_gym.dcoach import DCOACHWrapper
+
+    classes: dict[str, tuple[Any, ...]] = {
+        "tips": (TIPSWrapper,),
+        "dcoach": (DCOACHWrapper,),
+        "teleop-action": (ActionTeleopWrapper,),
+        "teleop-state": (StateTeleopWrapper,),
+    }
+    names: set[str] = set()
+    for cls in classes[method]:
+        for klass in cls.__mro__:  # StateTeleopWrapper passes TIPS's on as **kwargs
+            if klass in (TIPSWrapper, DCOACHWrapper, ActionTeleopWrapper, StateTeleopWrapper):
+                names |= set(inspect.signature(klass.__init__).parameters)
+    return names - _RESERVED
 
 
 def _feedback_names(wrapper: Any) -> tuple[str, ...]:

@@ -1,0 +1,401 @@
+"""``tips-gym reproduce``: plans, job folders, backends, resuming, tables, figures, page."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tips_gym import cli, runs
+from tips_gym.experiments import report
+from tips_gym.experiments import reproduce as rp
+
+QUICK_ENVS = ["CartPole-v1", "TIPS/ReacherFixedTarget-v0"]
+
+
+def available_methods() -> list[str]:
+    """tips and dcoach, and the other methods once their runners exist."""
+    methods = ["tips", "dcoach"]
+    if {"teleop-action", "teleop-state"} <= set(runs.METHODS):
+        methods += ["teleop-action", "teleop-state"]
+        if importlib.util.find_spec("tips_gym.demonstrations") is not None:
+            methods += [m for m in ("bc", "gail") if _has(f"tips_gym.baselines.{m}")]
+    return methods
+
+
+def _has(module: str) -> bool:
+    try:
+        return importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:
+        return False
+
+
+def read_csv(path: Path) -> tuple[list[str], list[dict[str, str]]]:
+    with path.open(newline="") as handle:
+        reader = csv.DictReader(handle)
+        rows = list(reader)
+        return list(reader.fieldnames or []), rows
+
+
+def result(out: Path, job: rp.Job) -> dict[str, Any]:
+    return dict(json.loads((rp.job_folder(out, job) / "result.json").read_text()))
+
+
+# ------------------------------------------------------------------- the quick study (CLI)
+
+
+@pytest.fixture(scope="module")
+def quick_study(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """``tips-gym reproduce --quick`` on two tasks with the process backend, and a page."""
+    root = tmp_path_factory.mktemp("study")
+    out, page = root / "study", root / "docs" / "results.md"
+    methods = available_methods()
+    argv = [
+        "reproduce", "--quick", "--envs", ",".join(QUICK_ENVS), "--methods", *methods,
+        "--workers", "2", "--out", str(out), "--page", str(page), "--quiet",
+    ]  # fmt: skip
+    code = cli.main(argv)
+    return {"out": out, "page": page, "methods": methods, "code": code, "argv": argv}
+
+
+def test_quick_study_writes_every_job_and_the_tidy_tables(quick_study: dict[str, Any]) -> None:
+    out, methods = quick_study["out"], quick_study["methods"]
+    assert quick_study["code"] == 0
+    jobs = rp.load_plan(out)
+    assert [(j.env_id, j.method, j.seed) for j in jobs] == [
+        (e, m, 0) for e in QUICK_ENVS for m in methods
+    ]
+    for job in jobs:
+        assert job.episodes == 2 and job.final_eval_episodes == 2
+        folder = rp.job_folder(out, job)
+        assert json.loads((folder / "job.json").read_text()) == job.to_dict()
+        res = result(out, job)
+        if job.method in rp.IMITATION:
+            assert res["status"] in ("ok", "no-demonstrations"), res["error"]
+        else:
+            assert res["status"] == "ok", res["error"]
+        assert res["wall_seconds"] > 0
+        if res["status"] == "ok":
+            assert isinstance(res["final_normalised_return"], float)
+        if job.method in rp.LEARNERS:
+            assert job.eval_episodes == 1
+            assert isinstance(res["auc_20"], float)
+            assert (folder / "run" / "metrics.csv").is_file()
+
+    columns, episodes = read_csv(out / "episodes.csv")
+    assert columns == report.EPISODE_COLUMNS
+    with_episodes = [m for m in methods if m not in rp.IMITATION]
+    assert len(episodes) == len(QUICK_ENVS) * len(with_episodes) * 2
+    assert {r["episode"] for r in episodes} == {"0", "1"}
+    for row in episodes:
+        if row["method"] in rp.LEARNERS:
+            assert row["eval_normalised_return"] != ""
+
+    columns, summary = read_csv(out / "summary.csv")
+    assert columns == report.SUMMARY_COLUMNS
+    assert len(summary) == len(jobs)
+    for row, job in zip(summary, jobs, strict=True):
+        assert (row["method"], row["env_id"], row["seed"]) == (job.method, job.env_id, "0")
+        res = result(out, job)
+        assert row["status"] == res["status"]
+        if res["status"] == "ok":
+            assert float(row["final_normalised_return"]) == pytest.approx(
+                res["final_normalised_return"], rel=1e-5
+            )
+    tips = [r for r in summary if r["method"] == "tips"]
+    assert all(float(r["auc_20"]) == float(r["auc_20"]) for r in tips)
+
+    columns, claims = read_csv(out / "claims.csv")
+    assert columns == report.CLAIM_COLUMNS
+    assert [c["env_id"] for c in claims if c["claim"] == "(i)"] == QUICK_ENVS
+    assert all(c["holds"] in ("yes", "no", "n/a") for c in claims)
+
+    for name in report.FIGURES:
+        assert (out / "figures" / name).stat().st_size > 1000
+    study = json.loads((out / "study.json").read_text())
+    session = study["sessions"][-1]
+    assert session["backend"] == "process" and session["workers"] == 2
+    assert session["command"].startswith("tips-gym reproduce --quick")
+    assert study["machine"]["cores"] >= 1
+
+
+def test_quick_study_generates_the_results_page(quick_study: dict[str, Any]) -> None:
+    out, page = quick_study["out"], quick_study["page"]
+    text = page.read_text()
+    assert "generated" in text.lower()
+    assert f"tips-gym reproduce --report {out} --page {page}" in text
+    assert "tips-gym reproduce --quick" in text  # the command that ran the study
+    assert "cores" in text and "wall time" in text
+    assert "| task | claim |" in text
+    for name in report.FIGURES:
+        assert f"images/results/{name}" in text
+        assert (page.parent / "images" / "results" / name).is_file()
+    assert (page.parent / "data" / "results" / "summary.csv").is_file()
+
+
+def test_rerunning_the_study_skips_finished_jobs(
+    quick_study: dict[str, Any], capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = quick_study["out"]
+    jobs = rp.load_plan(out)
+    stamps = {j.name: (rp.job_folder(out, j) / "result.json").stat().st_mtime_ns for j in jobs}
+    argv = [a for a in quick_study["argv"] if a != "--quiet"]
+    assert cli.main(argv[: argv.index("--page")]) == 0
+    captured = capsys.readouterr()
+    ok = sum(result(out, j)["status"] == "ok" for j in jobs)
+    assert f"{ok} of {len(jobs)} jobs already finished" in captured.err + captured.out
+    for job in jobs:
+        if result(out, job)["status"] == "ok":
+            assert (rp.job_folder(out, job) / "result.json").stat().st_mtime_ns == stamps[job.name]
+    assert "final normalised return" in captured.out and "the paper's claims" in captured.out
+    assert len(json.loads((out / "study.json").read_text())["sessions"]) == 2
+    # the report alone, from the folder
+    assert cli.main(["reproduce", "--report", str(out)]) == 0
+
+
+# ------------------------------------------------------------------- backends, failures
+
+
+def tiny_job(method: str = "dcoach", **kwargs: Any) -> rp.Job:
+    settings: dict[str, Any] = {"episodes": 2, "eval_episodes": 1, "final_eval_episodes": 2}
+    return rp.Job(method, "TIPS/ReacherFixedTarget-v0", 0, **{**settings, **kwargs})
+
+
+def numbers(res: dict[str, Any]) -> dict[str, Any]:
+    keys = ("status", "final_return", "final_returns", "final_normalised_return", "auc_20")
+    return {key: res.get(key) for key in keys}
+
+
+def test_ray_backend_gives_the_process_backend_numbers(tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray")
+    jobs = [tiny_job("dcoach")]
+    by_process = rp.reproduce(jobs, tmp_path / "process", workers=1, progress=False)
+    by_ray = rp.reproduce(jobs, tmp_path / "ray", workers=1, backend="ray", progress=False)
+    assert not ray.is_initialized()
+    assert [r["status"] for r in by_process] == ["ok"]
+    assert [numbers(r) for r in by_ray] == [numbers(r) for r in by_process]
+    _, process_rows = read_csv(_built(tmp_path / "process") / "summary.csv")
+    _, ray_rows = read_csv(_built(tmp_path / "ray") / "summary.csv")
+    drop = lambda rows: [{k: v for k, v in r.items() if k != "wall_seconds"} for r in rows]  # noqa: E731
+    assert drop(ray_rows) == drop(process_rows)
+    assert json.loads((tmp_path / "ray" / "study.json").read_text())["sessions"][0]["backend"] == (
+        "ray"
+    )
+
+
+def _built(out: Path) -> Path:
+    report.build(out)
+    return out
+
+
+def test_a_failing_job_is_recorded_and_the_others_finish(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = rp.Job("tips", "CartPole-v1", 0, episodes=1, overrides={"no_such_setting": 1})
+    good = rp.Job("dcoach", "CartPole-v1", 0, episodes=1, eval_episodes=1, final_eval_episodes=1)
+    out = tmp_path / "study"
+    results = rp.reproduce([bad, good], out, workers=2, progress=False)
+    assert [r["status"] for r in results] == ["failed", "ok"]
+    failed = result(out, bad)
+    assert failed["error"] and "Traceback" in failed["traceback"]
+    assert failed["final_normalised_return"] is None
+    assert result(out, good)["final_normalised_return"] is not None
+    capsys.readouterr()
+    assert cli.main(["reproduce", "--report", str(out)]) == 1
+    captured = capsys.readouterr()
+    assert "failed: tips on CartPole-v1 seed 0" in captured.out
+    assert "1 job(s) failed" in captured.err
+    # a rerun runs the failed job again, not the finished one
+    stamp = (rp.job_folder(out, good) / "result.json").stat().st_mtime_ns
+    again = rp.reproduce([bad, good], out, workers=1, progress=False)
+    assert [r["status"] for r in again] == ["failed", "ok"]
+    assert (rp.job_folder(out, good) / "result.json").stat().st_mtime_ns == stamp
+    assert result(out, bad)["finished"] >= failed["finished"]
+
+
+def test_no_successful_demonstrations_is_a_result_not_a_failure() -> None:
+    assert rp._no_demonstrations(
+        ValueError("no episode of the dataset reaches a normalised return of 0.4 (...)")
+    )
+    assert rp._no_demonstrations(rp.NoSuccessfulDemonstrations("no successful demonstrations"))
+    assert not rp._no_demonstrations(ValueError("something else"))
+
+
+def test_ctrl_c_keeps_finished_jobs_and_says_how_to_continue(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    jobs = [rp.Job("dcoach", "CartPole-v1", s, episodes=1, final_eval_episodes=1) for s in (0, 1)]
+    out = tmp_path / "study"
+
+    def interrupted(pending: list[rp.Job], out: Path, workers: int, finished: Any, _: Any) -> None:
+        finished(rp.run_job(pending[0], rp.job_folder(out, pending[0])))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rp, "_run_processes", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        rp.reproduce(jobs, out, progress=False)
+    assert "interrupted: 1 of 2 jobs are finished" in capsys.readouterr().err
+    assert json.loads((out / "study.json").read_text())["sessions"][0]["interrupted"] is True
+    ran: list[str] = []
+
+    def remaining(pending: list[rp.Job], out: Path, workers: int, finished: Any, _: Any) -> None:
+        for job in pending:
+            ran.append(job.name)
+            finished(rp.run_job(job, rp.job_folder(out, job)))
+
+    monkeypatch.setattr(rp, "_run_processes", remaining)
+    results = rp.reproduce(jobs, out, progress=False)
+    assert len(ran) == 1 and [r["status"] for r in results] == ["ok", "ok"]
+
+
+# ------------------------------------------------------------------- plans and arguments
+
+
+def test_plan_defaults_are_the_full_study() -> None:
+    jobs = rp.plan()
+    assert len(jobs) == 3 * 6 * 5
+    assert {j.method for j in jobs} == set(rp.METHODS)
+    for job in jobs:
+        assert job.episodes == 20 and job.final_eval_episodes == 10 and not job.overrides
+        assert job.eval_episodes == (
+            rp.DEFAULT_EVAL_EPISODES[job.env_id] if job.method in rp.LEARNERS else 0
+        )
+        assert job.gail_timesteps is None
+        assert rp.Job.from_dict(json.loads(json.dumps(job.to_dict()))) == job
+    quick = rp.plan(seeds=5, quick=True)
+    assert len(quick) == 18 and {j.seed for j in quick} == {0}
+    assert next(j for j in quick if j.method == "tips").overrides == {"n_exploration_steps": 200}
+    assert next(j for j in quick if j.method == "gail").gail_timesteps == rp.QUICK["gail_timesteps"]
+
+
+def test_parse_list_takes_commas_and_spaces() -> None:
+    assert rp.parse_list(["tips,dcoach", "bc"], rp.METHODS) == ["tips", "dcoach", "bc"]
+    assert rp.parse_list(None, ("a",)) == ["a"]
+    assert rp.parse_list("a, b", ()) == ["a", "b"]
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--methods", "tips,ppo"], "unknown method 'ppo'"),
+        (["--envs", "Pong-v5"], "unknown env 'Pong-v5'"),
+        (["--seeds", "0"], "seeds must be an int >= 1"),
+        (["--workers", "0"], "workers must be an int >= 1"),
+        (["--methods", "tips,tips"], "methods name one twice"),
+    ],
+)
+def test_bad_arguments_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], message: str
+) -> None:
+    out = tmp_path / "study"
+    assert cli.main(["reproduce", "--out", str(out), "--quiet", *extra]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_unknown_teacher_and_backend_are_refused_by_the_parser() -> None:
+    for extra in (["--teacher", "lazy"], ["--backend", "dask"]):
+        with pytest.raises(SystemExit) as exc:
+            cli.main(["reproduce", *extra])
+        assert exc.value.code == 2
+    with pytest.raises(ValueError, match="unknown teacher"):
+        rp.plan(teacher="lazy")
+    with pytest.raises(ValueError, match="unknown backend"):
+        rp.reproduce([tiny_job()], "unused", backend="dask")
+
+
+def test_an_out_folder_of_another_study_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "study"
+    out.mkdir()
+    (out / "plan.json").write_text(json.dumps({"jobs": [tiny_job().to_dict()]}))
+    assert cli.main(["reproduce", "--out", str(out), "--quiet"]) == 2
+    assert "holds a different study" in capsys.readouterr().err
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="not empty and holds no study"):
+        rp.reproduce([tiny_job()], other, progress=False)
+    assert cli.main(["reproduce", "--report", str(out), "--seeds", "2"]) == 2
+    assert "--report DIR runs nothing; drop --seeds" in capsys.readouterr().err
+    assert cli.main(["reproduce", "--report", str(tmp_path / "none")]) == 2
+    assert "not a study folder" in capsys.readouterr().err
+
+
+def test_job_validation() -> None:
+    with pytest.raises(ValueError, match="unknown method"):
+        rp.Job("sarsa", "CartPole-v1", 0)
+    with pytest.raises(ValueError, match="seed must be"):
+        rp.Job("tips", "CartPole-v1", -1)
+    with pytest.raises(ValueError, match="unknown job entries"):
+        rp.Job.from_dict({**tiny_job().to_dict(), "colour": "red"})
+
+
+def test_the_ray_backend_without_ray_says_how_to_install_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)
+    with pytest.raises(ImportError, match=r"tips_gym\[ray\]"):
+        rp.reproduce([tiny_job()], tmp_path / "study", backend="ray", progress=False)
+    assert not (tmp_path / "study").exists()
+    argv = ["reproduce", "--backend", "ray", "--out", str(tmp_path / "s"), "--quiet"]
+    assert cli.main(argv) == 2
+    assert "pip install 'tips_gym[ray]'" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------- claims
+
+
+def row(method: str, env_id: str, seed: int, final: float | None, auc: float | None = None) -> dict:
+    status = "ok" if final is not None else "no-demonstrations"
+    return {
+        "method": method, "env_id": env_id, "seed": seed, "status": status,
+        "final_return": final, "final_normalised_return": final, "auc_20": auc,
+        "wall_seconds": 1.0, "error": "",
+    }  # fmt: skip
+
+
+def test_claims_follow_the_done_when_rules() -> None:
+    cart, lunar = "CartPole-v1", "LunarLanderContinuous-v3"
+    summary = [
+        row("tips", cart, 0, 1.0, 0.6), row("tips", cart, 1, 0.8, 0.5),
+        row("dcoach", cart, 0, 1.0, 0.4), row("dcoach", cart, 1, 1.0, 0.5),
+        row("teleop-action", cart, 0, 0.95), row("teleop-action", cart, 1, 0.85),
+        row("bc", cart, 0, None), row("bc", cart, 1, None),
+        row("tips", lunar, 0, 0.5, 0.1), row("tips", lunar, 1, 0.7, 0.2),
+        row("dcoach", lunar, 0, 0.7, 0.3), row("dcoach", lunar, 1, 0.7, 0.4),
+        row("teleop-action", lunar, 0, 0.2), row("teleop-action", lunar, 1, 0.2),
+        row("bc", lunar, 0, 0.9), row("bc", lunar, 1, None),
+    ]  # fmt: skip
+    claims = {(c["env_id"], c["method"]): c for c in report.claims(summary)}
+    first = claims[(cart, "dcoach")]
+    assert first["measure"] == "auc_20" and first["holds"] == "yes"
+    assert first["tips_mean"] == pytest.approx(0.55) and first["tips_se"] == pytest.approx(0.05)
+    assert claims[(cart, "teleop-action")]["holds"] == "yes"  # 0.9 >= 0.9
+    assert claims[(cart, "bc")]["holds"] == "n/a"  # no successful demonstrations
+    lander = claims[(lunar, "dcoach")]
+    assert lander["measure"] == "final" and lander["margin"] == pytest.approx(0.1)
+    assert lander["holds"] == "yes"  # 0.6 >= 0.7 - 0.1
+    assert claims[(lunar, "bc")]["other_n"] == 1 and claims[(lunar, "bc")]["holds"] == "no"
+    text = report.format_claims(report.claims(summary))
+    assert "AUC₂₀: TIPS > D-COACH" in text and "n/a" in text
+    assert report.mean_se([1.0, None, float("nan")]) == (1.0, None, 1)
+
+
+def test_interrupted_jobs_leave_no_stale_outputs(tmp_path: Path) -> None:
+    job = rp.Job("dcoach", "CartPole-v1", 0, episodes=1, final_eval_episodes=1)
+    folder = tmp_path / "job"
+    (folder / "run").mkdir(parents=True)
+    (folder / "run" / "config.json").write_text("{}")  # an attempt that died
+    res = rp.run_job(job, folder)
+    assert res["status"] == "ok", res["error"]
+    assert res["auc_20"] is None  # no policy-alone evaluation: no learning curve
+    assert sorted(os.listdir(folder)) == ["job.json", "log.txt", "result.json", "run"]
+    assert "episode   1/1" in (folder / "log.txt").read_text()
