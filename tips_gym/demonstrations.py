@@ -330,12 +330,7 @@ def export_minari(
     buffers = [_buffer(EpisodeBuffer, i, e) for i, e in enumerate(kept)]
     method = str(config.get("method", "tips"))
     if description is None:
-        description = (
-            f"{len(kept)} {'successful ' if successful_only else ''}teaching episodes of "
-            f"{env_id} recorded by tips_gym (method {method}, demonstrator/teacher "
-            f"{config['teacher']}, seed {config['seed']}) from run {run.name}; actions are "
-            "the executed ones, infos['feedback'] the feedback or command of each step."
-        )
+        description = _description(len(kept), successful_only, config, run.name)
     env = preset.make_env()
     try:
         spec, obs_space, act_space = env.spec, env.observation_space, env.action_space
@@ -370,19 +365,24 @@ def export_minari(
         except BaseException:
             shutil.rmtree(path, ignore_errors=True)  # leave no half dataset behind
             raise
-    (path / "tips_gym.json").write_text(
-        json.dumps(
-            {
-                "run": str(run.resolve()),
-                "env_id": env_id,
-                "method": method,
-                "teaching_episodes": [int(e["episode"]) for e in kept],
-            },
-            indent=2,
-        )
-        + "\n"
-    )
+    provenance = {
+        "run": str(run.resolve()),
+        "env_id": env_id,
+        "method": method,
+        "teaching_episodes": [int(e["episode"]) for e in kept],
+    }
+    (path / "tips_gym.json").write_text(json.dumps(provenance, indent=2) + "\n")
     return path
+
+
+def _description(count: int, successful_only: bool, config: dict[str, Any], name: str) -> str:
+    """The dataset description written when the caller gives none."""
+    return (
+        f"{count} {'successful ' if successful_only else ''}teaching episodes of "
+        f"{config['env_id']} recorded by tips_gym (method {config.get('method', 'tips')}, "
+        f"demonstrator/teacher {config['teacher']}, seed {config['seed']}) from run {name}; "
+        "actions are the executed ones, infos['feedback'] the feedback or command of each step."
+    )
 
 
 def _buffer(cls: Any, index: int, episode: dict[str, Any]) -> Any:

@@ -353,17 +353,8 @@ def train_bc(
     with _csv_log(folder, TRAINING_FIELDS) as log:
         bar = tqdm(range(1, max_epochs + 1), desc=f"BC {env_id}", disable=not progress)
         for epoch in bar:
-            bc.policy.train()
             shuffled = train[rng.permutation(len(train))]
-            losses = []
-            for start in range(0, len(shuffled), batch):
-                rows = torch.as_tensor(shuffled[start : start + batch])
-                loss = bc.policy.loss(obs[rows], targets[rows])
-                learner.optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                learner.optimizer.step()
-                losses.append(float(loss.detach()) * len(rows))
-            train_loss = float(np.sum(losses) / max(1, len(shuffled)))
+            train_loss = _train_epoch(bc.policy, learner, obs, targets, shuffled, batch)
             val_loss = _eval_loss(bc.policy, obs, targets, val) if n_val else train_loss
             row = {"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss}
             history.append(row)
@@ -405,6 +396,27 @@ def train_bc(
     if folder is not None:
         write_json_atomic(folder / "result.json", result)
     return BCResult(policy=bc, result=result, history=history, out=folder)
+
+
+def _train_epoch(
+    policy: Policy,
+    learner: PolicyLearner,
+    obs: torch.Tensor,
+    targets: torch.Tensor,
+    rows: np.ndarray,
+    batch: int,
+) -> float:
+    """One pass over ``rows`` (already shuffled) in batches; the mean loss per pair."""
+    policy.train()
+    total = 0.0
+    for start in range(0, len(rows), batch):
+        chunk = torch.as_tensor(rows[start : start + batch])
+        loss = policy.loss(obs[chunk], targets[chunk])
+        learner.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        learner.optimizer.step()
+        total += float(loss.detach()) * len(chunk)
+    return total / max(1, len(rows))
 
 
 @torch.no_grad()
