@@ -161,13 +161,18 @@ def test_an_entry_point_that_returns_another_preset_is_refused(
 
 
 @pytest.mark.parametrize(
-    ("env_id", "n_e", "e", "n_a"),
+    ("env_id", "n_e", "e", "n_a", "extra", "coordinates", "dcoach_e"),
     [
-        ("TIPS/ReacherFixedTarget-v0", 10_000, 0.008, 500),
-        ("LunarLanderContinuous-v3", 20_000, 0.15, 500),
+        ("TIPS/ReacherFixedTarget-v0", 10_000, 0.008, 500, {"candidate_bounds": 0.4},
+         ["fingertip_x", "fingertip_y"], 0.15),
+        ("LunarLanderContinuous-v3", 20_000, 0.15, 500, {},
+         ["vertical_velocity", "angular_velocity"], 1.0),
     ],
-)
-def test_continuous_tasks_have_table_1_settings(env_id: str, n_e: int, e: float, n_a: int) -> None:
+)  # fmt: skip
+def test_continuous_tasks_have_table_1_settings(
+    env_id: str, n_e: int, e: float, n_a: int, extra: dict, coordinates: list, dcoach_e: float
+) -> None:
+    # Table 1, with the candidate bounds and D-COACH's e of the authors' implementation.
     preset = presets.get(env_id)
     assert preset.wrapper == {
         "error_constant": e,
@@ -178,9 +183,19 @@ def test_continuous_tasks_have_table_1_settings(env_id: str, n_e: int, e: float,
         "policy_hidden": (32, 32),
         "learning_rate": 0.005,
         "batch_size": 32,
+        **extra,
     }
+    assert list(preset.space().names) == coordinates
+    assert preset.dcoach_error_constant == dcoach_e
     low, high = preset.return_range
     assert low < high
+
+
+def test_lunar_lander_feedback_is_on_the_vertical_and_angular_velocity() -> None:
+    env = gym.make("LunarLanderContinuous-v3")
+    obs, _ = env.reset(seed=0)
+    space = presets.get("LunarLanderContinuous-v3").space()
+    np.testing.assert_array_equal(space(obs[None])[0], obs[[3, 5]])
 
 
 def test_reacher_target_is_fixed_and_its_fingertip_coordinates_are_the_tips() -> None:

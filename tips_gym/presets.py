@@ -157,7 +157,7 @@ def _reacher_expert(env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
 
 
 def _lunar_lander_space() -> FeedbackSpace:
-    return FeedbackSpace.from_indices([1, 4], names=["vertical_position", "angle"])
+    return FeedbackSpace.from_indices([3, 5], names=["vertical_velocity", "angular_velocity"])
 
 
 def _lunar_lander_expert(env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
@@ -194,6 +194,7 @@ _PRESETS["TIPS/ReacherFixedTarget-v0"] = Preset(
         "error_constant": 0.008,
         "n_action_samples": 500,
         "n_exploration_steps": 10_000,
+        "candidate_bounds": 0.4,
         **_TABLE_1_CONTINUOUS,
     },
     return_range=(-7.4, -2.5),
@@ -201,9 +202,12 @@ _PRESETS["TIPS/ReacherFixedTarget-v0"] = Preset(
     teacher_threshold=0.0008,
     fps=50.0,
     action_threshold=0.05,
+    dcoach_error_constant=0.15,
     notes=(
         "Table 1 of the paper. Feedback on the fingertip's x-y (target position plus the "
-        "observed fingertip offset). Candidates span the whole torque box [-1, 1]^2. "
+        "observed fingertip offset). As in the authors' implementation, candidates (and "
+        "so the exploration, the labels and the TIPS policy's actions) lie in "
+        "[-0.4, 0.4]^2, and D-COACH's error constant is 0.15. "
         "Return range: -7.4 is the mean return of leaving the arm alone (zero torque, "
         "50 seeds), -2.5 that of the expert (ReacherExpert, 50 seeds: -2.45). The "
         "teacher's threshold is a tenth of e: one step moves the fingertip by a few mm."
@@ -225,9 +229,13 @@ _PRESETS["LunarLanderContinuous-v3"] = Preset(
     fps=50.0,
     teacher=_lunar_lander_teacher,
     action_threshold=0.1,
+    dcoach_error_constant=1.0,
     notes=(
-        "Table 1 of the paper. Feedback on the vertical position and the angle "
-        "(observation entries 1 and 4). Box2D cannot be copied for a look-ahead, so the "
+        "Table 1 of the paper. Feedback on the vertical and the angular velocity "
+        "(observation entries 3 and 5): the authors' implementation with Table 1's "
+        "e = 0.15, N_a = 500 and N_e = 20000 corrects these, and one step cannot move the "
+        "vertical position or the angle by e. D-COACH's error constant is the authors' 1.0. "
+        "Box2D cannot be copied for a look-ahead, so the "
         "state-space teacher follows the heuristic lander's own corrections toward its "
         "hover height and angle (TargetTeacher). Return range: -240 is the mean return "
         "of uniformly random actions, 285 that of the heuristic lander (30 seeds each: "
