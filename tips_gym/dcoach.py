@@ -280,18 +280,8 @@ class DCOACHWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
     def _end_episode(self) -> None:
         self._open = False
         stats = self._stats
-        steps = max(stats["steps"], 1)
-        self.last_episode = {
-            "episode": self.episodes,
-            "return": stats["return"],
-            "steps": stats["steps"],
-            "feedback_steps": stats["feedback_steps"],
-            "feedback_rate": stats["feedback_steps"] / steps,
-            "policy_loss": stats["loss"] / stats["updates"] if stats["updates"] else float("nan"),
-            "fdm_loss": float("nan"),
-            "demonstrations": len(self.demonstrations),
-            "skipped_nonfinite": 0,
-        }
+        loss = stats["loss"] / stats["updates"] if stats["updates"] else float("nan")
+        self.last_episode = episode_summary(self.episodes, stats, loss, len(self.demonstrations))
         self.episodes += 1
 
     def _fit_normaliser(self) -> None:
@@ -319,3 +309,20 @@ def _error_constant(value: Any, k: int) -> np.ndarray:
             f"action dimension), got {value!r}"
         )
     return arr.copy()
+
+
+def episode_summary(
+    episode: int, stats: dict[str, Any], policy_loss: float, demonstrations: int
+) -> dict[str, Any]:
+    """``last_episode`` of a wrapper without an FDM, from its per-episode counters."""
+    return {
+        "episode": episode,
+        "return": stats["return"],
+        "steps": stats["steps"],
+        "feedback_steps": stats["feedback_steps"],
+        "feedback_rate": stats["feedback_steps"] / max(stats["steps"], 1),
+        "policy_loss": policy_loss,
+        "fdm_loss": float("nan"),
+        "demonstrations": demonstrations,
+        "skipped_nonfinite": 0,
+    }

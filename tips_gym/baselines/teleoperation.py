@@ -33,6 +33,7 @@ import torch
 from gymnasium import spaces
 
 from tips_gym.actions import make_codec
+from tips_gym.dcoach import episode_summary
 from tips_gym.feedback.base import Control, FeedbackSource
 from tips_gym.feedback.teachers import NoiseModel, _check_threshold, resolve_noise
 from tips_gym.feedback.teleop import action_names
@@ -464,19 +465,9 @@ class ActionTeleopWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConst
 
     def _end_episode(self) -> None:
         self._open = False
-        stats = self._stats
-        steps = max(stats["steps"], 1)
-        self.last_episode = {
-            "episode": self.episodes,
-            "return": stats["return"],
-            "steps": stats["steps"],
-            "feedback_steps": stats["feedback_steps"],
-            "feedback_rate": stats["feedback_steps"] / steps,
-            "policy_loss": float("nan"),
-            "fdm_loss": float("nan"),
-            "demonstrations": self.total_steps,
-            "skipped_nonfinite": 0,
-        }
+        self.last_episode = episode_summary(
+            self.episodes, self._stats, float("nan"), self.total_steps
+        )
         self.episodes += 1
 
     def close(self) -> None:
