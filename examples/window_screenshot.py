@@ -21,7 +21,7 @@ import torch
 
 from tips_gym import presets, runs
 from tips_gym.feedback.keyboard import KeyboardFeedback
-from tips_gym.session import TeachingWindow
+from tips_gym.runs.window import TeachingWindow
 
 
 @dataclass

@@ -16,7 +16,7 @@ import pytest
 import tips_gym  # noqa: F401  (registers TIPS/ReacherFixedTarget-v0)
 from tips_gym import presets
 from tips_gym.baselines import bc
-from tips_gym.experts import CartPoleExpert, ReacherExpert
+from tips_gym.tasks.experts import CartPoleExpert, ReacherExpert
 
 
 def record_dataset(

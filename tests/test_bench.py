@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from tips_gym.bench import PointMassEnv, TimedEnv, format_table, run_benchmark
+from tips_gym.study.bench import PointMassEnv, TimedEnv, format_table, run_benchmark
 
 N_SAMPLES = (10, 100)
 
@@ -127,7 +127,7 @@ def test_env_bench_times_each_env_without_rendering(tmp_path, capsys) -> None:
 def test_env_bench_refuses_zero_steps() -> None:
     import pytest
 
-    from tips_gym.env_bench import time_env
+    from tips_gym.study.env_bench import time_env
 
     with pytest.raises(ValueError, match="steps"):
         time_env("CartPole-v1", steps=0)

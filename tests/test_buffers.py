@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tips_gym.buffers import DemonstrationBuffer, ExperienceBuffer
+from tips_gym.core.buffers import DemonstrationBuffer, ExperienceBuffer
 
 
 def test_buffer_wraps_and_keeps_the_newest_in_order():

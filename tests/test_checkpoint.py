@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from tips_gym import FeedbackSpace, TIPSWrapper, presets
-from tips_gym.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from tips_gym.core.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from tips_gym.feedback import NoFeedback
 
 # ----------------------------------------------------------------------------- files
@@ -176,7 +176,7 @@ def test_pickled_code_is_not_executed(tmp_path: Path) -> None:
 
 
 def test_content_that_is_not_a_dict_raises_checkpoint_error(tmp_path: Path) -> None:
-    from tips_gym import checkpoint
+    from tips_gym.core import checkpoint
 
     path = tmp_path / "list.pt"
     content = [1, 2, 3]

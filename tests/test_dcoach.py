@@ -8,8 +8,8 @@ from gymnasium import spaces
 from testing_env import FakeEnv, ScriptedFeedback, linear_env
 
 from tips_gym import presets
-from tips_gym.dcoach import DCOACHWrapper
 from tips_gym.feedback import ActionTeacher, Control, NoFeedback
+from tips_gym.methods.dcoach import DCOACHWrapper
 
 
 def wrap(env: gym.Env, feedback, **kwargs) -> DCOACHWrapper:

@@ -13,15 +13,15 @@ import numpy as np
 import pytest
 
 from tips_gym import cli, runs
-from tips_gym.demonstrations import (
+from tips_gym.baselines.bc import successful_episodes
+from tips_gym.data.demonstrations import (
     FOLDER,
     TrajectoryRecorder,
-    export_minari,
     load_demonstrations,
     read_episodes,
-    successful_episodes,
 )
 from tips_gym.feedback import read_log
+from tips_gym.runs import export_minari, teaching
 
 
 class Crash(Exception):
@@ -104,7 +104,7 @@ def test_every_method_records_its_episodes(tmp_path: Path, method: str) -> None:
 def test_a_crashed_episode_is_recorded_again_on_resume(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    real, calls = runs.save_checkpoint, []
+    real, calls = teaching.save_checkpoint, []
 
     def crash_on_second(path: Any, content: Any) -> Any:
         calls.append(path)
@@ -112,7 +112,7 @@ def test_a_crashed_episode_is_recorded_again_on_resume(
             raise Crash
         return real(path, content)
 
-    monkeypatch.setattr(runs, "save_checkpoint", crash_on_second)
+    monkeypatch.setattr(teaching, "save_checkpoint", crash_on_second)
     run = tmp_path / "run"
     with pytest.raises(Crash):
         runs.teach("CartPole-v1", method="teleop-action", episodes=3, seed=2, out=run, quiet=True)

@@ -12,15 +12,15 @@ from gymnasium import spaces
 from testing_env import ScriptedFeedback, linear_env
 
 from tips_gym import FeedbackSpace, TIPSWrapper
-from tips_gym.actions import make_codec
-from tips_gym.buffers import ExperienceBuffer
-from tips_gym.ensemble import EnsembleDynamicsModel, build_dynamics_model, member_predictions
-from tips_gym.exploration import DisagreementExplorer, state_disagreement
+from tips_gym.core.actions import make_codec
+from tips_gym.core.buffers import ExperienceBuffer
+from tips_gym.core.ensemble import EnsembleDynamicsModel, build_dynamics_model, member_predictions
+from tips_gym.core.exploration import DisagreementExplorer, state_disagreement
+from tips_gym.core.learners import DynamicsLearner
+from tips_gym.core.models import ForwardDynamicsModel
+from tips_gym.core.selection import UniformSelector
 from tips_gym.feedback import NoFeedback
-from tips_gym.learners import DynamicsLearner
-from tips_gym.models import ForwardDynamicsModel
-from tips_gym.selection import UniformSelector
-from tips_gym.selection_studies import HeldActionLookahead, exploration_study
+from tips_gym.study.selection_studies import HeldActionLookahead, exploration_study
 
 B = np.array([[1.0, 0.5], [0.0, 1.0]])
 SMALL = {"n_exploration_steps": 60, "fdm_initial_updates": 20, "progress": False, "seed": 0}

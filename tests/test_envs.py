@@ -112,8 +112,8 @@ def test_seeded_reset_does_not_touch_the_global_numpy_rng(env: Any) -> None:
 
 
 def test_velocity_command_is_tracked_by_the_iiwa_base() -> None:
-    from tips_gym.envs.adapter import RobosuiteEnv
-    from tips_gym.envs.iiwa import IiwaPlanarJointEnv
+    from tips_gym.tasks.adapter import RobosuiteEnv
+    from tips_gym.tasks.iiwa import IiwaPlanarJointEnv
 
     speed = 0.5
     env = RobosuiteEnv(IiwaPlanarJointEnv, {"moved_joints": (1, 3), "max_joint_speed": 1.0})

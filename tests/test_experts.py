@@ -4,7 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from tips_gym.experts import CartPoleExpert, CartPoleParameters, _linear_model
+from tips_gym.tasks.experts import CartPoleExpert, CartPoleParameters, _linear_model
 
 
 def _episode_return(expert: CartPoleExpert, seed: int) -> float:
@@ -101,7 +101,7 @@ def test_bad_costs_raise(kwargs: dict[str, object], match: str) -> None:
 
 def test_reacher_expert_puts_the_fingertip_on_the_fixed_target() -> None:
     import tips_gym  # noqa: F401  (registers TIPS/ReacherFixedTarget-v0)
-    from tips_gym.experts import ReacherExpert
+    from tips_gym.tasks.experts import ReacherExpert
 
     env = gym.make("TIPS/ReacherFixedTarget-v0")
     expert = ReacherExpert()
@@ -117,7 +117,7 @@ def test_reacher_expert_puts_the_fingertip_on_the_fixed_target() -> None:
 
 
 def test_reacher_expert_refuses_other_observations() -> None:
-    from tips_gym.experts import ReacherExpert
+    from tips_gym.tasks.experts import ReacherExpert
 
     with pytest.raises(ValueError, match="shape \\(10,\\)"):
         ReacherExpert()(np.zeros(11))
@@ -128,7 +128,7 @@ def test_reacher_expert_refuses_other_observations() -> None:
 def test_lunar_lander_expert_is_gymnasiums_heuristic() -> None:
     from gymnasium.envs.box2d.lunar_lander import heuristic
 
-    from tips_gym.experts import LunarLanderExpert
+    from tips_gym.tasks.experts import LunarLanderExpert
 
     env = gym.make("LunarLanderContinuous-v3")
     expert = LunarLanderExpert()

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from tips_gym import presets
-from tips_gym.envs.fetch_reach import GRIPPER_INDICES, FetchLookahead, FetchReachExpert, space
-from tips_gym.selection import torch_coordinates
-from tips_gym.spaces import batch_unflatten
+from tips_gym.core.selection import torch_coordinates
+from tips_gym.core.spaces import batch_unflatten
+from tips_gym.tasks.fetch_reach import GRIPPER_INDICES, FetchLookahead, FetchReachExpert, space
 
 
 def make_env():

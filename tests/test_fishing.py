@@ -14,8 +14,8 @@ pytest.importorskip("robosuite")
 
 import tips_gym  # noqa: F401  (registers the TIPS/... ids)
 from tips_gym import presets
-from tips_gym.envs import fishing
-from tips_gym.envs.fishing import FishingExpert, IiwaFishingEnv
+from tips_gym.tasks import fishing
+from tips_gym.tasks.fishing import FishingExpert, IiwaFishingEnv
 
 ENV_ID = "TIPS/IiwaFishing-v0"
 
@@ -53,7 +53,7 @@ def test_spaces_and_episode_length(env: IiwaFishingEnv) -> None:
     assert env.action_space.shape == (2,)
     assert env.task.control_freq == 10
     assert env.task.horizon == 300
-    assert gym.spec(ENV_ID).entry_point == "tips_gym.envs.fishing:IiwaFishingEnv"
+    assert gym.spec(ENV_ID).entry_point == "tips_gym.tasks.fishing:IiwaFishingEnv"
 
 
 def test_same_seed_same_trajectory_and_seeds_differ(env: IiwaFishingEnv) -> None:

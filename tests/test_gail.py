@@ -18,7 +18,7 @@ pytest.importorskip("stable_baselines3")
 from test_bc import record_dataset
 
 from tips_gym.baselines import bc, gail
-from tips_gym.experts import CartPoleExpert
+from tips_gym.tasks.experts import CartPoleExpert
 
 
 @pytest.fixture(scope="module")

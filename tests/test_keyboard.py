@@ -7,7 +7,7 @@ import pygame
 import pytest
 from gymnasium import spaces
 
-from tips_gym.feedback.base import Control
+from tips_gym.core.protocol import Control
 from tips_gym.feedback.gamepad import GamepadFeedback
 from tips_gym.feedback.keyboard import KeyBindings, KeyboardFeedback
 from tips_gym.feedback.teleop import (

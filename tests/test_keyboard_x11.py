@@ -12,8 +12,8 @@ import torch
 import x11
 
 from tips_gym import presets, runs
-from tips_gym.checkpoint import load_checkpoint
-from tips_gym.feedback.base import NoFeedback
+from tips_gym.core.checkpoint import load_checkpoint
+from tips_gym.core.protocol import NoFeedback
 from tips_gym.feedback.replay import read_log
 
 pytestmark = pytest.mark.skipif(not x11.available(), reason="needs Xvfb and xdotool")

@@ -11,7 +11,7 @@ import pytest
 pytest.importorskip("robosuite")
 
 import tips_gym  # noqa: F401  (registers the TIPS/... ids)
-from tips_gym.envs.characters import CHARACTERS, character_path
+from tips_gym.tasks.characters import CHARACTERS, character_path
 
 ENV_ID = "TIPS/IiwaLaserDrawing-v0"
 
@@ -66,7 +66,7 @@ def test_ray_cast_agrees_with_the_planes_kinematics(env: Any) -> None:
 
 
 def test_hausdorff_of_a_perfect_trace_is_zero_and_of_a_shift_is_the_shift(env: Any) -> None:
-    from tips_gym.envs.laser_drawing import hausdorff
+    from tips_gym.tasks.laser_drawing import hausdorff
 
     task = env.unwrapped.task
     env.reset(seed=0)
@@ -78,7 +78,7 @@ def test_hausdorff_of_a_perfect_trace_is_zero_and_of_a_shift_is_the_shift(env: A
 
 
 def test_reward_is_minus_the_distance_and_info_reports_the_score(env: Any) -> None:
-    from tips_gym.envs.laser_drawing import path_distance
+    from tips_gym.tasks.laser_drawing import path_distance
 
     env.reset(seed=0)
     _, reward, _, _, info = env.step(np.array([0.3, 0.3], np.float32))
@@ -105,7 +105,7 @@ def test_at_least_five_characters_each_at_least_15_cm_tall() -> None:
 
 @pytest.mark.parametrize("character", sorted(CHARACTERS))
 def test_expert_draws_each_character_within_10_percent_of_its_height(character: str) -> None:
-    from tips_gym.envs.laser_drawing import LaserDrawingExpert
+    from tips_gym.tasks.laser_drawing import LaserDrawingExpert
 
     env = gym.make(ENV_ID, character=character)
     try:
@@ -124,7 +124,7 @@ def test_expert_draws_each_character_within_10_percent_of_its_height(character: 
 
 def test_preset_teacher_looks_ahead_and_says_where_the_expert_goes(env: Any) -> None:
     from tips_gym import presets
-    from tips_gym.envs.laser_drawing import LaserDrawingExpert
+    from tips_gym.tasks.laser_drawing import LaserDrawingExpert
 
     preset = presets.get(ENV_ID)
     assert preset.wrapper["error_constant"] == 0.02 and preset.fps == 10.0

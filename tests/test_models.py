@@ -5,8 +5,8 @@ import pytest
 import torch
 from gymnasium import spaces
 
-from tips_gym.actions import make_codec
-from tips_gym.models import ForwardDynamicsModel, Normaliser, Policy, mlp
+from tips_gym.core.actions import make_codec
+from tips_gym.core.models import ForwardDynamicsModel, Normaliser, Policy, mlp
 
 
 def test_mlp_shapes():

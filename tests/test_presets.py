@@ -9,6 +9,7 @@ import pytest
 
 from tips_gym import TIPSWrapper, presets
 from tips_gym.feedback import NoFeedback, StateTeacher
+from tips_gym.tasks import registry
 
 
 def test_names_include_cartpole() -> None:
@@ -132,7 +133,7 @@ def test_register_resolves_an_entry_point_on_first_use(monkeypatch: pytest.Monke
 
     module.preset = preset  # type: ignore[attr-defined]
     monkeypatch.setitem(sys.modules, "fake_preset_module", module)
-    monkeypatch.setattr(presets, "_PRESETS", dict(presets._PRESETS))
+    monkeypatch.setattr(registry, "_PRESETS", dict(registry._PRESETS))
     presets.register("Fake-v0", "fake_preset_module:preset")
     assert "Fake-v0" in presets.names()
     assert calls == []  # nothing is imported or built at registration
@@ -154,7 +155,7 @@ def test_an_entry_point_that_returns_another_preset_is_refused(
     module = types.ModuleType("wrong_preset_module")
     module.preset = lambda: presets.get("CartPole-v1")  # type: ignore[attr-defined]
     monkeypatch.setitem(sys.modules, "wrong_preset_module", module)
-    monkeypatch.setattr(presets, "_PRESETS", dict(presets._PRESETS))
+    monkeypatch.setattr(registry, "_PRESETS", dict(registry._PRESETS))
     presets.register("Wrong-v0", "wrong_preset_module:preset")
     with pytest.raises(TypeError, match="returned"):
         presets.get("Wrong-v0")
@@ -199,7 +200,7 @@ def test_lunar_lander_feedback_is_on_the_vertical_and_angular_velocity() -> None
 
 
 def test_reacher_target_is_fixed_and_its_fingertip_coordinates_are_the_tips() -> None:
-    from tips_gym.envs.reacher import TARGET
+    from tips_gym.tasks.reacher import TARGET
 
     env = gym.make("TIPS/ReacherFixedTarget-v0")
     space = presets.get("TIPS/ReacherFixedTarget-v0").space()

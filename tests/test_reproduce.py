@@ -13,8 +13,8 @@ from typing import Any
 import pytest
 
 from tips_gym import cli, runs
-from tips_gym.experiments import report
-from tips_gym.experiments import reproduce as rp
+from tips_gym.study import report
+from tips_gym.study import reproduce as rp
 
 QUICK_ENVS = ["CartPole-v1", "TIPS/ReacherFixedTarget-v0"]
 
@@ -24,7 +24,7 @@ def available_methods() -> list[str]:
     methods = ["tips", "dcoach"]
     if {"teleop-action", "teleop-state"} <= set(runs.METHODS):
         methods += ["teleop-action", "teleop-state"]
-        if importlib.util.find_spec("tips_gym.demonstrations") is not None:
+        if importlib.util.find_spec("tips_gym.data.demonstrations") is not None:
             methods += [m for m in ("bc", "gail") if _has(f"tips_gym.baselines.{m}")]
     return methods
 

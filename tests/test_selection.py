@@ -10,11 +10,10 @@ import pytest
 import torch
 from gymnasium import spaces
 
-from tips_gym import selection_bench
-from tips_gym.actions import make_codec
 from tips_gym.cli import main
-from tips_gym.models import ForwardDynamicsModel
-from tips_gym.selection import (
+from tips_gym.core.actions import make_codec
+from tips_gym.core.models import ForwardDynamicsModel
+from tips_gym.core.selection import (
     CEMSelector,
     GradientSelector,
     UniformSelector,
@@ -22,7 +21,8 @@ from tips_gym.selection import (
     rollout,
     torch_coordinates,
 )
-from tips_gym.spaces import FeedbackSpace
+from tips_gym.core.spaces import FeedbackSpace
+from tips_gym.study import selection_bench
 
 OBS_SPACE = spaces.Box(-np.inf, np.inf, (3,), np.float32)
 
@@ -223,7 +223,7 @@ def test_wrapper_rejects_a_negative_proximity_weight():
     import gymnasium as gym
 
     from tips_gym import TIPSWrapper
-    from tips_gym.feedback.base import NoFeedback
+    from tips_gym.core.protocol import NoFeedback
 
     with pytest.raises(ValueError, match="proximity_weight must be a finite number >= 0"):
         TIPSWrapper(

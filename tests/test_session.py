@@ -13,10 +13,10 @@ import pygame
 import pytest
 
 from tips_gym import presets, runs
-from tips_gym.feedback.base import Control, NoFeedback
+from tips_gym.core.protocol import Control, NoFeedback
 from tips_gym.feedback.keyboard import KeyboardFeedback
 from tips_gym.feedback.replay import read_log
-from tips_gym.session import TRACE, TeachingWindow
+from tips_gym.runs.window import TRACE, TeachingWindow
 
 Schedule = dict[tuple[int, int], list[pygame.event.Event]]
 

@@ -5,7 +5,7 @@ import pytest
 from gymnasium import spaces
 
 from tips_gym import FeedbackSpace
-from tips_gym.spaces import batch_unflatten
+from tips_gym.core.spaces import batch_unflatten
 
 
 def test_from_indices_selects_columns():

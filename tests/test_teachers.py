@@ -10,8 +10,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from tips_gym.experts import CartPoleExpert
-from tips_gym.feedback.base import FeedbackSource, check_feedback
+from tips_gym.core.protocol import FeedbackSource, check_feedback
+from tips_gym.core.spaces import FeedbackSpace
 from tips_gym.feedback.lookahead import Lookahead, SimulatorLookahead
 from tips_gym.feedback.teachers import (
     NOISE_PRESETS,
@@ -20,7 +20,7 @@ from tips_gym.feedback.teachers import (
     StateTeacher,
     resolve_noise,
 )
-from tips_gym.spaces import FeedbackSpace
+from tips_gym.tasks.experts import CartPoleExpert
 
 PUSH_LEFT, PUSH_RIGHT = 0, 1
 
@@ -605,7 +605,7 @@ def test_lunar_lander_teacher_follows_the_heuristics_targets() -> None:
 def test_reacher_action_teacher_shares_the_expert() -> None:
     import tips_gym  # noqa: F401
     from tips_gym import presets
-    from tips_gym.experts import ReacherExpert
+    from tips_gym.tasks.experts import ReacherExpert
 
     env = gym.make("TIPS/ReacherFixedTarget-v0")
     obs, _ = env.reset(seed=0)

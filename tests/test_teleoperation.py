@@ -17,18 +17,18 @@ from test_session import ScheduledWindow, key
 from testing_env import FakeEnv, ScriptedFeedback, linear_env
 
 from tips_gym import cli, presets, runs
-from tips_gym.baselines.teleoperation import (
+from tips_gym.core.spaces import FeedbackSpace
+from tips_gym.core.wrapper import TIPSWrapper
+from tips_gym.data.demonstrations import read_episodes
+from tips_gym.feedback import Control, NoFeedback, NoiseModel
+from tips_gym.feedback.keyboard import KeyboardFeedback
+from tips_gym.feedback.teleop import KeyboardTeleop
+from tips_gym.methods.teleoperation import (
     ActionTeleopWrapper,
     SimulatedDemonstrator,
     StateTeleopWrapper,
     neutral_action,
 )
-from tips_gym.demonstrations import read_episodes
-from tips_gym.feedback import Control, NoFeedback, NoiseModel
-from tips_gym.feedback.keyboard import KeyboardFeedback
-from tips_gym.feedback.teleop import KeyboardTeleop
-from tips_gym.spaces import FeedbackSpace
-from tips_gym.wrapper import TIPSWrapper
 
 BOX = spaces.Box(-1.0, 1.0, (2,), np.float32)
 

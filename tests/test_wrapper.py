@@ -10,8 +10,8 @@ from gymnasium import spaces
 from testing_env import FakeEnv, ScriptedFeedback, linear_env
 
 from tips_gym import FeedbackSpace, TIPSWrapper
+from tips_gym.core.models import ForwardDynamicsModel
 from tips_gym.feedback import Control, NoFeedback
-from tips_gym.models import ForwardDynamicsModel
 
 B = np.array([[1.0, 0.5], [0.0, 1.0]])
 SMALL = {"n_exploration_steps": 50, "fdm_initial_updates": 10, "progress": False, "seed": 0}

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from tips_gym import envs as _envs  # noqa: F401  (registers the TIPS/... ids)
-from tips_gym.spaces import FeedbackSpace
-from tips_gym.wrapper import TIPSWrapper
+from tips_gym import tasks as _tasks  # noqa: F401  (registers the TIPS/... ids and presets)
+from tips_gym.core.spaces import FeedbackSpace
+from tips_gym.core.version import __version__
+from tips_gym.core.wrapper import TIPSWrapper
 
-__all__ = ["FeedbackSpace", "TIPSWrapper"]
-__version__ = "0.1.0"
+__all__ = ["FeedbackSpace", "TIPSWrapper", "__version__"]

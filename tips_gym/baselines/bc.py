@@ -1,6 +1,6 @@
 """Behavioural cloning from the successful episodes of a Minari demonstration dataset.
 
-The cloned policy is the TIPS policy of the task (:class:`tips_gym.models.Policy`, the
+The cloned policy is the TIPS policy of the task (:class:`tips_gym.core.models.Policy`, the
 preset's ``policy_hidden``): a Discrete head trained with cross-entropy for CartPole, a
 tanh head on actions scaled to ``[-1, 1]`` trained with squared error for Box actions,
 on standardised observations, with the preset's learning rate and batch size.
@@ -22,18 +22,23 @@ import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from tips_gym import presets
-from tips_gym.actions import ActionCodec, make_codec
-from tips_gym.checkpoint import load_checkpoint, save_checkpoint
-from tips_gym.learners import PolicyLearner
-from tips_gym.models import Policy
+from tips_gym.core.actions import ActionCodec, make_codec
+from tips_gym.core.checkpoint import load_checkpoint, save_checkpoint
+from tips_gym.core.learners import PolicyLearner
+from tips_gym.core.models import Policy
+from tips_gym.data.demonstrations import load_demonstrations
+from tips_gym.tasks import registry as presets
+from tips_gym.tasks.evaluation import evaluate_policy
+
+if TYPE_CHECKING:
+    from minari import EpisodeData, MinariDataset
 
 __all__ = [
     "BCPolicy",
@@ -41,6 +46,7 @@ __all__ = [
     "Demonstrations",
     "load_bc_policy",
     "open_dataset",
+    "successful_episodes",
     "successful_pairs",
     "train_bc",
 ]
@@ -63,7 +69,7 @@ def open_dataset(dataset: Any) -> Any:
         dataset: A ``MinariDataset``; a dataset id such as ``"tips/cartpole-teleop-v0"``
             (looked up under ``MINARI_DATASETS_PATH``, default ``~/.minari/datasets``); or
             the path of a dataset folder (the one holding ``data/``, or ``data/`` itself).
-            Ids and folders are opened by :func:`tips_gym.demonstrations.load_demonstrations`.
+            Ids and folders are opened by :func:`tips_gym.data.demonstrations.load_demonstrations`.
 
     Raises:
         TypeError: For any other kind of argument.
@@ -71,8 +77,6 @@ def open_dataset(dataset: Any) -> Any:
 
     """
     import minari
-
-    from tips_gym.demonstrations import load_demonstrations
 
     if isinstance(dataset, minari.MinariDataset):
         return dataset
@@ -234,7 +238,7 @@ class BCPolicy:
     __call__ = predict
 
     def save(self, path: str | os.PathLike[str], **extra: Any) -> Path:
-        """Write the policy atomically (a :func:`tips_gym.checkpoint.save_checkpoint`)."""
+        """Write the policy atomically (a :func:`tips_gym.core.checkpoint.save_checkpoint`)."""
         return save_checkpoint(
             path,
             {
@@ -435,8 +439,6 @@ def _evaluate(predict: Any, env_id: str, episodes: int, seed: int) -> dict[str, 
     """``eval_returns`` and ``eval_return_mean`` of the policy alone (seeds 10_000 + seed)."""
     if episodes == 0:
         return {"eval_returns": [], "eval_return_mean": None}
-    from tips_gym.runs import evaluate_policy
-
     evaluation = evaluate_policy(predict, env_id, episodes=episodes, seed=10_000 + seed)
     return {
         "eval_returns": evaluation["returns"],
@@ -490,3 +492,23 @@ def _csv_log(folder: Path | None, fields: list[str], name: str = "training.csv")
 def _check_int(name: str, value: Any, minimum: int) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
+
+
+def successful_episodes(
+    dataset: MinariDataset, env_id: str | None = None, threshold: float = 0.4
+) -> list[EpisodeData]:
+    """The episodes whose return normalises (by the task's preset) to at least ``threshold``.
+
+    ``env_id`` defaults to the dataset's env.
+    """
+    if env_id is None:
+        spec = dataset.spec.env_spec
+        if spec is None:
+            raise ValueError("the dataset names no env; pass env_id")
+        env_id = spec.id
+    preset = presets.get(env_id)
+    return [
+        episode
+        for episode in dataset.iterate_episodes()
+        if preset.normalise(float(np.sum(episode.rewards))) >= threshold
+    ]

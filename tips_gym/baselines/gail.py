@@ -52,19 +52,20 @@ import torch
 from torch import nn
 from tqdm.auto import tqdm
 
-from tips_gym import presets
-from tips_gym.actions import ActionCodec, make_codec
 from tips_gym.baselines.bc import (
     Demonstrations,
     _check_int,
     _csv_log,
     _evaluate,
     _prepare,
+    _space_from_spec,
     successful_pairs,
     write_json_atomic,
 )
-from tips_gym.checkpoint import save_checkpoint
-from tips_gym.models import Normaliser, mlp
+from tips_gym.core.actions import ActionCodec, make_codec
+from tips_gym.core.checkpoint import load_checkpoint, save_checkpoint
+from tips_gym.core.models import Normaliser, mlp
+from tips_gym.tasks import registry as presets
 
 if TYPE_CHECKING:
     from stable_baselines3 import PPO
@@ -554,9 +555,6 @@ def train_gail(
 
 def load_discriminator(path: str | os.PathLike[str]) -> Discriminator:
     """Load the discriminator written by :func:`train_gail` (``discriminator.pt``)."""
-    from tips_gym.baselines.bc import _space_from_spec
-    from tips_gym.checkpoint import load_checkpoint
-
     path = Path(path)
     content = load_checkpoint(path / "discriminator.pt" if path.is_dir() else path)
     if content.get("format") != GAIL_FORMAT:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from tips_gym.feedback.base import Control, FeedbackSource, NoFeedback, check_feedback
+from tips_gym.core.protocol import Control, FeedbackSource, NoFeedback, check_feedback
 from tips_gym.feedback.replay import FeedbackLog, ReplayFeedback, read_log
 from tips_gym.feedback.teachers import (
     NOISE_PRESETS,

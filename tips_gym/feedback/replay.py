@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from tips_gym.feedback.base import Control
+from tips_gym.core.protocol import Control
 
 __all__ = ["FeedbackLog", "ReplayFeedback", "read_log"]
 

@@ -21,8 +21,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from tips_gym.core.spaces import FeedbackSpace, batch_of_one
 from tips_gym.feedback.lookahead import Lookahead, SimulatorLookahead
-from tips_gym.spaces import FeedbackSpace, batch_of_one
 
 __all__ = [
     "NOISE_PRESETS",
@@ -256,7 +256,7 @@ class StateTeacher(_NoisyTeacher):
 
     Example:
         >>> import gymnasium as gym
-        >>> from tips_gym.experts import CartPoleExpert
+        >>> from tips_gym.tasks.experts import CartPoleExpert
         >>> env = gym.make("CartPole-v1")
         >>> obs, info = env.reset(seed=0)
         >>> space = FeedbackSpace.from_indices([3], names=["pole_angular_velocity"])

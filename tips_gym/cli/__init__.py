@@ -1,0 +1,7 @@
+"""The ``tips-gym`` command."""
+
+from __future__ import annotations
+
+from tips_gym.cli.main import main
+
+__all__ = ["main"]

@@ -1,0 +1,466 @@
+"""The ``tips-gym`` command: teach, replay, evaluate, bench."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+__all__ = ["main"]
+
+TEACHERS = ("expert", "non_expert")
+FEEDBACK = ("keyboard", "gamepad", "teacher")
+
+
+def _parser() -> argparse.ArgumentParser:
+    from tips_gym.methods import registry as methods
+
+    parser = argparse.ArgumentParser(
+        prog="tips-gym",
+        description="Teach Gymnasium agents with corrective feedback in state space (TIPS).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    teach = sub.add_parser(
+        "teach", help="teach an env (keyboard, gamepad or simulated teacher); writes a run"
+    )
+    teach.add_argument("env_id", nargs="?", help="a Gymnasium id with a preset, e.g. CartPole-v1")
+    teach.add_argument(
+        "--feedback",
+        choices=FEEDBACK,
+        default=None,
+        help="who gives feedback: keyboard or gamepad in a window, or a simulated teacher "
+        "(default: keyboard when a display exists and no --teacher is named, else teacher)",
+    )
+    teach.add_argument(
+        "--method",
+        choices=tuple(methods.names()),
+        default=None,
+        help="tips (feedback in state space, default), dcoach (feedback in action space), "
+        "teleop-action (the demonstrator commands the action) or teleop-state (it commands "
+        "the change of state, the model picks the action; nothing is learnt)",
+    )
+    teach.add_argument(
+        "--teacher",
+        choices=TEACHERS,
+        default=None,
+        help="the simulated teacher's noise preset (default: non_expert)",
+    )
+    teach.add_argument(
+        "--episodes",
+        type=int,
+        default=None,
+        help="teaching episodes (default 10; with --resume: the new total)",
+    )
+    teach.add_argument(
+        "--seed", type=int, default=None, help="seed of env, wrapper and teacher (default 0)"
+    )
+    teach.add_argument("--out", help="run folder (default runs/<env>-<teacher>-seed<seed>)")
+    teach.add_argument("--resume", metavar="RUN", help="continue the run in folder RUN")
+    teach.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=None,
+        help="evaluate the policy alone this many episodes after each episode",
+    )
+    teach.add_argument("--quiet", action="store_true", help="no progress bars")
+    window = teach.add_argument_group("teaching window (--feedback keyboard or gamepad)")
+    window.add_argument(
+        "--fps", type=float, default=None, help="steps per second (default: the task's rate)"
+    )
+    window.add_argument(
+        "--countdown",
+        type=float,
+        default=3.0,
+        help="seconds of countdown before each episode (default 3)",
+    )
+    window.add_argument("--no-countdown", action="store_true", help="start every episode at once")
+    window.add_argument(
+        "--keys",
+        default=None,
+        metavar="SPEC",
+        help="remap keys: 'name=minus_key,plus_key;...' with pygame key names",
+    )
+    window.add_argument(
+        "--window-size", default="960x560", metavar="WxH", help="window size (default 960x560)"
+    )
+
+    replay = sub.add_parser(
+        "replay", help="re-teach a run headless from its feedback log and compare its metrics"
+    )
+    replay.add_argument("run", metavar="RUN")
+    replay.add_argument("--out", help="the replay's run folder (default RUN-replay)")
+    replay.add_argument("--quiet", action="store_true", help="no progress bars")
+
+    evaluate = sub.add_parser("evaluate", help="run a taught policy alone and report its return")
+    evaluate.add_argument("run", metavar="RUN_OR_CHECKPOINT")
+    evaluate.add_argument("--episodes", type=int, default=10)
+    evaluate.add_argument(
+        "--seed",
+        type=int,
+        default=10_000,
+        help="seed of the first evaluation episode (default 10000)",
+    )
+
+    export = sub.add_parser(
+        "export", help="write a run's recorded episodes (demonstrations/) as a Minari dataset"
+    )
+    export.add_argument("run", metavar="RUN")
+    export.add_argument(
+        "--minari", required=True, metavar="NAME", help="dataset id: [namespace/]name-v<version>"
+    )
+    export.add_argument(
+        "--dir", default=None, help="datasets folder (default MINARI_DATASETS_PATH or ~/.minari)"
+    )
+    export.add_argument(
+        "--successful-only",
+        action="store_true",
+        help="only episodes whose normalised return is at least 0.4",
+    )
+
+    imitate = sub.add_parser(
+        "imitate",
+        help="train behavioural cloning or GAIL on a Minari dataset's successful episodes",
+    )
+    imitate.add_argument("dataset", metavar="DATASET", help="a Minari dataset id or folder")
+    imitate.add_argument("--env", required=True, metavar="ENV_ID", help="the task (a preset)")
+    imitate.add_argument("--method", choices=("bc", "gail"), default="bc")
+    imitate.add_argument("--out", required=True, help="the output folder (must be new)")
+    imitate.add_argument("--seed", type=int, default=0)
+    imitate.add_argument(
+        "--dir", default=None, help="datasets folder (default MINARI_DATASETS_PATH or ~/.minari)"
+    )
+    imitate.add_argument(
+        "--success-threshold",
+        type=float,
+        default=0.4,
+        help="episodes below this normalised return are left out (default 0.4)",
+    )
+    imitate.add_argument(
+        "--timesteps", type=int, default=None, help="GAIL: PPO steps (default: per task)"
+    )
+    imitate.add_argument("--eval-episodes", type=int, default=10)
+    imitate.add_argument("--quiet", action="store_true", help="no progress bars")
+
+    bench = sub.add_parser("bench", help="measure the wrapper's own time per step")
+    bench.add_argument("--out", default="bench.json", help="JSON file (default bench.json)")
+    bench.add_argument(
+        "--steps", type=int, default=None, help="steps per configuration (default 2000)"
+    )
+    bench.add_argument(
+        "--envs",
+        nargs="+",
+        metavar="ENV_ID",
+        help="time these environments' own steps instead, without rendering "
+        "(default out: bench-envs.json; --steps default 300)",
+    )
+    bench.add_argument(
+        "--selection",
+        action="store_true",
+        help="benchmark the action selectors on a known model instead "
+        "(default out: bench-selection.json)",
+    )
+    bench.add_argument(
+        "--problems",
+        type=int,
+        default=50,
+        help="with --selection: problems per action dimension (default 50)",
+    )
+    from tips_gym.cli.reproduce import add_parser as add_reproduce
+
+    add_reproduce(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit status.
+
+    0 ok, 1 a replay that differs from its run, 2 bad input, 130 interrupted.
+    """
+    parser = _parser()
+    args = parser.parse_args(argv)
+    _single_thread()
+    try:
+        if args.command == "teach":
+            return _teach(parser, args)
+        if args.command == "replay":
+            return _replay(args)
+        if args.command == "evaluate":
+            return _evaluate(args)
+        if args.command == "export":
+            return _export(args)
+        if args.command == "imitate":
+            return _imitate(args)
+        if args.command == "reproduce":
+            from tips_gym.cli.reproduce import main as reproduce
+
+            return reproduce(args, sys.argv[1:] if argv is None else list(argv))
+        return _bench(args)
+    except KeyboardInterrupt:
+        print("tips-gym: interrupted", file=sys.stderr)
+        return 130
+    except (ValueError, TypeError, OSError, ImportError) as exc:
+        print(f"tips-gym: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from tips_gym import runs
+
+    mode = _feedback_mode(parser, args)
+    if args.resume:
+        given = [
+            name
+            for name in ("env_id", "out", "teacher", "seed", "eval_episodes", "method")
+            if getattr(args, name) is not None
+        ]
+        if given:
+            flags = ", ".join(
+                "ENV_ID" if n == "env_id" else "--" + n.replace("_", "-") for n in given
+            )
+            parser.error(f"--resume RUN keeps the run's own settings; drop {flags}")
+        saved = _run_config(args.resume)
+        source, window = _person(args, saved["env_id"], mode, saved.get("method", "tips"))
+        run = runs.resume(
+            args.resume, episodes=args.episodes, feedback=source, window=window, quiet=args.quiet
+        )
+    else:
+        if not args.env_id:
+            parser.error("teach needs ENV_ID (or --resume RUN)")
+        source, window = _person(args, args.env_id, mode, args.method or "tips")
+        run = runs.teach(
+            args.env_id,
+            teacher=mode if source is not None else args.teacher or "non_expert",
+            episodes=10 if args.episodes is None else args.episodes,
+            seed=0 if args.seed is None else args.seed,
+            out=args.out,
+            eval_episodes=args.eval_episodes or 0,
+            feedback=source,
+            window=window,
+            method=args.method or "tips",
+            quiet=args.quiet,
+        )
+    if window is not None:
+        _report_window(window.summary())
+    print(f"run folder: {run}")
+    return 0
+
+
+def _feedback_mode(parser: argparse.ArgumentParser, args: argparse.Namespace) -> str:
+    """keyboard, gamepad or teacher, from the flags and whether a display exists."""
+    if args.feedback in ("keyboard", "gamepad") and args.teacher is not None:
+        parser.error(
+            f"--teacher names a simulated teacher; drop it to teach with the {args.feedback}"
+        )
+    if args.feedback is not None:
+        if args.feedback != "teacher" and not _has_display():
+            if os.environ.get("SDL_VIDEODRIVER") not in ("dummy", "offscreen"):
+                raise ValueError(
+                    f"--feedback {args.feedback} needs a display, and none is set (DISPLAY or "
+                    "WAYLAND_DISPLAY); run on a desktop, under `xvfb-run`, or with a simulated "
+                    "--teacher"
+                )
+            print(
+                "tips-gym: SDL_VIDEODRIVER is set to a driver without a screen; the window "
+                "is invisible",
+                file=sys.stderr,
+            )
+        return str(args.feedback)
+    if args.teacher is None and _has_display() and args.resume is None:
+        return "keyboard"
+    return "teacher"
+
+
+def _has_display() -> bool:
+    if os.environ.get("SDL_VIDEODRIVER") in ("dummy", "offscreen"):
+        return False
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _run_config(run: str) -> dict[str, Any]:
+    from tips_gym import runs
+
+    return runs.read_config(run)
+
+
+def _person(args: argparse.Namespace, env_id: str, mode: str, method: str) -> tuple[Any, Any]:
+    """The person's input source and the teaching window, or (None, None) for a teacher.
+
+    For D-COACH the keys act on the action's dimensions instead of the feedback space;
+    for action tele-operation the keys (or the stick) command the action itself.
+    """
+    if mode == "teacher":
+        return None, None
+    from tips_gym import presets
+    from tips_gym.methods import registry as methods
+    from tips_gym.runs.window import TeachingWindow
+
+    preset = presets.get(env_id)
+    names = preset.space().names
+    kind = methods.get(method).feedback
+    if kind == "action":
+        from tips_gym.feedback.teleop import action_names
+
+        env = preset.make_env()
+        names = tuple(action_names(env.action_space))
+        env.close()
+    if kind == "demonstrator":
+        from tips_gym.feedback.teleop import GamepadTeleop, KeyboardTeleop
+
+        env = preset.make_env()
+        space = env.action_space
+        env.close()
+        keys = args.keys
+        source: Any = KeyboardTeleop(space, keys) if mode == "keyboard" else GamepadTeleop(space)
+    elif mode == "keyboard":
+        from tips_gym.feedback.keyboard import KeyboardFeedback
+
+        source = KeyboardFeedback(names, args.keys)
+    else:
+        from tips_gym.feedback.gamepad import GamepadFeedback
+
+        source = GamepadFeedback(names)
+    window = TeachingWindow(
+        source,
+        fps=args.fps if args.fps is not None else preset.fps,
+        countdown=0.0 if args.no_countdown else args.countdown,
+        size=_size(args.window_size),
+        title=f"tips_gym: teaching {env_id} ({mode})",
+    )
+    return source, window
+
+
+def _size(text: str) -> tuple[int, int]:
+    width, sep, height = text.lower().partition("x")
+    if not sep or not width.isdigit() or not height.isdigit():
+        raise ValueError(f"--window-size must look like 960x560, got {text!r}")
+    return int(width), int(height)
+
+
+def _report_window(summary: dict[str, Any]) -> None:
+    print(
+        f"window: held {summary['held_fps']:.1f} fps (target {summary['target_fps']:g}, "
+        f"{summary['late_frames']} late of {summary['frames']} frames); key-to-action "
+        f"latency median {summary['latency_median_ms']:.1f} ms, max "
+        f"{summary['latency_max_ms']:.1f} ms over {summary['presses']} presses"
+    )
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from tips_gym import runs
+
+    replayed, differences = runs.replay(args.run, out=args.out, quiet=args.quiet)
+    print(f"replay folder: {replayed}")
+    if differences:
+        print(f"the replay differs from {args.run} in {len(differences)} values:")
+        for line in differences[:20]:
+            print(f"  {line}")
+        return 1
+    print(f"the replay reproduces every metric of {args.run} (wall time aside)")
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from tips_gym import runs
+
+    result = runs.evaluate(args.run, episodes=args.episodes, seed=args.seed)
+    low, high = result["return_range"]
+    print(
+        f"{result['env_id']} after {result['teaching_episodes']} teaching episodes, "
+        f"{args.episodes} evaluation episodes:\n"
+        f"  return {result['return_mean']:.1f} ± {result['return_std']:.1f} (mean ± std)\n"
+        f"  normalised return {result['normalised_return']:.3f} (range {low:g} to {high:g})"
+    )
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from tips_gym.data.demonstrations import load_demonstrations
+    from tips_gym.runs import export_minari
+
+    path = export_minari(args.run, args.minari, root=args.dir, successful_only=args.successful_only)
+    dataset = load_demonstrations(path)
+    print(
+        f"Minari dataset {args.minari}: {dataset.total_episodes} episodes, "
+        f"{dataset.total_steps} steps, in {path}"
+    )
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    if args.envs:
+        return _bench_envs(args)
+    if args.selection:
+        return _bench_selection(args)
+    from tips_gym.study import bench
+
+    result = bench.run_benchmark(steps=2000 if args.steps is None else args.steps, out=args.out)
+    print(bench.format_table(result))
+    print(f"written to {args.out}")
+    return 0
+
+
+def _bench_selection(args: argparse.Namespace) -> int:
+    from tips_gym.study import selection_bench
+
+    if args.problems < 1:
+        raise ValueError(f"--problems must be at least 1, got {args.problems}")
+    out = "bench-selection.json" if args.out == "bench.json" else args.out
+    result = selection_bench.run_benchmark(problems=args.problems, out=out)
+    print(selection_bench.format_table(result))
+    print(f"written to {out}")
+    return 0
+
+
+def _bench_envs(args: argparse.Namespace) -> int:
+    from tips_gym.study import env_bench
+
+    steps = 300 if args.steps is None else args.steps
+    out = "bench-envs.json" if args.out == "bench.json" else args.out
+    records = env_bench.time_envs(args.envs, steps=steps, out=out)
+    print(env_bench.format_table(records))
+    print(f"written to {out}")
+    return 0
+
+
+def _single_thread() -> None:
+    """Run torch on one thread: the networks are small, and more threads only contend."""
+    import torch
+
+    torch.set_num_threads(1)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+
+
+def _imitate(args: argparse.Namespace) -> int:
+    from tips_gym.data.demonstrations import load_demonstrations
+
+    dataset = load_demonstrations(args.dataset, root=args.dir)
+    common = {
+        "seed": args.seed,
+        "out": args.out,
+        "success_threshold": args.success_threshold,
+        "eval_episodes": args.eval_episodes,
+        "progress": not args.quiet,
+    }
+    if args.method == "bc":
+        from tips_gym.baselines.bc import train_bc
+
+        result = train_bc(dataset, args.env, **common).result
+    else:
+        from tips_gym.baselines.gail import train_gail
+
+        result = train_gail(dataset, args.env, total_timesteps=args.timesteps, **common).result
+    print(
+        f"{args.method} on {result['episodes_used']} of {result['episodes_in_dataset']} episodes "
+        f"({result['steps_used']} steps), {args.eval_episodes} evaluation episodes: return "
+        f"{result['eval_return_mean']:.1f}, normalised {result['eval_normalised_return']:.3f}; "
+        f"{args.out}"
+    )
+    return 0

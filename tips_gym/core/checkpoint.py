@@ -1,0 +1,161 @@
+"""Checkpoint files: written atomically, read without executing code, checked by a digest."""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+__all__ = ["CheckpointError", "load_checkpoint", "plain", "save_checkpoint"]
+
+FORMAT = "tips_gym.checkpoint"
+VERSION = 1
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file is missing, truncated, corrupted or of another format."""
+
+
+def save_checkpoint(path: str | os.PathLike[str], content: dict[str, Any]) -> Path:
+    """Write ``content`` (tensors, arrays, numbers, strings, lists, dicts) atomically.
+
+    The file is written beside its destination, flushed to disk and renamed over it, so a
+    crash leaves either the old or the new checkpoint, never half of one. numpy arrays
+    are stored as tensors. A SHA-256 digest of the content is stored with it.
+    """
+    path = Path(path)
+    content = _to_tensors(content)
+    payload = {"format": FORMAT, "version": VERSION, "digest": _digest(content), "content": content}
+    buffer = io.BytesIO()
+    torch.save(payload, buffer)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for stale in path.parent.glob(f".{path.name}.*.tmp"):  # left by a killed writer
+        stale.unlink(missing_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; use the usual mode
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(buffer.getvalue())
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    _fsync_dir(path.parent)
+    return path
+
+
+def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read a checkpoint written by :func:`save_checkpoint`.
+
+    Uses ``torch.load(weights_only=True)``: nothing in the file is executed.
+
+    Raises:
+        CheckpointError: Naming the file, when it is missing, truncated, corrupted (its
+            digest does not match) or not a tips_gym checkpoint.
+
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"no checkpoint file at {path}")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        raise CheckpointError(
+            f"checkpoint {path} cannot be read (truncated or corrupted): {exc}"
+        ) from exc
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise CheckpointError(f"{path} is not a tips_gym checkpoint")
+    if payload.get("version") != VERSION:
+        raise CheckpointError(
+            f"checkpoint {path} has format version {payload.get('version')}; this tips_gym "
+            f"reads version {VERSION}"
+        )
+    content = payload.get("content")
+    try:
+        digest = _digest(content)
+    except Exception as exc:
+        raise CheckpointError(f"checkpoint {path} is corrupted: {exc}") from exc
+    if digest != payload.get("digest"):
+        raise CheckpointError(
+            f"checkpoint {path} is corrupted: its content does not match the stored digest"
+        )
+    if not isinstance(content, dict):
+        raise CheckpointError(f"{path} is not a tips_gym checkpoint (its content is not a dict)")
+    return content
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _to_tensors(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(obj))
+    if isinstance(obj, dict):
+        return {key: _to_tensors(value) for key, value in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_to_tensors(value) for value in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+def _digest(obj: Any) -> str:
+    sha = hashlib.sha256()
+    _feed(sha, obj)
+    return sha.hexdigest()
+
+
+def _feed(sha: Any, obj: Any) -> None:
+    if isinstance(obj, torch.Tensor):
+        t = obj.detach().cpu().contiguous()
+        sha.update(f"T{t.dtype}{tuple(t.shape)}".encode())
+        sha.update(t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    elif isinstance(obj, dict):
+        sha.update(b"{")
+        for key in sorted(obj, key=str):
+            sha.update(json.dumps(str(key)).encode())
+            _feed(sha, obj[key])
+        sha.update(b"}")
+    elif isinstance(obj, list | tuple):
+        sha.update(b"[")
+        for value in obj:
+            _feed(sha, value)
+        sha.update(b"]")
+    else:
+        sha.update(json.dumps(obj).encode())
+
+
+def _fsync_dir(directory: Path) -> None:
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def plain(obj: Any) -> Any:
+    """Tensors and tuples to lists, so specs compare by value after a round trip."""
+    if isinstance(obj, torch.Tensor):
+        return obj.tolist()
+    if isinstance(obj, dict):
+        return {k: plain(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [plain(v) for v in obj]
+    return obj

@@ -1,0 +1,116 @@
+"""Training: the policy from the demonstration buffer, the FDM from the experience buffer."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from tips_gym.core.actions import ActionCodec
+from tips_gym.core.buffers import DemonstrationBuffer, ExperienceBatch, ExperienceBuffer
+from tips_gym.core.ensemble import DynamicsModel, EnsembleDynamicsModel, members_of
+from tips_gym.core.models import Policy
+
+__all__ = ["DynamicsLearner", "PolicyLearner"]
+
+
+class PolicyLearner:
+    """Adam on the policy: one step on a new demonstration, and steps on batches of D."""
+
+    def __init__(
+        self, policy: Policy, codec: ActionCodec, learning_rate: float, batch_size: int
+    ) -> None:
+        self.policy = policy
+        self.codec = codec
+        self.batch_size = batch_size
+        self.device = next(policy.parameters()).device
+        self.optimizer = torch.optim.Adam(policy.parameters(), lr=learning_rate)
+
+    def targets(self, raw_actions: np.ndarray) -> torch.Tensor:
+        """Training targets: action indices (Discrete) or actions scaled to [-1, 1] (Box)."""
+        raw = torch.as_tensor(raw_actions, device=self.device)
+        if self.codec.discrete:
+            return raw - self.codec.start
+        return self.codec.encode(raw).clamp(-1.0, 1.0)
+
+    def step(self, obs: np.ndarray, raw_actions: np.ndarray) -> float:
+        """One gradient step on demonstrated pairs; returns the loss before the step."""
+        loss = self.policy.loss(torch.as_tensor(obs, device=self.device), self.targets(raw_actions))
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+        return float(loss.detach())
+
+    def batch_step(self, buffer: DemonstrationBuffer, rng: np.random.Generator) -> float:
+        """One gradient step on a batch sampled from the demonstration buffer."""
+        batch = buffer.sample(self.batch_size, rng)
+        return self.step(batch.observations, batch.actions)
+
+
+class DynamicsLearner:
+    """Adam on the forward dynamics model, on batches from the experience buffer.
+
+    An ensemble's members each get their own batch of ``batch_size`` transitions drawn
+    with replacement at every update (an online bootstrap of E).
+    """
+
+    def __init__(
+        self, fdm: DynamicsModel, codec: ActionCodec, learning_rate: float, batch_size: int
+    ) -> None:
+        self.fdm = fdm
+        self.codec = codec
+        self.batch_size = batch_size
+        self.device = next(fdm.parameters()).device
+        self.optimizer = torch.optim.Adam(fdm.parameters(), lr=learning_rate)
+
+    def fit_normalisers(self, buffer: ExperienceBuffer) -> None:
+        """Set the FDM's input and target statistics from every transition in E."""
+        data = buffer.all()
+        self.fdm.fit_normalisers(data.observations, data.next_observations)
+
+    def train(
+        self,
+        buffer: ExperienceBuffer,
+        n_updates: int,
+        rng: np.random.Generator,
+        *,
+        progress: bool = False,
+        description: str = "training the forward dynamics model",
+    ) -> float:
+        """``n_updates`` gradient steps; returns the mean loss of the last tenth of them."""
+        losses = []
+        bar = tqdm(range(n_updates), desc=description, disable=not progress, leave=False)
+        members = members_of(self.fdm)
+        for i in bar:
+            loss = self._loss(buffer.sample(self.batch_size * members, rng), members)
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            self.optimizer.step()
+            losses.append(float(loss.detach()))
+            if progress and i % 100 == 0:
+                bar.set_postfix(loss=f"{losses[-1]:.4f}")
+        tail = losses[-max(1, n_updates // 10) :]
+        return float(np.mean(tail)) if tail else float("nan")
+
+    @torch.no_grad()
+    def validation_error(self, buffer: ExperienceBuffer) -> float:
+        """Mean squared normalised error of the FDM's (mean) prediction over ``buffer``."""
+        obs, actions, next_obs = self._tensors(buffer.all())
+        if isinstance(self.fdm, EnsembleDynamicsModel):
+            return float(self.fdm.mean_loss(obs, actions, next_obs))
+        return float(self.fdm.loss(obs, actions, next_obs))
+
+    def _tensors(self, batch: ExperienceBatch) -> tuple[torch.Tensor, ...]:
+        def tensor(x: np.ndarray) -> torch.Tensor:
+            return torch.as_tensor(x, device=self.device)
+
+        actions = self.codec.encode(tensor(batch.actions))
+        return tensor(batch.observations), actions, tensor(batch.next_observations)
+
+    def _loss(self, batch: ExperienceBatch, members: int = 1) -> torch.Tensor:
+        obs, actions, next_obs = self._tensors(batch)
+        if members > 1:  # member i trains on its own rows [i]
+            obs, actions, next_obs = (
+                x.reshape(members, -1, x.shape[-1]) for x in (obs, actions, next_obs)
+            )
+        return self.fdm.loss(obs, actions, next_obs)

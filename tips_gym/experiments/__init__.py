@@ -1,1 +1,0 @@
-"""Studies that reproduce the paper's comparisons: jobs, backends, tables and figures."""

@@ -1,0 +1,464 @@
+"""Teaching runs: the loop behind ``tips-gym teach``, its run folder, resuming, evaluating."""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import inspect
+import json
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from tips_gym import presets
+from tips_gym.core.checkpoint import load_checkpoint, save_checkpoint
+from tips_gym.core.protocol import FeedbackSource
+from tips_gym.core.version import __version__
+from tips_gym.data.demonstrations import FOLDER as DEMONSTRATIONS
+from tips_gym.data.demonstrations import TrajectoryRecorder, find_recorder, truncate_episodes
+from tips_gym.feedback.demonstrators import ReplayDemonstrator
+from tips_gym.feedback.replay import FeedbackLog, ReplayFeedback
+from tips_gym.feedback.teachers import NOISE_PRESETS
+from tips_gym.methods import registry as methods
+from tips_gym.runs.evaluation import evaluate_policy
+from tips_gym.runs.figures import plot_learning_curve
+from tips_gym.runs.folder import (
+    CHECKPOINT,
+    CONFIG,
+    LOG,
+    METRICS,
+    METRICS_FILE,
+    MetricsFile,
+    check_positive,
+    checkpoint_payload,
+    feedback_names,
+    read_config,
+    slug,
+    write_json,
+)
+
+if TYPE_CHECKING:
+    from tips_gym.runs.window import TeachingWindow
+
+__all__ = ["compare_metrics", "episode_seed", "replay", "resume", "teach"]
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """The reset seed of a teaching episode, so a resumed run starts where it would have."""
+    return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
+
+
+def teach(
+    env_id: str,
+    *,
+    teacher: str = "non_expert",
+    episodes: int = 10,
+    seed: int = 0,
+    out: str | os.PathLike[str] | None = None,
+    eval_episodes: int = 0,
+    feedback: FeedbackSource | None = None,
+    window: TeachingWindow | None = None,
+    method: str = "tips",
+    quiet: bool = False,
+    echo: Callable[[str], None] | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> Path:
+    """Teach ``env_id`` with its preset and a simulated teacher, writing a run folder.
+
+    Args:
+        env_id: An id with a preset (:func:`tips_gym.presets.names`).
+        teacher: The simulated teacher's noise preset (``expert``, ``non_expert``).
+        episodes: Teaching episodes.
+        seed: Seeds the env, the wrapper and the teacher.
+        out: The run folder; default ``runs/<env>-<teacher>-seed<seed>``. It must not
+            already hold a run (resume that one with :func:`resume`).
+        eval_episodes: After every teaching episode, evaluate the policy alone this often.
+        feedback: Another feedback source instead of the simulated teacher.
+        window: A :class:`~tips_gym.runs.window.TeachingWindow` to teach in (a person's
+            input); the env then renders ``rgb_array`` frames into it.
+        method: ``"tips"`` (feedback in state space), ``"dcoach"`` (feedback in action
+            space, :class:`~tips_gym.methods.dcoach.DCOACHWrapper`, with the action-space
+            teacher), ``"teleop-action"`` (the demonstrator commands the action:
+            :func:`tips_gym.presets.make_teleop`'s simulated demonstrator, or ``feedback``,
+            an ``obs -> action`` input such as ``KeyboardTeleop``) or ``"teleop-state"``
+            (the demonstrator commands the desired change of the feedback coordinates,
+            the FDM picks the action, no policy is learnt).
+        quiet: No progress bars.
+        echo: Where episode lines go (default: above the progress bar).
+        overrides: Wrapper settings replacing the preset's (e.g.
+            ``{"n_exploration_steps": 200}``); stored in ``config.json`` and used again
+            by :func:`resume` and :func:`replay`. JSON values only.
+
+    Returns:
+        The run folder. Every finished episode is also recorded in
+        ``<run>/demonstrations/`` (see :mod:`tips_gym.data.demonstrations`).
+
+    Raises:
+        ValueError: Bad counts, an unknown method or env, an existing run, an
+            evaluation asked of a tele-operation run (it has no policy), unknown or
+            invalid overrides.
+
+    """
+    check_positive("episodes", episodes)
+    check_positive("eval_episodes", eval_episodes, minimum=0)
+    spec = methods.get(method)
+    if not spec.learns_policy and eval_episodes:
+        raise ValueError(
+            f"{method} runs have no policy to evaluate (the demonstrator acts; its returns "
+            "are in metrics.csv): use eval_episodes=0"
+        )
+    overrides = _check_overrides(method, overrides)
+    preset = presets.get(env_id)
+    name = f"{slug(env_id)}-{'' if method == 'tips' else method + '-'}{teacher}-seed{seed}"
+    run = Path(out) if out is not None else Path("runs") / name
+    if (run / CONFIG).exists() or (run / CHECKPOINT).exists():
+        raise ValueError(
+            f"{run} already holds a run; continue it with `tips-gym teach --resume {run}` "
+            "or choose another --out"
+        )
+    render_mode = "rgb_array" if window is not None else None
+    wrapper = _make_wrapper(method, env_id, teacher, seed, feedback, render_mode, quiet, overrides)
+    run.mkdir(parents=True, exist_ok=True)
+    config = {
+        "env_id": env_id,
+        "method": method,
+        "teacher": teacher if feedback is None else type(feedback).__name__,
+        "episodes": episodes,
+        "seed": seed,
+        "eval_episodes": eval_episodes,
+        "feedback_space": list(feedback_names(wrapper)),
+        "return_range": list(preset.return_range),
+        "overrides": overrides,
+        "wrapper": wrapper.config,
+        "tips_gym_version": __version__,
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+    }
+    write_json(run / CONFIG, config)
+    return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window)
+
+
+def resume(
+    run: str | os.PathLike[str],
+    *,
+    episodes: int | None = None,
+    feedback: FeedbackSource | None = None,
+    window: TeachingWindow | None = None,
+    quiet: bool = False,
+    echo: Callable[[str], None] | None = None,
+) -> Path:
+    """Continue a run from its last checkpoint (an interrupted episode is taught again).
+
+    Args:
+        run: The run folder.
+        episodes: A new total number of teaching episodes (default: the run's own).
+        feedback: Another feedback source instead of the run's simulated teacher.
+        window: A teaching window for a person's input (see :func:`teach`).
+        quiet: No progress bars.
+        echo: Where episode lines go.
+
+    """
+    run = Path(run)
+    config = read_config(run)
+    if episodes is not None:
+        check_positive("episodes", episodes)
+        config["episodes"] = episodes
+        write_json(run / CONFIG, config)
+    env_id = config["env_id"]
+    method = str(config.get("method", "tips"))
+    spec = methods.get(method)
+    overrides = _check_overrides(method, config.get("overrides"))
+    render_mode = "rgb_array" if window is not None else None
+    if not (run / CHECKPOINT).exists():
+        if feedback is None and config["teacher"] not in NOISE_PRESETS:
+            raise ValueError(
+                f"{run} was taught with {config['teacher']}; pass that feedback source to resume it"
+            )
+        wrapper = _make_wrapper(
+            method, env_id, config["teacher"], config["seed"], feedback, render_mode, quiet,
+            overrides,
+        )  # fmt: skip
+        return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window)
+    saved = load_checkpoint(run / CHECKPOINT)
+    done = int(saved["counters"]["episodes"])
+    if feedback is None and config["teacher"] not in NOISE_PRESETS:
+        replayer = "ReplayDemonstrator" if spec.replays_actions else "ReplayFeedback"
+        raise ValueError(
+            f"{run} was taught with {config['teacher']}, not a simulated teacher; pass that "
+            f"feedback source to resume it (e.g. a {replayer} with first_episode={done})"
+        )
+    feedback_state = saved.get("run", {}).get("feedback_state")
+    if not spec.has_model:
+        rebuilt = _make_wrapper(
+            method, env_id, config["teacher"], config["seed"], feedback, render_mode, quiet,
+            overrides,
+        )  # fmt: skip
+        if feedback is None and feedback_state is not None:
+            rebuilt.feedback.load_state_dict(feedback_state)
+        rebuilt.load_state_dict(saved)
+        return _loop(run, rebuilt, config, start=done, quiet=quiet, echo=echo, window=window)
+    env = presets.get(env_id).make_env(render_mode)
+    if feedback is None:
+        feedback = presets.make_teacher(env, env_id, config["teacher"], seed=config["seed"] + 7919)
+        if feedback_state is not None:
+            feedback.load_state_dict(feedback_state)  # type: ignore[attr-defined]
+    wrapper = spec.wrapper.load(
+        run / CHECKPOINT,
+        TrajectoryRecorder(env),
+        feedback,
+        presets.get(env_id).space(),
+        progress=not quiet,
+    )
+    return _loop(run, wrapper, config, start=done, quiet=quiet, echo=echo, window=window)
+
+
+def replay(
+    run: str | os.PathLike[str],
+    *,
+    out: str | os.PathLike[str] | None = None,
+    quiet: bool = False,
+    echo: Callable[[str], None] | None = None,
+) -> tuple[Path, list[str]]:
+    """Teach a run again, headless, from its feedback log; compare the metrics.
+
+    The replay uses the run's env, preset and seed and gives, step by step, the feedback
+    (and the episode ends and quits) the log recorded, for as many episodes as the run
+    finished.
+
+    Args:
+        run: The run folder to replay.
+        out: The replay's run folder (default: ``<run>-replay`` beside it).
+        quiet: No progress bars.
+        echo: Where episode lines go.
+
+    Returns:
+        The replay's folder and the differences from the run's metrics (empty when
+        every column but the wall time matches exactly).
+
+    """
+    run = Path(run)
+    config = read_config(run)
+    original = MetricsFile.read(run / METRICS_FILE)
+    if not original:
+        raise ValueError(f"{run} has no finished episode to replay")
+    out = Path(out) if out is not None else run.with_name(f"{run.name}-replay")
+    method = str(config.get("method", "tips"))
+    source: Any = ReplayFeedback(run / LOG)
+    if methods.get(method).replays_actions:  # the commands are actions: replay them
+        source = ReplayDemonstrator(run)
+    replayed = teach(
+        config["env_id"],
+        episodes=len(original),
+        seed=int(config["seed"]),
+        out=out,
+        eval_episodes=int(config.get("eval_episodes", 0)),
+        feedback=source,
+        method=method,
+        quiet=quiet,
+        echo=echo,
+        overrides=config.get("overrides"),
+    )
+    if read_config(replayed)["wrapper"] != config["wrapper"]:
+        raise ValueError(
+            f"{run} was taught with other wrapper settings than its preset has now; "
+            "its replay cannot match"
+        )
+    return replayed, compare_metrics(original, MetricsFile.read(replayed / METRICS_FILE))
+
+
+def compare_metrics(
+    expected: list[dict[str, str]],
+    got: list[dict[str, str]],
+    *,
+    ignore: tuple[str, ...] = ("seconds",),
+) -> list[str]:
+    """The differences between two runs' metrics rows, one sentence each."""
+    out = []
+    if len(expected) != len(got):
+        out.append(f"{len(expected)} episodes expected, {len(got)} replayed")
+    for want, have in zip(expected, got, strict=False):
+        for key in METRICS:
+            if key not in ignore and want.get(key, "") != have.get(key, ""):
+                out.append(
+                    f"episode {want['episode']}: {key} was {want.get(key)!r}, "
+                    f"replayed {have.get(key)!r}"
+                )
+    return out
+
+
+def _loop(
+    run: Path,
+    wrapper: Any,
+    config: dict[str, Any],
+    *,
+    start: int,
+    quiet: bool,
+    echo: Callable[[str], None] | None,
+    window: TeachingWindow | None = None,
+) -> Path:
+    """Teach episodes ``start .. config['episodes'] - 1``, checkpointing after each."""
+    preset = presets.get(config["env_id"])
+    metrics = MetricsFile(run / METRICS_FILE, keep=start)
+    log = FeedbackLog(run / LOG, feedback_names(wrapper))
+    log.truncate(start)
+    truncate_episodes(run / DEMONSTRATIONS, start)
+    recorder = find_recorder(wrapper)
+    say = echo or tqdm.write
+    total = config["episodes"]
+    if not wrapper.model_ready:
+        wrapper.learn_model()
+    if recorder is not None:
+        recorder.recording = True  # after model learning: its random steps are no demonstrations
+    if window is not None:
+        window.run = run
+    bar = tqdm(range(start, total), desc="teaching", unit="episode", disable=quiet, initial=0)
+    try:
+        for episode in bar:
+            t0 = time.perf_counter()
+            seed = episode_seed(config["seed"], episode)
+            if window is None:
+                _run_episode(wrapper, log, episode, seed=seed)
+            else:
+                window.hud["episode"] = f"{episode + 1}/{total}"
+                if not window.run_episode(wrapper, log, episode, seed=seed):
+                    break
+            row = {**wrapper.last_episode, "seconds": time.perf_counter() - t0}
+            row["normalised_return"] = preset.normalise(row["return"])
+            if config.get("eval_episodes"):
+                row.update(_eval_columns(wrapper, config, preset))
+            with _interrupts_deferred():  # a finished episode is written whole
+                metrics.append(row)
+                log.end_episode(episode, row["steps"])
+                if recorder is not None and recorder.steps:
+                    recorder.save(run / DEMONSTRATIONS, episode)
+                save_checkpoint(run / CHECKPOINT, checkpoint_payload(wrapper, config))
+            say(_episode_line(row, total))
+            if window is not None:
+                window.after_episode(wrapper, row, preset.normalise)
+            if wrapper.quit_requested or (window is not None and window.quit):
+                break
+    except KeyboardInterrupt:
+        print(
+            f"\ninterrupted: {run} keeps its {wrapper.episodes} finished episodes; continue "
+            f"with `tips-gym teach --resume {run}`",
+            file=sys.stderr,
+        )
+        raise
+    finally:
+        bar.close()
+        wrapper.close()
+        if window is not None:
+            window.close()
+        plot_learning_curve(run)
+    return run
+
+
+@contextlib.contextmanager
+def _interrupts_deferred() -> Iterator[None]:
+    """Hold back Ctrl-C (SIGINT) until the block is done; raise it afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda number, frame: received.append(number))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if received:
+        raise KeyboardInterrupt
+
+
+def _run_episode(wrapper: Any, log: FeedbackLog, episode: int, *, seed: int) -> None:
+    obs, _ = wrapper.reset(seed=seed)
+    step, done = 0, False
+    while not done:
+        obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs))
+        log.record(episode, step, info["tips"])
+        step += 1
+        done = terminated or truncated
+
+
+def _eval_columns(wrapper: Any, config: dict[str, Any], preset: Any) -> dict[str, float]:
+    result = evaluate_policy(
+        wrapper.predict,
+        config["env_id"],
+        episodes=config["eval_episodes"],
+        seed=10_000 + config["seed"],
+    )
+    return {
+        "eval_return_mean": result["return_mean"],
+        "eval_return_std": result["return_std"],
+        "eval_normalised_return": preset.normalise(result["return_mean"]),
+    }
+
+
+def _episode_line(row: dict[str, Any], total: int) -> str:
+    line = (
+        f"episode {row['episode'] + 1:>3}/{total}  return {row['return']:8.1f}  "
+        f"feedback {100 * row['feedback_rate']:5.1f}%  {row['seconds']:6.1f} s"
+    )
+    if "eval_return_mean" in row:
+        line += f"  eval {row['eval_return_mean']:.1f} ± {row['eval_return_std']:.1f}"
+    return line
+
+
+def _make_wrapper(
+    method: str,
+    env_id: str,
+    teacher: str,
+    seed: int,
+    feedback: FeedbackSource | None,
+    render_mode: str | None,
+    quiet: bool,
+    overrides: dict[str, Any] | None = None,
+) -> Any:
+    """The method's wrapper with the task's preset (and its simulated teacher).
+
+    A :class:`~tips_gym.data.demonstrations.TrajectoryRecorder` goes directly on the env,
+    under the method's wrapper.
+    """
+    common: dict[str, Any] = {
+        "seed": seed,
+        "feedback": feedback,
+        "render_mode": render_mode,
+        "wrap_env": TrajectoryRecorder,
+        **(overrides or {}),
+    }
+    return presets.make_method(method, env_id, teacher, progress=not quiet, **common)
+
+
+def _check_overrides(method: str, overrides: Any) -> dict[str, Any] | None:
+    """Wrapper settings as plain JSON values, with their names checked for ``method``.
+
+    Raises:
+        ValueError: Not a dict of JSON values, or a setting the method's wrapper lacks.
+
+    """
+    if overrides is None:
+        return None
+    if not isinstance(overrides, dict) or not all(isinstance(k, str) for k in overrides):
+        raise ValueError(f"overrides must be a dict of wrapper settings, got {overrides!r}")
+    accepted = methods.get(method).settings()
+    unknown = sorted(set(overrides) - accepted)
+    if unknown:
+        reserved = sorted(set(unknown) & methods.RESERVED)
+        why = f" ({reserved} are set by the run itself)" if reserved else ""
+        raise ValueError(
+            f"unknown wrapper setting(s) {unknown} for method {method!r}{why}; accepted "
+            f"are {sorted(accepted)}"
+        )
+    try:
+        plain = json.loads(json.dumps(overrides))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"overrides must be JSON values (numbers, lists, ...): {exc}") from exc
+    return dict(plain)

@@ -1,0 +1,800 @@
+"""The paper's comparison study as jobs: plan them, run them in parallel, resume them.
+
+A :class:`Job` is one method taught (or trained) on one task with one seed. It is a
+plain, JSON-serialisable configuration; :func:`run_job` turns it into a job folder::
+
+    <out>/jobs/<env>/<method>-seed<seed>/
+        job.json          the configuration
+        log.txt           what the job printed (episode lines, warnings)
+        run/              tips, dcoach, teleop-*: the teaching run (runs.teach)
+        demonstrations/   bc, gail: the job's own teleop-action demonstrator run
+        minari/           bc, gail: those demonstrations as a Minari dataset
+        bc/ or gail/      bc, gail: the baseline's own outputs (result.json)
+        result.json       status, final return, normalised return, AUC, wall time
+
+:func:`plan` builds the study's jobs, :func:`reproduce` runs them on a process pool or
+on Ray, skipping jobs whose ``result.json`` says ``ok`` (so rerunning the same command
+after Ctrl-C or a crash continues the study).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import re
+import shlex
+import shutil
+import sys
+import time
+import traceback
+from collections.abc import Callable, Iterable, Sequence
+from contextlib import redirect_stderr, redirect_stdout
+from dataclasses import asdict, dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from tips_gym import presets, runs
+from tips_gym.baselines.bc import train_bc
+from tips_gym.baselines.gail import train_gail
+from tips_gym.methods import registry as methods
+from tips_gym.runs import export_minari
+
+__all__ = [
+    "BACKENDS",
+    "DEFAULT_EVAL_EPISODES",
+    "ENVS",
+    "METHODS",
+    "TEACHERS",
+    "Job",
+    "load_plan",
+    "machine",
+    "parse_list",
+    "plan",
+    "reproduce",
+    "run_job",
+]
+
+#: Methods that learn a policy from feedback while teaching (they have a learning curve).
+LEARNERS = tuple(m.name for m in methods.METHODS.values() if m.learns_policy)
+#: Tele-operation: the demonstrator's own returns, no policy.
+TELEOP = tuple(m.name for m in methods.METHODS.values() if not m.learns_policy)
+#: The methods compared in the paper, in the order of its figures.
+METHODS = (*LEARNERS, *TELEOP, "bc", "gail")
+#: Imitation from the job's own teleop-action demonstrations.
+IMITATION = ("bc", "gail")
+#: The study's tasks (each has a preset).
+ENVS = ("CartPole-v1", "TIPS/ReacherFixedTarget-v0", "LunarLanderContinuous-v3")
+TEACHERS = ("expert", "non_expert")
+BACKENDS = ("process", "ray")
+
+#: Teaching episodes (tips, dcoach) and demonstration episodes (teleop, bc's and gail's
+#: demonstrator) of the full study.
+EPISODES = 20
+#: Policy-alone evaluation episodes after every teaching episode (the learning curve):
+#: CartPole episodes last up to 500 steps, Reacher's 50, LunarLander's up to 1000.
+DEFAULT_EVAL_EPISODES = {
+    "CartPole-v1": 5,
+    "TIPS/ReacherFixedTarget-v0": 10,
+    "LunarLanderContinuous-v3": 5,
+}
+#: Final evaluation episodes of the policy (tips, dcoach, bc, gail).
+FINAL_EVAL_EPISODES = 10
+#: The seed of the first final evaluation episode (as ``tips-gym evaluate``).
+FINAL_EVAL_SEED = 10_000
+#: BC and GAIL learn from demonstrations with at least this normalised return.
+SUCCESS_THRESHOLD = 0.4
+
+#: ``--quick``: a smoke test of the whole pipeline in a few minutes, not a result.
+QUICK = {
+    "episodes": 2,
+    "eval_episodes": 1,
+    "final_eval_episodes": 2,
+    "exploration_steps": 200,
+    "gail_timesteps": 2048,
+}
+
+#: Seconds per job measured with the full study's settings (seed 0, two jobs at a time on
+#: two cores), so that long jobs start first and the last ones to finish are short.
+_COST = {
+    ("CartPole-v1", "tips"): 27, ("CartPole-v1", "dcoach"): 18,
+    ("CartPole-v1", "teleop-action"): 1, ("CartPole-v1", "teleop-state"): 11,
+    ("CartPole-v1", "bc"): 4, ("CartPole-v1", "gail"): 136,
+    ("TIPS/ReacherFixedTarget-v0", "tips"): 16, ("TIPS/ReacherFixedTarget-v0", "dcoach"): 6,
+    ("TIPS/ReacherFixedTarget-v0", "teleop-action"): 2,
+    ("TIPS/ReacherFixedTarget-v0", "teleop-state"): 30,
+    ("TIPS/ReacherFixedTarget-v0", "bc"): 4, ("TIPS/ReacherFixedTarget-v0", "gail"): 250,
+    ("LunarLanderContinuous-v3", "tips"): 43, ("LunarLanderContinuous-v3", "dcoach"): 13,
+    ("LunarLanderContinuous-v3", "teleop-action"): 3,
+    ("LunarLanderContinuous-v3", "teleop-state"): 27,
+    ("LunarLanderContinuous-v3", "bc"): 18, ("LunarLanderContinuous-v3", "gail"): 120,
+}  # fmt: skip
+
+PLAN, RESULT, JOB, STUDY, LOG = "plan.json", "result.json", "job.json", "study.json", "log.txt"
+
+
+@dataclass(frozen=True)
+class Job:
+    """One method on one task with one seed: everything :func:`run_job` needs.
+
+    Attributes:
+        method: One of :data:`METHODS`.
+        env_id: A task with a preset.
+        seed: Seeds env, wrapper, teacher (and the baseline's training).
+        teacher: The simulated teacher's noise preset (``expert``, ``non_expert``).
+        episodes: Teaching episodes (tips, dcoach) or demonstration episodes (teleop,
+            and bc's and gail's demonstrator).
+        eval_episodes: Policy-alone evaluation episodes after every teaching episode
+            (tips, dcoach; 0: no learning curve).
+        final_eval_episodes: Evaluation episodes of the final policy.
+        overrides: Wrapper settings replacing the preset's (``runs.teach(overrides=)``);
+            empty for the study, a short exploration for ``--quick``.
+        gail_timesteps: GAIL's generator budget (``None``: ``train_gail``'s default).
+
+    """
+
+    method: str
+    env_id: str
+    seed: int
+    teacher: str = "non_expert"
+    episodes: int = EPISODES
+    eval_episodes: int = 0
+    final_eval_episodes: int = FINAL_EVAL_EPISODES
+    overrides: dict[str, Any] = field(default_factory=dict)
+    gail_timesteps: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"unknown method {self.method!r}; choose from {list(METHODS)}")
+        if self.teacher not in TEACHERS:
+            raise ValueError(f"unknown teacher {self.teacher!r}; choose from {list(TEACHERS)}")
+        _check_env(self.env_id)
+        for name, minimum in (
+            ("seed", 0),
+            ("episodes", 1),
+            ("eval_episodes", 0),
+            ("final_eval_episodes", 1),
+        ):
+            _check_int(name, getattr(self, name), minimum)
+        if self.gail_timesteps is not None:
+            _check_int("gail_timesteps", self.gail_timesteps, 1)
+        if not isinstance(self.overrides, dict):
+            raise ValueError(f"overrides must be a dict, got {self.overrides!r}")
+
+    @property
+    def name(self) -> str:
+        """``<env>/<method>-seed<seed>``: the job folder below ``<out>/jobs``."""
+        return f"{_slug(self.env_id)}/{self.method}-seed{self.seed}"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The job as plain JSON types."""
+        data: dict[str, Any] = json.loads(json.dumps(asdict(self)))
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Job:
+        """A job from :meth:`to_dict`'s output (unknown keys are refused)."""
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown job entries {unknown}")
+        return cls(**data)
+
+
+def plan(
+    envs: Sequence[str] = ENVS,
+    methods: Sequence[str] = METHODS,
+    seeds: int = 5,
+    teacher: str = "non_expert",
+    quick: bool = False,
+) -> list[Job]:
+    """The study's jobs: every method on every task with seeds ``0 .. seeds - 1``.
+
+    Args:
+        envs: Tasks (ids with a preset).
+        methods: A subset of :data:`METHODS`.
+        seeds: How many seeds, at least 1 (``--quick`` uses one).
+        teacher: The simulated teacher's noise preset.
+        quick: Two episodes, one evaluation episode, a short exploration and a tiny
+            GAIL budget: checks the pipeline end to end in minutes.
+
+    """
+    envs, methods = list(envs), list(methods)
+    if not envs:
+        raise ValueError("no envs given")
+    if not methods:
+        raise ValueError("no methods given")
+    for env_id in envs:
+        _check_env(env_id)
+    for method in methods:
+        if method not in METHODS:
+            raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    if teacher not in TEACHERS:
+        raise ValueError(f"unknown teacher {teacher!r}; choose from {', '.join(TEACHERS)}")
+    _check_int("seeds", seeds, 1)
+    for name, values in (("envs", envs), ("methods", methods)):
+        if len(set(values)) != len(values):
+            raise ValueError(f"{name} name one twice: {values}")
+    jobs = []
+    for env_id in envs:
+        for method in methods:
+            for seed in range(1 if quick else seeds):
+                jobs.append(_job(method, env_id, seed, teacher, quick))
+    return jobs
+
+
+def _job(method: str, env_id: str, seed: int, teacher: str, quick: bool) -> Job:
+    eval_episodes = DEFAULT_EVAL_EPISODES.get(env_id, 5) if method in LEARNERS else 0
+    if not quick:
+        return Job(method, env_id, seed, teacher, eval_episodes=eval_episodes)
+    overrides: dict[str, Any] = {}
+    spec = methods.METHODS.get(method)
+    if spec is not None and spec.has_model:
+        overrides["n_exploration_steps"] = QUICK["exploration_steps"]
+    elif spec is not None and "n_normalisation_steps" in spec.settings():
+        overrides["n_normalisation_steps"] = QUICK["exploration_steps"]
+    return Job(
+        method,
+        env_id,
+        seed,
+        teacher,
+        episodes=QUICK["episodes"],
+        eval_episodes=QUICK["eval_episodes"] if method in LEARNERS else 0,
+        final_eval_episodes=QUICK["final_eval_episodes"],
+        overrides=overrides,
+        gail_timesteps=QUICK["gail_timesteps"] if method == "gail" else None,
+    )
+
+
+# ------------------------------------------------------------------------------ one job
+
+
+class NoSuccessfulDemonstrations(Exception):
+    """BC or GAIL had no demonstration episode good enough to learn from."""
+
+
+def run_job(job: Job, out_dir: str | os.PathLike[str]) -> dict[str, Any]:
+    """Run one job into its folder ``out_dir`` and return its ``result.json``.
+
+    Whatever was in ``out_dir`` before (an unfinished attempt) is removed first, so a
+    job's outputs always come from one attempt. The job never raises: an exception is
+    recorded as ``status: failed`` with its traceback, BC's or GAIL's refusal to learn
+    without a successful demonstration as ``status: no-demonstrations``.
+    """
+    folder = Path(out_dir).absolute()
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    _write_json(folder / JOB, job.to_dict())
+    start = time.perf_counter()
+    result: dict[str, Any] = {
+        "job": job.to_dict(),
+        "name": job.name,
+        "status": "ok",
+        "final_return": None,
+        "final_return_std": None,
+        "final_normalised_return": None,
+        "auc_20": None,
+        "error": None,
+    }
+    try:
+        with (folder / LOG).open("w") as log, redirect_stdout(log), redirect_stderr(log):
+            result.update(_RUNNERS[job.method](job, folder))
+    except NoSuccessfulDemonstrations as exc:
+        result.update(status="no-demonstrations", error=str(exc))
+    except Exception as exc:
+        if _no_demonstrations(exc):
+            result.update(status="no-demonstrations", error=str(exc))
+        else:
+            result.update(
+                status="failed",
+                error=f"{type(exc).__name__}: {exc}",
+                traceback=traceback.format_exc(),
+            )
+    result["wall_seconds"] = time.perf_counter() - start
+    result["finished"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    result["host"] = platform.node()
+    _write_json(folder / RESULT, _finite(result))
+    return result
+
+
+def _no_demonstrations(exc: Exception) -> bool:
+    """Whether a baseline's error says that no demonstration was successful."""
+    if type(exc).__name__ in ("NoSuccessfulDemonstrations", "NoSuccessfulDemonstrationsError"):
+        return True
+    text = str(exc)
+    return bool(
+        re.search(r"no successful demonstration", text, re.IGNORECASE)
+        or re.search(r"no episode of the dataset reaches", text)
+    )
+
+
+def _teach(job: Job, out: Path, method: str, eval_episodes: int) -> Path:
+    kwargs: dict[str, Any] = {}
+    if job.overrides:
+        kwargs["overrides"] = dict(job.overrides)
+    return runs.teach(
+        job.env_id,
+        method=method,
+        teacher=job.teacher,
+        episodes=job.episodes,
+        seed=job.seed,
+        out=out,
+        eval_episodes=eval_episodes,
+        quiet=True,
+        **kwargs,
+    )
+
+
+def _metrics(run: Path) -> list[dict[str, str]]:
+    import csv
+
+    with (run / "metrics.csv").open(newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def _number(text: Any) -> float | None:
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        return None
+    return value if math.isfinite(value) else None
+
+
+def _auc(rows: list[dict[str, str]], first: int = 20) -> float | None:
+    values = [_number(r.get("eval_normalised_return")) for r in rows[:first]]
+    finite = [v for v in values if v is not None]
+    return sum(finite) / len(finite) if finite and len(finite) == len(values) else None
+
+
+def _run_learner(job: Job, folder: Path) -> dict[str, Any]:
+    run = _teach(job, folder / "run", job.method, job.eval_episodes)
+    rows = _metrics(run)
+    final = runs.evaluate(run, episodes=job.final_eval_episodes, seed=FINAL_EVAL_SEED)
+    return {
+        "final_return": final["return_mean"],
+        "final_return_std": final["return_std"],
+        "final_returns": final["returns"],
+        "final_normalised_return": final["normalised_return"],
+        "auc_20": _auc(rows),
+        "teaching_episodes": len(rows),
+    }
+
+
+def _run_teleop(job: Job, folder: Path) -> dict[str, Any]:
+    run = _teach(job, folder / "run", job.method, 0)
+    rows = _metrics(run)
+    returns = [float(r["return"]) for r in rows]
+    normalised = [float(r["normalised_return"]) for r in rows]
+    return {
+        "final_return": sum(returns) / len(returns),
+        "final_return_std": _std(returns),
+        "final_normalised_return": sum(normalised) / len(normalised),
+        "teaching_episodes": len(rows),
+    }
+
+
+def _run_imitation(job: Job, folder: Path) -> dict[str, Any]:
+    demos = _teach(job, folder / "demonstrations", "teleop-action", 0)
+    rows = _metrics(demos)
+    demo_normalised = [float(r["normalised_return"]) for r in rows]
+    if not any(v >= SUCCESS_THRESHOLD for v in demo_normalised):
+        raise NoSuccessfulDemonstrations(
+            f"no successful demonstrations: none of the {len(rows)} teleop-action episodes "
+            f"reaches a normalised return of {SUCCESS_THRESHOLD} (best "
+            f"{max(demo_normalised):.3f})"
+        )
+    dataset_id = f"tips_gym/{_slug(job.env_id).lower()}-demonstrations-seed{job.seed}-v0"
+    dataset = export_minari(demos, dataset_id, root=folder / "minari")
+    common: dict[str, Any] = {
+        "seed": job.seed,
+        "eval_episodes": job.final_eval_episodes,
+        "progress": False,
+    }
+    if job.method == "bc":
+        info = train_bc(
+            dataset, job.env_id, out=folder / "bc", success_threshold=SUCCESS_THRESHOLD, **common
+        ).result
+    else:
+        if job.gail_timesteps is not None:
+            common["total_timesteps"] = job.gail_timesteps
+        info = train_gail(
+            dataset, job.env_id, out=folder / "gail", success_threshold=SUCCESS_THRESHOLD, **common
+        ).result
+    returns = [float(r) for r in info.get("eval_returns", [])]
+    return {
+        "final_return": info.get("eval_return_mean"),
+        "final_return_std": _std(returns) if returns else None,
+        "final_returns": returns,
+        "final_normalised_return": info.get("eval_normalised_return"),
+        "episodes_used": info.get("episodes_used"),
+        "baseline_seconds": info.get("seconds"),
+        "demonstration_normalised_return": sum(demo_normalised) / len(demo_normalised),
+        "teaching_episodes": len(rows),
+    }
+
+
+_RUNNERS: dict[str, Callable[[Job, Path], dict[str, Any]]] = {
+    "tips": _run_learner,
+    "dcoach": _run_learner,
+    "teleop-action": _run_teleop,
+    "teleop-state": _run_teleop,
+    "bc": _run_imitation,
+    "gail": _run_imitation,
+}
+
+
+def _worker(job: dict[str, Any], folder: str) -> dict[str, Any]:
+    """A pool or Ray task: one torch thread, then :func:`run_job`."""
+    _one_thread()
+    return run_job(Job.from_dict(job), folder)
+
+
+def _one_thread() -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    import torch
+
+    torch.set_num_threads(1)
+
+
+# ------------------------------------------------------------------------------ the study
+
+
+def job_folder(out: str | os.PathLike[str], job: Job) -> Path:
+    """Where ``job`` writes below the study folder ``out``."""
+    return Path(out) / "jobs" / job.name
+
+
+def load_plan(out: str | os.PathLike[str]) -> list[Job]:
+    """The jobs of the study in folder ``out`` (its ``plan.json``)."""
+    path = Path(out) / PLAN
+    if not path.is_file():
+        raise ValueError(f"{out} is not a study folder: it has no {PLAN}")
+    data = json.loads(path.read_text())
+    return [Job.from_dict(j) for j in data["jobs"]]
+
+
+def reproduce(
+    jobs: Sequence[Job],
+    out: str | os.PathLike[str],
+    workers: int = 1,
+    backend: str = "process",
+    progress: bool = True,
+    address: str | None = None,
+    command: str | None = None,
+) -> list[dict[str, Any]]:
+    """Run ``jobs`` into the study folder ``out``; returns every job's result, in order.
+
+    Jobs whose ``result.json`` already says ``ok`` (for the same configuration) are
+    skipped, so the same call after an interruption continues the study; failed jobs
+    are run again. A failing job does not stop the others.
+
+    Args:
+        jobs: From :func:`plan`.
+        out: The study folder. It must be new, empty, or hold the same plan.
+        workers: Jobs that run at once (processes, or Ray tasks), at least 1.
+        backend: ``"process"`` (a spawn-context process pool) or ``"ray"``.
+        progress: A progress bar over the jobs.
+        address: With ``backend="ray"``: a running cluster to connect to (default: start
+            a local Ray instance with ``num_cpus=workers``).
+        command: The command line to record in ``study.json`` (default: ``sys.argv``).
+
+    """
+    jobs = list(jobs)
+    if not jobs:
+        raise ValueError("no jobs to run")
+    _check_int("workers", workers, 1)
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
+    if address is not None and backend != "ray":
+        raise ValueError("an address is for backend='ray'")
+    names = [job.name for job in jobs]
+    if len(set(names)) != len(names):
+        raise ValueError("the plan has two jobs with the same method, env and seed")
+    if backend == "ray":
+        _import_ray()  # fail before any folder is written
+    out = Path(out).absolute()
+    _claim(out, jobs)
+    results: dict[str, dict[str, Any]] = {}
+    pending = []
+    for job in jobs:
+        done = _finished(out, job)
+        if done is not None:
+            results[job.name] = done
+        else:
+            pending.append(job)
+    pending.sort(key=lambda j: -_COST.get((j.env_id, j.method), 10))  # long jobs first
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=len(jobs), initial=len(results), desc="jobs", unit="job", disable=not progress)
+    if results and progress:
+        tqdm.write(f"{len(results)} of {len(jobs)} jobs already finished in {out}; skipping them")
+    started = time.perf_counter()
+    run_names = set()
+
+    def finished(result: dict[str, Any]) -> None:
+        results[result["name"]] = result
+        run_names.add(result["name"])
+        bar.update(1)
+        bar.set_postfix_str(
+            f"last: {result['name']} {result['status']} {result.get('wall_seconds') or 0:.0f} s",
+            refresh=True,
+        )
+        if result["status"] == "failed" and progress:
+            tqdm.write(f"failed: {result['name']}: {result['error']}")
+
+    try:
+        if pending:
+            runner = _run_ray if backend == "ray" else _run_processes
+            runner(pending, out, workers, finished, address)
+    except KeyboardInterrupt:
+        bar.close()
+        print(
+            f"\ninterrupted: {len(results)} of {len(jobs)} jobs are finished and kept in "
+            f"{out}; the running ones are lost. Run the same command again to continue.",
+            file=sys.stderr,
+        )
+        _record_session(out, started, run_names, backend, workers, command, interrupted=True)
+        raise
+    bar.close()
+    _record_session(out, started, run_names, backend, workers, command, interrupted=False)
+    return [results[name] for name in names]
+
+
+def _claim(out: Path, jobs: list[Job]) -> None:
+    """Write ``plan.json``, or check that the folder's plan is this one."""
+    path = out / PLAN
+    wanted = [job.to_dict() for job in jobs]
+    if path.exists():
+        try:
+            existing = json.loads(path.read_text()).get("jobs")
+        except (json.JSONDecodeError, AttributeError) as exc:
+            raise ValueError(f"{path} is not a study plan: {exc}") from exc
+        key = lambda j: json.dumps(j, sort_keys=True)  # noqa: E731
+        if sorted(map(key, existing or [])) != sorted(map(key, wanted)):
+            raise ValueError(
+                f"{out} holds a different study (its {PLAN} has other jobs or settings); "
+                "choose another --out, or rerun it with the arguments that made it"
+            )
+        return
+    if out.exists() and any(out.iterdir()):
+        raise ValueError(f"{out} is not empty and holds no study {PLAN}; choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    _write_json(path, {"study": "tips-gym reproduce", "jobs": wanted})
+
+
+def _finished(out: Path, job: Job) -> dict[str, Any] | None:
+    """The job's result if it finished ``ok`` with this configuration, else None."""
+    path = job_folder(out, job) / RESULT
+    try:
+        result = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    ok = result.get("status") == "ok" and result.get("job") == job.to_dict()
+    return result if ok else None
+
+
+def _record_session(
+    out: Path,
+    started: float,
+    ran: set[str],
+    backend: str,
+    workers: int,
+    command: str | None,
+    interrupted: bool,
+) -> None:
+    path = out / STUDY
+    study = json.loads(path.read_text()) if path.is_file() else {"sessions": []}
+    study["machine"] = machine()
+    study["sessions"].append(
+        {
+            "started": datetime.fromtimestamp(
+                time.time() - (time.perf_counter() - started), timezone.utc
+            ).isoformat(timespec="seconds"),
+            "wall_seconds": time.perf_counter() - started,
+            "jobs_run": len(ran),
+            "backend": backend,
+            "workers": workers,
+            "command": command or shlex.join(sys.argv),
+            "interrupted": interrupted,
+        }
+    )
+    _write_json(path, study)
+
+
+def machine() -> dict[str, Any]:
+    """The machine a study ran on: host, CPU, cores, OS, Python, torch."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:
+        usable = os.cpu_count() or 1
+    import torch
+
+    return {
+        "host": platform.node(),
+        "cpu": cpu,
+        "cores": usable,
+        "system": f"{platform.system()} {platform.release()}",
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+    }
+
+
+def _run_processes(
+    jobs: list[Job],
+    out: Path,
+    workers: int,
+    finished: Callable[[dict[str, Any]], None],
+    address: str | None,
+) -> None:
+    """A spawn-context process pool; a pool whose worker died is replaced."""
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    queue = list(jobs)
+    context = multiprocessing.get_context("spawn")
+    while queue:
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_one_thread)
+        running: dict[Future[dict[str, Any]], Job] = {}
+        broken = False
+        try:
+            while queue or running:
+                while queue and len(running) < workers and not broken:
+                    job = queue.pop(0)
+                    folder = str(job_folder(out, job))
+                    running[pool.submit(_worker, job.to_dict(), folder)] = job
+                if not running:
+                    break
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    job = running.pop(future)
+                    try:
+                        finished(future.result())
+                    except BrokenProcessPool as exc:
+                        broken = True
+                        finished(_crashed(out, job, f"the worker process died ({exc})"))
+                if broken and not running:
+                    break
+        except KeyboardInterrupt:
+            _terminate(pool)
+            raise
+        pool.shutdown(wait=True)
+
+
+def _terminate(pool: Any) -> None:
+    """Stop a pool at once: cancel what has not started, end the running workers."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    for process in processes:
+        process.join(timeout=10)
+
+
+def _crashed(out: Path, job: Job, error: str) -> dict[str, Any]:
+    """The result of a job whose process died: written like any failed job."""
+    result = {
+        "job": job.to_dict(),
+        "name": job.name,
+        "status": "failed",
+        "final_return": None,
+        "final_return_std": None,
+        "final_normalised_return": None,
+        "auc_20": None,
+        "error": error,
+        "wall_seconds": None,
+    }
+    folder = job_folder(out, job)
+    folder.mkdir(parents=True, exist_ok=True)
+    _write_json(folder / RESULT, result)
+    return result
+
+
+def _import_ray() -> Any:
+    try:
+        import ray
+    except ImportError as exc:
+        raise ImportError(
+            "the ray backend needs Ray: pip install 'tips_gym[ray]' (or use --backend process)"
+        ) from exc
+    return ray
+
+
+def _run_ray(
+    jobs: list[Job],
+    out: Path,
+    workers: int,
+    finished: Callable[[dict[str, Any]], None],
+    address: str | None,
+) -> None:
+    """One Ray task per job, at most ``workers`` at once; Ray is shut down at the end."""
+    ray = _import_ray()
+    if address is None:
+        ray.init(
+            num_cpus=workers,
+            include_dashboard=False,
+            log_to_driver=False,
+            runtime_env={"env_vars": {"OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}},
+        )
+    else:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    try:
+        task = ray.remote(num_cpus=1, max_retries=0)(_worker)
+        queue = list(jobs)
+        running: dict[Any, Job] = {}
+        while queue or running:
+            while queue and len(running) < workers:
+                job = queue.pop(0)
+                running[task.remote(job.to_dict(), str(job_folder(out, job)))] = job
+            done, _ = ray.wait(list(running), num_returns=1)
+            for ref in done:
+                job = running.pop(ref)
+                try:
+                    finished(ray.get(ref))
+                except Exception as exc:  # the worker died (ray.exceptions.RayError)
+                    finished(_crashed(out, job, f"the Ray task died: {type(exc).__name__}: {exc}"))
+    finally:
+        ray.shutdown()
+
+
+# ------------------------------------------------------------------------------ helpers
+
+
+def parse_list(values: Iterable[str] | str | None, default: Sequence[str]) -> list[str]:
+    """Comma- and/or space-separated names (``["a,b", "c"]`` -> ``["a", "b", "c"]``)."""
+    if values is None:
+        return list(default)
+    if isinstance(values, str):
+        values = [values]
+    return [name for value in values for name in re.split(r"[,\s]+", value) if name]
+
+
+def _check_env(env_id: str) -> None:
+    if env_id not in presets.names():
+        raise ValueError(
+            f"unknown env {env_id!r}: it has no preset; the study's envs are {', '.join(ENVS)}"
+        )
+
+
+def _check_int(name: str, value: Any, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
+
+
+def _std(values: Sequence[float]) -> float:
+    mean = sum(values) / len(values)
+    return math.sqrt(sum((v - mean) ** 2 for v in values) / len(values))
+
+
+def _slug(env_id: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", env_id)
+
+
+def _finite(value: Any) -> Any:
+    """``value`` with NaN and infinities as None (strict JSON)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
+
+
+def _write_json(path: Path, data: Any) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=str) + "\n")
+    os.replace(tmp, path)

@@ -1,0 +1,101 @@
+"""``TIPS/ReacherFixedTarget-v0``: Gymnasium's Reacher-v5 with the target in one place.
+
+The paper teaches "the simplified Reacher with a fixed target". This is Gymnasium's
+``Reacher-v5`` (a two-link arm in the plane, torques on both joints, 50 steps) with
+the target always at :data:`TARGET`; the arm's initial joint angles and velocities are
+randomised as in Reacher-v5. Observations, actions and rewards are Reacher-v5's: the
+observation is ``(cos q1, cos q2, sin q1, sin q2, target x, target y, q1', q2',
+fingertip x - target x, fingertip y - target y)``, the reward
+``-‖fingertip - target‖ - 0.1 ‖a‖²``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.envs.mujoco.reacher_v5 import ReacherEnv
+
+from tips_gym.core.spaces import FeedbackSpace
+from tips_gym.tasks.experts import ReacherExpert
+from tips_gym.tasks.registry import Preset
+from tips_gym.tasks.table1 import TABLE_1_CONTINUOUS
+
+__all__ = ["REACHER", "TARGET", "ReacherFixedTargetEnv", "fingertip", "preset"]
+
+#: Where the target stands (metres, in the arm's plane): 0.14 m from the shoulder,
+#: well inside the reach of 0.21 m and away from the start pose (arm along +x).
+TARGET = np.array([0.1, 0.1])
+
+
+class ReacherFixedTargetEnv(ReacherEnv):
+    """Reacher-v5 whose target is always at :data:`TARGET`.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> import tips_gym
+        >>> env = gym.make("TIPS/ReacherFixedTarget-v0")
+        >>> obs, _ = env.reset(seed=0)
+        >>> obs[4:6].tolist()
+        [0.1, 0.1]
+
+    """
+
+    def reset_model(self) -> np.ndarray:
+        """Randomise the arm as Reacher-v5 does; put the target at :data:`TARGET`."""
+        qpos = self.init_qpos + self.np_random.uniform(low=-0.1, high=0.1, size=self.model.nq)
+        self.goal = TARGET.copy()
+        qpos[-2:] = self.goal
+        qvel = self.init_qvel + self.np_random.uniform(low=-0.005, high=0.005, size=self.model.nv)
+        qvel[-2:] = 0
+        self.set_state(qpos, qvel)
+        return np.asarray(self._get_obs())
+
+
+def fingertip(obs: Any) -> np.ndarray:
+    """Fingertip x-y for a batch of Reacher observations: target plus fingertip offset."""
+    obs = np.asarray(obs, dtype=np.float64)
+    return obs[:, 4:6] + obs[:, 8:10]
+
+
+def _reacher_space() -> FeedbackSpace:
+    return FeedbackSpace(["fingertip_x", "fingertip_y"], fingertip)
+
+
+def _reacher_expert(env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
+    return ReacherExpert()
+
+
+REACHER = Preset(
+    env_id="TIPS/ReacherFixedTarget-v0",
+    space=_reacher_space,
+    wrapper={
+        "error_constant": 0.008,
+        "n_action_samples": 500,
+        "n_exploration_steps": 10_000,
+        "candidate_bounds": 0.4,
+        **TABLE_1_CONTINUOUS,
+    },
+    return_range=(-7.4, -2.5),
+    expert=_reacher_expert,
+    teacher_threshold=0.0008,
+    fps=50.0,
+    action_threshold=0.05,
+    dcoach_error_constant=0.15,
+    notes=(
+        "Table 1 of the paper. Feedback on the fingertip's x-y (target position plus the "
+        "observed fingertip offset). As in the authors' implementation, candidates (and "
+        "so the exploration, the labels and the TIPS policy's actions) lie in "
+        "[-0.4, 0.4]^2, and D-COACH's error constant is 0.15. "
+        "Return range: -7.4 is the mean return of leaving the arm alone (zero torque, "
+        "50 seeds), -2.5 that of the expert (ReacherExpert, 50 seeds: -2.45). The "
+        "teacher's threshold is a tenth of e: one step moves the fingertip by a few mm."
+    ),
+)
+
+
+def preset() -> Preset:
+    """TIPS/ReacherFixedTarget-v0's preset (the registry's entry point)."""
+    return REACHER

@@ -1,0 +1,116 @@
+"""The preset registry: each task's settings (the paper's Table 1), looked up by env id."""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+
+from tips_gym.core.protocol import FeedbackSource
+from tips_gym.core.spaces import FeedbackSpace
+from tips_gym.feedback.lookahead import Lookahead
+
+__all__ = ["Preset", "get", "names", "register"]
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Everything needed to teach one task with TIPS.
+
+    Attributes:
+        env_id: The Gymnasium id.
+        space: Builds the task's feedback space.
+        wrapper: Keyword arguments of :class:`~tips_gym.TIPSWrapper` (Table 1).
+        return_range: ``(low, high)`` episode returns that normalise to 0 and 1.
+        expert: Builds the simulated teacher's expert from the env.
+        teacher_threshold: Differences below this give no simulated feedback.
+        notes: How the settings were chosen.
+        make_kwargs: Keyword arguments of ``gym.make``.
+        fps: The task's control rate in steps per second (a teaching window paces at it).
+        lookahead: Builds the simulated teacher's look-ahead (``action -> next
+            observation``, leaving the env as it was) from the env; default
+            :class:`~tips_gym.feedback.lookahead.SimulatorLookahead`.
+        teacher: Builds the state-space teacher from ``(env, noise, seed)`` instead of a
+            :class:`~tips_gym.feedback.teachers.StateTeacher` with look-ahead (for experts
+            that compute their targets, such as the heuristic lander).
+        action_threshold: The action-space teacher's threshold (D-COACH).
+        dcoach_error_constant: D-COACH's ``e`` in action units (Box actions).
+
+    """
+
+    env_id: str
+    space: Callable[[], FeedbackSpace]
+    wrapper: dict[str, Any]
+    return_range: tuple[float, float]
+    expert: Callable[[gym.Env[Any, Any]], Callable[[Any], Any]]
+    teacher_threshold: float
+    notes: str = ""
+    make_kwargs: dict[str, Any] = field(default_factory=dict)
+    fps: float = 30.0
+    lookahead: Callable[[gym.Env[Any, Any]], Lookahead] | None = None
+    teacher: Callable[[gym.Env[Any, Any], Any, Any], FeedbackSource] | None = None
+    action_threshold: float = 0.05
+    dcoach_error_constant: float = 0.5
+
+    def make_env(self, render_mode: str | None = None, **env_kwargs: Any) -> gym.Env[Any, Any]:
+        """``gym.make`` of the task with the preset's keyword arguments (and ``env_kwargs``)."""
+        return gym.make(self.env_id, render_mode=render_mode, **{**self.make_kwargs, **env_kwargs})
+
+    def normalise(self, episode_return: float) -> float:
+        """Map a return onto ``[0, 1]`` by the task's return range (not clipped)."""
+        low, high = self.return_range
+        return (float(episode_return) - low) / (high - low)
+
+
+_PRESETS: dict[str, Preset | str] = {}
+
+
+def register(env_id: str, preset: Preset | str) -> None:
+    """Add a preset: a :class:`Preset`, or ``"module:function"`` that returns one.
+
+    The string form is resolved on first use, so that registering a task does not
+    import its simulator.
+
+    Raises:
+        ValueError: When ``env_id`` already has a preset, or ``preset`` is neither form.
+
+    """
+    if env_id in _PRESETS:
+        raise ValueError(f"{env_id!r} already has a preset")
+    if isinstance(preset, str) and preset.count(":") != 1:
+        raise ValueError(f"a preset entry point looks like 'module:function', got {preset!r}")
+    if not isinstance(preset, Preset | str):
+        raise ValueError(f"preset must be a Preset or 'module:function', got {preset!r}")
+    _PRESETS[env_id] = preset
+
+
+def names() -> list[str]:
+    """The env ids that have a preset."""
+    return sorted(_PRESETS)
+
+
+def get(env_id: str) -> Preset:
+    """The preset of ``env_id``.
+
+    Raises:
+        ValueError: When there is none; the message lists the ids that have one.
+        TypeError: When a registered entry point returns something else.
+
+    """
+    try:
+        entry = _PRESETS[env_id]
+    except KeyError:
+        raise ValueError(
+            f"no TIPS preset for {env_id!r}; presets exist for {names()}. Build a "
+            "TIPSWrapper with your own FeedbackSpace and settings for other envs."
+        ) from None
+    if isinstance(entry, str):
+        module, function = entry.split(":")
+        entry = getattr(importlib.import_module(module), function)()
+        if not isinstance(entry, Preset) or entry.env_id != env_id:
+            raise TypeError(f"the preset entry point of {env_id!r} returned {entry!r}")
+        _PRESETS[env_id] = entry
+    return entry
