@@ -33,6 +33,7 @@ LAYERS = {
     "study": 6,
     "cli": 7,
     "": 8,  # the package's own __init__: the public facade
+    "_deprecated": 8,  # the 0.1 module paths, aliases kept by the facade
 }
 
 #: Parts whose functions may import tips_gym modules (lazily, for a fast start).

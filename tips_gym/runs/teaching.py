@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import contextlib
-import csv
-import inspect
 import json
-import math
 import os
 import signal
 import sys
