@@ -13,10 +13,8 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import json
 import math
 import os
-import tempfile
 import time
 import warnings
 from collections.abc import Iterator
@@ -29,6 +27,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from tips_gym.core import atomic
 from tips_gym.core.actions import ActionCodec, make_codec
 from tips_gym.core.checkpoint import load_checkpoint, save_checkpoint
 from tips_gym.core.learners import PolicyLearner
@@ -398,7 +397,7 @@ def train_bc(
         "seconds": round(time.perf_counter() - started, 2),
     }
     if folder is not None:
-        write_json_atomic(folder / "result.json", result)
+        atomic.write_json(folder / "result.json", result)
     return BCResult(policy=bc, result=result, history=history, out=folder)
 
 
@@ -455,20 +454,6 @@ def _prepare(out: str | os.PathLike[str] | None) -> Path | None:
         raise ValueError(f"{folder} already holds a finished run (result.json); choose another")
     folder.mkdir(parents=True, exist_ok=True)
     return folder
-
-
-def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
-    """Write JSON beside ``path``, flush it to disk and rename it over ``path``."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as handle:
-            handle.write(json.dumps(data, indent=2) + "\n")
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 @contextlib.contextmanager

@@ -41,7 +41,6 @@ from __future__ import annotations
 import io
 import math
 import os
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,8 +59,8 @@ from tips_gym.baselines.bc import (
     _prepare,
     _space_from_spec,
     successful_pairs,
-    write_json_atomic,
 )
+from tips_gym.core import atomic
 from tips_gym.core.actions import ActionCodec, make_codec
 from tips_gym.core.checkpoint import load_checkpoint, save_checkpoint
 from tips_gym.core.models import Normaliser, mlp
@@ -511,7 +510,7 @@ def train_gail(
     if folder is not None:
         buffer = io.BytesIO()
         model.save(buffer)
-        _write_bytes_atomic(folder / "policy.zip", buffer.getvalue())
+        atomic.write_bytes(folder / "policy.zip", buffer.getvalue())
         save_checkpoint(
             folder / "discriminator.pt",
             {
@@ -549,7 +548,7 @@ def train_gail(
         "seconds": round(time.perf_counter() - started, 2),
     }
     if folder is not None:
-        write_json_atomic(folder / "result.json", result)
+        atomic.write_json(folder / "result.json", result)
     return GAILResult(policy, discriminator, result, history, folder)
 
 
@@ -564,16 +563,3 @@ def load_discriminator(path: str | os.PathLike[str]) -> Discriminator:
     discriminator = Discriminator(config["obs_dim"], codec, config["hidden"], config["reward"])
     discriminator.load_state_dict(content["state"])
     return discriminator
-
-
-def _write_bytes_atomic(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

@@ -6,12 +6,13 @@ import hashlib
 import io
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+
+from tips_gym.core import atomic
 
 __all__ = ["CheckpointError", "load_checkpoint", "plain", "save_checkpoint"]
 
@@ -26,8 +27,9 @@ class CheckpointError(ValueError):
 def save_checkpoint(path: str | os.PathLike[str], content: dict[str, Any]) -> Path:
     """Write ``content`` (tensors, arrays, numbers, strings, lists, dicts) atomically.
 
-    The file is written beside its destination, flushed to disk and renamed over it, so a
-    crash leaves either the old or the new checkpoint, never half of one. numpy arrays
+    The file is written beside its destination, synced to disk and renamed over it
+    (:func:`tips_gym.core.atomic.write_bytes`), so a crash leaves either the old or the new
+    checkpoint, never half of one. numpy arrays
     are stored as tensors. A SHA-256 digest of the content is stored with it.
     """
     path = Path(path)
@@ -36,20 +38,8 @@ def save_checkpoint(path: str | os.PathLike[str], content: dict[str, Any]) -> Pa
     buffer = io.BytesIO()
     torch.save(payload, buffer)
     path.parent.mkdir(parents=True, exist_ok=True)
-    for stale in path.parent.glob(f".{path.name}.*.tmp"):  # left by a killed writer
-        stale.unlink(missing_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; use the usual mode
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(buffer.getvalue())
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
+    atomic.remove_temporaries(path.parent, path.name)  # left by a killed writer
+    atomic.write_bytes(path, buffer.getvalue())
     return path
 
 
@@ -93,12 +83,6 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     return content
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def _to_tensors(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
         return torch.from_numpy(np.ascontiguousarray(obj))
@@ -135,19 +119,6 @@ def _feed(sha: Any, obj: Any) -> None:
         sha.update(b"]")
     else:
         sha.update(json.dumps(obj).encode())
-
-
-def _fsync_dir(directory: Path) -> None:
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 def plain(obj: Any) -> Any:

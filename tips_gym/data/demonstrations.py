@@ -38,6 +38,8 @@ from typing import TYPE_CHECKING, Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
+from tips_gym.core import atomic
+
 if TYPE_CHECKING:
     from minari import MinariDataset
 
@@ -152,12 +154,8 @@ class TrajectoryRecorder(gym.Wrapper[Any, Any, Any, Any]):
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         path = folder / f"episode-{episode:06d}.npz"
-        tmp = folder / f".{path.name}.tmp"
-        with tmp.open("wb") as handle:
+        with atomic.atomic_file(path) as handle:
             np.savez(handle, **arrays)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
         return path
 
 
@@ -185,9 +183,10 @@ def truncate_episodes(folder: str | os.PathLike[str], keep: int) -> None:
     folder = Path(folder)
     if not folder.is_dir():
         return
+    atomic.remove_temporaries(folder)
     for path in folder.iterdir():
         match = _FILE.match(path.name)
-        if (match and int(match.group(1)) >= keep) or path.name.endswith(".npz.tmp"):
+        if match and int(match.group(1)) >= keep:
             path.unlink(missing_ok=True)
 
 

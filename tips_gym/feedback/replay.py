@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from tips_gym.core import atomic
 from tips_gym.core.protocol import Control
 
 __all__ = ["FeedbackLog", "ReplayFeedback", "read_log"]
@@ -67,16 +68,11 @@ class FeedbackLog:
         """Keep only the first ``episodes`` finished episodes (used when resuming)."""
         lines = self.path.read_text().splitlines()
         kept = [lines[0]] + [line for line in lines[1:] if _episode_of(line) < episodes]
-        tmp = self.path.with_suffix(".tmp")
-        tmp.write_text("\n".join(kept) + "\n")
-        os.replace(tmp, self.path)
+        atomic.write_text(self.path, "\n".join(kept) + "\n")
         self._pending = []
 
     def _write(self, lines: list[str]) -> None:
-        with self.path.open("a") as handle:
-            handle.write("".join(line + "\n" for line in lines))
-            handle.flush()
-            os.fsync(handle.fileno())
+        atomic.append_text(self.path, "".join(line + "\n" for line in lines))
 
 
 def _episode_of(line: str) -> float:

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import warnings
 from pathlib import Path
 from typing import Any
 
+from tips_gym.core import atomic
 from tips_gym.data.demonstrations import (
     check_dataset_id,
     datasets_root,
@@ -123,7 +123,7 @@ def export_minari(
         "method": method,
         "teaching_episodes": [int(e["episode"]) for e in kept],
     }
-    (path / "tips_gym.json").write_text(json.dumps(provenance, indent=2) + "\n")
+    atomic.write_json(path / "tips_gym.json", provenance)
     return path
 
 
@@ -135,5 +135,3 @@ def _description(count: int, successful_only: bool, config: dict[str, Any], name
         f"demonstrator/teacher {config['teacher']}, seed {config['seed']}) from run {name}; "
         "actions are the executed ones, infos['feedback'] the feedback or command of each step."
     )
-
-

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from tips_gym.core import atomic
 from tips_gym.runs.folder import CONFIG, FIGURE, METRICS_FILE, MetricsFile
 
 __all__ = ["plot_learning_curve"]
@@ -47,7 +48,5 @@ def plot_learning_curve(run: str | os.PathLike[str]) -> Path | None:
     bottom.grid(alpha=0.3)
     fig.suptitle(run.name)
     fig.tight_layout()
-    tmp = run / f".{FIGURE}.tmp.png"
-    fig.savefig(tmp, dpi=100)
-    os.replace(tmp, run / FIGURE)
+    atomic.save_figure(fig, run / FIGURE, dpi=100)
     return run / FIGURE

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
 from pathlib import Path
 from typing import Any
+
+from tips_gym.core import atomic
 
 __all__ = [
     "CHECKPOINT",
@@ -22,7 +25,6 @@ __all__ = [
     "feedback_names",
     "read_config",
     "slug",
-    "write_json",
 ]
 
 CONFIG, METRICS_FILE, LOG, CHECKPOINT, FIGURE = (
@@ -51,25 +53,24 @@ class MetricsFile:
 
     @staticmethod
     def read(path: Path) -> list[dict[str, str]]:
+        """The rows of the file at ``path`` (none when it does not exist)."""
         if not path.exists():
             return []
         with path.open(newline="") as handle:
             return list(csv.DictReader(handle))
 
     def _rewrite(self, rows: list[dict[str, str]]) -> None:
-        tmp = self.path.with_suffix(".tmp")
-        with tmp.open("w", newline="") as handle:
+        with atomic.atomic_file(self.path, "w", newline="") as handle:
             writer = csv.DictWriter(handle, METRICS)
             writer.writeheader()
             writer.writerows(rows)
-        os.replace(tmp, self.path)
 
     def append(self, row: dict[str, Any]) -> None:
+        """Write one episode's row and sync it to disk."""
         values = {key: _cell(row.get(key)) for key in METRICS}
-        with self.path.open("a", newline="") as handle:
-            csv.DictWriter(handle, METRICS).writerow(values)
-            handle.flush()
-            os.fsync(handle.fileno())
+        line = io.StringIO()
+        csv.DictWriter(line, METRICS).writerow(values)
+        atomic.append_text(self.path, line.getvalue(), newline="")
 
 
 def _cell(value: Any) -> Any:
@@ -95,24 +96,19 @@ def read_config(run: str | os.PathLike[str]) -> dict[str, Any]:
     return dict(config)
 
 
-def write_json(path: Path, data: dict[str, Any]) -> None:
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
-
-
 def check_positive(name: str, value: Any, minimum: int = 1) -> None:
+    """Raise ``ValueError`` naming ``name`` unless ``value`` is an int >= ``minimum``."""
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
 
 
 def slug(env_id: str) -> str:
+    """``env_id`` as a file name (``/`` and ``:`` become ``_``)."""
     return env_id.replace("/", "_").replace(":", "_")
 
 
-
-
 def feedback_names(wrapper: Any) -> tuple[str, ...]:
+    """The names of a teaching wrapper's feedback coordinates."""
     names = getattr(wrapper, "feedback_names", None)
     return tuple(names) if names is not None else tuple(wrapper.space.names)
 

@@ -18,6 +18,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from tips_gym import presets
+from tips_gym.core.atomic import write_json
 from tips_gym.core.checkpoint import load_checkpoint, save_checkpoint
 from tips_gym.core.protocol import FeedbackSource
 from tips_gym.core.version import __version__
@@ -41,7 +42,6 @@ from tips_gym.runs.folder import (
     feedback_names,
     read_config,
     slug,
-    write_json,
 )
 
 if TYPE_CHECKING:

@@ -9,7 +9,6 @@ the buffers, and re-training the FDM at the end of every episode.
 from __future__ import annotations
 
 import datetime
-import json
 import os
 import platform
 import sys
@@ -26,6 +25,7 @@ from gymnasium import spaces
 from tqdm.auto import tqdm
 
 from tips_gym import presets
+from tips_gym.core import atomic
 from tips_gym.core.protocol import NoFeedback
 from tips_gym.core.spaces import FeedbackSpace
 from tips_gym.core.wrapper import TIPSWrapper
@@ -309,7 +309,7 @@ def run_benchmark(
         result["cartpole"] = _cartpole_training()
         bar.update()
     if out is not None:
-        Path(out).write_text(json.dumps(result, indent=2) + "\n")
+        atomic.write_json(out, result)
     return result
 
 

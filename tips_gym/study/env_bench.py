@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -12,6 +11,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from tips_gym import presets
+from tips_gym.core.atomic import write_json
 
 __all__ = ["format_table", "time_env", "time_envs"]
 
@@ -63,7 +63,7 @@ def time_envs(
     for env_id in tqdm(env_ids, desc="env step time", disable=not progress):
         records.append(time_env(env_id, steps))
     if out is not None:
-        Path(out).write_text(json.dumps(records, indent=2) + "\n")
+        write_json(Path(out), records)
     return records
 
 

@@ -19,12 +19,12 @@ import csv
 import json
 import math
 import os
-import shutil
 from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from tips_gym.core import atomic
 from tips_gym.study import reproduce as rp
 
 __all__ = [
@@ -254,13 +254,11 @@ def build(out: str | os.PathLike[str]) -> dict[str, Any]:
 
 
 def _write_csv(path: Path, columns: list[str], rows: list[dict[str, Any]]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with tmp.open("w", newline="") as handle:
+    with atomic.atomic_file(path, "w", newline="") as handle:
         writer = csv.DictWriter(handle, columns, extrasaction="ignore")
         writer.writeheader()
         for row in rows:
             writer.writerow({k: _cell(row.get(k)) for k in columns})
-    os.replace(tmp, path)
 
 
 def _cell(value: Any) -> Any:
@@ -392,7 +390,7 @@ def plot_final(summary: list[dict[str, Any]], path: Path) -> Path:
     ax.set_title("Final return per method (mean ± s.e. over seeds)")
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic.save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -440,7 +438,7 @@ def plot_curves(episodes: list[dict[str, Any]], summary: list[dict[str, Any]], p
                 top.legend(fontsize=8, loc="lower right")
     fig.suptitle("Learning curves (mean ± s.e. over seeds)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic.save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -463,9 +461,9 @@ def write_page(
     images.mkdir(parents=True, exist_ok=True)
     data.mkdir(parents=True, exist_ok=True)
     for name in FIGURES:
-        shutil.copyfile(out / "figures" / name, images / name)
+        atomic.write_bytes(images / name, (out / "figures" / name).read_bytes())
     for name in ("summary.csv", "claims.csv", "episodes.csv"):
-        shutil.copyfile(out / name, data / name)
+        atomic.write_bytes(data / name, (out / name).read_bytes())
     study_path = out / rp.STUDY
     study = json.loads(study_path.read_text()) if study_path.is_file() else {}
     jobs = rp.load_plan(out)
@@ -473,9 +471,7 @@ def write_page(
     command = command or f"tips-gym reproduce --report {out} --page {page}"
     text = _page(jobs, summary, built["claims"], study, command, images, data, page.parent)
     page.parent.mkdir(parents=True, exist_ok=True)
-    tmp = page.with_name(f".{page.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, page)
+    atomic.write_text(page, text)
     return page
 
 

@@ -39,6 +39,7 @@ from typing import Any
 from tips_gym import presets, runs
 from tips_gym.baselines.bc import train_bc
 from tips_gym.baselines.gail import train_gail
+from tips_gym.core import atomic
 from tips_gym.methods import registry as methods
 from tips_gym.runs import export_minari
 
@@ -267,7 +268,7 @@ def run_job(job: Job, out_dir: str | os.PathLike[str]) -> dict[str, Any]:
     if folder.exists():
         shutil.rmtree(folder)
     folder.mkdir(parents=True)
-    _write_json(folder / JOB, job.to_dict())
+    atomic.write_json(folder / JOB, job.to_dict(), default=str)
     start = time.perf_counter()
     result: dict[str, Any] = {
         "job": job.to_dict(),
@@ -296,7 +297,7 @@ def run_job(job: Job, out_dir: str | os.PathLike[str]) -> dict[str, Any]:
     result["wall_seconds"] = time.perf_counter() - start
     result["finished"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
     result["host"] = platform.node()
-    _write_json(folder / RESULT, _finite(result))
+    atomic.write_json(folder / RESULT, _finite(result), default=str)
     return result
 
 
@@ -563,7 +564,7 @@ def _claim(out: Path, jobs: list[Job]) -> None:
     if out.exists() and any(out.iterdir()):
         raise ValueError(f"{out} is not empty and holds no study {PLAN}; choose another --out")
     out.mkdir(parents=True, exist_ok=True)
-    _write_json(path, {"study": "tips-gym reproduce", "jobs": wanted})
+    atomic.write_json(path, {"study": "tips-gym reproduce", "jobs": wanted}, default=str)
 
 
 def _finished(out: Path, job: Job) -> dict[str, Any] | None:
@@ -602,7 +603,7 @@ def _record_session(
             "interrupted": interrupted,
         }
     )
-    _write_json(path, study)
+    atomic.write_json(path, study, default=str)
 
 
 def machine() -> dict[str, Any]:
@@ -699,7 +700,7 @@ def _crashed(out: Path, job: Job, error: str) -> dict[str, Any]:
     }
     folder = job_folder(out, job)
     folder.mkdir(parents=True, exist_ok=True)
-    _write_json(folder / RESULT, result)
+    atomic.write_json(folder / RESULT, result, default=str)
     return result
 
 
@@ -792,9 +793,3 @@ def _finite(value: Any) -> Any:
     if isinstance(value, list | tuple):
         return [_finite(v) for v in value]
     return value
-
-
-def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=str) + "\n")
-    os.replace(tmp, path)

@@ -29,6 +29,7 @@ import torch
 from gymnasium import spaces
 
 from tips_gym.core.actions import make_codec
+from tips_gym.core.atomic import save_figure, write_json
 from tips_gym.core.models import ForwardDynamicsModel
 from tips_gym.core.selection import GradientSelector, Selector, make_selector, torch_coordinates
 from tips_gym.core.spaces import FeedbackSpace
@@ -175,7 +176,7 @@ def run_benchmark(
     }
     if out is not None:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
-        Path(out).write_text(json.dumps(result, indent=2) + "\n")
+        write_json(Path(out), result)
     return result
 
 
@@ -230,6 +231,6 @@ def plot(result: dict[str, Any] | str | os.PathLike[str], path: str | os.PathLik
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
