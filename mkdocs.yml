@@ -4,6 +4,9 @@ site_description: >-
   learning a policy from corrective feedback on how the state should change.
 docs_dir: docs
 site_dir: build/site
+# The Griffe extension for the docstrings' conventions (docs/hooks/docstrings.py), not a page.
+exclude_docs: |
+  hooks/
 
 theme:
   name: material
@@ -20,6 +23,35 @@ theme:
       toggle:
         icon: material/brightness-4
         name: Switch to light mode
+
+plugins:
+  - search
+  - autorefs
+  # The API reference is generated from the docstrings (docs/api/).
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: google
+            extensions:
+              - docs/hooks/docstrings.py:DocstringDialect
+            show_root_heading: true
+            show_root_full_path: true
+            show_symbol_type_heading: true
+            show_symbol_type_toc: true
+            show_signature: true
+            show_signature_annotations: true
+            separate_signature: true
+            signature_crossrefs: true
+            members_order: source
+            # Public members only: those in __all__, or without a leading underscore.
+            filters: public
+            merge_init_into_class: true
+            show_source: false
+            show_bases: true
+            heading_level: 2
 
 markdown_extensions:
   - admonition
@@ -47,7 +79,18 @@ nav:
       - Running the study: study.md
       - Results: results.md
   - Command line: cli.md
-  - API: api.md
+  - Package layout: architecture.md
+  - Migrating from 0.1: migration.md
+  - Contributing: contributing.md
+  - API reference:
+      - api/index.md
+      - Core: api/core.md
+      - Feedback and data: api/feedback.md
+      - Methods: api/methods.md
+      - Tasks: api/tasks.md
+      - Baselines: api/baselines.md
+      - Presets and runs: api/runs.md
+      - Studies: api/study.md
 
 validation:
   omitted_files: warn

@@ -43,3 +43,28 @@ def taught_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return runs.teach(
         "CartPole-v1", episodes=TAUGHT_EPISODES, seed=TAUGHT_SEED, out=out, quiet=True
     )
+
+
+# Docstring examples run as tests too (`--doctest-modules`, with `tips_gym` in testpaths:
+# pyproject.toml). Those that build a robosuite or MuJoCo env, or open the teaching
+# window, get the same markers as the test modules, so that `-m "not simulator"` and
+# `-m "not window"` leave them out as well.
+DOCTEST_MARKERS = {
+    "tips_gym.tasks.adapter.RobosuiteEnv": "simulator",
+    "tips_gym.tasks.fishing": "simulator",
+    "tips_gym.tasks.iiwa": "simulator",
+    "tips_gym.tasks.laser_drawing.IiwaLaserDrawingEnv": "simulator",
+    "tips_gym.tasks.reach.IiwaReachEnv": "simulator",
+    "tips_gym.tasks.reacher.ReacherFixedTargetEnv": "simulator",
+    "tips_gym.runs.window.TeachingWindow": "window",
+}
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark the docstring examples named in :data:`DOCTEST_MARKERS` (or in its modules)."""
+    for item in items:
+        if not isinstance(item, pytest.DoctestItem):
+            continue
+        for name, marker in DOCTEST_MARKERS.items():
+            if item.name == name or item.name.startswith(name + "."):
+                item.add_marker(marker)

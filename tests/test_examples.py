@@ -8,6 +8,8 @@ from typing import Any
 
 import pytest
 
+pytestmark = pytest.mark.window
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 

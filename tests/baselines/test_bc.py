@@ -18,6 +18,8 @@ from tips_gym import presets
 from tips_gym.baselines import bc
 from tips_gym.tasks.experts import CartPoleExpert, ReacherExpert
 
+pytestmark = pytest.mark.simulator
+
 
 def record_dataset(
     dataset_id: str,

@@ -22,6 +22,8 @@ from tips_gym.feedback.teachers import (
 )
 from tips_gym.tasks.experts import CartPoleExpert
 
+pytestmark = pytest.mark.simulator
+
 PUSH_LEFT, PUSH_RIGHT = 0, 1
 
 

@@ -16,7 +16,10 @@ from tips_gym.core.checkpoint import load_checkpoint
 from tips_gym.core.protocol import NoFeedback
 from tips_gym.feedback.replay import read_log
 
-pytestmark = pytest.mark.skipif(not x11.available(), reason="needs Xvfb and xdotool")
+pytestmark = [
+    pytest.mark.window,
+    pytest.mark.skipif(not x11.available(), reason="needs Xvfb and xdotool"),
+]
 
 
 def test_arrow_keys_in_a_real_window_teach_and_the_run_replays(tmp_path: Path) -> None:

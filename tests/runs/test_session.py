@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import pygame
 import pytest
+from windows import Schedule, ScheduledWindow, key
 
 from tips_gym import presets, runs
 from tips_gym.core.protocol import Control, NoFeedback
@@ -18,25 +19,7 @@ from tips_gym.feedback.keyboard import KeyboardFeedback
 from tips_gym.feedback.replay import read_log
 from tips_gym.runs.window import TRACE, TeachingWindow
 
-Schedule = dict[tuple[int, int], list[pygame.event.Event]]
-
-
-class ScheduledWindow(TeachingWindow):
-    """Posts key events when the window reaches (episode, step), as a person would."""
-
-    def __init__(self, schedule: Schedule, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
-        self.schedule = schedule
-
-    def pump(self) -> None:
-        for event in self.schedule.pop(self._position, []):
-            pygame.event.post(event)
-        super().pump()
-
-
-def key(kind: int, code: int) -> pygame.event.Event:
-    return pygame.event.Event(kind, key=code)
-
+pytestmark = pytest.mark.window
 
 def teach_in_window(
     tmp_path: Path, schedule: Schedule, episodes: int = 2, **kwargs: Any

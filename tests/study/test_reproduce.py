@@ -16,6 +16,8 @@ from tips_gym import cli, runs
 from tips_gym.study import report
 from tips_gym.study import reproduce as rp
 
+pytestmark = pytest.mark.simulator
+
 QUICK_ENVS = ["CartPole-v1", "TIPS/ReacherFixedTarget-v0"]
 
 

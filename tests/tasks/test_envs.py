@@ -12,6 +12,8 @@ pytest.importorskip("robosuite")
 
 import tips_gym  # noqa: F401  (registers the TIPS/... ids)
 
+pytestmark = pytest.mark.simulator
+
 ROBOT_ENV_IDS = [
     "TIPS/IiwaLaserDrawing-v0",
     "TIPS/IiwaFishing-v0",

@@ -6,6 +6,8 @@ import pytest
 
 from tips_gym.tasks.experts import CartPoleExpert, CartPoleParameters, _linear_model
 
+pytestmark = pytest.mark.simulator
+
 
 def _episode_return(expert: CartPoleExpert, seed: int) -> float:
     env = gym.make("CartPole-v1")

@@ -11,6 +11,8 @@ from tips_gym.core.selection import torch_coordinates
 from tips_gym.core.spaces import batch_unflatten
 from tips_gym.tasks.fetch_reach import GRIPPER_INDICES, FetchLookahead, FetchReachExpert, space
 
+pytestmark = pytest.mark.simulator
+
 
 def make_env():
     pytest.importorskip("gymnasium_robotics")

@@ -17,6 +17,8 @@ from tips_gym import presets
 from tips_gym.tasks import fishing
 from tips_gym.tasks.fishing import FishingExpert, IiwaFishingEnv
 
+pytestmark = pytest.mark.simulator
+
 ENV_ID = "TIPS/IiwaFishing-v0"
 
 

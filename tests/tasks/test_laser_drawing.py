@@ -13,6 +13,8 @@ pytest.importorskip("robosuite")
 import tips_gym  # noqa: F401  (registers the TIPS/... ids)
 from tips_gym.tasks.characters import CHARACTERS, character_path
 
+pytestmark = pytest.mark.simulator
+
 ENV_ID = "TIPS/IiwaLaserDrawing-v0"
 
 

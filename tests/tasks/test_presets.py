@@ -11,6 +11,8 @@ from tips_gym import TIPSWrapper, presets
 from tips_gym.feedback import NoFeedback, StateTeacher
 from tips_gym.tasks import registry
 
+pytestmark = pytest.mark.simulator
+
 
 def test_names_include_cartpole() -> None:
     names = presets.names()

@@ -8,6 +8,8 @@ import pytest
 
 from tips_gym import presets
 
+pytestmark = pytest.mark.simulator
+
 
 @pytest.fixture(scope="module")
 def env():

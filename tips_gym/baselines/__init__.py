@@ -1,1 +1,1 @@
-"""The paper's comparisons: tele-operation, behavioural cloning and GAIL."""
+"""Layer 4, the paper's comparisons learnt from demonstrations: behavioural cloning and GAIL."""

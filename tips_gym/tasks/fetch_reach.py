@@ -58,8 +58,9 @@ class FetchReachExpert:
     Example:
         >>> obs = {"observation": np.r_[1.0, 1.0, 0.5, np.zeros(7)],
         ...        "desired_goal": np.array([1.0, 1.02, 0.5])}
-        >>> FetchReachExpert()(obs).round(3).tolist()
-        [0.0, 0.4, 0.0, 0.0]
+        >>> action = FetchReachExpert()(obs)
+        >>> action.dtype, action.astype(float).round(3).tolist()
+        (dtype('float32'), [0.0, 0.4, 0.0, 0.0])
 
     """
 

@@ -127,9 +127,9 @@ class IiwaFishing(IiwaPlanarJointEnv):
         **kwargs: Passed to :class:`~tips_gym.tasks.iiwa.IiwaPlanarJointEnv`.
 
     Example:
-        >>> task = IiwaFishing()  # doctest: +SKIP
-        >>> _ = task.reset()  # doctest: +SKIP
-        >>> bool(task.ball_xz()[1] < task.eef_xz()[1])  # doctest: +SKIP
+        >>> task = IiwaFishing()
+        >>> _ = task.reset()
+        >>> bool(task.ball_xz()[1] < task.eef_xz()[1])
         True
 
     """
@@ -330,11 +330,11 @@ class FishingExpert:
         swing_weight: Seconds; weighs the ball's x speed into the misalignment.
 
     Example:
-        >>> import gymnasium as gym  # doctest: +SKIP
-        >>> env = gym.make("TIPS/IiwaFishing-v0")  # doctest: +SKIP
-        >>> obs, _ = env.reset(seed=0)  # doctest: +SKIP
-        >>> expert = FishingExpert(env)  # doctest: +SKIP
-        >>> expert(obs).shape  # doctest: +SKIP
+        >>> import gymnasium as gym
+        >>> env = gym.make("TIPS/IiwaFishing-v0")
+        >>> obs, _ = env.reset(seed=0)
+        >>> expert = FishingExpert(env)
+        >>> expert(obs).shape
         (2,)
 
     """
@@ -408,9 +408,9 @@ class IiwaFishingEnv(RobosuiteEnv):
     Example:
         >>> import gymnasium as gym
         >>> import tips_gym  # noqa: F401
-        >>> env = gym.make("TIPS/IiwaFishing-v0")  # doctest: +SKIP
-        >>> obs, info = env.reset(seed=0)  # doctest: +SKIP
-        >>> obs.shape, info["success"]  # doctest: +SKIP
+        >>> env = gym.make("TIPS/IiwaFishing-v0")
+        >>> obs, info = env.reset(seed=0)
+        >>> obs.shape, info["success"]
         ((10,), False)
 
     """

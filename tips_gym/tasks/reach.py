@@ -152,9 +152,9 @@ class IiwaReachEnv(RobosuiteEnv):
     """``TIPS/IiwaReach-v0``: :class:`IiwaReach` as a Gymnasium env.
 
     Example:
-        >>> env = IiwaReachEnv()  # doctest: +SKIP
-        >>> obs, info = env.reset(seed=0)  # doctest: +SKIP
-        >>> obs.shape, env.action_space.shape  # doctest: +SKIP
+        >>> env = IiwaReachEnv()
+        >>> obs, info = env.reset(seed=0)
+        >>> obs.shape, env.action_space.shape
         ((23,), (7,))
 
     """
