@@ -300,11 +300,13 @@ def test_loaded_wrapper_matches_the_saved_one(saved: tuple[TIPSWrapper, Path]) -
     assert loaded.total_steps == original.total_steps > 0
     assert loaded.model_ready
     assert loaded.config == original.config
-    assert loaded._rng.bit_generator.state == original._rng.bit_generator.state
-    assert torch.equal(loaded._generator.get_state(), original._generator.get_state())
-    for name in ("_policy_learner", "_fdm_learner"):
-        a = getattr(original, name).optimizer.state_dict()["state"]
-        b = getattr(loaded, name).optimizer.state_dict()["state"]
+    assert loaded.realiser.rng.bit_generator.state == original.realiser.rng.bit_generator.state
+    assert torch.equal(
+        loaded.realiser.generator.get_state(), original.realiser.generator.get_state()
+    )
+    for learner in (lambda w: w.models.imitator.learner, lambda w: w.realiser.learner):
+        a = learner(original).optimizer.state_dict()["state"]
+        b = learner(loaded).optimizer.state_dict()["state"]
         assert a.keys() == b.keys() and a
         for key in a:
             for field in ("exp_avg", "exp_avg_sq", "step"):
@@ -326,7 +328,7 @@ def test_loaded_wrapper_continues_exactly_like_the_original(tmp_path: Path) -> N
     assert all(np.isfinite(policy) and np.isfinite(fdm) for policy, fdm, _ in losses)
     assert loaded.total_steps == original.total_steps
     assert loaded.episodes == original.episodes == 4
-    assert loaded._rng.bit_generator.state == original._rng.bit_generator.state
+    assert loaded.realiser.rng.bit_generator.state == original.realiser.rng.bit_generator.state
 
 
 def test_continuation_depends_on_restored_rng_and_optimiser(
@@ -338,11 +340,11 @@ def test_continuation_depends_on_restored_rng_and_optimiser(
     reference = run_episodes(load(path), [10])
 
     reseeded = load(path)
-    reseeded._rng.bit_generator.state = np.random.default_rng(0).bit_generator.state
+    reseeded.realiser.rng.bit_generator.state = np.random.default_rng(0).bit_generator.state
     assert run_episodes(reseeded, [10]) != reference
 
     fresh_optimiser = load(path)
-    learner = fresh_optimiser._policy_learner
+    learner = fresh_optimiser.models.imitator.learner
     learner.optimizer = type(learner.optimizer)(
         fresh_optimiser.policy.parameters(), **learner.optimizer.defaults
     )

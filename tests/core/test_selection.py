@@ -205,8 +205,13 @@ def test_proximity_picks_the_realising_action_nearest_the_reference(name):
     distance = {}
     for weight in (0.0, 0.05):
         select = make_selector(
-            name, box(2), columns(0), torch.Generator().manual_seed(0), n_samples=2000,
-            proximity_weight=weight, differentiable=differentiable((0,)),
+            name,
+            box(2),
+            columns(0),
+            torch.Generator().manual_seed(0),
+            n_samples=2000,
+            proximity_weight=weight,
+            differentiable=differentiable((0,)),
         )
         gaps = []
         for reference in references:
@@ -227,6 +232,8 @@ def test_wrapper_rejects_a_negative_proximity_weight():
 
     with pytest.raises(ValueError, match="proximity_weight must be a finite number >= 0"):
         TIPSWrapper(
-            gym.make("Pendulum-v1"), NoFeedback(1), FeedbackSpace.from_indices([0]),
+            gym.make("Pendulum-v1"),
+            NoFeedback(1),
+            FeedbackSpace.from_indices([0]),
             proximity_weight=-1.0,
         )

@@ -61,9 +61,9 @@ def test_executed_box_action_is_the_argmin_over_the_candidates():
     wrapper, _ = linear_wrapper([[1, -1]], n_samples=64, error=0.3)
     obs, _ = wrapper.reset(seed=1)
     generator = torch.Generator()
-    generator.set_state(wrapper._generator.get_state())
-    encoded = wrapper._codec.candidates(64, generator)
-    candidates = wrapper._codec.decode(encoded).numpy().astype(np.float64)
+    generator.set_state(wrapper.realiser.generator.get_state())
+    encoded = wrapper.realiser.codec.candidates(64, generator)
+    candidates = wrapper.realiser.codec.decode(encoded).numpy().astype(np.float64)
     desired = obs + np.array([0.3, -0.3])
     predicted = obs + candidates @ B.T
     expected = candidates[np.argmin(np.linalg.norm(predicted - desired, axis=1))]
@@ -458,7 +458,7 @@ def test_a_step_with_nan_feedback_and_nan_observation_counts_once():
     wrapper.step(np.zeros(2, np.float32))
     wrapper.env.unwrapped.state = np.array([np.nan, 0], np.float32)
     wrapper.step(np.zeros(2, np.float32))  # NaN feedback, and its next observation is NaN
-    assert wrapper._skipped == 1
+    assert wrapper.realiser.skipped == 1
 
 
 def test_from_indices_on_dict_observations_uses_the_flat_order():

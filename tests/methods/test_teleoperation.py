@@ -13,8 +13,8 @@ import pygame
 import pytest
 import torch
 from gymnasium import spaces
-from test_session import ScheduledWindow, key
 from testing_env import FakeEnv, ScriptedFeedback, linear_env
+from windows import ScheduledWindow, key
 
 from tips_gym import cli, presets, runs
 from tips_gym.core.spaces import FeedbackSpace
@@ -29,6 +29,8 @@ from tips_gym.methods.teleoperation import (
     StateTeleopWrapper,
     neutral_action,
 )
+
+pytestmark = pytest.mark.window
 
 BOX = spaces.Box(-1.0, 1.0, (2,), np.float32)
 
@@ -283,18 +285,19 @@ def test_state_teleop_holds_the_state_without_feedback_by_default() -> None:
     assert teleop.config["idle"] == "state"
     teleop.reset(seed=2)
     first = teleop.step(None)[4]["tips"]
+    realiser = teleop.realiser
     for _ in range(2):
-        flat = torch.as_tensor(teleop._flat)[None]
-        now = teleop._coordinates(teleop._flat[None])[0]
+        flat = torch.as_tensor(realiser.flat)[None]
+        now = realiser.coordinates(realiser.flat[None])[0]
         info = teleop.step(None)[4]["tips"]
         assert not info["substituted"]
         held, chosen = (
-            torch.as_tensor(teleop._codec.encode(torch.as_tensor(a)[None]))
+            torch.as_tensor(realiser.codec.encode(torch.as_tensor(a)[None]))
             for a in (first["action"], info["action"])
         )
         with torch.no_grad():
             predicted = [
-                teleop._coordinates(teleop.fdm.predict(flat, a).numpy())[0] for a in (held, chosen)
+                realiser.coordinates(teleop.fdm.predict(flat, a).numpy())[0] for a in (held, chosen)
             ]
         # The chosen action keeps the coordinates where they are, unlike holding the action.
         assert np.linalg.norm(predicted[1] - now) < 0.1 < np.linalg.norm(predicted[0] - now)

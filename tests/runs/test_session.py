@@ -21,6 +21,7 @@ from tips_gym.runs.window import TRACE, TeachingWindow
 
 pytestmark = pytest.mark.window
 
+
 def teach_in_window(
     tmp_path: Path, schedule: Schedule, episodes: int = 2, **kwargs: Any
 ) -> tuple[Path, ScheduledWindow]:

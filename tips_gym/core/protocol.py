@@ -1,13 +1,13 @@
-"""The feedback-source protocol, control requests, and the source that never speaks."""
+"""The feedback-source protocol, control requests, ``info["tips"]``, the silent source."""
 
 from __future__ import annotations
 
 import enum
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol, TypedDict, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Control", "FeedbackSource", "NoFeedback", "check_feedback"]
+__all__ = ["Control", "FeedbackSource", "NoFeedback", "TipsInfo", "check_feedback"]
 
 
 class Control(enum.Enum):
@@ -21,6 +21,45 @@ class Control(enum.Enum):
     END_EPISODE = "end_episode"
     PAUSE = "pause"
     QUIT = "quit"
+
+
+class TipsInfo(TypedDict):
+    """What every teaching wrapper's ``step`` reports in ``info["tips"]``.
+
+    Every method gives every key, with these values where it has nothing to say.
+
+    Attributes:
+        feedback: ``h`` of this step, ``int8`` of shape ``(k,)``, one entry per feedback
+            coordinate (``feedback_names``); zeros without feedback and where the source
+            gave NaN or inf. Action tele-operation: ``sign(command - neutral)`` per action
+            dimension (``Discrete``: ``[1]`` for any command).
+        substituted: Whether feedback (or a command) chose the executed action instead of
+            the one passed to ``step``; such steps count as ``feedback_steps``.
+        action: The action executed in the env.
+        desired: The desired feedback coordinates ``g(s) + h * e`` the action was chosen
+            for (methods with a forward dynamics model, on a substituted step); ``None``
+            otherwise.
+        control: The source's control request of this step, a :class:`Control` value
+            (``"none"`` without one).
+        disagreement: The FDM ensemble's disagreement on the chosen action; NaN without
+            a selection, or with a single model.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from tips_gym.methods.dcoach import DCOACHWrapper
+        >>> env = DCOACHWrapper(gym.make("CartPole-v1"), NoFeedback(1), n_normalisation_steps=5)
+        >>> obs, _ = env.reset(seed=0)
+        >>> sorted(env.step(env.predict(obs))[4]["tips"]) == sorted(TipsInfo.__required_keys__)
+        True
+
+    """
+
+    feedback: np.ndarray
+    substituted: bool
+    action: Any
+    desired: np.ndarray | None
+    control: str
+    disagreement: float
 
 
 @runtime_checkable

@@ -2,42 +2,41 @@
 
 from __future__ import annotations
 
-import copy
 import os
-import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, SupportsFloat
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
-from tqdm.auto import trange
 
-from tips_gym.core.actions import Bounds, make_codec
+from tips_gym.core.actions import ActionCodec, Bounds, make_codec
 from tips_gym.core.buffers import DemonstrationBuffer, ExperienceBuffer
 from tips_gym.core.checkpoint import CheckpointError, load_checkpoint, plain, save_checkpoint
-from tips_gym.core.ensemble import (
-    DynamicsModel,
-    EnsembleDynamicsModel,
-    build_dynamics_model,
-    members_of,
-)
-from tips_gym.core.exploration import EXPLORATIONS, DisagreementExplorer
-from tips_gym.core.learners import DynamicsLearner, PolicyLearner
-from tips_gym.core.models import ForwardDynamicsModel, Policy
-from tips_gym.core.protocol import Control, FeedbackSource, check_feedback
-from tips_gym.core.selection import SELECTORS, make_selector, torch_coordinates, unrealisable
-from tips_gym.core.spaces import FeedbackSpace, batch_unflatten, check_observation_space
+from tips_gym.core.config import TIPSConfig
+from tips_gym.core.config import error_constant as resolve_error_constant
+from tips_gym.core.ensemble import DynamicsModel, build_dynamics_model
+from tips_gym.core.imitation import Imitator
+from tips_gym.core.models import Policy
+from tips_gym.core.protocol import FeedbackSource, TipsInfo
+from tips_gym.core.realiser import Realiser, make_fdm
+from tips_gym.core.spaces import FeedbackSpace, check_observation_space
+from tips_gym.core.teaching import TeachingWrapper, check_source
 
-__all__ = ["TIPSWrapper"]
+__all__ = [
+    "TIPSModels",
+    "TIPSWrapper",
+    "check_arguments",
+    "check_spaces",
+    "rebuild",
+    "resolved_bounds",
+    "spaces_spec",
+]
 
-_MAY_BE_ZERO = {"n_exploration_steps", "fdm_initial_updates", "fdm_updates_per_episode"}
-_CHOICES = {"selector": SELECTORS, "exploration": EXPLORATIONS}
 
-
-class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
+class TIPSWrapper(TeachingWrapper):
     """Learn a policy online from binary corrective feedback in state space.
 
     At every step the feedback source says, per feedback coordinate, whether the state
@@ -98,6 +97,14 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         gradient_steps: Gradient steps from each start.
         gradient_step_size: Adam's initial step size, in the action box scaled to [-1, 1].
 
+    Attributes:
+        models: The FDM side and the policy side at work (:class:`TIPSModels`); also
+            :attr:`realiser`, :attr:`fdm`, :attr:`policy`, :attr:`experience`,
+            :attr:`demonstrations`, :attr:`selector`.
+        config: The settings as JSON values (:class:`~tips_gym.core.config.TIPSConfig`).
+        episodes, total_steps, last_episode, quit_requested, model_ready: See
+            :class:`~tips_gym.core.teaching.TeachingWrapper`.
+
     Example:
         >>> import gymnasium as gym
         >>> from tips_gym import FeedbackSpace, TIPSWrapper
@@ -151,157 +158,81 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         gradient_steps: int = 10,
         gradient_step_size: float = 0.1,
     ) -> None:
-        gym.Wrapper.__init__(self, env)
-        _check_source(feedback)
-        if not isinstance(space, FeedbackSpace):
-            raise TypeError(f"space must be a tips_gym.FeedbackSpace, got {type(space).__name__}")
-        check_observation_space(env.observation_space)
-        space.validate(env.observation_space, env.observation_space.sample())
-        if fdm is None and n_exploration_steps == 0:
-            raise ValueError(
-                "n_exploration_steps must be at least 1 unless an already-trained fdm is given"
-            )
-        self._codec = make_codec(env.action_space, candidate_bounds)
+        codec, error = check_arguments(env, feedback, space, error_constant, candidate_bounds)
+        settings = TIPSConfig(
+            error_constant=error.tolist(),
+            candidate_bounds=resolved_bounds(codec),
+            n_action_samples=n_action_samples,
+            n_exploration_steps=n_exploration_steps,
+            batch_size=batch_size,
+            fdm_batch_size=fdm_batch_size,
+            t_update=t_update,
+            fdm_initial_updates=fdm_initial_updates,
+            fdm_updates_per_episode=fdm_updates_per_episode,
+            experience_capacity=experience_capacity,
+            demonstration_capacity=demonstration_capacity,
+            fdm_hidden=fdm_hidden,
+            policy_hidden=policy_hidden,
+            learning_rate=learning_rate,
+            fdm_learning_rate=fdm_learning_rate,
+            seed=seed,  # type: ignore[arg-type]  # None: a random one, drawn once
+            device=device,  # type: ignore[arg-type]  # a torch.device: stored as its name
+            selector=selector,
+            horizon=horizon,
+            fdm_members=fdm_members,
+            uncertainty_weight=uncertainty_weight,
+            proximity_weight=proximity_weight,
+            exploration=exploration,
+            exploration_interval=exploration_interval,
+            cem_population=cem_population,
+            cem_iterations=cem_iterations,
+            cem_elites=cem_elites,
+            gradient_starts=gradient_starts,
+            gradient_steps=gradient_steps,
+            gradient_step_size=gradient_step_size,
+        )
+        super().__init__(env, feedback, space.names, settings)
         self._space = space
-        self._error = _error_constant(error_constant, space)
-        self.config: dict[str, Any] = {
-            "error_constant": self._error.tolist(),
-            "candidate_bounds": None
-            if self._codec.discrete
-            else [self._codec.low.tolist(), self._codec.high.tolist()],
-            **_settings(
-                n_action_samples=n_action_samples,
-                n_exploration_steps=n_exploration_steps,
-                batch_size=batch_size,
-                fdm_batch_size=fdm_batch_size,
-                t_update=t_update,
-                fdm_initial_updates=fdm_initial_updates,
-                fdm_updates_per_episode=fdm_updates_per_episode,
-                experience_capacity=experience_capacity,
-                demonstration_capacity=demonstration_capacity,
-                fdm_hidden=fdm_hidden,
-                policy_hidden=policy_hidden,
-                learning_rate=learning_rate,
-                fdm_learning_rate=fdm_learning_rate,
-                seed=seed,
-                device=device,
-                selector=selector,
-                horizon=horizon,
-                fdm_members=fdm_members,
-                uncertainty_weight=uncertainty_weight,
-                proximity_weight=proximity_weight,
-                exploration=exploration,
-                exploration_interval=exploration_interval,
-                cem_population=cem_population,
-                cem_iterations=cem_iterations,
-                cem_elites=cem_elites,
-                gradient_starts=gradient_starts,
-                gradient_steps=gradient_steps,
-                gradient_step_size=gradient_step_size,
-            ),
-        }
-        _check_combination(self.config)
-        gym.utils.RecordConstructorArgs.__init__(self, **self.config)
-        self._progress = progress
-        self._device = torch.device(self.config["device"])
-        self._codec.to(self._device)
-        self._source = feedback
-        self._control: Callable[[], Control] | None = getattr(feedback, "control", None)
-        self._build(fdm)
+        self._error = error
+        self._codec = codec
+        self.models = TIPSModels.build(
+            env.observation_space, space, error, codec, settings, fdm, progress=progress
+        )
+        self._realiser = self.models.realiser
+        self._imitator = self.models.imitator
+        self.model_ready = fdm is not None
+        self._raw = np.zeros(codec.raw_dim, dtype=np.float32)
 
-    # ------------------------------------------------------------------ construction
-    def _build(self, fdm: DynamicsModel | None) -> None:
-        cfg, codec = self.config, self._codec
-        obs_space = self.env.observation_space
-        self._obs_dim = spaces.flatdim(obs_space)
-        self._flatten = _flattener(obs_space)
-        self._coordinates = _coordinates(obs_space, self._space)
-        self._rng = np.random.default_rng(cfg["seed"])
-        self._generator = torch.Generator().manual_seed(cfg["seed"])
-        given = fdm is not None
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(cfg["seed"])
-            if fdm is None:
-                fdm = build_dynamics_model(
-                    {
-                        "obs_dim": self._obs_dim,
-                        "action_dim": codec.encoded_dim,
-                        "hidden": cfg["fdm_hidden"],
-                        "members": cfg["fdm_members"],
-                    }
-                )
-            else:
-                _check_fdm(fdm, self._obs_dim, codec.encoded_dim, cfg["fdm_members"])
-                fdm = copy.deepcopy(fdm)
-            policy_out = codec.n if codec.discrete else codec.encoded_dim
-            policy = Policy(
-                self._obs_dim, policy_out, cfg["policy_hidden"], discrete=codec.discrete
-            )
-        self.fdm = fdm.to(self._device)
-        self.policy = policy.to(self._device)
-        self.experience = ExperienceBuffer(cfg["experience_capacity"], self._obs_dim, codec.raw_dim)
-        self.demonstrations = DemonstrationBuffer(
-            cfg["demonstration_capacity"], self._obs_dim, codec.raw_dim
-        )
-        self._policy_learner = PolicyLearner(
-            self.policy, codec, cfg["learning_rate"], cfg["batch_size"]
-        )
-        self._fdm_learner = DynamicsLearner(
-            self.fdm, codec, cfg["fdm_learning_rate"], cfg["fdm_batch_size"]
-        )
-        self._selector = self._make_selector()
-        self._proximity = cfg.get("proximity_weight", 0.0) > 0
-        self.model_ready = given
-        if self.model_ready:
-            self.policy.normaliser.load_state_dict(self.fdm.state_normaliser.state_dict())
-        self.episodes = 0
-        self.total_steps = 0
-        self.last_episode: dict[str, Any] = {}
-        self.quit_requested = False
-        self._episode_open = False
-        self._warned: set[str] = set()
-        self._skipped = 0
-        self._obs: Any = None
-        self._flat = np.zeros(self._obs_dim, dtype=np.float32)
-        self._flat_finite = True
-        self._info: dict[str, Any] = {}
+    # ------------------------------------------------------------------ public
+    @property
+    def realiser(self) -> Realiser:
+        """The FDM at work: flattening, the feedback coordinates, selection, E."""
+        return self._realiser
 
-    def _make_selector(self) -> Any:
-        cfg = self.config
-        differentiable = None
-        if cfg["selector"] == "gradient":
-            differentiable = torch_coordinates(self.env.observation_space, self._space)
-        return make_selector(
-            cfg["selector"],
-            self._codec,
-            self._coordinates,
-            self._generator,
-            n_samples=cfg["n_action_samples"],
-            horizon=cfg["horizon"],
-            uncertainty_weight=cfg["uncertainty_weight"],
-            proximity_weight=cfg.get("proximity_weight", 0.0),
-            differentiable=differentiable,
-            cem={
-                "population": cfg["cem_population"],
-                "iterations": cfg["cem_iterations"],
-                "elites": cfg["cem_elites"],
-            },
-            gradient={
-                "starts": cfg["gradient_starts"],
-                "steps": cfg["gradient_steps"],
-                "step_size": cfg["gradient_step_size"],
-            },
-        )
+    @property
+    def fdm(self) -> DynamicsModel:
+        """The forward dynamics model (or ensemble)."""
+        return self._realiser.fdm
+
+    @property
+    def policy(self) -> Policy:
+        """The TIPS policy."""
+        return self._imitator.policy
+
+    @property
+    def experience(self) -> ExperienceBuffer:
+        """The experience buffer E of transitions ``(s, a, s')``."""
+        return self._realiser.experience
+
+    @property
+    def demonstrations(self) -> DemonstrationBuffer:
+        """The demonstration buffer D of pairs ``(s, a_des)``."""
+        return self._imitator.demonstrations
 
     @property
     def selector(self) -> Any:
         """The action selector (``selector=``), callable ``(fdm, obs, desired) -> Selection``."""
-        return self._selector
-
-    @property
-    def feedback(self) -> FeedbackSource:
-        """The feedback source."""
-        return self._source
+        return self._realiser.selector
 
     @property
     def space(self) -> FeedbackSpace:
@@ -313,88 +244,63 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
         """``e``, one entry per feedback coordinate."""
         return self._error.copy()
 
-    # ------------------------------------------------------------------ gymnasium API
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[Any, dict[str, Any]]:
-        """Start an episode; the first call runs the model-learning phase."""
-        if self._episode_open and self._stats["steps"]:
-            self._end_episode()
-        self._episode_open = False
-        if not self.model_ready:
-            self.learn_model()
-        obs, info = self.env.reset(seed=seed, options=options)
-        self._start_episode(obs, info)
-        return obs, info
-
-    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Ask for feedback, substitute the realising action if any, step, learn."""
-        if not self._episode_open:
-            raise RuntimeError("call reset() before step(), and after an episode ends")
-        h = check_feedback(self._source(self._obs, action, self._info), self._space.k)
-        control = self._control() if self._control is not None else Control.NONE
-        desired, disagreement = None, float("nan")
-        if h is not None and h.any() and self._flat_finite:
-            raw, desired, disagreement = self._realise(h, action)
-            action = self._codec.to_env(raw)
-        else:
-            raw = self._codec.to_raw(action)
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        self._record(raw, obs, float(reward), skipped=h is None)
-        if control is Control.END_EPISODE or control is Control.QUIT:
-            truncated = True
-            self.quit_requested = control is Control.QUIT
-        info["tips"] = {
-            "feedback": h if h is not None else np.zeros(self._space.k, np.int8),
-            "substituted": desired is not None,
-            "action": action,
-            "desired": desired,
-            "control": control.value,
-            "disagreement": disagreement,
-        }
-        self._obs, self._info = obs, info
-        if terminated or truncated:
-            self._end_episode()
-        return obs, reward, terminated, truncated, info
-
-    @torch.no_grad()
     def predict(self, obs: Any) -> Any:
         """The policy's action for one observation (numpy in, env action out)."""
-        flat = torch.as_tensor(self._flatten(obs), device=self._device)[None]
-        out = self.policy(flat)[0]
-        if self._codec.discrete:
-            return int(out.argmax()) + self._codec.start
-        return self._codec.to_env(self._codec.decode(out.cpu()).numpy())
+        return self._imitator.predict(self._realiser.flatten(obs))
 
-    def close(self) -> None:
-        """Close the feedback source and the env."""
-        self._source.close()
-        super().close()
+    def learn_model(self) -> None:
+        """Run the model-learning phase now: random exploration into E, then FDM training.
+
+        The first :meth:`reset` calls it when the model is not ready yet; call it earlier
+        to choose when the time is spent.
+
+        Raises:
+            RuntimeError: During an episode (exploration resets the env).
+
+        """
+        if self._episode_open:
+            raise RuntimeError(
+                "learn_model() resets the env; call it before reset(), not mid-episode"
+            )
+        self.initial_fdm_loss = self.models.learn_model(self.env)
+        self.model_ready = True
+
+    # ------------------------------------------------------------------ the TIPS step
+    def _act(self, tips: TipsInfo, h: np.ndarray | None) -> None:
+        """With feedback: the action realising ``g(s) + h * e``, demonstrated and learnt."""
+        realiser = self._realiser
+        if h is not None and h.any() and realiser.finite:
+            selection, desired = realiser.realise(h, tips["action"])
+            raw = selection.action
+            self._imitator.demonstrate(realiser.flat, raw, self._stats)
+            tips["action"] = self._codec.to_env(raw)
+            tips["substituted"] = True
+            tips["desired"] = desired
+            tips["disagreement"] = selection.disagreement
+        else:
+            raw = self._codec.to_raw(tips["action"])
+        self._raw = raw
+
+    def _observe(self, obs: Any, h: np.ndarray | None, done: bool) -> None:
+        self._realiser.record(self._raw, obs, skipped=h is None)
+        self._imitator.every_t_update(self.total_steps, self._stats)
+
+    def _begin(self, obs: Any) -> None:
+        self._realiser.start(obs)
+
+    def _learn_after_episode(self) -> float:
+        return self._realiser.end_episode()
+
+    def _recorded(self) -> int:
+        return len(self._imitator.demonstrations)
+
+    def _skipped(self) -> int:
+        return self._realiser.skipped
 
     # ------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to continue teaching: models, optimisers, buffers, counters."""
-        return {
-            "config": self.config,
-            "spaces": self._spaces_spec(),
-            "fdm": {"config": self.fdm.config, "state": self.fdm.state_dict()},
-            "policy": {"config": self.policy.config, "state": self.policy.state_dict()},
-            "fdm_optimizer": self._fdm_learner.optimizer.state_dict(),
-            "policy_optimizer": self._policy_learner.optimizer.state_dict(),
-            "experience": self.experience.state_dict(),
-            "demonstrations": self.demonstrations.state_dict(),
-            "counters": {
-                "episodes": self.episodes,
-                "total_steps": self.total_steps,
-                "model_ready": self.model_ready,
-                "skipped_nonfinite": self._skipped,
-                "warned": sorted(self._warned),
-            },
-            "rng": {
-                "numpy": self._rng.bit_generator.state,
-                "torch": self._generator.get_state(),
-            },
-        }
+        return self.models.state_dict(self.config, self._counters())
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore what :meth:`state_dict` saved.
@@ -404,26 +310,7 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
                 feedback spaces, or other network sizes.
 
         """
-        _check_spaces(state.get("spaces", {}), self._spaces_spec())
-        for name, model in (("fdm", self.fdm), ("policy", self.policy)):
-            if state[name]["config"] != model.config:
-                raise ValueError(
-                    f"the checkpoint's {name} has configuration {state[name]['config']}, "
-                    f"this wrapper's has {model.config}"
-                )
-            model.load_state_dict(state[name]["state"])
-        self._fdm_learner.optimizer.load_state_dict(state["fdm_optimizer"])
-        self._policy_learner.optimizer.load_state_dict(state["policy_optimizer"])
-        self.experience.load_state_dict(state["experience"])
-        self.demonstrations.load_state_dict(state["demonstrations"])
-        counters = state["counters"]
-        self.episodes = int(counters["episodes"])
-        self.total_steps = int(counters["total_steps"])
-        self.model_ready = bool(counters["model_ready"])
-        self._skipped = int(counters["skipped_nonfinite"])
-        self._warned = set(counters.get("warned", []))
-        self._rng.bit_generator.state = state["rng"]["numpy"]
-        self._generator.set_state(state["rng"]["torch"])
+        self._restore_counters(self.models.load_state_dict(state))
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write a checkpoint atomically (see :func:`tips_gym.core.checkpoint.save_checkpoint`)."""
@@ -452,346 +339,240 @@ class TIPSWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorAr
             ValueError: A checkpoint made for other spaces.
 
         """
-        state = load_checkpoint(path)
-        try:
-            saved = plain(state["spaces"])
-        except KeyError as exc:
-            raise CheckpointError(f"checkpoint {path} lacks its spaces: {exc!r}") from exc
-        current = {
-            "observation": _space_spec(env.observation_space),
-            "action": make_codec(env.action_space).spec()
-            if isinstance(env.action_space, spaces.Discrete)
-            else {"type": "Box", "shape": list(env.action_space.shape or ())},
-        }
-        saved_action = dict(saved.get("action", {}))
-        saved_action.pop("bounds", None)
-        _check_spaces({**saved, "action": saved_action}, current)
-        config = dict(state["config"])
-        bounds = overrides.pop("candidate_bounds", _bounds(config.pop("candidate_bounds")))
-        config.update(overrides)
-        fdm = build_dynamics_model(state["fdm"]["config"])
-        wrapper = cls(env, feedback, space, candidate_bounds=bounds, fdm=fdm, **config)
-        try:
-            wrapper.load_state_dict(state)
-        except (KeyError, TypeError) as exc:
-            raise CheckpointError(f"checkpoint {path} lacks or mangles an entry: {exc!r}") from exc
+        wrapper: TIPSWrapper = rebuild(cls, path, env, feedback, space, **overrides)
         return wrapper
 
-    def _spaces_spec(self) -> dict[str, Any]:
-        return {
-            "observation": _space_spec(self.env.observation_space),
-            "action": {k: v for k, v in self._codec.spec().items() if k != "bounds"},
-            "feedback": list(self._space.names),
-        }
 
-    # ------------------------------------------------------------------ the TIPS step
-    def _realise(
-        self, h: np.ndarray, action: Any = None
-    ) -> tuple[np.ndarray, np.ndarray, float]:
-        """Choose, execute-ready, the action that best realises the desired coordinates.
+class TIPSModels:
+    """TIPS's models at work: the realiser (FDM, E, selection) and the imitator (policy, D).
 
-        ``action`` (the agent's) is the proximity term's reference, when that is on.
-        """
-        obs = torch.as_tensor(self._flat, device=self._device)[None]
-        desired = self._coordinates(self._flat[None])[0] + h * self._error
-        reference = None
-        if self._proximity and action is not None:
-            raw = torch.as_tensor(self._codec.to_raw(action), device=self._device)
-            reference = self._codec.encode(raw[None])[0]
-        selection = self._selector(self.fdm, obs, desired, reference)
-        self._check_realisable(h, selection.spread)
-        self._demonstrate(selection.action)
-        return selection.action, desired, selection.disagreement
+    What :class:`TIPSWrapper` learns with, and what state-space tele-operation composes
+    (it selects the same way and keeps the same checkpoint, without training the
+    policy). Both share one numpy and one torch generator, seeded with ``seed``.
 
-    def _demonstrate(self, raw: np.ndarray) -> None:
-        self.demonstrations.add(self._flat, raw)
-        stats = self._stats
-        stats["policy_loss"] += self._policy_learner.step(self._flat[None], raw[None])
-        stats["policy_loss"] += self._policy_learner.batch_step(self.demonstrations, self._rng)
-        stats["policy_updates"] += 2
-        stats["feedback_steps"] += 1
+    Args:
+        realiser: The :class:`~tips_gym.core.realiser.Realiser`.
+        imitator: The :class:`~tips_gym.core.imitation.Imitator`, sharing the
+            realiser's numpy generator.
+        observation_space: The env's observations (checkpoints are checked against it).
 
-    def _record(self, raw: np.ndarray, obs: Any, reward: float, *, skipped: bool) -> None:
-        flat = self._flatten(obs)
-        finite = bool(np.isfinite(flat).all())
-        if finite and self._flat_finite and np.isfinite(raw).all():
-            self.experience.add(self._flat, raw, flat)
-        else:
-            skipped = True
-        self._skipped += skipped
-        self._flat, self._flat_finite = flat, finite
-        self.total_steps += 1
-        stats = self._stats
-        stats["steps"] += 1
-        stats["return"] += reward
-        if self.total_steps % self.config["t_update"] == 0 and len(self.demonstrations):
-            stats["policy_loss"] += self._policy_learner.batch_step(self.demonstrations, self._rng)
-            stats["policy_updates"] += 1
+    """
 
-    # ------------------------------------------------------------------ episodes
-    def _start_episode(self, obs: Any, info: dict[str, Any]) -> None:
-        self._obs, self._info = obs, info
-        self._flat = self._flatten(obs)
-        self._flat_finite = bool(np.isfinite(self._flat).all())
-        self._stats: dict[str, Any] = {
-            "steps": 0,
-            "return": 0.0,
-            "feedback_steps": 0,
-            "policy_loss": 0.0,
-            "policy_updates": 0,
-        }
-        self._episode_open = True
-        self._source.reset(obs, info)
+    def __init__(
+        self, realiser: Realiser, imitator: Imitator, observation_space: spaces.Space[Any]
+    ) -> None:
+        self.realiser = realiser
+        self.imitator = imitator
+        self.observation_space = observation_space
 
-    def _end_episode(self) -> None:
-        self._episode_open = False
-        stats = self._stats
-        fdm_loss = float("nan")
-        if self.config["fdm_updates_per_episode"] and len(self.experience):
-            fdm_loss = self._fdm_learner.train(
-                self.experience, self.config["fdm_updates_per_episode"], self._rng
-            )
-        steps = max(stats["steps"], 1)
-        self.last_episode = {
-            "episode": self.episodes,
-            "return": stats["return"],
-            "steps": stats["steps"],
-            "feedback_steps": stats["feedback_steps"],
-            "feedback_rate": stats["feedback_steps"] / steps,
-            "policy_loss": stats["policy_loss"] / stats["policy_updates"]
-            if stats["policy_updates"]
-            else float("nan"),
-            "fdm_loss": fdm_loss,
-            "demonstrations": len(self.demonstrations),
-            "skipped_nonfinite": self._skipped,
-        }
-        self.episodes += 1
-        if self._skipped and "nonfinite" not in self._warned:
-            self._warned.add("nonfinite")
-            warnings.warn(
-                f"TIPSWrapper skipped {self._skipped} steps with NaN or inf in the observation "
-                "or the feedback; they were not trained on (running count in "
-                "last_episode['skipped_nonfinite'])",
-                RuntimeWarning,
-                stacklevel=3,
-            )
+    def spec(self) -> dict[str, Any]:
+        """The spaces a checkpoint is checked against (:func:`spaces_spec`)."""
+        realiser = self.realiser
+        return spaces_spec(self.observation_space, realiser.codec, realiser.space)
 
-    def learn_model(self) -> None:
-        """Run the model-learning phase now: random exploration into E, then FDM training.
+    @classmethod
+    def build(
+        cls,
+        observation_space: spaces.Space[Any],
+        space: FeedbackSpace,
+        error: np.ndarray,
+        codec: ActionCodec,
+        settings: TIPSConfig,
+        fdm: DynamicsModel | None = None,
+        *,
+        progress: bool = True,
+    ) -> TIPSModels:
+        """New models for the settings: in one seeded torch stream the FDM, then the policy.
 
-        The first :meth:`reset` calls it when the model is not ready yet; call it earlier
-        to choose when the time is spent.
+        ``fdm``, when given, is checked and copied (the model-learning phase is then not
+        needed: the policy's inputs are standardised with its statistics at once).
 
         Raises:
-            RuntimeError: During an episode (exploration resets the env).
+            TypeError, ValueError: A given ``fdm`` that does not fit, or no exploration
+                steps to learn a model from.
 
         """
-        if self._episode_open:
-            raise RuntimeError(
-                "learn_model() resets the env; call it before reset(), not mid-episode"
+        if fdm is None and settings.n_exploration_steps == 0:
+            raise ValueError(
+                "n_exploration_steps must be at least 1 unless an already-trained fdm is given"
             )
-        cfg = self.config
-        obs, _ = self.env.reset(seed=cfg["seed"] + 1_000_003)
-        flat = self._flatten(obs)
-        explore = self._explorer()
-        for step in trange(
-            cfg["n_exploration_steps"],
-            desc="model learning: exploring",
-            disable=not self._progress,
-            leave=False,
-        ):
-            action = explore(step, flat)
-            obs, _, terminated, truncated, _ = self.env.step(action)
-            nxt = self._flatten(obs)
-            if np.isfinite(flat).all() and np.isfinite(nxt).all():
-                self.experience.add(flat, self._codec.to_raw(action), nxt)
-            else:
-                self._skipped += 1
-            if terminated or truncated:
-                obs, _ = self.env.reset()
-                nxt = self._flatten(obs)
-            flat = nxt
-        if not len(self.experience):
-            raise RuntimeError("the exploration phase produced no finite transition to learn from")
-        self._fdm_learner.fit_normalisers(self.experience)
-        self.policy.normaliser.load_state_dict(self.fdm.state_normaliser.state_dict())
-        self.initial_fdm_loss = self._fdm_learner.train(
-            self.experience,
-            cfg["fdm_initial_updates"],
-            self._rng,
-            progress=self._progress,
-            description="model learning: training the forward dynamics model",
+        device = torch.device(settings.device)
+        codec.to(device)
+        obs_dim = spaces.flatdim(observation_space)
+        rng = np.random.default_rng(settings.seed)
+        generator = torch.Generator().manual_seed(settings.seed)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(settings.seed)
+            model = make_fdm(obs_dim, codec, settings, fdm)
+            out = codec.n if codec.discrete else codec.encoded_dim
+            policy = Policy(obs_dim, out, settings.policy_hidden, discrete=codec.discrete)
+        realiser = Realiser(
+            observation_space, space, error, codec, model.to(device), settings,
+            rng=rng, generator=generator, device=device, progress=progress,
+        )  # fmt: skip
+        imitator = Imitator(
+            policy.to(device),
+            codec,
+            learning_rate=settings.learning_rate,
+            batch_size=settings.batch_size,
+            capacity=settings.demonstration_capacity,
+            t_update=settings.t_update,
+            rng=rng,
         )
-        self.model_ready = True
+        models = cls(realiser, imitator, observation_space)
+        if fdm is not None:
+            models.standardise_policy()
+        return models
 
-    def _explorer(self) -> Callable[[int, np.ndarray], Any]:
-        """The exploration policy ``(step, flat obs) -> env action`` (see ``exploration=``)."""
-        cfg = self.config
-        if cfg["exploration"] == "random":
-            return lambda step, flat: self._codec.random(self._rng)
-        n = cfg["n_action_samples"]
-        chooser = DisagreementExplorer(self._codec, n, self._generator)
-        interval = cfg["exploration_interval"]
+    def standardise_policy(self) -> None:
+        """Give the policy's input normaliser the FDM's state statistics."""
+        self.imitator.policy.normaliser.load_state_dict(
+            self.realiser.fdm.state_normaliser.state_dict()
+        )
 
-        def explore(step: int, flat: np.ndarray) -> Any:
-            if step < interval or not len(self.experience):
-                return self._codec.random(self._rng)
-            if step % interval == 0:
-                self._fdm_learner.fit_normalisers(self.experience)
-                self._fdm_learner.train(self.experience, cfg["fdm_updates_per_episode"], self._rng)
-            assert isinstance(self.fdm, EnsembleDynamicsModel)
-            return chooser(self.fdm, torch.as_tensor(flat, device=self._device)[None])
+    def learn_model(self, env: gym.Env[Any, Any]) -> float:
+        """The model-learning phase on ``env`` (see :meth:`Realiser.learn_model`); its loss."""
+        loss = self.realiser.learn_model(env)
+        self.standardise_policy()
+        return loss
 
-        return explore
+    def state_dict(self, config: dict[str, Any], counters: dict[str, Any]) -> dict[str, Any]:
+        """The checkpoint: ``config``, spaces, models, optimisers, buffers, counters, RNG."""
+        realiser = self.realiser
+        model, policy = realiser.state_dict(), self.imitator.state_dict()
+        return {
+            "config": config,
+            "spaces": self.spec(),
+            "fdm": model["fdm"],
+            "policy": policy["policy"],
+            "fdm_optimizer": model["fdm_optimizer"],
+            "policy_optimizer": policy["policy_optimizer"],
+            "experience": model["experience"],
+            "demonstrations": policy["demonstrations"],
+            "counters": {
+                **counters,
+                "skipped_nonfinite": realiser.skipped,
+                "warned": sorted(realiser.warned),
+            },
+            "rng": {
+                "numpy": realiser.rng.bit_generator.state,
+                "torch": realiser.generator.get_state(),
+            },
+        }
 
-    # ------------------------------------------------------------------ warnings
-    def _check_realisable(self, h: np.ndarray, spread: np.ndarray) -> None:
-        if "unrealisable" in self._warned:
-            return
-        active = h != 0
-        names = tuple(n for n, a in zip(self._space.names, active, strict=True) if a)
-        stuck = unrealisable(names, spread[active], self._error[active])
-        if stuck:
-            self._warned.add("unrealisable")
-            warnings.warn(
-                f"the feedback on {stuck} cannot be realised: over all candidate actions the "
-                f"forward dynamics model's predictions of these coordinates differ by "
-                f"{spread[active].tolist()}, less than a tenth of the error constant "
-                f"{self._error[active].tolist()}. Give feedback on coordinates that respond to "
-                "the action within one step (e.g. a velocity instead of a position).",
-                RuntimeWarning,
-                stacklevel=4,
+    def load_state_dict(self, state: dict[str, Any]) -> dict[str, Any]:
+        """Restore what :meth:`state_dict` saved; returns its counters.
+
+        Raises:
+            ValueError: When the state was saved for other spaces or network sizes.
+
+        """
+        check_spaces(state.get("spaces", {}), self.spec())
+        realiser = self.realiser
+        realiser.check(state)
+        self.imitator.check(state)
+        realiser.load_state_dict(state)
+        self.imitator.load_state_dict(state)
+        counters: dict[str, Any] = state["counters"]
+        realiser.skipped = int(counters["skipped_nonfinite"])
+        realiser.warned = set(counters.get("warned", []))
+        realiser.rng.bit_generator.state = state["rng"]["numpy"]
+        realiser.generator.set_state(state["rng"]["torch"])
+        return counters
+
+
+def check_arguments(
+    env: gym.Env[Any, Any],
+    feedback: Any,
+    space: Any,
+    error_constant: Any,
+    candidate_bounds: Bounds,
+) -> tuple[ActionCodec, np.ndarray]:
+    """Check what a wrapper with an FDM is given; its action codec and error constant.
+
+    Raises:
+        TypeError, ValueError: Naming the bad argument.
+
+    """
+    check_source(feedback)
+    if not isinstance(space, FeedbackSpace):
+        raise TypeError(f"space must be a tips_gym.FeedbackSpace, got {type(space).__name__}")
+    check_observation_space(env.observation_space)
+    space.validate(env.observation_space, env.observation_space.sample())
+    codec = make_codec(env.action_space, candidate_bounds)
+    return codec, resolve_error_constant(error_constant, space.names)
+
+
+def resolved_bounds(codec: ActionCodec) -> list[list[float]] | None:
+    """The candidate bounds as configuration: ``None`` (Discrete) or ``[low, high]``."""
+    return None if codec.discrete else [codec.low.tolist(), codec.high.tolist()]
+
+
+def spaces_spec(
+    observation_space: spaces.Space[Any], codec: ActionCodec, space: FeedbackSpace
+) -> dict[str, Any]:
+    """The spaces a checkpoint of a wrapper with an FDM is checked against."""
+    return {
+        "observation": _space_spec(observation_space),
+        "action": {k: v for k, v in codec.spec().items() if k != "bounds"},
+        "feedback": list(space.names),
+    }
+
+
+def check_spaces(saved: Any, current: dict[str, Any]) -> None:
+    """Refuse a checkpoint saved for other spaces.
+
+    Raises:
+        ValueError: Naming the space that differs.
+
+    """
+    for key, value in current.items():
+        if plain(saved.get(key)) != plain(value):
+            raise ValueError(
+                f"the checkpoint was made for {key} space {saved.get(key)}, but this env has "
+                f"{value}; load it on an env with the same spaces"
             )
 
 
-def _check_source(feedback: Any) -> None:
-    missing = [
-        name
-        for name in ("reset", "__call__", "close")
-        if not callable(getattr(feedback, name, None))
-    ]
-    if missing:
-        raise TypeError(
-            f"feedback must be a FeedbackSource with reset(obs, info), __call__(obs, action, "
-            f"info) and close(); {type(feedback).__name__} lacks {missing}"
-        )
+def rebuild(
+    cls: Callable[..., Any],
+    path: str | os.PathLike[str],
+    env: gym.Env[Any, Any],
+    feedback: Any,
+    space: FeedbackSpace,
+    **overrides: Any,
+) -> Any:
+    """A wrapper with an FDM (``cls``) rebuilt from its checkpoint (see :meth:`TIPSWrapper.load`).
 
+    Raises:
+        tips_gym.core.checkpoint.CheckpointError: A missing, truncated or corrupted file.
+        ValueError: A checkpoint made for other spaces.
 
-def _settings(**given: Any) -> dict[str, Any]:
-    """Check the numeric settings and return them as plain, JSON-able values."""
-    out: dict[str, Any] = {}
-    for name, value in given.items():
-        if name in _CHOICES:
-            if value not in _CHOICES[name]:
-                raise ValueError(f"{name} must be one of {_CHOICES[name]}, got {value!r}")
-            out[name] = str(value)
-        elif name in ("uncertainty_weight", "proximity_weight", "gradient_step_size"):
-            if isinstance(value, bool) or not isinstance(value, int | float | np.number):
-                raise ValueError(f"{name} must be a number, got {value!r}")
-            low_ok = value >= 0 if name != "gradient_step_size" else value > 0
-            if not (np.isfinite(value) and low_ok):
-                bound = ">= 0" if name != "gradient_step_size" else "> 0"
-                raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
-            out[name] = float(value)
-        elif name.endswith("_hidden"):
-            sizes = list(value) if isinstance(value, Sequence) else None
-            if sizes is None or not all(isinstance(h, int) and h > 0 for h in sizes):
-                raise ValueError(f"{name} must be a sequence of positive ints, got {value!r}")
-            out[name] = sizes
-        elif name.endswith("learning_rate"):
-            if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < 1:
-                raise ValueError(f"{name} must be a number in (0, 1), got {value!r}")
-            out[name] = float(value)
-        elif name == "device":
-            try:
-                out[name] = str(torch.device(value))
-                torch.empty(1, device=value)
-            except (RuntimeError, TypeError, AssertionError) as exc:
-                raise ValueError(
-                    f"device must be a torch device such as 'cpu', got {value!r}"
-                ) from exc
-        elif name == "seed":
-            value = int(np.random.default_rng().integers(2**31)) if value is None else value
-            _check_int(name, value, minimum=0)
-            out[name] = int(value)
-        else:
-            _check_int(name, value, minimum=0 if name in _MAY_BE_ZERO else 1)
-            out[name] = int(value)
-    return out
-
-
-def _check_int(name: str, value: Any, *, minimum: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
-        raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
-
-
-def _check_combination(cfg: dict[str, Any]) -> None:
-    """Settings that are valid alone but not together."""
-    if cfg["exploration"] == "disagreement" and cfg["fdm_members"] < 2:
-        raise ValueError(
-            "exploration='disagreement' needs an FDM ensemble: set fdm_members >= 2 "
-            f"(got {cfg['fdm_members']})"
-        )
-    if cfg["cem_elites"] > cfg["cem_population"]:
-        raise ValueError(
-            f"cem_elites ({cfg['cem_elites']}) must not exceed cem_population "
-            f"({cfg['cem_population']})"
-        )
-
-
-def _check_fdm(fdm: Any, obs_dim: int, action_dim: int, members: int) -> None:
-    if not isinstance(fdm, ForwardDynamicsModel | EnsembleDynamicsModel):
-        raise TypeError(
-            f"fdm must be a tips_gym ForwardDynamicsModel or EnsembleDynamicsModel, got "
-            f"{type(fdm).__name__}"
-        )
-    if members_of(fdm) != members:
-        raise ValueError(
-            f"the given fdm has {members_of(fdm)} member(s) but fdm_members={members}; "
-            "pass fdm_members equal to the given model's"
-        )
-    got = (fdm.config["obs_dim"], fdm.config["action_dim"])
-    if got != (obs_dim, action_dim):
-        raise ValueError(
-            f"the given fdm takes observations of size {got[0]} and encoded actions of size "
-            f"{got[1]}; this env needs {obs_dim} and {action_dim}"
-        )
-
-
-def _error_constant(value: Any, space: FeedbackSpace) -> np.ndarray:
+    """
+    state = load_checkpoint(path)
     try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(
-            f"error_constant must be a positive number or one per feedback coordinate "
-            f"{space.names}, got {value!r}"
-        ) from exc
-    if arr.ndim == 0:
-        arr = np.full(space.k, float(arr))
-    if arr.shape != (space.k,):
-        raise ValueError(
-            f"error_constant must be a number or have one entry per feedback coordinate "
-            f"{space.names} (shape ({space.k},)), got shape {arr.shape}"
-        )
-    if not np.all(np.isfinite(arr)) or not np.all(arr > 0):
-        raise ValueError(f"error_constant must be finite and positive, got {arr.tolist()}")
-    return arr
-
-
-def _flattener(space: spaces.Space[Any]) -> Callable[[Any], np.ndarray]:
-    if isinstance(space, spaces.Box):
-        return lambda obs: np.asarray(obs, dtype=np.float32).reshape(-1)
-    return lambda obs: np.asarray(spaces.flatten(space, obs), dtype=np.float32)
-
-
-def _coordinates(
-    obs_space: spaces.Space[Any], space: FeedbackSpace
-) -> Callable[[np.ndarray], np.ndarray]:
-    """``g`` on a batch of flat observations."""
-    if space.indices is not None:
-        columns = np.asarray(space.indices, dtype=np.intp)
-        return lambda flat: flat[:, columns].astype(np.float64)
-    return lambda flat: space(batch_unflatten(obs_space, flat))
+        saved = plain(state["spaces"])
+    except KeyError as exc:
+        raise CheckpointError(f"checkpoint {path} lacks its spaces: {exc!r}") from exc
+    current = {
+        "observation": _space_spec(env.observation_space),
+        "action": make_codec(env.action_space).spec()
+        if isinstance(env.action_space, spaces.Discrete)
+        else {"type": "Box", "shape": list(env.action_space.shape or ())},
+    }
+    saved_action = dict(saved.get("action", {}))
+    saved_action.pop("bounds", None)
+    check_spaces({**saved, "action": saved_action}, current)
+    config = dict(state["config"])
+    bounds = overrides.pop("candidate_bounds", _bounds(config.pop("candidate_bounds")))
+    config.update(overrides)
+    fdm = build_dynamics_model(state["fdm"]["config"])
+    wrapper = cls(env, feedback, space, candidate_bounds=bounds, fdm=fdm, **config)
+    try:
+        wrapper.load_state_dict(state)
+    except (KeyError, TypeError) as exc:
+        raise CheckpointError(f"checkpoint {path} lacks or mangles an entry: {exc!r}") from exc
+    return wrapper
 
 
 def _space_spec(space: spaces.Space[Any]) -> dict[str, Any]:
@@ -799,15 +580,6 @@ def _space_spec(space: spaces.Space[Any]) -> dict[str, Any]:
         return {"type": "Dict", "spaces": {k: _space_spec(v) for k, v in space.spaces.items()}}
     assert isinstance(space, spaces.Box)
     return {"type": "Box", "shape": list(space.shape)}
-
-
-def _check_spaces(saved: Any, current: dict[str, Any]) -> None:
-    for key, value in current.items():
-        if plain(saved.get(key)) != plain(value):
-            raise ValueError(
-                f"the checkpoint was made for {key} space {saved.get(key)}, but this env has "
-                f"{value}; load it on an env with the same spaces"
-            )
 
 
 def _bounds(saved: Any) -> Any:

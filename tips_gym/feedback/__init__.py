@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from tips_gym.core.protocol import Control, FeedbackSource, NoFeedback, check_feedback
+from tips_gym.core.protocol import Control, FeedbackSource, NoFeedback, TipsInfo, check_feedback
 from tips_gym.feedback.replay import FeedbackLog, ReplayFeedback, read_log
 from tips_gym.feedback.teachers import (
     NOISE_PRESETS,
@@ -23,6 +23,7 @@ __all__ = [
     "ReplayFeedback",
     "StateTeacher",
     "TargetTeacher",
+    "TipsInfo",
     "check_feedback",
     "read_log",
 ]

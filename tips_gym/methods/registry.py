@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
-import inspect
 from dataclasses import dataclass
 from typing import Any
 
+from tips_gym.core.config import (
+    ActionTeleopConfig,
+    Config,
+    DCOACHConfig,
+    StateTeleopConfig,
+    TIPSConfig,
+)
 from tips_gym.core.wrapper import TIPSWrapper
 from tips_gym.methods.dcoach import DCOACHWrapper
 from tips_gym.methods.teleoperation import ActionTeleopWrapper, StateTeleopWrapper
@@ -25,6 +31,7 @@ class Method:
     Attributes:
         name: The name runs and the command line use (``tips-gym teach --method``).
         wrapper: The wrapper class.
+        config: Its settings' typed configuration (``wrapper.config`` is its JSON form).
         feedback: What its source gives: ``"state"`` (h per feedback coordinate),
             ``"action"`` (h per action dimension) or ``"demonstrator"`` (an action).
         learns_policy: Whether a policy is trained (and so can be evaluated or exported).
@@ -36,6 +43,7 @@ class Method:
 
     name: str
     wrapper: type[Any]
+    config: type[Config]
     feedback: str
     learns_policy: bool
     has_model: bool
@@ -47,25 +55,24 @@ class Method:
         return self.feedback == "demonstrator"
 
     def settings(self) -> frozenset[str]:
-        """The wrapper settings a run's ``overrides`` may set."""
-        names: set[str] = set()
-        for klass in self.wrapper.__mro__:  # StateTeleopWrapper passes TIPS's on as **kwargs
-            if klass in _WRAPPERS:
-                names |= set(inspect.signature(klass.__init__).parameters)
-        return frozenset(names - RESERVED)
+        """The wrapper settings a run's ``overrides`` may set: the configuration's fields."""
+        return frozenset(self.config.names()) - RESERVED
 
-
-_WRAPPERS = (TIPSWrapper, DCOACHWrapper, ActionTeleopWrapper, StateTeleopWrapper)
 
 #: Every method, by name, in the order the command line lists them.
 METHODS: dict[str, Method] = {
     m.name: m
     for m in (
-        Method("tips", TIPSWrapper, "state", True, True, "feedback in state space (TIPS)"),
-        Method("dcoach", DCOACHWrapper, "action", True, False, "feedback in action space"),
+        Method(
+            "tips", TIPSWrapper, TIPSConfig, "state", True, True, "feedback in state space (TIPS)"
+        ),
+        Method(
+            "dcoach", DCOACHWrapper, DCOACHConfig, "action", True, False, "feedback in action space"
+        ),
         Method(
             "teleop-action",
             ActionTeleopWrapper,
+            ActionTeleopConfig,
             "demonstrator",
             False,
             False,
@@ -74,6 +81,7 @@ METHODS: dict[str, Method] = {
         Method(
             "teleop-state",
             StateTeleopWrapper,
+            StateTeleopConfig,
             "state",
             False,
             True,

@@ -21,19 +21,26 @@ episodes' returns are the demonstrator's own, and their recorded trajectories
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from typing import Any, SupportsFloat
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch
 from gymnasium import spaces
 
 from tips_gym.core.actions import make_codec
-from tips_gym.core.checkpoint import plain
-from tips_gym.core.protocol import Control, FeedbackSource
+from tips_gym.core.buffers import DemonstrationBuffer, ExperienceBuffer
+from tips_gym.core.checkpoint import plain, save_checkpoint
+from tips_gym.core.config import IDLE, ActionTeleopConfig, StateTeleopConfig
+from tips_gym.core.ensemble import DynamicsModel
+from tips_gym.core.models import Policy
+from tips_gym.core.protocol import FeedbackSource, TipsInfo
+from tips_gym.core.realiser import Realiser
 from tips_gym.core.spaces import FeedbackSpace
-from tips_gym.core.wrapper import TIPSWrapper
+from tips_gym.core.teaching import TeachingWrapper
+from tips_gym.core.wrapper import TIPSModels, check_arguments, rebuild, resolved_bounds
 from tips_gym.feedback.demonstrators import (
     Demonstrator,
     ReplayDemonstrator,
@@ -41,9 +48,9 @@ from tips_gym.feedback.demonstrators import (
     neutral_action,
 )
 from tips_gym.feedback.teleop import action_names
-from tips_gym.methods.dcoach import episode_summary
 
 __all__ = [
+    "IDLE",
     "TELEOP_METHODS",
     "ActionTeleopWrapper",
     "Demonstrator",
@@ -56,10 +63,6 @@ __all__ = [
 #: The run methods of this module.
 TELEOP_METHODS = ("teleop-action", "teleop-state")
 
-#: What :class:`StateTeleopWrapper` executes without feedback: the previous action or
-#: the neutral one.
-IDLE = ("state", "hold", "neutral")
-
 _neutral_action = neutral_action  # the wrappers' argument of the same name shadows it
 
 
@@ -70,10 +73,14 @@ def _plain_action(action: Any) -> Any:
     return action
 
 
+def _copy_action(action: Any) -> Any:
+    return action.copy() if isinstance(action, np.ndarray) else action
+
+
 # ----------------------------------------------------------------------------- action space
 
 
-class ActionTeleopWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
+class ActionTeleopWrapper(TeachingWrapper):
     """Tele-operation in action space: the demonstrator's command is executed.
 
     At every step the demonstrator (``obs -> action``, or ``None``) is asked; a command
@@ -95,6 +102,14 @@ class ActionTeleopWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConst
         neutral_action: The action held before the first command (default: zeros, or
             the middle Discrete action).
 
+    Example:
+        >>> import gymnasium as gym
+        >>> env = ActionTeleopWrapper(gym.make("CartPole-v1"), lambda obs: 1)
+        >>> obs, info = env.reset(seed=0)
+        >>> obs, *_, info = env.step(env.predict(obs))  # the passed action is ignored
+        >>> info["tips"]["action"], info["tips"]["substituted"], env.predict(obs)
+        (1, True, 1)
+
     """
 
     def __init__(
@@ -104,68 +119,34 @@ class ActionTeleopWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConst
         *,
         neutral_action: Any = None,
     ) -> None:
-        gym.Wrapper.__init__(self, env)
         if not callable(demonstrator):
             raise TypeError(
                 f"demonstrator must be a callable obs -> action (or None), got {demonstrator!r}"
             )
-        self._names = tuple(action_names(env.action_space))
-        self._codec = make_codec(env.action_space)
-        self._neutral = _neutral_action(env.action_space, neutral_action)
-        self.config: dict[str, Any] = {"neutral_action": _plain_action(self._neutral)}
-        gym.utils.RecordConstructorArgs.__init__(self, **self.config)
-        self._source = demonstrator
-        self._control: Callable[[], Control] | None = getattr(demonstrator, "control", None)
+        names = tuple(action_names(env.action_space))
+        codec = make_codec(env.action_space)
+        neutral = _neutral_action(env.action_space, neutral_action)
+        settings = ActionTeleopConfig(neutral_action=_plain_action(neutral))
+        super().__init__(env, demonstrator, names, settings)
+        self._codec = codec
+        self._neutral = neutral
         self._discrete = isinstance(env.action_space, spaces.Discrete)
-        self._zero = np.zeros(len(self._names), dtype=np.int8)
-        self.model_ready = True
-        self.episodes = self.total_steps = 0
-        self.last_episode: dict[str, Any] = {}
-        self.quit_requested = False
-        self._open = False
-        self._held: Any = self._neutral
-        self._obs: Any = None
-        self._stats: dict[str, Any] = {}
-
-    @property
-    def feedback(self) -> Any:
-        """The demonstrator."""
-        return self._source
-
-    @property
-    def feedback_names(self) -> tuple[str, ...]:
-        """One per action dimension: ``action`` (Discrete) or ``action_0``, ``action_1``, ..."""
-        return self._names
+        self._held: Any = neutral
 
     @property
     def neutral(self) -> Any:
         """The action held before the demonstrator's first command."""
         return self._neutral
 
-    def learn_model(self) -> None:
-        """Nothing to learn."""
+    def predict(self, obs: Any) -> Any:
+        """The held command (what is executed when the demonstrator gives none)."""
+        return _copy_action(self._held)
 
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[Any, dict[str, Any]]:
-        """Start an episode holding the neutral action."""
-        if self._open and self._stats["steps"]:
-            self._end_episode()
-        obs, info = self.env.reset(seed=seed, options=options)
-        self._obs, self._held, self._open = obs, self._neutral, True
-        self._stats = {"steps": 0, "return": 0.0, "feedback_steps": 0}
-        reset = getattr(self._source, "reset", None)
-        if callable(reset):
-            reset(obs, info)
-        return obs, info
-
-    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Ask the demonstrator, execute its command (or hold the previous one)."""
-        if not self._open:
-            raise RuntimeError("call reset() before step(), and after an episode ends")
+    # ------------------------------------------------------------------ the step
+    def _ask(self, action: Any) -> np.ndarray:
+        """The demonstrator's command (held), as ``h``: its sign from the neutral action."""
         command = self._source(self._obs)
-        control = self._control() if self._control is not None else Control.NONE
-        h = self._zero
+        h = self._zero.copy()
         if command is not None:
             command = self._check(command)
             if self._discrete:
@@ -174,28 +155,14 @@ class ActionTeleopWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConst
                 h = np.sign(np.asarray(command, np.float64) - self._neutral).astype(np.int8)
                 h = h.reshape(-1)
             self._held = command
-        commanded = bool(h.any())
-        executed = self._held
-        obs, reward, terminated, truncated, info = self.env.step(executed)
-        stats = self._stats
-        stats["steps"] += 1
-        stats["return"] += float(reward)
-        stats["feedback_steps"] += commanded
-        self.total_steps += 1
-        if control is Control.END_EPISODE or control is Control.QUIT:
-            truncated = True
-            self.quit_requested = control is Control.QUIT
-        info["tips"] = {
-            "feedback": h,
-            "substituted": commanded,
-            "action": executed,
-            "desired": None,
-            "control": control.value,
-        }
-        self._obs = obs
-        if terminated or truncated:
-            self._end_episode()
-        return obs, reward, terminated, truncated, info
+        return h
+
+    def _act(self, tips: TipsInfo, h: np.ndarray | None) -> None:
+        tips["action"] = self._held
+        tips["substituted"] = h is not None and bool(h.any())
+
+    def _begin(self, obs: Any) -> None:
+        self._held = self._neutral
 
     def _check(self, command: Any) -> Any:
         space = self.env.action_space
@@ -219,35 +186,14 @@ class ActionTeleopWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConst
             )
         return np.clip(arr, space.low, space.high)
 
-    def predict(self, obs: Any) -> Any:
-        """The held command (what is executed when the demonstrator gives none)."""
-        return self._held.copy() if isinstance(self._held, np.ndarray) else self._held
-
-    def _end_episode(self) -> None:
-        self._open = False
-        self.last_episode = episode_summary(
-            self.episodes, self._stats, float("nan"), self.total_steps
-        )
-        self.episodes += 1
-
-    def close(self) -> None:
-        """Close the demonstrator (when it can be) and the env."""
-        close = getattr(self._source, "close", None)
-        if callable(close):
-            close()
-        super().close()
-
+    # ------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:
         """Counters (the demonstrator's own state is checkpointed by the run)."""
         return {
             "method": "teleop-action",
             "config": self.config,
             "spaces": {"action": self._codec.spec()},
-            "counters": {
-                "episodes": self.episodes,
-                "total_steps": self.total_steps,
-                "model_ready": True,
-            },
+            "counters": self._counters(),  # model_ready: always
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -264,14 +210,13 @@ class ActionTeleopWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConst
                 f"the state was saved for action space {state['spaces']['action']}, this env "
                 f"has {self._codec.spec()}"
             )
-        self.episodes = int(state["counters"]["episodes"])
-        self.total_steps = int(state["counters"]["total_steps"])
+        self._restore_counters(state["counters"])
 
 
 # ----------------------------------------------------------------------------- state space
 
 
-class StateTeleopWrapper(TIPSWrapper):
+class StateTeleopWrapper(TeachingWrapper):
     """Tele-operation in state space: TIPS's action selection without a policy.
 
     The feedback source gives ``h`` per feedback coordinate exactly as for
@@ -291,7 +236,26 @@ class StateTeleopWrapper(TIPSWrapper):
     policy's settings are accepted and unused.
     ``last_episode["demonstrations"]`` counts the recorded state–action pairs (every
     step).
+
+    TIPS's model and selection are composed, not inherited: :attr:`models` (a
+    :class:`~tips_gym.core.wrapper.TIPSModels`, as TIPS's) holds the realiser and an
+    untrained policy, which keeps the checkpoint in TIPS's format.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from tips_gym import FeedbackSpace
+        >>> from tips_gym.feedback import NoFeedback
+        >>> env = StateTeleopWrapper(gym.make("CartPole-v1"), NoFeedback(1),
+        ...                          FeedbackSpace.from_indices([3]), n_exploration_steps=50,
+        ...                          fdm_initial_updates=10, seed=0, progress=False)
+        >>> obs, info = env.reset(seed=0)  # the first reset runs the model-learning phase
+        >>> obs, *_, info = env.step(None)
+        >>> info["tips"]["substituted"], env.config["idle"]
+        (False, 'state')
+
     """
+
+    _settings: StateTeleopConfig
 
     def __init__(
         self,
@@ -305,59 +269,166 @@ class StateTeleopWrapper(TIPSWrapper):
         idle: str = "state",
         **kwargs: Any,
     ) -> None:
-        if idle not in IDLE:
-            raise ValueError(f"idle must be one of {list(IDLE)}, got {idle!r}")
-        super().__init__(env, feedback, space, error_constant, n_action_samples, **kwargs)
-        self._neutral = _neutral_action(env.action_space, neutral_action)
-        self.config["neutral_action"] = _plain_action(self._neutral)
-        self.config["idle"] = idle
-        self._held: Any = self._neutral
+        fdm = kwargs.pop("fdm", None)
+        progress = kwargs.pop("progress", True)
+        candidate_bounds = kwargs.pop("candidate_bounds", None)
+        codec, error = check_arguments(env, feedback, space, error_constant, candidate_bounds)
+        neutral = _neutral_action(env.action_space, neutral_action)
+        settings = StateTeleopConfig(
+            error_constant=error.tolist(),
+            candidate_bounds=resolved_bounds(codec),
+            n_action_samples=n_action_samples,
+            **kwargs,
+            neutral_action=_plain_action(neutral),
+            idle=idle,
+        )
+        super().__init__(env, feedback, space.names, settings)
+        self._space = space
+        self._error = error
+        self._codec = codec
+        self._neutral = neutral
+        self._idle = settings.idle
+        self.models = TIPSModels.build(
+            env.observation_space, space, error, codec, settings, fdm, progress=progress
+        )
+        self._realiser = self.models.realiser
+        self.model_ready = fdm is not None
+        self._held: Any = neutral
+        self._raw = np.zeros(codec.raw_dim, dtype=np.float32)
+        self._executed: Any = neutral
 
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[Any, dict[str, Any]]:
-        """Start an episode holding the neutral action (the first runs model learning)."""
-        self._held = self._neutral
-        return super().reset(seed=seed, options=options)
+    # ------------------------------------------------------------------ public
+    @property
+    def realiser(self) -> Realiser:
+        """The FDM at work, exactly TIPS's (:class:`~tips_gym.core.realiser.Realiser`)."""
+        return self._realiser
 
-    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        """As TIPS's step, but without feedback the idle action (``idle``) is executed."""
-        out = super().step(self._held)
-        idle = self.config["idle"]
-        if idle == "state" and self._episode_open and self._flat_finite:
-            self._held = self._hold_state()  # for the next step, should it get no feedback
-        elif idle != "neutral":
-            self._held = out[4]["tips"]["action"]
-        return out
+    @property
+    def fdm(self) -> DynamicsModel:
+        """The forward dynamics model (or ensemble)."""
+        return self._realiser.fdm
 
-    def _hold_state(self) -> Any:
-        """The action whose predicted feedback coordinates equal the current ones."""
-        obs = torch.as_tensor(self._flat, device=self._device)[None]
-        desired = self._coordinates(self._flat[None])[0]
-        return self._codec.to_env(self._selector(self.fdm, obs, desired).action)
+    @property
+    def experience(self) -> ExperienceBuffer:
+        """The experience buffer E of transitions ``(s, a, s')``."""
+        return self._realiser.experience
+
+    @property
+    def selector(self) -> Any:
+        """The action selector, TIPS's."""
+        return self._realiser.selector
+
+    @property
+    def policy(self) -> Policy:
+        """TIPS's policy, kept untrained for the checkpoint's format."""
+        return self.models.imitator.policy
+
+    @property
+    def demonstrations(self) -> DemonstrationBuffer:
+        """TIPS's demonstration buffer, kept empty (the recorded pairs are the run's)."""
+        return self.models.imitator.demonstrations
+
+    @property
+    def space(self) -> FeedbackSpace:
+        """The feedback space."""
+        return self._space
+
+    @property
+    def error_constant(self) -> np.ndarray:
+        """``e``, one entry per feedback coordinate."""
+        return self._error.copy()
+
+    @property
+    def neutral(self) -> Any:
+        """The action held at an episode's start."""
+        return self._neutral
 
     def predict(self, obs: Any) -> Any:
         """The held action (teleoperation has no policy)."""
-        return self._held.copy() if isinstance(self._held, np.ndarray) else self._held
+        return _copy_action(self._held)
 
-    def _demonstrate(self, raw: np.ndarray) -> None:
-        self._stats["feedback_steps"] += 1  # no demonstration buffer, no policy update
+    def learn_model(self) -> None:
+        """Run the model-learning phase now (see :meth:`tips_gym.TIPSWrapper.learn_model`).
 
-    def _end_episode(self) -> None:
-        super()._end_episode()
-        self.last_episode["demonstrations"] = self.total_steps
+        Raises:
+            RuntimeError: During an episode (exploration resets the env).
 
+        """
+        if self._episode_open:
+            raise RuntimeError(
+                "learn_model() resets the env; call it before reset(), not mid-episode"
+            )
+        self.initial_fdm_loss = self.models.learn_model(self.env)
+        self.model_ready = True
+
+    # ------------------------------------------------------------------ the step
+    def _ask(self, action: Any) -> np.ndarray | None:
+        """The source's feedback on the held action (the action passed is ignored)."""
+        return super()._ask(self._held)
+
+    def _act(self, tips: TipsInfo, h: np.ndarray | None) -> None:
+        """With feedback: TIPS's selection; without: the held (idle) action."""
+        realiser, held = self._realiser, self._held
+        if h is not None and h.any() and realiser.finite:
+            selection, desired = realiser.realise(h, held)
+            raw = selection.action
+            tips["action"] = self._codec.to_env(raw)
+            tips["substituted"] = True
+            tips["desired"] = desired
+            tips["disagreement"] = selection.disagreement
+        else:
+            tips["action"] = held
+            raw = self._codec.to_raw(held)
+        self._raw = raw
+        self._executed = tips["action"]
+
+    def _observe(self, obs: Any, h: np.ndarray | None, done: bool) -> None:
+        realiser = self._realiser
+        realiser.record(self._raw, obs, skipped=h is None)
+        if self._idle == "state" and not done and realiser.finite:
+            self._held = self._codec.to_env(realiser.hold())  # for the next step's idle
+        elif self._idle != "neutral":
+            self._held = self._executed
+
+    def _begin(self, obs: Any) -> None:
+        self._held = self._neutral
+        self._realiser.start(obs)
+
+    def _learn_after_episode(self) -> float:
+        return self._realiser.end_episode()
+
+    def _skipped(self) -> int:
+        return self._realiser.skipped
+
+    # ------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:
         """TIPS's state (FDM, experience, counters, RNG), marked as a tele-operation."""
-        return {**super().state_dict(), "method": "teleop-state"}
+        return {**self.models.state_dict(self.config, self._counters()), "method": "teleop-state"}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore what :meth:`state_dict` saved.
 
         Raises:
-            ValueError: A state of another method.
+            ValueError: A state of another method, spaces or network sizes.
 
         """
         if state.get("method") != "teleop-state":
             raise ValueError(f"not a state tele-operation state (method {state.get('method')!r})")
-        super().load_state_dict(state)
+        self._restore_counters(self.models.load_state_dict(state))
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write a checkpoint atomically (see :func:`tips_gym.core.checkpoint.save_checkpoint`)."""
+        return save_checkpoint(path, self.state_dict())
+
+    @classmethod
+    def load(
+        cls,
+        path: str | os.PathLike[str],
+        env: gym.Env[Any, Any],
+        feedback: FeedbackSource,
+        space: FeedbackSpace,
+        **overrides: Any,
+    ) -> StateTeleopWrapper:
+        """Rebuild a wrapper from a checkpoint (see :meth:`tips_gym.TIPSWrapper.load`)."""
+        wrapper: StateTeleopWrapper = rebuild(cls, path, env, feedback, space, **overrides)
+        return wrapper

@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from tips_gym import presets
+from tips_gym.core import atomic
 from tips_gym.core.actions import make_codec
 from tips_gym.core.buffers import ExperienceBuffer
 from tips_gym.core.ensemble import EnsembleDynamicsModel
@@ -321,7 +322,7 @@ def exploration_study(
         wrapper = _explorer_wrapper(
             env, "random", seed, members, hidden, max(samples), wrapper_settings
         )
-        test = _transitions(make_env(), held_out, 50_000 + seed, wrapper._flatten)
+        test = _transitions(make_env(), held_out, 50_000 + seed, wrapper.realiser.flatten)
         for strategy in ("random", "disagreement"):
             wrapper = _explorer_wrapper(
                 make_env(), strategy, seed, members, hidden, max(samples), wrapper_settings
@@ -338,7 +339,7 @@ def exploration_study(
                 "updates": updates,
             }
             errors = [
-                _validation_error(wrapper.experience, n, test, wrapper._codec, settings)
+                _validation_error(wrapper.experience, n, test, wrapper.realiser.codec, settings)
                 for n in samples
             ]
             rows.append(
@@ -434,7 +435,7 @@ def plot_exploration(
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    atomic.save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -442,7 +443,7 @@ def plot_exploration(
 def _write(out: str | os.PathLike[str] | None, result: dict[str, Any]) -> None:
     if out is not None:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
-        Path(out).write_text(json.dumps(result, indent=2) + "\n")
+        atomic.write_json(out, result)
 
 
 def write_figures(

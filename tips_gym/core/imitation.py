@@ -1,0 +1,124 @@
+"""The policy and how it learns from demonstrations, as TIPS and D-COACH teach it."""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+import torch
+
+from tips_gym.core.actions import ActionCodec
+from tips_gym.core.buffers import DemonstrationBuffer
+from tips_gym.core.learners import PolicyLearner
+from tips_gym.core.models import Policy
+from tips_gym.core.teaching import EpisodeStats
+
+__all__ = ["Imitator"]
+
+
+class Imitator:
+    """The policy, its Adam learner and the demonstration buffer D.
+
+    A demonstration ``(s, a)`` is stored in D and trained on at once: one gradient step
+    on it and one on a batch of D; every ``t_update`` steps the policy trains on another
+    batch (:meth:`every_t_update`).
+
+    Args:
+        policy: The policy (on its device).
+        codec: The action codec (targets: indices or actions scaled to ``[-1, 1]``).
+        learning_rate: Adam's learning rate.
+        batch_size: Demonstrations per batch.
+        capacity: Size of D (oldest overwritten first).
+        t_update: Steps between batch updates.
+        rng: The generator batches are drawn with (shared with the wrapper).
+
+    Example:
+        >>> from gymnasium import spaces
+        >>> from tips_gym.core.actions import make_codec
+        >>> from tips_gym.core.teaching import EpisodeStats
+        >>> codec = make_codec(spaces.Discrete(2))
+        >>> imitator = Imitator(Policy(3, 2, (8,), discrete=True), codec, learning_rate=0.01,
+        ...                     batch_size=4, capacity=10, t_update=5,
+        ...                     rng=np.random.default_rng(0))
+        >>> stats = EpisodeStats()
+        >>> imitator.demonstrate(np.zeros(3, np.float32), np.ones(1, np.float32), stats)
+        >>> len(imitator.demonstrations), stats.policy_updates
+        (1, 2)
+
+    """
+
+    def __init__(
+        self,
+        policy: Policy,
+        codec: ActionCodec,
+        *,
+        learning_rate: float,
+        batch_size: int,
+        capacity: int,
+        t_update: int,
+        rng: np.random.Generator,
+    ) -> None:
+        self.policy = policy
+        self.codec = codec
+        self.demonstrations = DemonstrationBuffer(capacity, policy.config["obs_dim"], codec.raw_dim)
+        self.learner = PolicyLearner(policy, codec, learning_rate, batch_size)
+        self._rng = rng
+        self._t_update = t_update
+        self._device = next(policy.parameters()).device
+
+    def demonstrate(self, flat: np.ndarray, raw: np.ndarray, stats: EpisodeStats) -> None:
+        """Store ``(flat, raw)`` in D and train on it and on a batch of D."""
+        self.demonstrations.add(flat, raw)
+        stats.policy_loss += self.learner.step(flat[None], raw[None])
+        stats.policy_loss += self.learner.batch_step(self.demonstrations, self._rng)
+        stats.policy_updates += 2
+
+    def every_t_update(self, total_steps: int, stats: EpisodeStats) -> None:
+        """Train on a batch of D when ``total_steps`` is a multiple of ``t_update``."""
+        if total_steps % self._t_update == 0 and len(self.demonstrations):
+            stats.policy_loss += self.learner.batch_step(self.demonstrations, self._rng)
+            stats.policy_updates += 1
+
+    @torch.no_grad()
+    def predict(self, flat: np.ndarray) -> Any:
+        """The policy's env action for one flat observation."""
+        out = self.policy(torch.as_tensor(flat, device=self._device)[None])[0]
+        codec = self.codec
+        if codec.discrete:
+            return int(out.argmax()) + codec.start
+        return codec.to_env(codec.decode(out.cpu()).numpy())
+
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict[str, Any]:
+        """The checkpoint entries ``policy``, ``policy_optimizer`` and ``demonstrations``."""
+        return {
+            "policy": {"config": self.policy.config, "state": self.policy.state_dict()},
+            "policy_optimizer": self.learner.optimizer.state_dict(),
+            "demonstrations": self.demonstrations.state_dict(),
+        }
+
+    def check(self, state: dict[str, Any]) -> None:
+        """Refuse the entries of a policy with another configuration.
+
+        Raises:
+            ValueError: Naming both configurations.
+
+        """
+        if state["policy"]["config"] != self.policy.config:
+            raise ValueError(
+                f"the checkpoint's policy has configuration {state['policy']['config']}, "
+                f"this wrapper's has {self.policy.config}"
+            )
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore the policy, its optimiser and D (the optimiser's state is copied).
+
+        Raises:
+            ValueError: A policy of another configuration (see :meth:`check`).
+
+        """
+        self.check(state)
+        self.policy.load_state_dict(state["policy"]["state"])
+        self.learner.optimizer.load_state_dict(copy.deepcopy(state["policy_optimizer"]))
+        self.demonstrations.load_state_dict(state["demonstrations"])

@@ -1,0 +1,397 @@
+"""The forward dynamics model at work: learnt from experience, realising desired coordinates."""
+
+from __future__ import annotations
+
+import copy
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium import spaces
+from tqdm.auto import trange
+
+from tips_gym.core.actions import ActionCodec
+from tips_gym.core.buffers import ExperienceBuffer
+from tips_gym.core.config import TIPSConfig
+from tips_gym.core.ensemble import (
+    DynamicsModel,
+    EnsembleDynamicsModel,
+    build_dynamics_model,
+    members_of,
+)
+from tips_gym.core.exploration import DisagreementExplorer
+from tips_gym.core.learners import DynamicsLearner
+from tips_gym.core.models import ForwardDynamicsModel
+from tips_gym.core.selection import Selection, make_selector, torch_coordinates, unrealisable
+from tips_gym.core.spaces import FeedbackSpace, batch_unflatten
+
+__all__ = ["Realiser", "check_fdm", "make_fdm"]
+
+#: How far up the stack the realiser's warnings point: at the caller of the wrapper's
+#: ``step`` or ``reset`` (step -> the method's hook -> the realiser's method -> its check).
+_STEP_STACKLEVEL = 5
+
+
+class Realiser:
+    """Turns desired feedback coordinates into actions with a learnt forward dynamics model.
+
+    What TIPS and state-space tele-operation share: the FDM (:attr:`fdm`), the
+    experience buffer E (:attr:`experience`) and the FDM's learner (:attr:`learner`),
+    the action selector (:attr:`selector`), the model-learning phase
+    (:meth:`learn_model`), the FDM update after an episode (:meth:`end_episode`), and the
+    flat observation the current step starts from (:attr:`flat`, advanced by
+    :meth:`record`). :meth:`realise` chooses the action for ``g(s) + h * e``,
+    :meth:`hold` the one that keeps ``g(s)`` where it is.
+
+    Args:
+        observation_space: The env's observations (``Box``, or ``Dict`` of ``Box``).
+        space: The feedback space.
+        error: ``e``, one entry per feedback coordinate.
+        codec: The action codec (candidate bounds), on ``device``.
+        fdm: The FDM or ensemble, on ``device`` (see :func:`make_fdm`).
+        settings: The selection, FDM-training and exploration settings.
+        rng: The numpy generator of exploration and FDM batches (:attr:`rng`, shared with
+            the policy's batches).
+        generator: The torch generator of candidate actions (:attr:`generator`).
+        device: The networks' torch device.
+        progress: Progress bars in the model-learning phase.
+
+    Attributes:
+        flatten: One observation to its flat float32 vector.
+        coordinates: ``g`` on a batch of flat observations, ``(n, D) -> (n, k)``.
+        flat: The flat observation of the step in progress.
+        finite: Whether :attr:`flat` is finite (no selection from NaN or inf).
+        skipped: Steps not trained on for NaN or inf, so far.
+        warned: The warnings given once already (``"unrealisable"``, ``"nonfinite"``).
+        rng: The numpy generator it draws with.
+        generator: The torch generator it draws candidates with.
+
+    Example:
+        >>> import gymnasium as gym, numpy as np, torch
+        >>> from tips_gym.core.actions import make_codec
+        >>> from tips_gym.core.config import TIPSConfig
+        >>> env = gym.make("CartPole-v1")
+        >>> settings = TIPSConfig([0.1], None, n_exploration_steps=200, fdm_initial_updates=300,
+        ...                       fdm_hidden=(8,), seed=0)
+        >>> codec = make_codec(env.action_space)
+        >>> fdm = make_fdm(4, codec, settings)
+        >>> realiser = Realiser(env.observation_space, FeedbackSpace.from_indices([3]),
+        ...                     np.array([0.1]), codec, fdm, settings,
+        ...                     rng=np.random.default_rng(0), generator=torch.Generator(),
+        ...                     device=torch.device("cpu"), progress=False)
+        >>> loss = realiser.learn_model(env)
+        >>> realiser.start(env.reset(seed=0)[0])
+        >>> selection, desired = realiser.realise(np.array([1]))
+        >>> int(codec.to_env(selection.action)) in (0, 1)
+        True
+
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space[Any],
+        space: FeedbackSpace,
+        error: np.ndarray,
+        codec: ActionCodec,
+        fdm: DynamicsModel,
+        settings: TIPSConfig,
+        *,
+        rng: np.random.Generator,
+        generator: torch.Generator,
+        device: torch.device,
+        progress: bool = True,
+    ) -> None:
+        obs_dim = spaces.flatdim(observation_space)
+        self.space = space
+        self.error = error
+        self.codec = codec
+        self.fdm = fdm
+        self.settings = settings
+        self.device = device
+        self.flatten = _flattener(observation_space)
+        self.coordinates = _coordinates(observation_space, space)
+        self.experience = ExperienceBuffer(settings.experience_capacity, obs_dim, codec.raw_dim)
+        self.learner = DynamicsLearner(
+            fdm, codec, settings.fdm_learning_rate, settings.fdm_batch_size
+        )
+        self.selector = make_selector(
+            settings.selector,
+            codec,
+            self.coordinates,
+            generator,
+            n_samples=settings.n_action_samples,
+            horizon=settings.horizon,
+            uncertainty_weight=settings.uncertainty_weight,
+            proximity_weight=settings.proximity_weight,
+            differentiable=torch_coordinates(observation_space, space)
+            if settings.selector == "gradient"
+            else None,
+            cem={
+                "population": settings.cem_population,
+                "iterations": settings.cem_iterations,
+                "elites": settings.cem_elites,
+            },
+            gradient={
+                "starts": settings.gradient_starts,
+                "steps": settings.gradient_steps,
+                "step_size": settings.gradient_step_size,
+            },
+        )
+        self.flat = np.zeros(obs_dim, dtype=np.float32)
+        self.finite = True
+        self.skipped = 0
+        self.warned: set[str] = set()
+        self.rng = rng
+        self.generator = generator
+        self._proximity = settings.proximity_weight > 0
+        self._progress = progress
+
+    # ------------------------------------------------------------------ a step
+    def start(self, obs: Any) -> None:
+        """An episode starts at ``obs``."""
+        self.flat = self.flatten(obs)
+        self.finite = bool(np.isfinite(self.flat).all())
+
+    def realise(self, h: np.ndarray, action: Any = None) -> tuple[Selection, np.ndarray]:
+        """The selection that best realises ``g(s) + h * e`` from :attr:`flat`, and that goal.
+
+        ``action`` (the agent's) is the proximity term's reference, when that is on. The
+        first time the candidates' predictions of a coordinate with feedback do not
+        differ, a warning says so.
+        """
+        flat = self.flat
+        obs = torch.as_tensor(flat, device=self.device)[None]
+        desired = self.coordinates(flat[None])[0] + h * self.error
+        reference = None
+        if self._proximity and action is not None:
+            raw = torch.as_tensor(self.codec.to_raw(action), device=self.device)
+            reference = self.codec.encode(raw[None])[0]
+        selection = self.selector(self.fdm, obs, desired, reference)
+        self._check_realisable(h, selection.spread)
+        return selection, desired
+
+    def hold(self) -> np.ndarray:
+        """The raw action whose predicted feedback coordinates stay where they are now."""
+        obs = torch.as_tensor(self.flat, device=self.device)[None]
+        desired = self.coordinates(self.flat[None])[0]
+        action: np.ndarray = self.selector(self.fdm, obs, desired).action
+        return action
+
+    def record(self, raw: np.ndarray, obs: Any, *, skipped: bool = False) -> None:
+        """Store the transition from :attr:`flat` with ``raw`` to ``obs`` in E; advance.
+
+        A transition with NaN or inf (or ``skipped``, e.g. NaN feedback) is counted in
+        :attr:`skipped` instead of stored.
+        """
+        flat = self.flatten(obs)
+        finite = bool(np.isfinite(flat).all())
+        if finite and self.finite and np.isfinite(raw).all():
+            self.experience.add(self.flat, raw, flat)
+        else:
+            skipped = True
+        self.skipped += skipped
+        self.flat, self.finite = flat, finite
+
+    # ------------------------------------------------------------------ learning
+    def learn_model(self, env: gym.Env[Any, Any]) -> float:
+        """The model-learning phase: explore ``env`` into E, fit the FDM; its final loss.
+
+        Raises:
+            RuntimeError: When exploration gave no finite transition.
+
+        """
+        cfg = self.settings
+        obs, _ = env.reset(seed=cfg.seed + 1_000_003)
+        flat = self.flatten(obs)
+        explore = self._explorer()
+        for step in trange(
+            cfg.n_exploration_steps,
+            desc="model learning: exploring",
+            disable=not self._progress,
+            leave=False,
+        ):
+            action = explore(step, flat)
+            obs, _, terminated, truncated, _ = env.step(action)
+            nxt = self.flatten(obs)
+            if np.isfinite(flat).all() and np.isfinite(nxt).all():
+                self.experience.add(flat, self.codec.to_raw(action), nxt)
+            else:
+                self.skipped += 1
+            if terminated or truncated:
+                obs, _ = env.reset()
+                nxt = self.flatten(obs)
+            flat = nxt
+        if not len(self.experience):
+            raise RuntimeError("the exploration phase produced no finite transition to learn from")
+        self.learner.fit_normalisers(self.experience)
+        return self.learner.train(
+            self.experience,
+            cfg.fdm_initial_updates,
+            self.rng,
+            progress=self._progress,
+            description="model learning: training the forward dynamics model",
+        )
+
+    def end_episode(self) -> float:
+        """Update the FDM on E after an episode; its loss (NaN without updates).
+
+        The first time steps were skipped for NaN or inf, a warning says so.
+        """
+        loss = float("nan")
+        updates = self.settings.fdm_updates_per_episode
+        if updates and len(self.experience):
+            loss = self.learner.train(self.experience, updates, self.rng)
+        if self.skipped and "nonfinite" not in self.warned:
+            self.warned.add("nonfinite")
+            warnings.warn(
+                f"TIPSWrapper skipped {self.skipped} steps with NaN or inf in the observation "
+                "or the feedback; they were not trained on (running count in "
+                "last_episode['skipped_nonfinite'])",
+                RuntimeWarning,
+                stacklevel=_STEP_STACKLEVEL,
+            )
+        return loss
+
+    def _explorer(self) -> Callable[[int, np.ndarray], Any]:
+        """The exploration policy ``(step, flat obs) -> env action`` (``exploration=``)."""
+        cfg, codec, rng = self.settings, self.codec, self.rng
+        if cfg.exploration == "random":
+            return lambda step, flat: codec.random(rng)
+        chooser = DisagreementExplorer(codec, cfg.n_action_samples, self.generator)
+        interval = cfg.exploration_interval
+
+        def explore(step: int, flat: np.ndarray) -> Any:
+            if step < interval or not len(self.experience):
+                return codec.random(rng)
+            if step % interval == 0:
+                self.learner.fit_normalisers(self.experience)
+                self.learner.train(self.experience, cfg.fdm_updates_per_episode, rng)
+            assert isinstance(self.fdm, EnsembleDynamicsModel)
+            return chooser(self.fdm, torch.as_tensor(flat, device=self.device)[None])
+
+        return explore
+
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict[str, Any]:
+        """The checkpoint entries ``fdm``, ``fdm_optimizer`` and ``experience``."""
+        return {
+            "fdm": {"config": self.fdm.config, "state": self.fdm.state_dict()},
+            "fdm_optimizer": self.learner.optimizer.state_dict(),
+            "experience": self.experience.state_dict(),
+        }
+
+    def check(self, state: dict[str, Any]) -> None:
+        """Refuse the entries of an FDM with another configuration.
+
+        Raises:
+            ValueError: Naming both configurations.
+
+        """
+        if state["fdm"]["config"] != self.fdm.config:
+            raise ValueError(
+                f"the checkpoint's fdm has configuration {state['fdm']['config']}, "
+                f"this wrapper's has {self.fdm.config}"
+            )
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore the FDM, its optimiser (copied: never shared) and E.
+
+        Raises:
+            ValueError: An FDM of another configuration (see :meth:`check`).
+
+        """
+        self.check(state)
+        self.fdm.load_state_dict(state["fdm"]["state"])
+        self.learner.optimizer.load_state_dict(copy.deepcopy(state["fdm_optimizer"]))
+        self.experience.load_state_dict(state["experience"])
+
+    # ------------------------------------------------------------------ warnings
+    def _check_realisable(self, h: np.ndarray, spread: np.ndarray) -> None:
+        if "unrealisable" in self.warned:
+            return
+        active = h != 0
+        names = tuple(n for n, a in zip(self.space.names, active, strict=True) if a)
+        stuck = unrealisable(names, spread[active], self.error[active])
+        if stuck:
+            self.warned.add("unrealisable")
+            warnings.warn(
+                f"the feedback on {stuck} cannot be realised: over all candidate actions the "
+                f"forward dynamics model's predictions of these coordinates differ by "
+                f"{spread[active].tolist()}, less than a tenth of the error constant "
+                f"{self.error[active].tolist()}. Give feedback on coordinates that respond to "
+                "the action within one step (e.g. a velocity instead of a position).",
+                RuntimeWarning,
+                stacklevel=_STEP_STACKLEVEL,
+            )
+
+
+def make_fdm(
+    obs_dim: int, codec: ActionCodec, settings: TIPSConfig, given: Any = None
+) -> DynamicsModel:
+    """The FDM a realiser starts from: a checked copy of ``given``, or a new one.
+
+    A new one is built for the settings (``fdm_hidden``, ``fdm_members``) from torch's
+    current random state: seed it first (the wrappers do, in a forked random state).
+
+    Raises:
+        TypeError, ValueError: A ``given`` model that is not a tips_gym FDM or does not
+            fit the env (see :func:`check_fdm`).
+
+    """
+    if given is None:
+        return build_dynamics_model(
+            {
+                "obs_dim": obs_dim,
+                "action_dim": codec.encoded_dim,
+                "hidden": settings.fdm_hidden,
+                "members": settings.fdm_members,
+            }
+        )
+    check_fdm(given, obs_dim, codec.encoded_dim, settings.fdm_members)
+    model: DynamicsModel = copy.deepcopy(given)
+    return model
+
+
+def check_fdm(fdm: Any, obs_dim: int, action_dim: int, members: int) -> None:
+    """Refuse an FDM of another kind, member count or size.
+
+    Raises:
+        TypeError: Not a :class:`ForwardDynamicsModel` or :class:`EnsembleDynamicsModel`.
+        ValueError: Another member count, observation or action size.
+
+    """
+    if not isinstance(fdm, ForwardDynamicsModel | EnsembleDynamicsModel):
+        raise TypeError(
+            f"fdm must be a tips_gym ForwardDynamicsModel or EnsembleDynamicsModel, got "
+            f"{type(fdm).__name__}"
+        )
+    if members_of(fdm) != members:
+        raise ValueError(
+            f"the given fdm has {members_of(fdm)} member(s) but fdm_members={members}; "
+            "pass fdm_members equal to the given model's"
+        )
+    got = (fdm.config["obs_dim"], fdm.config["action_dim"])
+    if got != (obs_dim, action_dim):
+        raise ValueError(
+            f"the given fdm takes observations of size {got[0]} and encoded actions of size "
+            f"{got[1]}; this env needs {obs_dim} and {action_dim}"
+        )
+
+
+def _flattener(space: spaces.Space[Any]) -> Callable[[Any], np.ndarray]:
+    if isinstance(space, spaces.Box):
+        return lambda obs: np.asarray(obs, dtype=np.float32).reshape(-1)
+    return lambda obs: np.asarray(spaces.flatten(space, obs), dtype=np.float32)
+
+
+def _coordinates(
+    obs_space: spaces.Space[Any], space: FeedbackSpace
+) -> Callable[[np.ndarray], np.ndarray]:
+    """``g`` on a batch of flat observations."""
+    if space.indices is not None:
+        columns = np.asarray(space.indices, dtype=np.intp)
+        return lambda flat: flat[:, columns].astype(np.float64)
+    return lambda flat: space(batch_unflatten(obs_space, flat))

@@ -1,0 +1,306 @@
+"""The teaching wrappers' base: one skeleton of episodes and steps for every method."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+
+from tips_gym.core.config import Config
+from tips_gym.core.protocol import Control, TipsInfo, check_feedback
+
+__all__ = ["EpisodeStats", "TeachingWrapper", "check_source"]
+
+_NAN = float("nan")
+
+
+class EpisodeStats:
+    """The counters of the episode in progress, which ``last_episode`` summarises.
+
+    Attributes:
+        steps: Steps taken.
+        reward: The sum of the env's rewards (``last_episode["return"]``).
+        feedback_steps: Steps whose action feedback (or a command) chose.
+        policy_loss: The sum of the policy's training losses.
+        policy_updates: The policy's gradient steps (the loss is averaged over them).
+
+    """
+
+    __slots__ = ("feedback_steps", "policy_loss", "policy_updates", "reward", "steps")
+
+    def __init__(self) -> None:
+        self.steps = 0
+        self.reward = 0.0
+        self.feedback_steps = 0
+        self.policy_loss = 0.0
+        self.policy_updates = 0
+
+
+class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
+    """What every teaching method shares: episodes, asking the source, ``info["tips"]``.
+
+    One step: refuse without an open episode; ask the source (:meth:`_ask`) and take its
+    control request; let the method choose the executed action and learn from the
+    feedback (:meth:`_act`); step the env; count; let the method record the transition
+    (:meth:`_observe`); a control request ``END_EPISODE`` or ``QUIT`` truncates the
+    episode (``QUIT`` also sets :attr:`quit_requested`); report ``info["tips"]``
+    (:class:`~tips_gym.core.protocol.TipsInfo`); close an ended episode. A reset closes
+    the open episode (when it had a step), runs :meth:`learn_model` until
+    :attr:`model_ready`, and starts the next one (:meth:`_begin`, the source's ``reset``).
+
+    A subclass checks its arguments, calls ``super().__init__`` and implements
+    :meth:`predict`, :meth:`state_dict` and :meth:`load_state_dict`, and those hooks it
+    needs: :meth:`_ask`, :meth:`_act`, :meth:`_observe`, :meth:`_begin`,
+    :meth:`_learn_after_episode`, :meth:`learn_model`, :meth:`_recorded`,
+    :meth:`_skipped`.
+
+    Args:
+        env: The env to teach on.
+        source: The feedback source (or demonstrator); its ``control()``, where it has
+            one, is asked once per step after the feedback.
+        feedback_names: One name per entry of ``h`` (``info["tips"]["feedback"]``).
+        settings: The method's checked configuration; ``config`` is its JSON form.
+
+    Attributes:
+        config: The settings as plain JSON values (run folders store them).
+        episodes: Finished episodes.
+        total_steps: Steps over all episodes.
+        last_episode: The summary of the last finished episode: ``episode``, ``return``,
+            ``steps``, ``feedback_steps``, ``feedback_rate``, ``policy_loss`` (mean; NaN
+            without updates), ``fdm_loss`` (NaN without an FDM), ``demonstrations``
+            (state–action pairs recorded so far), ``skipped_nonfinite``.
+        quit_requested: Whether the source asked to quit (``Control.QUIT``).
+        model_ready: Whether the preparation before teaching (:meth:`learn_model`) is done.
+
+    Example:
+        A method that, with feedback, executes ``h`` itself:
+
+        >>> import dataclasses
+        >>> import gymnasium as gym
+        >>> from tips_gym.core.config import Config
+        >>> from tips_gym.feedback import NoFeedback
+        >>> @dataclasses.dataclass(frozen=True)
+        ... class Settings(Config):
+        ...     pass
+        >>> class Echo(TeachingWrapper):
+        ...     def predict(self, obs):
+        ...         return 0
+        ...     def _act(self, tips, h):
+        ...         if h is not None and h.any():
+        ...             tips["action"], tips["substituted"] = int(h[0] > 0), True
+        >>> env = Echo(gym.make("CartPole-v1"), NoFeedback(1), ["push"], Settings())
+        >>> obs, info = env.reset(seed=0)
+        >>> obs, *_, info = env.step(env.predict(obs))
+        >>> info["tips"]["substituted"], env.total_steps, env.feedback_names
+        (False, 1, ('push',))
+
+    """
+
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        source: Any,
+        feedback_names: Sequence[str],
+        settings: Config,
+    ) -> None:
+        gym.Wrapper.__init__(self, env)
+        self._settings = settings
+        self.config: dict[str, Any] = settings.to_dict()
+        gym.utils.RecordConstructorArgs.__init__(self, **self.config)
+        self._source = source
+        self._control = getattr(source, "control", None)
+        self._names = tuple(feedback_names)
+        self._k = len(self._names)
+        self._zero = np.zeros(self._k, dtype=np.int8)
+        self.episodes = 0
+        self.total_steps = 0
+        self.last_episode: dict[str, Any] = {}
+        self.quit_requested = False
+        self.model_ready = True
+        self._episode_open = False
+        self._obs: Any = None
+        self._info: dict[str, Any] = {}
+        self._stats = EpisodeStats()
+
+    # ------------------------------------------------------------------ public
+    @property
+    def settings(self) -> Config:
+        """The typed configuration (frozen); :attr:`config` is its JSON form."""
+        return self._settings
+
+    @property
+    def feedback(self) -> Any:
+        """The feedback source (or demonstrator)."""
+        return self._source
+
+    @property
+    def feedback_names(self) -> tuple[str, ...]:
+        """One name per entry of ``h``, ``info["tips"]["feedback"]``."""
+        return self._names
+
+    def learn_model(self) -> None:
+        """Prepare for teaching (the first :meth:`reset` calls it); here, nothing."""
+
+    def predict(self, obs: Any) -> Any:
+        """The action the agent proposes for ``obs`` (numpy in, env action out)."""
+        raise NotImplementedError
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue teaching."""
+        raise NotImplementedError
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` saved."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Close the open episode, prepare when needed (:meth:`learn_model`), start one."""
+        if self._episode_open and self._stats.steps:
+            self._end_episode()
+        self._episode_open = False
+        if not self.model_ready:
+            self.learn_model()
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._obs, self._info = obs, info
+        self._stats = EpisodeStats()
+        self._begin(obs)
+        self._episode_open = True
+        reset = getattr(self._source, "reset", None)
+        if callable(reset):
+            reset(obs, info)
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Ask the source about ``action``, execute the method's choice, learn, report."""
+        if not self._episode_open:
+            raise RuntimeError("call reset() before step(), and after an episode ends")
+        h = self._ask(action)
+        control = self._control() if self._control is not None else Control.NONE
+        tips: TipsInfo = {
+            "feedback": self._zero.copy() if h is None else h,  # each info owns its array
+            "substituted": False,
+            "action": action,
+            "desired": None,
+            "control": control.value,
+            "disagreement": _NAN,
+        }
+        self._act(tips, h)
+        obs, reward, terminated, truncated, info = self.env.step(tips["action"])
+        if control is Control.END_EPISODE or control is Control.QUIT:
+            truncated = True
+            self.quit_requested = control is Control.QUIT
+        done = terminated or truncated
+        self.total_steps += 1
+        stats = self._stats
+        stats.steps += 1
+        stats.reward += float(reward)
+        stats.feedback_steps += tips["substituted"]
+        self._observe(obs, h, done)
+        info["tips"] = tips
+        self._obs, self._info = obs, info
+        if done:
+            self._end_episode()
+        return obs, reward, terminated, truncated, info
+
+    def close(self) -> None:
+        """Close the source (when it can be) and the env."""
+        close = getattr(self._source, "close", None)
+        if callable(close):
+            close()
+        super().close()
+
+    # ------------------------------------------------------------------ hooks
+    def _ask(self, action: Any) -> np.ndarray | None:
+        """The feedback ``h`` on this step (``None``: NaN or inf, skipped).
+
+        By default the source's answer about ``action``, checked
+        (:func:`~tips_gym.core.protocol.check_feedback`).
+        """
+        return check_feedback(self._source(self._obs, action, self._info), self._k)
+
+    def _act(self, tips: TipsInfo, h: np.ndarray | None) -> None:
+        """Choose the executed action and learn from ``h``, filling in ``tips``.
+
+        ``tips`` arrives with the agent's ``action`` and no substitution; a method that
+        substitutes sets ``action``, ``substituted`` (and ``desired``, ``disagreement``
+        where it has them). By default the agent's action is executed.
+        """
+
+    def _observe(self, obs: Any, h: np.ndarray | None, done: bool) -> None:
+        """After the env's step (counters updated): record the transition, learn.
+
+        ``done``: the episode ends with this step.
+        """
+
+    def _begin(self, obs: Any) -> None:
+        """An episode starts with ``obs`` (before the source's ``reset``)."""
+
+    def _learn_after_episode(self) -> float:
+        """Learn at an episode's end; returns the FDM's loss (NaN: none)."""
+        return _NAN
+
+    def _recorded(self) -> int:
+        """State–action pairs recorded so far (by default every step)."""
+        return self.total_steps
+
+    def _skipped(self) -> int:
+        """Steps not trained on for NaN or inf so far (by default none)."""
+        return 0
+
+    # ------------------------------------------------------------------ checkpoints
+    def _counters(self) -> dict[str, Any]:
+        """The counters a checkpoint keeps: ``episodes``, ``total_steps``, ``model_ready``."""
+        return {
+            "episodes": self.episodes,
+            "total_steps": self.total_steps,
+            "model_ready": self.model_ready,
+        }
+
+    def _restore_counters(self, counters: dict[str, Any]) -> None:
+        self.episodes = int(counters["episodes"])
+        self.total_steps = int(counters["total_steps"])
+        self.model_ready = bool(counters["model_ready"])
+
+    # ------------------------------------------------------------------ episodes
+    def _end_episode(self) -> None:
+        self._episode_open = False
+        fdm_loss = self._learn_after_episode()
+        stats = self._stats
+        self.last_episode = {
+            "episode": self.episodes,
+            "return": stats.reward,
+            "steps": stats.steps,
+            "feedback_steps": stats.feedback_steps,
+            "feedback_rate": stats.feedback_steps / max(stats.steps, 1),
+            "policy_loss": stats.policy_loss / stats.policy_updates
+            if stats.policy_updates
+            else _NAN,
+            "fdm_loss": fdm_loss,
+            "demonstrations": self._recorded(),
+            "skipped_nonfinite": self._skipped(),
+        }
+        self.episodes += 1
+
+
+def check_source(feedback: Any) -> None:
+    """Refuse what is not a :class:`~tips_gym.feedback.FeedbackSource`.
+
+    Raises:
+        TypeError: Naming the methods it lacks.
+
+    """
+    missing = [
+        name
+        for name in ("reset", "__call__", "close")
+        if not callable(getattr(feedback, name, None))
+    ]
+    if missing:
+        raise TypeError(
+            f"feedback must be a FeedbackSource with reset(obs, info), __call__(obs, action, "
+            f"info) and close(); {type(feedback).__name__} lacks {missing}"
+        )
