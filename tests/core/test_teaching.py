@@ -75,8 +75,9 @@ def test_nan_feedback_reports_zeros_and_is_not_acted_on() -> None:
     tips = wrapper.step(np.ones(2, np.float32))[4]["tips"]
     np.testing.assert_array_equal(tips["feedback"], [0, 0])
     assert tips["feedback"].dtype == np.int8 and not tips["substituted"]
-    with pytest.raises(ValueError, match="read-only"):
-        tips["feedback"][0] = 1  # shared between steps: not to be written
+    tips["feedback"][0] = 1  # each step's info owns its array: the next one is unchanged
+    following = wrapper.step(np.ones(2, np.float32))[4]["tips"]["feedback"]
+    np.testing.assert_array_equal(following, [0, 0])
 
 
 def test_the_settings_are_the_configurations_json() -> None:
