@@ -5,6 +5,8 @@ from __future__ import annotations
 import ctypes.util
 import os
 import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -43,6 +45,28 @@ def taught_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return runs.teach(
         "CartPole-v1", episodes=TAUGHT_EPISODES, seed=TAUGHT_SEED, out=out, quiet=True
     )
+
+
+#: Renders one frame of an empty MuJoCo model with this environment's MUJOCO_GL.
+_GL_PROBE = (
+    "import mujoco; model = mujoco.MjModel.from_xml_string('<mujoco/>'); "
+    "renderer = mujoco.Renderer(model, 8, 8); renderer.render(); renderer.close()"
+)
+
+
+@pytest.fixture(scope="session")
+def offscreen_gl() -> None:
+    """Skip unless MuJoCo can render offscreen here (probed once, in a subprocess)."""
+    probe = subprocess.run(
+        [sys.executable, "-c", _GL_PROBE], capture_output=True, text=True, timeout=120
+    )
+    if probe.returncode != 0:
+        last = (probe.stderr.strip().splitlines() or ["no output"])[-1]
+        pytest.skip(
+            "MuJoCo cannot render offscreen on this machine "
+            f"(MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}: {last}); install Debian's "
+            "libosmesa6 and libgl1 (MUJOCO_GL=osmesa), as .ci/run does"
+        )
 
 
 # Docstring examples run as tests too (`--doctest-modules`, with `tips_gym` in testpaths:

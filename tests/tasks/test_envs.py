@@ -45,7 +45,7 @@ def _random_action(env: Any, rng: np.random.Generator) -> np.ndarray:
     return rng.uniform(space.low, space.high).astype(np.float32)
 
 
-def test_check_env_passes(env: Any) -> None:
+def test_check_env_passes(env: Any, offscreen_gl: None) -> None:
     from gymnasium.utils.env_checker import check_env
 
     check_env(env.unwrapped, skip_render_check=False)
@@ -72,7 +72,7 @@ def test_observations_finite_and_inside_space_for_a_whole_episode(env: Any) -> N
     assert truncated and steps == env.unwrapped.task.horizon
 
 
-def test_frames_have_the_declared_size(env: Any) -> None:
+def test_frames_have_the_declared_size(env: Any, offscreen_gl: None) -> None:
     env.reset(seed=0)
     env.step(env.action_space.sample())
     frame = env.render()

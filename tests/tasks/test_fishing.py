@@ -92,7 +92,7 @@ def test_start_geometry_follows_the_issue(env: IiwaFishingEnv) -> None:
         assert obs[5] - fishing.BALL_RADIUS > fishing.CUP_RIM  # the ball hangs above the rim
 
 
-def test_render_returns_frames_of_the_declared_size() -> None:
+def test_render_returns_frames_of_the_declared_size(offscreen_gl: None) -> None:
     made = gym.make(ENV_ID, render_mode="rgb_array", width=96, height=64)
     try:
         made.reset(seed=0)
