@@ -47,8 +47,10 @@ def taught_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     )
 
 
-#: Renders one frame of an empty MuJoCo model with this environment's MUJOCO_GL.
+#: Renders one frame of an empty MuJoCo model with the backend that ``import tips_gym``
+#: leaves in MUJOCO_GL; refuses first, naming the packages, where no backend is installed.
 _GL_PROBE = (
+    "from tips_gym.tasks import rendering; rendering.require_offscreen(); "
     "import mujoco; model = mujoco.MjModel.from_xml_string('<mujoco/>'); "
     "renderer = mujoco.Renderer(model, 8, 8); renderer.render(); renderer.close()"
 )
@@ -62,10 +64,13 @@ def offscreen_gl() -> None:
     )
     if probe.returncode != 0:
         last = (probe.stderr.strip().splitlines() or ["no output"])[-1]
+        hint = "" if "libosmesa6" in last else (
+            "; install Debian's libosmesa6 (MUJOCO_GL=osmesa), or libegl1 with Mesa's "
+            "libegl-mesa0 (MUJOCO_GL=egl), as .ci/run does"
+        )
         pytest.skip(
             "MuJoCo cannot render offscreen on this machine "
-            f"(MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}: {last}); install Debian's "
-            "libosmesa6 and libgl1 (MUJOCO_GL=osmesa), as .ci/run does"
+            f"(MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}: {last}){hint}"
         )
 
 

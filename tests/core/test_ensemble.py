@@ -131,9 +131,9 @@ def test_wrapper_reports_disagreement_only_with_an_ensemble():
         obs, _ = wrapper.reset(seed=0)
         _, _, _, _, with_feedback = wrapper.step(np.zeros(2, np.float32))
         _, _, _, _, without = wrapper.step(np.zeros(2, np.float32))
-        assert math.isnan(without["tips"]["disagreement"])
+        assert without["tips"]["disagreement"] == 0.0
         value = with_feedback["tips"]["disagreement"]
-        assert math.isnan(value) if members == 1 else value > 0
+        assert value == 0.0 if members == 1 else value > 0
         assert isinstance(wrapper.fdm, EnsembleDynamicsModel) == (members > 1)
 
 

@@ -81,7 +81,7 @@ def test_cem_and_gradient_beat_uniform_at_equal_budget_on_a_known_model(name):
             chosen = select(fdm, obs, target)
             errors[label].append(np.linalg.norm(achieved(fdm, obs, chosen.action) - target))
             assert chosen.error == pytest.approx(errors[label][-1], abs=1e-5)
-            assert math.isnan(chosen.disagreement)
+            assert chosen.disagreement == 0.0
     assert np.mean(errors[name]) < 0.5 * np.mean(errors["uniform"])
 
 

@@ -56,7 +56,7 @@ def test_hooks_run_in_the_skeletons_order() -> None:
     _, _, _, _, info = wrapper.step(np.ones(2, np.float32))
     np.testing.assert_array_equal(info["tips"]["action"], [2.0, 0.0])
     assert info["tips"]["substituted"] and info["tips"]["desired"] is None
-    assert np.isnan(info["tips"]["disagreement"]) and info["tips"]["control"] == "none"
+    assert info["tips"]["disagreement"] == 0.0 and info["tips"]["control"] == "none"
     _, _, _, truncated, info = wrapper.step(np.ones(2, np.float32))
     assert truncated and not info["tips"]["substituted"]
     np.testing.assert_array_equal(info["tips"]["action"], [1.0, 1.0])  # the agent's

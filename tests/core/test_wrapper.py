@@ -500,4 +500,4 @@ def test_selection_defaults_are_the_papers():
     assert isinstance(wrapper.fdm, ForwardDynamicsModel)
     wrapper.reset(seed=0)
     _, _, _, _, info = wrapper.step(np.zeros(2, np.float32))
-    assert np.isnan(info["tips"]["disagreement"])  # one model: no disagreement
+    assert info["tips"]["disagreement"] == 0.0  # one model: no disagreement

@@ -41,8 +41,10 @@ class TipsInfo(TypedDict):
             otherwise.
         control: The source's control request of this step, a :class:`Control` value
             (``"none"`` without one).
-        disagreement: The FDM ensemble's disagreement on the chosen action; NaN without
-            a selection, or with a single model.
+        disagreement: The FDM ensemble's disagreement on the chosen action; ``0.0``
+            without a selection (a step without feedback, a method without an FDM) and
+            with a single model. Always finite, so that two infos of the same step
+            compare equal (Gymnasium's ``check_env`` compares them).
 
     Example:
         >>> import gymnasium as gym
@@ -102,14 +104,14 @@ class NoFeedback:
     def __init__(self, k: int) -> None:
         if not isinstance(k, int | np.integer) or k < 1:
             raise ValueError(f"k must be a positive int (the number of coordinates), got {k!r}")
-        self._zero = np.zeros(int(k), dtype=np.int8)
+        self._k = int(k)
 
     def reset(self, obs: Any, info: dict[str, Any]) -> None:
         """Nothing to prepare."""
 
     def __call__(self, obs: Any, action: Any, info: dict[str, Any]) -> np.ndarray:
-        """No feedback, ever."""
-        return self._zero
+        """No feedback, ever: zeros, a new array each step (each info owns its own)."""
+        return np.zeros(self._k, dtype=np.int8)
 
     def close(self) -> None:
         """Nothing to release."""

@@ -381,10 +381,43 @@ def check_fdm(fdm: Any, obs_dim: int, action_dim: int, members: int) -> None:
         )
 
 
+# The maps below are small classes, not closures, so that a wrapper pickles.
+
+
+class _Flatten:
+    """One observation to its flat float32 vector (Gymnasium's order for Dicts)."""
+
+    def __init__(self, space: spaces.Space[Any]) -> None:
+        self.space = space if not isinstance(space, spaces.Box) else None
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        if self.space is None:
+            return np.asarray(obs, dtype=np.float32).reshape(-1)
+        return np.asarray(spaces.flatten(self.space, obs), dtype=np.float32)
+
+
+class _Columns:
+    """``g`` of raw state dimensions on a batch of flat observations."""
+
+    def __init__(self, indices: Any) -> None:
+        self.columns = np.asarray(indices, dtype=np.intp)
+
+    def __call__(self, flat: np.ndarray) -> np.ndarray:
+        return flat[:, self.columns].astype(np.float64)
+
+
+class _Mapped:
+    """``g`` of a feedback space's own map on a batch of flat observations."""
+
+    def __init__(self, obs_space: spaces.Space[Any], space: FeedbackSpace) -> None:
+        self.obs_space, self.space = obs_space, space
+
+    def __call__(self, flat: np.ndarray) -> np.ndarray:
+        return self.space(batch_unflatten(self.obs_space, flat))
+
+
 def _flattener(space: spaces.Space[Any]) -> Callable[[Any], np.ndarray]:
-    if isinstance(space, spaces.Box):
-        return lambda obs: np.asarray(obs, dtype=np.float32).reshape(-1)
-    return lambda obs: np.asarray(spaces.flatten(space, obs), dtype=np.float32)
+    return _Flatten(space)
 
 
 def _coordinates(
@@ -392,6 +425,5 @@ def _coordinates(
 ) -> Callable[[np.ndarray], np.ndarray]:
     """``g`` on a batch of flat observations."""
     if space.indices is not None:
-        columns = np.asarray(space.indices, dtype=np.intp)
-        return lambda flat: flat[:, columns].astype(np.float64)
-    return lambda flat: space(batch_unflatten(obs_space, flat))
+        return _Columns(space.indices)
+    return _Mapped(obs_space, space)

@@ -71,15 +71,15 @@ class Selection(NamedTuple):
         error: ``‖ḡ(a_des) − g_des‖`` of the chosen action.
         spread: Per feedback coordinate, max − min of the predictions over the
             candidates scored first (uniform ones), to detect unrealisable feedback.
-        disagreement: The ensemble's disagreement on the chosen action (``NaN`` for
-            one model).
+        disagreement: The ensemble's disagreement on the chosen action (``0.0`` for
+            one model, which cannot disagree with itself).
 
     """
 
     action: np.ndarray
     error: float
     spread: np.ndarray
-    disagreement: float = math.nan
+    disagreement: float = 0.0
 
 
 def rollout(fdm: DynamicsModel, obs: torch.Tensor, encoded: torch.Tensor, horizon: int) -> Any:
@@ -162,7 +162,7 @@ class Objective:
         """
         error = np.linalg.norm(g.mean(axis=0) - desired, axis=1)
         if len(g) == 1:
-            objective, disagreement = error, np.full(len(error), math.nan)
+            objective, disagreement = error, np.zeros(len(error))
         else:
             disagreement = np.linalg.norm(g.std(axis=0), axis=1)
             objective = error + self.uncertainty_weight * disagreement
@@ -467,13 +467,8 @@ def torch_coordinates(
     torch tensor of shape ``(n, k)`` that carries gradients (torch operations only).
     """
     if space.indices is not None:
-        columns = torch.as_tensor(space.indices, dtype=torch.long)
-        return lambda flat: flat[:, columns.to(flat.device)]
-
-    def mapped(flat: torch.Tensor) -> torch.Tensor:
-        out: Any = space.fn(batch_unflatten(obs_space, flat))  # type: ignore[arg-type]
-        return out
-
+        return _TorchColumns(space.indices)
+    mapped = _TorchMapped(obs_space, space)
     probe = torch.zeros((1, spaces.flatdim(obs_space)), requires_grad=True)
     try:
         out = mapped(probe)
@@ -482,6 +477,27 @@ def torch_coordinates(
     if not isinstance(out, torch.Tensor) or out.shape != (1, space.k) or not out.requires_grad:
         return None
     return mapped
+
+
+class _TorchColumns:
+    """Raw state dimensions of a torch batch (a class, not a closure: it pickles)."""
+
+    def __init__(self, indices: Any) -> None:
+        self.columns = torch.as_tensor(indices, dtype=torch.long)
+
+    def __call__(self, flat: torch.Tensor) -> torch.Tensor:
+        return flat[:, self.columns.to(flat.device)]
+
+
+class _TorchMapped:
+    """A feedback space's own map on a torch batch of flat observations."""
+
+    def __init__(self, obs_space: spaces.Space[Any], space: FeedbackSpace) -> None:
+        self.obs_space, self.space = obs_space, space
+
+    def __call__(self, flat: torch.Tensor) -> torch.Tensor:
+        out: Any = self.space.fn(batch_unflatten(self.obs_space, flat))  # type: ignore[arg-type]
+        return out
 
 
 def make_selector(

@@ -8,9 +8,19 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-__all__ = ["FeedbackSpace", "batch_of_one", "batch_unflatten", "check_observation_space"]
+__all__ = [
+    "FeedbackSpace",
+    "IndexSelect",
+    "batch_of_one",
+    "batch_unflatten",
+    "check_observation_space",
+    "dict_layout",
+]
 
 FeedbackFn = Callable[[Any], np.ndarray]
+
+#: The key order of a Dict observation, nested: ``((key, sub-layout or None), ...)``.
+Layout = tuple[tuple[str, "Layout | None"], ...]
 
 
 class FeedbackSpace:
@@ -26,6 +36,14 @@ class FeedbackSpace:
         fn: The vectorised map from observations to feedback coordinates.
         indices: Set by :meth:`from_indices`; the flat observation indices, when the
             coordinates are raw state dimensions.
+
+    ``Dict`` observations: :meth:`from_indices` counts positions in Gymnasium's own
+    flattening (:func:`gymnasium.spaces.flatten`: the space's key order, which Gymnasium
+    sorts unless the space was built from an ``OrderedDict``), whether the wrapper calls
+    it on flattened observations or a teacher on a raw observation dict.
+
+    A space built from module-level functions (or :meth:`from_indices`) pickles, and so
+    does a wrapper that uses it; a ``lambda`` does not.
 
     Example:
         >>> import numpy as np
@@ -64,13 +82,30 @@ class FeedbackSpace:
 
     @classmethod
     def from_indices(
-        cls, indices: Sequence[int], names: Sequence[str] | None = None
+        cls,
+        indices: Sequence[int],
+        names: Sequence[str] | None = None,
+        *,
+        observation_space: spaces.Space[Any] | None = None,
     ) -> FeedbackSpace:
-        """Feedback on raw dimensions of a (flattened) ``Box`` observation.
+        """Feedback on raw dimensions of the flattened observation.
 
         Args:
-            indices: Positions in the flattened observation vector.
+            indices: Positions in the observation as :func:`gymnasium.spaces.flatten`
+                lays it out (``Dict``: the entries one after the other in the space's
+                key order, sorted by default; ``FetchPush-v4``'s 0-2 are
+                ``achieved_goal``).
             names: One name per index; defaults to ``("s3",)`` style names.
+            observation_space: The observation space, for a ``Dict`` whose keys are not
+                sorted (built from an ``OrderedDict`` or with ``sort_keys=False``); the
+                wrapper gives its env's when it checks the space.
+
+        Example:
+            >>> from gymnasium import spaces
+            >>> obs_space = spaces.Dict({"b": spaces.Box(0, 1, (2,)), "a": spaces.Box(0, 1, (1,))})
+            >>> space = FeedbackSpace.from_indices([0, 1])  # "a" comes first: sorted keys
+            >>> space({"b": np.array([[0.2, 0.3]]), "a": np.array([[0.1]])}).tolist()
+            [[0.1, 0.2]]
 
         """
         if isinstance(indices, int | np.integer):
@@ -87,11 +122,9 @@ class FeedbackSpace:
                 f"from_indices got {len(idx)} indices but {len(names)} names; "
                 "give one name per index"
             )
-        columns = np.asarray(idx, dtype=np.intp)
-
-        def select(obs: Any) -> np.ndarray:
-            return _flat_batch(obs)[:, columns]
-
+        select = IndexSelect(idx)
+        if observation_space is not None:
+            select.bind(observation_space)
         return cls(names, select, indices=idx)
 
     @property
@@ -112,6 +145,8 @@ class FeedbackSpace:
 
         """
         if self.indices is not None:
+            if isinstance(self.fn, IndexSelect):
+                self.fn.bind(observation_space)
             dim = spaces.flatdim(observation_space)
             bad = [i for i in self.indices if not -dim <= i < dim]
             if bad:
@@ -141,10 +176,63 @@ class FeedbackSpace:
         return f"FeedbackSpace(names={list(self.names)}, fn={self.fn!r})"
 
 
-def _flat_batch(obs: Any) -> np.ndarray:
-    """A batch of observations as rows of the flattened observation (Dicts in key order)."""
+class IndexSelect:
+    """Columns of a batch of flattened observations: :meth:`FeedbackSpace.from_indices`'s map.
+
+    A batch of ``Dict`` observations is flattened as :func:`gymnasium.spaces.flatten`
+    does: entries in the observation space's key order once :meth:`bind` has seen it,
+    sorted keys (Gymnasium's default order) before. A class, not a closure: it pickles.
+
+    Args:
+        indices: The positions in the flattened observation.
+
+    """
+
+    def __init__(self, indices: Sequence[int]) -> None:
+        self.columns = np.asarray(list(indices), dtype=np.intp)
+        self.layout: Layout | None = None
+
+    def bind(self, observation_space: spaces.Space[Any]) -> None:
+        """Take the key order of a ``Dict`` observation space.
+
+        Raises:
+            ValueError: When bound to a ``Dict`` of another key order before: the
+                same indices would name other entries.
+
+        """
+        layout = dict_layout(observation_space)
+        if layout is None:
+            return
+        if self.layout is not None and self.layout != layout:
+            raise ValueError(
+                f"this FeedbackSpace's indices were bound to a Dict observation laid out as "
+                f"{self.layout}, not {layout}; build one FeedbackSpace per observation layout"
+            )
+        self.layout = layout
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        """The selected columns of a batch, shape ``(n, len(indices))``."""
+        return _flat_batch(obs, self.layout)[:, self.columns]
+
+    def __repr__(self) -> str:
+        return f"IndexSelect({self.columns.tolist()})"
+
+
+def dict_layout(observation_space: spaces.Space[Any]) -> Layout | None:
+    """The (nested) key order of a ``Dict`` space; ``None`` for other spaces."""
+    if not isinstance(observation_space, spaces.Dict):
+        return None
+    return tuple((key, dict_layout(sub)) for key, sub in observation_space.spaces.items())
+
+
+def _flat_batch(obs: Any, layout: Layout | None = None) -> np.ndarray:
+    """A batch as rows of the flattened observation (Dicts in ``layout`` or sorted order)."""
     if isinstance(obs, Mapping):
-        return np.concatenate([_flat_batch(value) for value in obs.values()], axis=1)
+        order = layout if layout is not None else tuple((key, None) for key in sorted(obs))
+        missing = [key for key, _ in order if key not in obs]
+        if missing:
+            raise KeyError(f"the observation has no entries {missing}; it has {sorted(obs)}")
+        return np.concatenate([_flat_batch(obs[key], sub) for key, sub in order], axis=1)
     obs = np.asarray(obs)
     return obs.reshape(len(obs), -1)
 

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import dataclasses
+from collections.abc import Mapping, Sequence
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.envs.registration import EnvSpec
 
 from tips_gym.core.config import Config
-from tips_gym.core.protocol import Control, TipsInfo, check_feedback
+from tips_gym.core.protocol import Control, NoFeedback, TipsInfo, check_feedback
 
 __all__ = ["EpisodeStats", "TeachingWrapper", "check_source"]
 
@@ -62,6 +64,11 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
             one, is asked once per step after the feedback.
         feedback_names: One name per entry of ``h`` (``info["tips"]["feedback"]``).
         settings: The method's checked configuration; ``config`` is its JSON form.
+        remake: The constructor's arguments that are objects, not settings (the source,
+            the feedback space), by parameter name; they replace :attr:`config`'s
+            entries of the same name. With :attr:`config` they make the
+            wrapper's :attr:`spec`, so that ``gym.make(wrapper.spec)`` builds the same
+            wrapper on a new env, sharing these objects.
 
     Attributes:
         config: The settings as plain JSON values (run folders store them).
@@ -104,11 +111,16 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         source: Any,
         feedback_names: Sequence[str],
         settings: Config,
+        *,
+        remake: Mapping[str, Any] | None = None,
     ) -> None:
         gym.Wrapper.__init__(self, env)
         self._settings = settings
         self.config: dict[str, Any] = settings.to_dict()
-        gym.utils.RecordConstructorArgs.__init__(self, **self.config)
+        # Not deep-copied: the spec shares the source and space (a teacher holds its env).
+        gym.utils.RecordConstructorArgs.__init__(
+            self, _disable_deepcopy=True, **{**self.config, **(remake or {})}
+        )
         self._source = source
         self._control = getattr(source, "control", None)
         self._names = tuple(feedback_names)
@@ -139,6 +151,24 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
     def feedback_names(self) -> tuple[str, ...]:
         """One name per entry of ``h``, ``info["tips"]["feedback"]``."""
         return self._names
+
+    @property
+    def spec(self) -> EnvSpec | None:
+        """The env's spec with this wrapper added: ``gym.make(wrapper.spec)`` re-makes it.
+
+        The re-made wrapper has the same settings on a new env and shares the feedback
+        source and space objects (a source that watches its own env, such as a
+        simulated teacher with look-ahead, keeps watching the old one: build such a
+        wrapper anew, e.g. with :func:`tips_gym.presets.make_wrapper`). With any source
+        but :class:`~tips_gym.core.protocol.NoFeedback` the spec is ``nondeterministic``:
+        the source's answers, and the models learning from them, change what a step
+        executes, so a seeded reset does not repeat a step.
+        """
+        spec = super().spec
+        if spec is None or spec.nondeterministic or isinstance(self._source, NoFeedback):
+            return spec
+        self._cached_spec = dataclasses.replace(spec, nondeterministic=True)
+        return self._cached_spec
 
     def learn_model(self) -> None:
         """Prepare for teaching (the first :meth:`reset` calls it); here, nothing."""
@@ -187,7 +217,7 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
             "action": action,
             "desired": None,
             "control": control.value,
-            "disagreement": _NAN,
+            "disagreement": 0.0,
         }
         self._act(tips, h)
         obs, reward, terminated, truncated, info = self.env.step(tips["action"])

@@ -191,7 +191,9 @@ class TIPSWrapper(TeachingWrapper):
             gradient_steps=gradient_steps,
             gradient_step_size=gradient_step_size,
         )
-        super().__init__(env, feedback, space.names, settings)
+        super().__init__(
+            env, feedback, space.names, settings, remake=_remake(feedback, space, candidate_bounds, progress)
+        )
         self._space = space
         self._error = error
         self._codec = codec
@@ -501,6 +503,11 @@ def check_arguments(
     space.validate(env.observation_space, env.observation_space.sample())
     codec = make_codec(env.action_space, candidate_bounds)
     return codec, resolve_error_constant(error_constant, space.names)
+
+
+def _remake(feedback: Any, space: FeedbackSpace, bounds: Bounds, progress: bool) -> dict[str, Any]:
+    """The constructor's arguments that the spec records besides the configuration."""
+    return {"feedback": feedback, "space": space, "candidate_bounds": bounds, "progress": progress}
 
 
 def resolved_bounds(codec: ActionCodec) -> list[list[float]] | None:

@@ -4,19 +4,27 @@
 ``gym.make("TIPS/IiwaFishing-v0")`` works afterwards; so does
 ``gym.make("tips_gym:TIPS/IiwaFishing-v0")`` without the import. Simulators and a
 preset's module are imported only when an env is made or the preset is looked up.
+Before any of them, :func:`tips_gym.tasks.rendering.configure` chooses MuJoCo's OpenGL
+backend on a machine without a display.
 """
 
 from __future__ import annotations
 
-from gymnasium.envs import registration as gym_registration
+from tips_gym.tasks import rendering
 
-from tips_gym.tasks import registry as presets
+rendering.configure()  # before anything imports MuJoCo: it reads MUJOCO_GL once
 
-#: (id, entry point, max_episode_steps) of the envs this package defines.
+from gymnasium.envs import registration as gym_registration  # noqa: E402
+
+from tips_gym.tasks import registry as presets  # noqa: E402
+
+#: (id, entry point, max_episode_steps) of the envs this package defines. The robot
+#: tasks' steps are their default horizons at 10 Hz (fishing 30 s, laser drawing 5 s,
+#: reach 10 s); a ``gym.make(..., horizon=n)`` needs ``max_episode_steps=n`` as well.
 _ENVS = [
-    ("TIPS/IiwaFishing-v0", "tips_gym.tasks.fishing:IiwaFishingEnv", None),
-    ("TIPS/IiwaLaserDrawing-v0", "tips_gym.tasks.laser_drawing:IiwaLaserDrawingEnv", None),
-    ("TIPS/IiwaReach-v0", "tips_gym.tasks.reach:IiwaReachEnv", None),
+    ("TIPS/IiwaFishing-v0", "tips_gym.tasks.fishing:IiwaFishingEnv", 300),
+    ("TIPS/IiwaLaserDrawing-v0", "tips_gym.tasks.laser_drawing:IiwaLaserDrawingEnv", 50),
+    ("TIPS/IiwaReach-v0", "tips_gym.tasks.reach:IiwaReachEnv", 100),
     ("TIPS/ReacherFixedTarget-v0", "tips_gym.tasks.reacher:ReacherFixedTargetEnv", 50),
 ]
 

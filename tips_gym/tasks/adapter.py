@@ -27,7 +27,8 @@ The horizon (``task.horizon`` steps) is reported as ``truncated``. ``reset(seed=
 hands ``self.np_random`` to the task as its ``rng``, so every random draw at reset comes
 from the Gymnasium env's generator. Frames (``render_mode="rgb_array"``) are rendered
 offscreen with ``mujoco.Renderer`` on the task's raw ``MjModel``/``MjData``
-(``sim.model._model``, ``sim.data._data``); headless machines need ``MUJOCO_GL=osmesa``.
+(``sim.model._model``, ``sim.data._data``) through the OpenGL backend that
+:mod:`tips_gym.tasks.rendering` chose (headless: EGL or OSMesa).
 
 :meth:`RobosuiteEnv.lookahead` returns the observation one step ahead and restores the
 env: MuJoCo's integration state (``mj_getState``/``mj_setState``; MuJoCo 3.3's Python
@@ -43,6 +44,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
+
+from tips_gym.tasks import rendering
 
 __all__ = ["RobosuiteEnv", "lookahead_of"]
 
@@ -153,7 +156,9 @@ class RobosuiteEnv(gym.Env[np.ndarray, np.ndarray]):
         """Render an RGB frame now, whatever the render mode."""
         if self._renderer is None or self._renderer.model is not self.model:
             self._close_renderer()
+            rendering.require_offscreen()
             self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+            rendering.track(self, "_close_renderer")
             # Shadows, reflections and the skybox cost more than half of a frame in
             # OSMesa's software rasteriser; a teaching window at 10 Hz needs the time.
             for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX"):

@@ -23,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from tips_gym.core.spaces import FeedbackSpace
+from tips_gym.tasks import rendering
 from tips_gym.tasks.registry import Preset
 
 __all__ = ["ENV_ID", "FetchLookahead", "FetchReachExpert", "preset", "space"]
@@ -134,11 +135,17 @@ class _FetchReachPreset(Preset):
     """The preset; its env maker registers Gymnasium-Robotics' ids first."""
 
     def make_env(self, render_mode: str | None = None, **env_kwargs: Any) -> gym.Env[Any, Any]:
-        """``gym.make("FetchReach-v4")`` after ``gym.register_envs(gymnasium_robotics)``."""
+        """``gym.make("FetchReach-v4")`` after ``gym.register_envs(gymnasium_robotics)``.
+
+        Without a display the env does not offer ``render_mode="human"`` (its GLFW
+        window would abort the interpreter).
+        """
         import gymnasium_robotics
 
         gym.register_envs(gymnasium_robotics)
-        return super().make_env(render_mode, **env_kwargs)
+        env = super().make_env(render_mode, **env_kwargs)
+        rendering.offscreen_modes_only(env.unwrapped)
+        return env
 
 
 def preset() -> Preset:

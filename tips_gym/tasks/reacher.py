@@ -19,6 +19,7 @@ import numpy as np
 from gymnasium.envs.mujoco.reacher_v5 import ReacherEnv
 
 from tips_gym.core.spaces import FeedbackSpace
+from tips_gym.tasks import rendering
 from tips_gym.tasks.experts import ReacherExpert
 from tips_gym.tasks.registry import Preset
 from tips_gym.tasks.table1 import TABLE_1_CONTINUOUS
@@ -33,6 +34,11 @@ TARGET = np.array([0.1, 0.1])
 class ReacherFixedTargetEnv(ReacherEnv):
     """Reacher-v5 whose target is always at :data:`TARGET`.
 
+    Without a display its ``metadata["render_modes"]`` leaves out ``"human"`` (a window),
+    and ``render()`` raises :class:`~tips_gym.tasks.rendering.RenderingUnavailableError`
+    where no window or no offscreen OpenGL library is available, instead of MuJoCo's
+    GLFW abort; ``close()`` frees its renderers at once.
+
     Example:
         >>> import gymnasium as gym
         >>> import tips_gym
@@ -42,6 +48,27 @@ class ReacherFixedTargetEnv(ReacherEnv):
         [0.1, 0.1]
 
     """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        rendering.offscreen_modes_only(self)
+
+    def render(self) -> Any:
+        """A frame as Reacher-v5 renders it, after checking that it can be rendered here."""
+        if self.render_mode == "human":
+            rendering.require_display()
+        elif self.render_mode is not None:
+            rendering.require_offscreen()
+        frame = super().render()
+        rendering.track(self, "close")  # after the first frame made the backend's context
+        return frame
+
+    def close(self) -> None:
+        """Free the renderers now, while OpenGL's modules can still free their contexts."""
+        super().close()
+        renderer = self.mujoco_renderer
+        renderer._viewers.clear()  # the contexts go with the last reference, right now
+        renderer.viewer = None
 
     def reset_model(self) -> np.ndarray:
         """Randomise the arm as Reacher-v5 does; put the target at :data:`TARGET`."""
