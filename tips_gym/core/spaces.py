@@ -15,6 +15,7 @@ __all__ = [
     "batch_unflatten",
     "check_observation_space",
     "dict_layout",
+    "MAX_OBSERVATION_SIZE",
 ]
 
 FeedbackFn = Callable[[Any], np.ndarray]
@@ -266,9 +267,41 @@ def batch_unflatten(observation_space: spaces.Space[Any], flat: np.ndarray) -> A
     )
 
 
+#: The most entries a flattened observation may have: the models are small MLPs over a
+#: low-dimensional state, and the experience buffer holds 2 x capacity x entries floats.
+MAX_OBSERVATION_SIZE = 4096
+
+
+def _check_size(observation_space: spaces.Space[Any]) -> None:
+    size = spaces.flatdim(observation_space)
+    if size > MAX_OBSERVATION_SIZE:
+        raise ValueError(
+            f"observation space {observation_space} has {size} entries; TIPS models a "
+            f"low-dimensional state of at most {MAX_OBSERVATION_SIZE} entries (its "
+            "experience buffer would hold twice experience_capacity times that many floats)"
+        )
+
+
 def check_observation_space(observation_space: spaces.Space[Any]) -> None:
-    """Raise a clear error for observation spaces the wrapper cannot model."""
+    """Raise a clear error for observation spaces the wrapper cannot model.
+
+    Accepted are ``Box`` and ``Dict`` (of ``Box``) spaces of a low-dimensional state: at
+    most :data:`MAX_OBSERVATION_SIZE` entries, and no images (``uint8`` arrays of 2 or 3
+    dimensions, e.g. from ``AddRenderObservation``).
+
+    Raises:
+        TypeError: Another kind of space.
+        ValueError: An image, or more entries than :data:`MAX_OBSERVATION_SIZE`.
+
+    """
     if isinstance(observation_space, spaces.Box):
+        if observation_space.dtype == np.uint8 and len(observation_space.shape) in (2, 3):
+            raise ValueError(
+                f"observation space {observation_space} holds images; TIPS models a "
+                "low-dimensional state (positions, velocities): give the wrapper the env's "
+                "state observations, not rendered frames"
+            )
+        _check_size(observation_space)
         return
     if isinstance(observation_space, spaces.Dict):
         for key, sub in observation_space.spaces.items():
@@ -278,6 +311,7 @@ def check_observation_space(observation_space: spaces.Space[Any]) -> None:
                     "Box entries (and nested Dicts of Box)"
                 )
             check_observation_space(sub)
+        _check_size(observation_space)
         return
     raise TypeError(
         f"observation space {observation_space} is not supported; accepted are Box and "

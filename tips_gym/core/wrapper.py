@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+import warnings
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +29,10 @@ from tips_gym.core.teaching import TeachingWrapper, check_source
 __all__ = [
     "TIPSModels",
     "TIPSWrapper",
+    "ActionClip",
+    "PredictInput",
     "check_arguments",
+    "check_device",
     "check_spaces",
     "rebuild",
     "resolved_bounds",
@@ -159,6 +163,7 @@ class TIPSWrapper(TeachingWrapper):
         gradient_step_size: float = 0.1,
     ) -> None:
         codec, error = check_arguments(env, feedback, space, error_constant, candidate_bounds)
+        check_device(device)
         settings = TIPSConfig(
             error_constant=error.tolist(),
             candidate_bounds=resolved_bounds(codec),
@@ -204,6 +209,8 @@ class TIPSWrapper(TeachingWrapper):
         self._imitator = self.models.imitator
         self.model_ready = fdm is not None
         self._raw = np.zeros(codec.raw_dim, dtype=np.float32)
+        self._clip = ActionClip(env.action_space)
+        self._input = PredictInput(env.observation_space)
 
     # ------------------------------------------------------------------ public
     @property
@@ -248,7 +255,8 @@ class TIPSWrapper(TeachingWrapper):
 
     def predict(self, obs: Any) -> Any:
         """The policy's action for one observation (numpy in, env action out)."""
-        return self._imitator.predict(self._realiser.flatten(obs))
+        last = self._obs if self._episode_open else None  # what an episode's step returned
+        return self._imitator.predict(self._realiser.flatten(self._input(obs, last)))
 
     def learn_model(self) -> None:
         """Run the model-learning phase now: random exploration into E, then FDM training.
@@ -280,6 +288,7 @@ class TIPSWrapper(TeachingWrapper):
             tips["desired"] = desired
             tips["disagreement"] = selection.disagreement
         else:
+            tips["action"] = self._clip(tips["action"])
             raw = self._codec.to_raw(tips["action"])
         self._raw = raw
 
@@ -508,6 +517,97 @@ def check_arguments(
 def _remake(feedback: Any, space: FeedbackSpace, bounds: Bounds, progress: bool) -> dict[str, Any]:
     """The constructor's arguments that the spec records besides the configuration."""
     return {"feedback": feedback, "space": space, "candidate_bounds": bounds, "progress": progress}
+
+
+def check_device(device: Any) -> None:
+    """Refuse a CUDA device that this torch cannot use, saying why.
+
+    Raises:
+        ValueError: ``device`` names CUDA, but CUDA is not available (a CPU-only torch
+            build, or no GPU).
+
+    """
+    try:
+        kind = torch.device(device).type
+    except (TypeError, RuntimeError):
+        return  # the configuration's rule names what a device is
+    if kind == "cuda" and not torch.cuda.is_available():
+        build = "a CPU-only build" if torch.version.cuda is None else "no GPU found"
+        raise ValueError(
+            f"device={str(device)!r} needs CUDA, but CUDA is not available to this torch "
+            f"({torch.__version__}: {build}); use device='cpu'"
+        )
+
+
+class ActionClip:
+    """The agent's action as executed: a ``Box`` action clipped into the action space.
+
+    The action passed to ``step`` (when no feedback replaces it) is clipped to the
+    ``Box``'s bounds before it is executed, stored and reported in
+    ``info["tips"]["action"]``, as Stable-Baselines3 clips its policies' actions.
+    Other action spaces pass unchanged.
+    """
+
+    def __init__(self, action_space: spaces.Space[Any]) -> None:
+        box = isinstance(action_space, spaces.Box)
+        self.low = action_space.low if box else None
+        self.high = action_space.high if box else None
+        self.shape = action_space.shape if box else None
+        self.dtype = action_space.dtype if box else None
+
+    def __call__(self, action: Any) -> Any:
+        """``action`` clipped into the Box (a new array), or unchanged."""
+        if self.low is None:
+            return action
+        arr = np.asarray(action, dtype=self.dtype).reshape(self.shape)
+        return np.clip(arr, self.low, self.high)
+
+
+class PredictInput:
+    """What ``predict`` accepts: the observation ``step``/``reset`` returned, or it flattened.
+
+    A flat vector (from ``FlattenObservation`` outside the wrapper) is taken back to the
+    observation space's form. An observation of another shape is refused. During an
+    episode, an observation whose values differ from the last one the wrapper returned
+    gets one warning: an observation wrapper outside TIPSWrapper (``NormalizeObservation``)
+    hands ``predict`` values the policy was not trained on. (Between episodes, e.g. on a
+    separate evaluation env, any observation of the right shape is taken silently.)
+    """
+
+    def __init__(self, observation_space: spaces.Space[Any]) -> None:
+        self.space = observation_space
+        self.size = spaces.flatdim(observation_space)
+        self.shape = observation_space.shape if isinstance(observation_space, spaces.Box) else None
+        self.warned = False
+
+    def __call__(self, obs: Any, last: Any) -> Any:
+        """``obs`` in the observation space's form (refused or warned about, see above)."""
+        if obs is last or isinstance(obs, Mapping):
+            return obs
+        arr = np.asarray(obs)
+        if arr.shape != self.shape:
+            if arr.shape != (self.size,):
+                raise ValueError(
+                    f"predict() got an observation of shape {arr.shape}; this wrapper's "
+                    f"observations are {self.space} (or flattened, shape ({self.size},))"
+                )
+            arr = spaces.unflatten(self.space, arr)
+        if last is not None and not self.warned and not _same(self.space, arr, last):
+            self.warned = True
+            warnings.warn(
+                "TIPSWrapper.predict() got an observation other than the one its last step "
+                "or reset returned. A wrapper outside TIPSWrapper that changes observations "
+                "(e.g. NormalizeObservation) hands predict values the policy was not trained "
+                "on: put such wrappers inside, TIPSWrapper(NormalizeObservation(env), ...)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        return arr
+
+
+def _same(space: spaces.Space[Any], obs: Any, last: Any) -> bool:
+    flat = np.asarray(spaces.flatten(space, obs), dtype=np.float32)
+    return bool(np.array_equal(flat, np.asarray(spaces.flatten(space, last), dtype=np.float32)))
 
 
 def resolved_bounds(codec: ActionCodec) -> list[list[float]] | None:
