@@ -103,16 +103,17 @@ def choose_backend(
     environ: MutableMapping[str, str],
     *,
     display: Callable[[], bool],
-    egl: Callable[[], bool] = egl_available,
-    osmesa: Callable[[], bool] = osmesa_available,
+    egl: Callable[[], bool] | None = None,
+    osmesa: Callable[[], bool] | None = None,
 ) -> str | None:
     """The ``MUJOCO_GL`` to set: ``None`` to leave it as it is (set, a display, or none).
 
     Args:
         environ: The environment variables (``MUJOCO_GL`` set there is kept).
         display: Whether a window can open (then MuJoCo's own default, GLFW, works).
-        egl: Whether the EGL backend can render (probed only when needed).
-        osmesa: Whether the OSMesa backend can.
+        egl: Whether the EGL backend can render (probed only when needed; default
+            :func:`egl_available`).
+        osmesa: Whether the OSMesa backend can (default :func:`osmesa_available`).
 
     Example:
         >>> choose_backend({}, display=lambda: False, egl=lambda: False, osmesa=lambda: True)
@@ -123,9 +124,9 @@ def choose_backend(
     """
     if environ.get("MUJOCO_GL") or display():
         return None
-    if egl():
+    if (egl or egl_available)():
         return "egl"
-    if osmesa():
+    if (osmesa or osmesa_available)():
         return "osmesa"
     return None
 
