@@ -34,6 +34,7 @@ LAYERS = {
     "cli": 7,
     "": 8,  # the package's own __init__: the public facade
     "_deprecated": 8,  # the 0.1 module paths, aliases kept by the facade
+    "__main__": 8,  # python -m tips_gym: the command, above everything it runs
 }
 
 #: Parts whose functions may import tips_gym modules (lazily, for a fast start).

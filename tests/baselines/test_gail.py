@@ -175,3 +175,22 @@ def test_missing_stable_baselines3_is_a_clear_error(
 def test_gail_rejects_a_dataset_without_successes(cartpole_data: Any) -> None:
     with pytest.raises(ValueError, match="episodes: 6"):
         gail.train_gail(cartpole_data, "CartPole-v1", success_threshold=2.0, progress=False)
+
+
+def test_gail_writes_nothing_to_the_temp_folder_and_its_bar_has_a_total(
+    cartpole_data: Any,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """SB3's default logger makes an SB3-<date> folder in the temp folder at every learn."""
+    import tempfile
+
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
+    gail.train_gail(cartpole_data, "CartPole-v1", total_timesteps=1024, eval_episodes=0)
+    assert list(temp.iterdir()) == []
+    # stderr is not a terminal here: the bar's summary line, with its total
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert last.startswith("GAIL CartPole-v1: 100%") and "1024/1024" in last, last

@@ -202,8 +202,11 @@ def test_a_failing_job_is_recorded_and_the_others_finish(
     bad = rp.Job("tips", "CartPole-v1", 0, episodes=1, overrides={"no_such_setting": 1})
     good = rp.Job("dcoach", "CartPole-v1", 0, episodes=1, eval_episodes=1, final_eval_episodes=1)
     out = tmp_path / "study"
-    results = rp.reproduce([bad, good], out, workers=2, progress=False)
+    with pytest.raises(rp.JobsFailed, match="1 of 2 jobs failed") as raised:
+        rp.reproduce([bad, good], out, workers=2, progress=False)
+    results = raised.value.results
     assert [r["status"] for r in results] == ["failed", "ok"]
+    assert [r["name"] for r in raised.value.failed] == [bad.name]
     failed = result(out, bad)
     assert failed["error"] and "Traceback" in failed["traceback"]
     assert failed["final_normalised_return"] is None
@@ -215,7 +218,7 @@ def test_a_failing_job_is_recorded_and_the_others_finish(
     assert "1 job(s) failed" in captured.err
     # a rerun runs the failed job again, not the finished one
     stamp = (rp.job_folder(out, good) / "result.json").stat().st_mtime_ns
-    again = rp.reproduce([bad, good], out, workers=1, progress=False)
+    again = rp.reproduce([bad, good], out, workers=1, progress=False, check=False)
     assert [r["status"] for r in again] == ["failed", "ok"]
     assert (rp.job_folder(out, good) / "result.json").stat().st_mtime_ns == stamp
     assert result(out, bad)["finished"] >= failed["finished"]
@@ -401,3 +404,38 @@ def test_interrupted_jobs_leave_no_stale_outputs(tmp_path: Path) -> None:
     assert res["auc_20"] is None  # no policy-alone evaluation: no learning curve
     assert sorted(os.listdir(folder)) == ["job.json", "log.txt", "result.json", "run"]
     assert "episode   1/1" in (folder / "log.txt").read_text()
+
+
+def test_a_study_started_at_import_time_of_a_spawned_worker_is_refused(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A script without a main guard: its spawned workers import it and reach the study."""
+    import sys
+    import types
+
+    monkeypatch.setitem(sys.modules, "__main__", types.ModuleType("__mp_main__"))
+    with pytest.raises(RuntimeError, match='if __name__ == "__main__"'):
+        rp.reproduce([tiny_job()], "unused", progress=False)
+
+
+def test_a_script_without_a_main_guard_fails_with_a_nonzero_status(tmp_path: Path) -> None:
+    import subprocess
+
+    script = tmp_path / "study.py"
+    script.write_text(
+        "from tips_gym.study import reproduce as rp\n"
+        "job = rp.Job('dcoach', 'CartPole-v1', 0, episodes=1, final_eval_episodes=1)\n"
+        "rp.reproduce([job], 'study', workers=1, progress=False)\n"
+    )
+    root = Path(__file__).resolve().parents[2]
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]),
+    }
+    done = subprocess.run(
+        [sys.executable, str(script)], cwd=tmp_path, env=env, capture_output=True, text=True,
+        timeout=300,
+    )  # fmt: skip
+    assert done.returncode != 0
+    assert "JobsFailed: 1 of 1 jobs failed" in done.stderr
+    assert 'if __name__ == "__main__"' in done.stderr

@@ -25,13 +25,13 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 import numpy as np
 import torch
-from tqdm.auto import tqdm
 
 from tips_gym.core import atomic
 from tips_gym.core.actions import ActionCodec, make_codec
 from tips_gym.core.checkpoint import load_checkpoint, save_checkpoint
 from tips_gym.core.learners import PolicyLearner
 from tips_gym.core.models import Policy
+from tips_gym.core.progress import bar as progress_bar
 from tips_gym.data.demonstrations import load_demonstrations
 from tips_gym.tasks import registry as presets
 from tips_gym.tasks.evaluation import evaluate_policy
@@ -354,7 +354,9 @@ def train_bc(
     best_loss, best_state, since_best = math.inf, _copy_state(bc.policy), 0
     batch = int(table["batch_size"])
     with _csv_log(folder, TRAINING_FIELDS) as log:
-        bar = tqdm(range(1, max_epochs + 1), desc=f"BC {env_id}", disable=not progress)
+        bar = progress_bar(
+            range(1, max_epochs + 1), desc=f"BC {env_id}", unit="epoch", enabled=progress
+        )
         for epoch in bar:
             shuffled = train[rng.permutation(len(train))]
             train_loss = _train_epoch(bc.policy, learner, obs, targets, shuffled, batch)

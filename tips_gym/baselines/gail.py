@@ -49,7 +49,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 from torch import nn
-from tqdm.auto import tqdm
 
 from tips_gym.baselines.bc import (
     Demonstrations,
@@ -64,6 +63,7 @@ from tips_gym.core import atomic
 from tips_gym.core.actions import ActionCodec, make_codec
 from tips_gym.core.checkpoint import load_checkpoint, save_checkpoint
 from tips_gym.core.models import Normaliser, mlp
+from tips_gym.core.progress import bar as progress_bar
 from tips_gym.tasks import registry as presets
 
 if TYPE_CHECKING:
@@ -339,14 +339,14 @@ def _make_callback(
             self._bar: Any = None
 
         def _on_training_start(self) -> None:
-            self._bar = tqdm(total=total, desc=description, disable=not progress)
+            self._bar = progress_bar(total=total, desc=description, unit="step", enabled=progress)
 
         def _on_step(self) -> bool:
             for info in self.locals["infos"]:
                 if "episode" in info:
                     self._returns.append(float(info["episode"]["r"]))
-            if self._bar is not None:
-                self._bar.update(self.training_env.num_envs)
+            if self._bar is not None:  # PPO may run past the budget to finish a rollout
+                self._bar.update(min(self.training_env.num_envs, total - self._bar.n))
             return True
 
         def _on_rollout_end(self) -> None:
@@ -387,6 +387,7 @@ def build_gail(
     """
     sb3 = _require_sb3()
     from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.logger import Logger
 
     preset = presets.get(env_id)
     settings = GAIL_SETTINGS.get(env_id, _FALLBACK)
@@ -407,6 +408,9 @@ def build_gail(
         "MlpPolicy", venv, seed=seed, device="cpu", verbose=0, policy_kwargs=policy_kwargs,
         **settings["ppo"],
     )  # fmt: skip
+    # A logger with no outputs: SB3's own default makes an SB3-<date> folder in the
+    # system temp folder at every learn(); training.csv is this module's log.
+    model.set_logger(Logger(folder=None, output_formats=[]))
     return model, discriminator, trainer, {**settings, "reward": kind}
 
 

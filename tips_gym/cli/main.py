@@ -15,16 +15,23 @@ FEEDBACK = ("keyboard", "gamepad", "teacher")
 
 
 def _parser() -> argparse.ArgumentParser:
+    from tips_gym.core.version import __version__
     from tips_gym.methods import registry as methods
 
     parser = argparse.ArgumentParser(
         prog="tips-gym",
         description="Teach Gymnasium agents with corrective feedback in state space (TIPS).",
     )
+    parser.add_argument("--version", action="version", version=f"tips-gym {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     teach = sub.add_parser(
-        "teach", help="teach an env (keyboard, gamepad or simulated teacher); writes a run"
+        "teach",
+        help="teach an env (keyboard, gamepad or simulated teacher); writes a run",
+        description="Teach a policy on ENV_ID with the environment's preset, from a person at "
+        "the keyboard or gamepad in a window or from a simulated teacher. Writes a run folder "
+        "(config.json, metrics.csv, feedback.jsonl, checkpoint.pt after every episode, "
+        "learning_curve.png); --resume RUN continues one.",
     )
     teach.add_argument("env_id", nargs="?", help="a Gymnasium id with a preset, e.g. CartPole-v1")
     teach.add_argument(
@@ -88,15 +95,29 @@ def _parser() -> argparse.ArgumentParser:
     )
 
     replay = sub.add_parser(
-        "replay", help="re-teach a run headless from its feedback log and compare its metrics"
+        "replay",
+        help="re-teach a run headless from its feedback log and compare its metrics",
+        description="Teach the run in RUN again, headless, from its feedback log "
+        "(feedback.jsonl), with its environment, preset and seed, then compare every column "
+        "of metrics.csv but the wall time. Exit status 0 when all match, 1 when some differ.",
     )
-    replay.add_argument("run", metavar="RUN")
+    replay.add_argument("run", metavar="RUN", help="the run folder to replay")
     replay.add_argument("--out", help="the replay's run folder (default RUN-replay)")
     replay.add_argument("--quiet", action="store_true", help="no progress bars")
 
-    evaluate = sub.add_parser("evaluate", help="run a taught policy alone and report its return")
-    evaluate.add_argument("run", metavar="RUN_OR_CHECKPOINT")
-    evaluate.add_argument("--episodes", type=int, default=10)
+    evaluate = sub.add_parser(
+        "evaluate",
+        help="run a taught policy alone and report its return",
+        description="Run the learnt policy of a run (or of a checkpoint.pt) on its own: no "
+        "feedback, no learning, no change to the run. Prints the return (mean ± std) and the "
+        "normalised return with the task's return range.",
+    )
+    evaluate.add_argument(
+        "run", metavar="RUN_OR_CHECKPOINT", help="a run folder or the path of a checkpoint.pt"
+    )
+    evaluate.add_argument(
+        "--episodes", type=int, default=10, help="evaluation episodes (default 10)"
+    )
     evaluate.add_argument(
         "--seed",
         type=int,
@@ -105,9 +126,13 @@ def _parser() -> argparse.ArgumentParser:
     )
 
     export = sub.add_parser(
-        "export", help="write a run's recorded episodes (demonstrations/) as a Minari dataset"
+        "export",
+        help="write a run's recorded episodes (demonstrations/) as a Minari dataset",
+        description="Write the episodes a run recorded (RUN/demonstrations/) as the Minari "
+        "dataset NAME under --dir, with the env's spec and the task's return range, so that "
+        "minari.load_dataset and the BC and GAIL baselines read it.",
     )
-    export.add_argument("run", metavar="RUN")
+    export.add_argument("run", metavar="RUN", help="the run folder")
     export.add_argument(
         "--minari", required=True, metavar="NAME", help="dataset id: [namespace/]name-v<version>"
     )
@@ -123,12 +148,20 @@ def _parser() -> argparse.ArgumentParser:
     imitate = sub.add_parser(
         "imitate",
         help="train behavioural cloning or GAIL on a Minari dataset's successful episodes",
+        description="Train behavioural cloning (default) or GAIL on the episodes of a Minari "
+        "dataset whose normalised return reaches --success-threshold, evaluate the policy "
+        "alone and write DIR/result.json, the policy and the training log. GAIL needs the "
+        "extra 'baselines' (pip install 'tips_gym[baselines]').",
     )
     imitate.add_argument("dataset", metavar="DATASET", help="a Minari dataset id or folder")
     imitate.add_argument("--env", required=True, metavar="ENV_ID", help="the task (a preset)")
-    imitate.add_argument("--method", choices=("bc", "gail"), default="bc")
+    imitate.add_argument(
+        "--method", choices=("bc", "gail"), default="bc", help="the learner (default bc)"
+    )
     imitate.add_argument("--out", required=True, help="the output folder (must be new)")
-    imitate.add_argument("--seed", type=int, default=0)
+    imitate.add_argument(
+        "--seed", type=int, default=0, help="seed of training and evaluation (default 0)"
+    )
     imitate.add_argument(
         "--dir", default=None, help="datasets folder (default MINARI_DATASETS_PATH or ~/.minari)"
     )
@@ -141,10 +174,19 @@ def _parser() -> argparse.ArgumentParser:
     imitate.add_argument(
         "--timesteps", type=int, default=None, help="GAIL: PPO steps (default: per task)"
     )
-    imitate.add_argument("--eval-episodes", type=int, default=10)
+    imitate.add_argument(
+        "--eval-episodes", type=int, default=10, help="evaluation episodes (default 10)"
+    )
     imitate.add_argument("--quiet", action="store_true", help="no progress bars")
 
-    bench = sub.add_parser("bench", help="measure the wrapper's own time per step")
+    bench = sub.add_parser(
+        "bench",
+        help="measure the wrapper's own time per step",
+        description="Measure the time TIPSWrapper.step spends beyond the inner environment's "
+        "step, with and without feedback, for several numbers of action candidates; with "
+        "--selection the action selectors on a known model, with --envs the environments' "
+        "own step time. Prints a table and writes JSON.",
+    )
     bench.add_argument("--out", default="bench.json", help="JSON file (default bench.json)")
     bench.add_argument(
         "--steps", type=int, default=None, help="steps per configuration (default 2000)"
@@ -342,12 +384,9 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def _report_window(summary: dict[str, Any]) -> None:
-    print(
-        f"window: held {summary['held_fps']:.1f} fps (target {summary['target_fps']:g}, "
-        f"{summary['late_frames']} late of {summary['frames']} frames); key-to-action "
-        f"latency median {summary['latency_median_ms']:.1f} ms, max "
-        f"{summary['latency_max_ms']:.1f} ms over {summary['presses']} presses"
-    )
+    from tips_gym.runs.window import summary_line
+
+    print(summary_line(summary))
 
 
 def _replay(args: argparse.Namespace) -> int:

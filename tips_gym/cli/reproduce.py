@@ -100,6 +100,7 @@ def main(args: Any, argv: Sequence[str] | None = None) -> int:
                 progress=not args.quiet,
                 address=args.address,
                 command=shlex.join(["tips-gym", *(sys.argv[1:] if argv is None else argv)]),
+                check=False,  # the report below names the failed jobs; the status says 1
             )
         except ImportError as exc:
             print(f"tips-gym: error: {exc}", file=sys.stderr)

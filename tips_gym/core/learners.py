@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from tqdm.auto import tqdm
 
 from tips_gym.core.actions import ActionCodec
 from tips_gym.core.buffers import DemonstrationBuffer, ExperienceBatch, ExperienceBuffer
 from tips_gym.core.ensemble import DynamicsModel, EnsembleDynamicsModel, members_of
 from tips_gym.core.models import Policy
+from tips_gym.core.progress import bar as progress_bar
 
 __all__ = ["DynamicsLearner", "PolicyLearner"]
 
@@ -79,7 +79,9 @@ class DynamicsLearner:
     ) -> float:
         """``n_updates`` gradient steps; returns the mean loss of the last tenth of them."""
         losses = []
-        bar = tqdm(range(n_updates), desc=description, disable=not progress, leave=False)
+        bar = progress_bar(
+            range(n_updates), desc=description, unit="update", enabled=progress, leave=False
+        )
         members = members_of(self.fdm)
         for i in bar:
             loss = self._loss(buffer.sample(self.batch_size * members, rng), members)

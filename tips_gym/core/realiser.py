@@ -11,7 +11,6 @@ import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
-from tqdm.auto import trange
 
 from tips_gym.core.actions import ActionCodec
 from tips_gym.core.buffers import ExperienceBuffer
@@ -25,6 +24,7 @@ from tips_gym.core.ensemble import (
 from tips_gym.core.exploration import DisagreementExplorer
 from tips_gym.core.learners import DynamicsLearner
 from tips_gym.core.models import ForwardDynamicsModel
+from tips_gym.core.progress import bar as progress_bar
 from tips_gym.core.selection import Selection, make_selector, torch_coordinates, unrealisable
 from tips_gym.core.spaces import FeedbackSpace, batch_unflatten
 
@@ -207,10 +207,11 @@ class Realiser:
         obs, _ = env.reset(seed=cfg.seed + 1_000_003)
         flat = self.flatten(obs)
         explore = self._explorer()
-        for step in trange(
-            cfg.n_exploration_steps,
+        for step in progress_bar(
+            range(cfg.n_exploration_steps),
             desc="model learning: exploring",
-            disable=not self._progress,
+            unit="step",
+            enabled=self._progress,
             leave=False,
         ):
             action = explore(step, flat)

@@ -20,6 +20,7 @@ from tqdm.auto import tqdm
 from tips_gym import presets
 from tips_gym.core.atomic import write_json
 from tips_gym.core.checkpoint import load_checkpoint, save_checkpoint
+from tips_gym.core.progress import bar as progress_bar
 from tips_gym.core.protocol import FeedbackSource
 from tips_gym.core.version import __version__
 from tips_gym.data.demonstrations import FOLDER as DEMONSTRATIONS
@@ -303,6 +304,13 @@ def _loop(
     window: TeachingWindow | None = None,
 ) -> Path:
     """Teach episodes ``start .. config['episodes'] - 1``, checkpointing after each."""
+    if start >= config["episodes"]:
+        (echo or print)(
+            f"the run is complete: {run} has all its {config['episodes']} episodes; to teach "
+            f"more, give a larger total (`tips-gym teach --resume {run} --episodes N`)"
+        )
+        wrapper.close()
+        return run
     preset = presets.get(config["env_id"])
     metrics = MetricsFile(run / METRICS_FILE, keep=start)
     log = FeedbackLog(run / LOG, feedback_names(wrapper))
@@ -317,7 +325,7 @@ def _loop(
         recorder.recording = True  # after model learning: its random steps are no demonstrations
     if window is not None:
         window.run = run
-    bar = tqdm(range(start, total), desc="teaching", unit="episode", disable=quiet, initial=0)
+    bar = progress_bar(range(start, total), desc="teaching", unit="episode", enabled=not quiet)
     try:
         for episode in bar:
             t0 = time.perf_counter()

@@ -29,7 +29,7 @@ import numpy as np
 
 from tips_gym.core.protocol import Control
 
-__all__ = ["TRACE", "TeachingWindow", "WindowStats"]
+__all__ = ["TRACE", "TeachingWindow", "WindowStats", "summary_line"]
 
 TRACE = "session.jsonl"
 EVALUATIONS = "evaluations.csv"
@@ -53,16 +53,31 @@ class WindowStats:
     def summary(self, fps: float) -> dict[str, Any]:
         """Target and held frame rate, latency median and maximum, as plain numbers."""
         periods = np.asarray(self.periods[1:] or [math.nan])
-        latencies = np.asarray(self.latencies or [math.nan])
+        latencies = np.asarray(self.latencies, dtype=float)
+        pressed = latencies.size > 0  # no key pressed: no latency to report (None, not NaN)
         return {
             "target_fps": fps,
             "held_fps": float(1.0 / np.median(periods)),
             "frames": len(self.periods),
             "late_frames": int(np.sum(periods > 1.5 / fps)),
-            "latency_median_ms": float(1000 * np.median(latencies)),
-            "latency_max_ms": float(1000 * np.max(latencies)),
+            "latency_median_ms": float(1000 * np.median(latencies)) if pressed else None,
+            "latency_max_ms": float(1000 * np.max(latencies)) if pressed else None,
             "presses": len(self.latencies),
         }
+
+
+def summary_line(summary: dict[str, Any]) -> str:
+    """One sentence for a window's :meth:`WindowStats.summary`: frame rate and latency."""
+    line = (
+        f"window: held {summary['held_fps']:.1f} fps (target {summary['target_fps']:g}, "
+        f"{summary['late_frames']} late of {summary['frames']} frames); "
+    )
+    if summary["latency_median_ms"] is None:
+        return line + "no key was pressed, so no key-to-action latency was measured"
+    return line + (
+        f"key-to-action latency median {summary['latency_median_ms']:.1f} ms, max "
+        f"{summary['latency_max_ms']:.1f} ms over {summary['presses']} presses"
+    )
 
 
 class TeachingWindow:

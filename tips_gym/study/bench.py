@@ -22,10 +22,10 @@ import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
-from tqdm.auto import tqdm
 
 from tips_gym import presets
 from tips_gym.core import atomic
+from tips_gym.core.progress import bar as progress_bar
 from tips_gym.core.protocol import NoFeedback
 from tips_gym.core.spaces import FeedbackSpace
 from tips_gym.core.wrapper import TIPSWrapper
@@ -300,7 +300,7 @@ def run_benchmark(
         "notes": NOTES,
         "point_mass": [],
     }
-    with tqdm(total=len(configs) + 1, desc="bench", disable=not progress) as bar:
+    with progress_bar(total=len(configs) + 1, desc="bench", enabled=progress) as bar:
         for n, with_feedback in configs:
             bar.set_postfix_str(f"N_a={n} {'with' if with_feedback else 'without'} feedback")
             result["point_mass"].append(_measure(n, with_feedback, steps))

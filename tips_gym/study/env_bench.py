@@ -8,10 +8,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from tips_gym import presets
 from tips_gym.core.atomic import write_json
+from tips_gym.core.progress import bar as progress_bar
 
 __all__ = ["format_table", "time_env", "time_envs"]
 
@@ -60,7 +60,7 @@ def time_envs(
 ) -> list[dict[str, Any]]:
     """:func:`time_env` for each id; the records are also written to ``out`` as JSON."""
     records = []
-    for env_id in tqdm(env_ids, desc="env step time", disable=not progress):
+    for env_id in progress_bar(env_ids, desc="env step time", unit="env", enabled=progress):
         records.append(time_env(env_id, steps))
     if out is not None:
         write_json(Path(out), records)

@@ -345,23 +345,21 @@ def format_status(summary: list[dict[str, Any]]) -> str:
 # ------------------------------------------------------------------------------ figures
 
 
-def _pyplot() -> Any:
-    import matplotlib
+def _figure(figsize: tuple[float, float]) -> Any:
+    """A figure with its own canvas: no pyplot, so the user's backend stays as it is."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return Figure(figsize=figsize)
 
 
 def plot_final(summary: list[dict[str, Any]], path: Path) -> Path:
     """Grouped bars: normalised final return per method per task, mean ± s.e. over seeds."""
-    plt = _pyplot()
     final = _group(summary, "final_normalised_return")
     envs = list(dict.fromkeys(row["env_id"] for row in summary))
     methods = [m for m in rp.METHODS if any(row["method"] == m for row in summary)]
     width = 0.8 / max(len(methods), 1)
-    fig, ax = plt.subplots(figsize=(max(6.4, 2.2 * len(envs) + 1.5), 4.2))
+    fig = _figure((max(6.4, 2.2 * len(envs) + 1.5), 4.2))
+    ax = fig.subplots()
     labelled: set[str] = set()
     values = [m + (se or 0.0) for m, se, _ in final.values() if m is not None]
     values += [m - (se or 0.0) for m, se, _ in final.values() if m is not None]
@@ -391,20 +389,17 @@ def plot_final(summary: list[dict[str, Any]], path: Path) -> Path:
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     atomic.save_figure(fig, path, dpi=110)
-    plt.close(fig)
     return path
 
 
 def plot_curves(episodes: list[dict[str, Any]], summary: list[dict[str, Any]], path: Path) -> Path:
     """TIPS and D-COACH per teaching episode: policy-alone normalised return, feedback rate."""
-    plt = _pyplot()
     import numpy as np
     from matplotlib.ticker import MaxNLocator
 
     envs = list(dict.fromkeys(row["env_id"] for row in summary))
-    fig, axes = plt.subplots(
-        2, len(envs), figsize=(4.2 * len(envs), 5.6), sharex="col", squeeze=False
-    )
+    fig = _figure((4.2 * len(envs), 5.6))
+    axes = fig.subplots(2, len(envs), sharex="col", squeeze=False)
     for j, env_id in enumerate(envs):
         top, bottom = axes[0][j], axes[1][j]
         for i, method in enumerate(rp.LEARNERS):
@@ -439,7 +434,6 @@ def plot_curves(episodes: list[dict[str, Any]], summary: list[dict[str, Any]], p
     fig.suptitle("Learning curves (mean ± s.e. over seeds)")
     fig.tight_layout()
     atomic.save_figure(fig, path, dpi=110)
-    plt.close(fig)
     return path
 
 

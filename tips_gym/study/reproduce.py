@@ -40,6 +40,7 @@ from tips_gym import presets, runs
 from tips_gym.baselines.bc import train_bc
 from tips_gym.baselines.gail import train_gail
 from tips_gym.core import atomic
+from tips_gym.core.progress import bar as progress_bar
 from tips_gym.methods import registry as methods
 from tips_gym.runs import export_minari
 
@@ -50,6 +51,7 @@ __all__ = [
     "METHODS",
     "TEACHERS",
     "Job",
+    "JobsFailed",
     "load_plan",
     "machine",
     "parse_list",
@@ -458,6 +460,25 @@ def load_plan(out: str | os.PathLike[str]) -> list[Job]:
     return [Job.from_dict(j) for j in data["jobs"]]
 
 
+class JobsFailed(RuntimeError):
+    """Raised by :func:`reproduce` after a study in which some jobs failed.
+
+    Every job has run and every result is written; ``results`` holds them all (in plan
+    order) and ``failed`` the failed ones.
+    """
+
+    def __init__(self, results: list[dict[str, Any]], out: Path) -> None:
+        self.results = results
+        self.failed = [r for r in results if r["status"] == "failed"]
+        lines = [f"{r['name']}: {r['error']}" for r in self.failed[:5]]
+        more = len(self.failed) - len(lines)
+        super().__init__(
+            f"{len(self.failed)} of {len(results)} jobs failed in {out} (their result.json "
+            "has the traceback); rerun the same call to run them again:\n  "
+            + "\n  ".join(lines + ([f"... and {more} more"] if more else []))
+        )
+
+
 def reproduce(
     jobs: Sequence[Job],
     out: str | os.PathLike[str],
@@ -466,6 +487,7 @@ def reproduce(
     progress: bool = True,
     address: str | None = None,
     command: str | None = None,
+    check: bool = True,
 ) -> list[dict[str, Any]]:
     """Run ``jobs`` into the study folder ``out``; returns every job's result, in order.
 
@@ -482,8 +504,16 @@ def reproduce(
         address: With ``backend="ray"``: a running cluster to connect to (default: start
             a local Ray instance with ``num_cpus=workers``).
         command: The command line to record in ``study.json`` (default: ``sys.argv``).
+        check: Raise :class:`JobsFailed` at the end when a job failed (False: return
+            the results, failed ones included).
+
+    Raises:
+        JobsFailed: With ``check``, after every job ran, when one of them failed.
+        RuntimeError: When called while a spawned worker imports the calling script
+            (the call is not under ``if __name__ == "__main__":``).
 
     """
+    _refuse_in_spawned_import()
     jobs = list(jobs)
     if not jobs:
         raise ValueError("no jobs to run")
@@ -510,7 +540,9 @@ def reproduce(
     pending.sort(key=lambda j: -_COST.get((j.env_id, j.method), 10))  # long jobs first
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=len(jobs), initial=len(results), desc="jobs", unit="job", disable=not progress)
+    bar = progress_bar(
+        total=len(jobs), initial=len(results), desc="jobs", unit="job", enabled=progress
+    )
     if results and progress:
         tqdm.write(f"{len(results)} of {len(jobs)} jobs already finished in {out}; skipping them")
     started = time.perf_counter()
@@ -542,7 +574,21 @@ def reproduce(
         raise
     bar.close()
     _record_session(out, started, run_names, backend, workers, command, interrupted=False)
-    return [results[name] for name in names]
+    ordered = [results[name] for name in names]
+    if check and any(r["status"] == "failed" for r in ordered):
+        raise JobsFailed(ordered, out)
+    return ordered
+
+
+def _refuse_in_spawned_import() -> None:
+    """Fail clearly when a spawned worker, importing the main script, reaches the study."""
+    main = sys.modules.get("__main__")
+    if getattr(main, "__name__", None) == "__mp_main__":
+        raise RuntimeError(
+            "reproduce() was called while a worker process imported the main script: the "
+            "process backend starts its workers with 'spawn', which imports that script "
+            'again. Put the call under `if __name__ == "__main__":`'
+        )
 
 
 def _claim(out: Path, jobs: list[Job]) -> None:
@@ -665,13 +711,19 @@ def _run_processes(
                         finished(future.result())
                     except BrokenProcessPool as exc:
                         broken = True
-                        finished(_crashed(out, job, f"the worker process died ({exc})"))
+                        finished(_crashed(out, job, f"the worker process died ({exc}){_DIED_HINT}"))
                 if broken and not running:
                     break
         except KeyboardInterrupt:
             _terminate(pool)
             raise
         pool.shutdown(wait=True)
+
+
+_DIED_HINT = (
+    '; a script that starts the study must do so under `if __name__ == "__main__":`, '
+    "since each worker imports it"
+)
 
 
 def _terminate(pool: Any) -> None:

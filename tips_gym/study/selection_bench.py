@@ -198,15 +198,13 @@ def format_table(result: dict[str, Any]) -> str:
 
 def plot(result: dict[str, Any] | str | os.PathLike[str], path: str | os.PathLike[str]) -> Path:
     """Draw relative error and time per selection against action dimension into ``path``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: the user's backend stays as it is
 
     data: dict[str, Any] = (
         result if isinstance(result, dict) else json.loads(Path(result).read_text())
     )
-    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
+    fig = Figure(figsize=(10, 4))
+    left, right = fig.subplots(1, 2)
     labels = list(dict.fromkeys(row["selector"] for row in data["rows"]))
     for label in labels:
         rows = [r for r in data["rows"] if r["selector"] == label]
@@ -232,5 +230,4 @@ def plot(result: dict[str, Any] | str | os.PathLike[str], path: str | os.PathLik
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     save_figure(fig, path, dpi=110)
-    plt.close(fig)
     return path

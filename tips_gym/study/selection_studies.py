@@ -405,14 +405,12 @@ def plot_exploration(
     results: Sequence[dict[str, Any] | str | os.PathLike[str]], path: str | os.PathLike[str]
 ) -> Path:
     """Validation error against samples, one panel per task, mean over seeds (thin: each)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: the user's backend stays as it is
     from matplotlib.ticker import NullFormatter
 
     loaded = [r if isinstance(r, dict) else json.loads(Path(r).read_text()) for r in results]
-    fig, axes = plt.subplots(1, len(loaded), figsize=(5 * len(loaded), 4), squeeze=False)
+    fig = Figure(figsize=(5 * len(loaded), 4))
+    axes = fig.subplots(1, len(loaded), squeeze=False)
     for ax, result in zip(axes[0], loaded, strict=True):
         for strategy, colour in (("random", "tab:blue"), ("disagreement", "tab:orange")):
             rows = [r for r in result["rows"] if r["strategy"] == strategy]
@@ -436,7 +434,6 @@ def plot_exploration(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic.save_figure(fig, path, dpi=110)
-    plt.close(fig)
     return path
 
 
