@@ -68,6 +68,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Concepts: concepts.md
+  - Simulated teachers: teachers.md
   - Teaching with the keyboard: keyboard.md
   - Tasks:
       - iiwa fishing: tasks/fishing.md
