@@ -25,7 +25,7 @@ import gymnasium as gym
 import numpy as np
 
 from tips_gym.core.protocol import FeedbackSource
-from tips_gym.feedback.competence import Episode, obey
+from tips_gym.feedback.competence import Episode
 from tips_gym.feedback.fair import FairActionTeacher, FairStateTeacher, expert_intention
 from tips_gym.feedback.lookahead import SimulatorLookahead
 from tips_gym.feedback.teachers import NoiseModel
@@ -36,7 +36,6 @@ __all__ = [
     "FAIR_TASKS",
     "GOALS",
     "cartpole_model",
-    "competent",
     "fair_action_teacher",
     "fair_state_teacher",
     "lunar_lander_model",
@@ -168,55 +167,10 @@ def _lunar_lander_goal(episode: Episode) -> bool:
     return episode.reward >= 200.0  # Gymnasium's threshold for solving the lander
 
 
-#: Per task: whether an obeying agent's episode reached the goal (see :func:`competent`).
+#: Per task: whether an obeying agent's episode reached the goal
+#: (:func:`tips_gym.study.competence.competent`).
 GOALS: dict[str, Callable[[Episode], bool]] = {
     "CartPole-v1": _cartpole_goal,
     "TIPS/ReacherFixedTarget-v0": _reacher_goal,
     "LunarLanderContinuous-v3": _lunar_lander_goal,
 }
-
-
-def competent(
-    env_id: str,
-    kind: str,
-    noise: str | NoiseModel = "expert",
-    *,
-    episodes: int = 3,
-    seed: int = 0,
-) -> list[bool]:
-    """Whether an agent that only obeys the task's fair ``kind`` teacher reaches the goal.
-
-    ``kind`` is ``"state"`` (realised through the simulator's look-ahead, with the
-    preset's ``e`` and candidate bounds) or ``"action"`` (``a + e·h`` with D-COACH's
-    ``e``). One entry per episode, seeded ``seed, seed + 1, ...``.
-    """
-    _task(env_id)
-    if kind not in ("state", "action"):
-        raise ValueError(f"kind must be 'state' or 'action', got {kind!r}")
-    preset, env = get(env_id), gym.make(env_id)
-    try:
-        if kind == "state":
-            teacher = fair_state_teacher(env, env_id, noise, seed=seed)
-            runs = obey(
-                env,
-                teacher,
-                kind="state",
-                error_constant=preset.wrapper["error_constant"],
-                space=preset.space(),
-                candidate_bounds=preset.wrapper.get("candidate_bounds"),
-                episodes=episodes,
-                seed=seed,
-            )
-        else:
-            teacher = fair_action_teacher(env, env_id, noise, seed=seed)
-            runs = obey(
-                env,
-                teacher,
-                kind="action",
-                error_constant=preset.dcoach_error_constant,
-                episodes=episodes,
-                seed=seed,
-            )
-    finally:
-        env.close()
-    return [GOALS[env_id](run) for run in runs]

@@ -1,0 +1,90 @@
+"""Whether a simulated teacher is competent: an agent that only obeys it reaches the goal.
+
+:func:`competent` builds a task's teacher, oracle or fair, state or action space, runs
+:func:`~tips_gym.feedback.competence.obey` with the preset's error constants and says
+per episode whether the task's goal (:data:`~tips_gym.tasks.fair.GOALS`) was reached.
+A teacher that fails is not fit for a study.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+from tips_gym.feedback.competence import obey
+from tips_gym.feedback.teachers import NoiseModel
+from tips_gym.presets import get, make_action_teacher, make_teacher
+from tips_gym.tasks.fair import GOALS, fair_action_teacher, fair_state_teacher
+
+__all__ = ["KINDS", "TEACHERS", "competent"]
+
+KINDS = ("state", "action")
+TEACHERS = ("fair", "oracle")
+
+
+def _teacher(env: gym.Env[Any, Any], env_id: str, kind: str, teacher: str, noise: Any) -> Any:
+    builders = {
+        ("state", "fair"): fair_state_teacher,
+        ("action", "fair"): fair_action_teacher,
+        ("state", "oracle"): make_teacher,
+        ("action", "oracle"): make_action_teacher,
+    }
+    return builders[kind, teacher](env, env_id, noise, seed=0)
+
+
+def competent(
+    env_id: str,
+    kind: str,
+    teacher: str = "fair",
+    noise: str | NoiseModel = "expert",
+    *,
+    episodes: int = 3,
+    seed: int = 0,
+) -> list[bool]:
+    """Whether an agent that only obeys the task's ``teacher`` reaches the goal, per episode.
+
+    Args:
+        env_id: A task of :data:`~tips_gym.tasks.fair.GOALS`.
+        kind: ``"state"`` (realised through the simulator's look-ahead, with the preset's
+            ``e`` and candidate bounds) or ``"action"`` (``a + e·h`` with D-COACH's ``e``).
+        teacher: ``"fair"`` (:mod:`tips_gym.tasks.fair`) or ``"oracle"`` (the presets'
+            :func:`~tips_gym.presets.make_teacher` and
+            :func:`~tips_gym.presets.make_action_teacher`).
+        noise: The teacher's noise preset or model.
+        episodes: Episodes, seeded ``seed, seed + 1, ...``.
+        seed: The first episode's seed.
+
+    """
+    if env_id not in GOALS:
+        raise ValueError(f"no competence goal for {env_id!r}; accepted are {sorted(GOALS)}")
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    if teacher not in TEACHERS:
+        raise ValueError(f"teacher must be one of {TEACHERS}, got {teacher!r}")
+    preset, env = get(env_id), gym.make(env_id)
+    try:
+        source = _teacher(env, env_id, kind, teacher, noise)
+        if kind == "state":
+            runs = obey(
+                env,
+                source,
+                kind="state",
+                error_constant=preset.wrapper["error_constant"],
+                space=preset.space(),
+                candidate_bounds=preset.wrapper.get("candidate_bounds"),
+                episodes=episodes,
+                seed=seed,
+            )
+        else:
+            runs = obey(
+                env,
+                source,
+                kind="action",
+                error_constant=preset.dcoach_error_constant,
+                episodes=episodes,
+                seed=seed,
+            )
+    finally:
+        env.close()
+    return [GOALS[env_id](run) for run in runs]
