@@ -72,6 +72,7 @@ nav:
   - Tasks:
       - iiwa fishing: tasks/fishing.md
       - iiwa laser drawing: tasks/laser-drawing.md
+      - iiwa reach: tasks/reach.md
   - Selection, horizon and ensembles: selection.md
   - The paper's comparison:
       - Tele-operation and demonstrations: teleoperation.md

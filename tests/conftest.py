@@ -64,9 +64,13 @@ def offscreen_gl() -> None:
     )
     if probe.returncode != 0:
         last = (probe.stderr.strip().splitlines() or ["no output"])[-1]
-        hint = "" if "libosmesa6" in last else (
-            "; install Debian's libosmesa6 (MUJOCO_GL=osmesa), or libegl1 with Mesa's "
-            "libegl-mesa0 (MUJOCO_GL=egl), as .ci/run does"
+        hint = (
+            ""
+            if "libosmesa6" in last
+            else (
+                "; install Debian's libosmesa6 (MUJOCO_GL=osmesa), or libegl1 with Mesa's "
+                "libegl-mesa0 (MUJOCO_GL=egl), as .ci/run does"
+            )
         )
         pytest.skip(
             "MuJoCo cannot render offscreen on this machine "

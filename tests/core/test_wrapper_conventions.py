@@ -44,7 +44,7 @@ def test_a_huge_box_is_refused_before_any_buffer_is_allocated() -> None:
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA is available here")
 def test_cuda_without_cuda_says_that_cuda_is_not_available() -> None:
-    with pytest.raises(ValueError, match="CUDA is not available.*use device='cpu'"):
+    with pytest.raises(ValueError, match=r"CUDA is not available.*use device='cpu'"):
         _cartpole(device="cuda")
 
 
@@ -88,7 +88,9 @@ def test_an_inner_record_episode_statistics_counts_the_exploration_episodes_too(
 
 
 def test_flatten_observation_outside_a_dict_wrapper_then_predict_works() -> None:
-    obs_space = gym.spaces.Dict({"a": gym.spaces.Box(-1, 1, (2,)), "b": gym.spaces.Box(-1, 1, (1,))})
+    obs_space = gym.spaces.Dict(
+        {"a": gym.spaces.Box(-1, 1, (2,)), "b": gym.spaces.Box(-1, 1, (1,))}
+    )
 
     class DictEnv(gym.Env):
         observation_space = obs_space

@@ -67,7 +67,7 @@ def test_require_offscreen_names_the_packages_when_no_backend_is_installed(
 ) -> None:
     monkeypatch.setattr(rendering, "osmesa_available", lambda: False)
     monkeypatch.setattr(sys, "platform", "linux")
-    with pytest.raises(RenderingUnavailableError, match="libosmesa6.*libegl1"):
+    with pytest.raises(RenderingUnavailableError, match=r"libosmesa6.*libegl1"):
         rendering.require_offscreen({})
     with pytest.raises(RenderingUnavailableError, match="MUJOCO_GL=osmesa, but libOSMesa"):
         rendering.require_offscreen({"MUJOCO_GL": "osmesa"})
@@ -78,7 +78,7 @@ def test_require_display_refuses_a_window_without_a_display(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     monkeypatch.setattr(sys, "platform", "linux")
-    with pytest.raises(RenderingUnavailableError, match="no display.*rgb_array"):
+    with pytest.raises(RenderingUnavailableError, match=r"no display.*rgb_array"):
         rendering.require_display({})
     rendering.require_display({"WAYLAND_DISPLAY": "wayland-0"})
 

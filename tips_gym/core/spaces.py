@@ -9,13 +9,13 @@ import numpy as np
 from gymnasium import spaces
 
 __all__ = [
+    "MAX_OBSERVATION_SIZE",
     "FeedbackSpace",
     "IndexSelect",
     "batch_of_one",
     "batch_unflatten",
     "check_observation_space",
     "dict_layout",
-    "MAX_OBSERVATION_SIZE",
 ]
 
 FeedbackFn = Callable[[Any], np.ndarray]

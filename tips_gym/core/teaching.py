@@ -153,7 +153,7 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         return self._names
 
     @property
-    def spec(self) -> EnvSpec | None:
+    def spec(self) -> EnvSpec | None:  # type: ignore[override]  # Wrapper.spec is a property
         """The env's spec with this wrapper added: ``gym.make(wrapper.spec)`` re-makes it.
 
         The re-made wrapper has the same settings on a new env and shares the feedback

@@ -27,10 +27,10 @@ from tips_gym.core.spaces import FeedbackSpace, check_observation_space
 from tips_gym.core.teaching import TeachingWrapper, check_source
 
 __all__ = [
-    "TIPSModels",
-    "TIPSWrapper",
     "ActionClip",
     "PredictInput",
+    "TIPSModels",
+    "TIPSWrapper",
     "check_arguments",
     "check_device",
     "check_spaces",
@@ -197,7 +197,11 @@ class TIPSWrapper(TeachingWrapper):
             gradient_step_size=gradient_step_size,
         )
         super().__init__(
-            env, feedback, space.names, settings, remake=_remake(feedback, space, candidate_bounds, progress)
+            env,
+            feedback,
+            space.names,
+            settings,
+            remake=_remake(feedback, space, candidate_bounds, progress),
         )
         self._space = space
         self._error = error
@@ -549,18 +553,15 @@ class ActionClip:
     """
 
     def __init__(self, action_space: spaces.Space[Any]) -> None:
-        box = isinstance(action_space, spaces.Box)
-        self.low = action_space.low if box else None
-        self.high = action_space.high if box else None
-        self.shape = action_space.shape if box else None
-        self.dtype = action_space.dtype if box else None
+        self.box = action_space if isinstance(action_space, spaces.Box) else None
 
     def __call__(self, action: Any) -> Any:
         """``action`` clipped into the Box (a new array), or unchanged."""
-        if self.low is None:
+        box = self.box
+        if box is None:
             return action
-        arr = np.asarray(action, dtype=self.dtype).reshape(self.shape)
-        return np.clip(arr, self.low, self.high)
+        arr = np.asarray(action, dtype=box.dtype).reshape(box.shape)
+        return np.clip(arr, box.low, box.high)
 
 
 class PredictInput:

@@ -31,8 +31,8 @@ from typing import Any
 __all__ = [
     "INSTALL_HINT",
     "RenderingUnavailableError",
-    "chosen_backend",
     "choose_backend",
+    "chosen_backend",
     "configure",
     "egl_available",
     "has_display",
@@ -229,6 +229,6 @@ def _release_all() -> None:
     for owner, release in list(_open.items()):
         try:
             getattr(owner, release)()
-        except Exception:  # noqa: S110  (at exit, a renderer that cannot close is moot)
+        except Exception:  # at exit, a renderer that cannot close is moot
             pass
     _open.clear()
