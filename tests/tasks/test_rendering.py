@@ -157,3 +157,20 @@ def test_a_renderer_left_open_is_closed_at_exit_without_errors(
     )
     assert probe.returncode == 0, probe.stderr
     assert "Exception ignored" not in probe.stderr, probe.stderr
+
+
+@pytest.mark.simulator
+def test_a_fresh_headless_interpreter_makes_and_checks_reacher_by_its_prefixed_id(
+    offscreen_gl: None,
+) -> None:
+    code = (
+        "import gymnasium as gym\n"  # no `import tips_gym`: the prefix imports it
+        "from gymnasium.utils.env_checker import check_env\n"
+        "env = gym.make('tips_gym:TIPS/ReacherFixedTarget-v0')\n"
+        "check_env(env.unwrapped)\n"  # every render mode it declares, headless
+        "print(env.spec.max_episode_steps)\n"
+    )
+    probe = _run(code)  # MUJOCO_GL unset, no display: the import chooses the backend
+    assert probe.returncode == 0, probe.stderr[-2000:]
+    assert probe.stdout.split()[-1] == "50"
+    assert "Exception ignored" not in probe.stderr
