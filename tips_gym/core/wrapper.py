@@ -561,7 +561,7 @@ class ActionClip:
         if box is None:
             return action
         arr = np.asarray(action, dtype=box.dtype).reshape(box.shape)
-        return np.clip(arr, box.low, box.high)
+        return np.minimum(np.maximum(arr, box.low), box.high)  # np.clip costs more here
 
 
 class PredictInput:
