@@ -67,7 +67,7 @@ def test_require_offscreen_names_the_packages_when_no_backend_is_installed(
 ) -> None:
     monkeypatch.setattr(rendering, "osmesa_available", lambda: False)
     monkeypatch.setattr(sys, "platform", "linux")
-    with pytest.raises(RenderingUnavailableError, match="libosmesa6.*libegl1"):
+    with pytest.raises(RenderingUnavailableError, match=r"libosmesa6.*libegl1"):
         rendering.require_offscreen({})
     with pytest.raises(RenderingUnavailableError, match="MUJOCO_GL=osmesa, but libOSMesa"):
         rendering.require_offscreen({"MUJOCO_GL": "osmesa"})
@@ -78,7 +78,7 @@ def test_require_display_refuses_a_window_without_a_display(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     monkeypatch.setattr(sys, "platform", "linux")
-    with pytest.raises(RenderingUnavailableError, match="no display.*rgb_array"):
+    with pytest.raises(RenderingUnavailableError, match=r"no display.*rgb_array"):
         rendering.require_display({})
     rendering.require_display({"WAYLAND_DISPLAY": "wayland-0"})
 
@@ -157,3 +157,20 @@ def test_a_renderer_left_open_is_closed_at_exit_without_errors(
     )
     assert probe.returncode == 0, probe.stderr
     assert "Exception ignored" not in probe.stderr, probe.stderr
+
+
+@pytest.mark.simulator
+def test_a_fresh_headless_interpreter_makes_and_checks_reacher_by_its_prefixed_id(
+    offscreen_gl: None,
+) -> None:
+    code = (
+        "import gymnasium as gym\n"  # no `import tips_gym`: the prefix imports it
+        "from gymnasium.utils.env_checker import check_env\n"
+        "env = gym.make('tips_gym:TIPS/ReacherFixedTarget-v0')\n"
+        "check_env(env.unwrapped)\n"  # every render mode it declares, headless
+        "print(env.spec.max_episode_steps)\n"
+    )
+    probe = _run(code)  # MUJOCO_GL unset, no display: the import chooses the backend
+    assert probe.returncode == 0, probe.stderr[-2000:]
+    assert probe.stdout.split()[-1] == "50"
+    assert "Exception ignored" not in probe.stderr
