@@ -529,6 +529,8 @@ def _how_it_was_run(
     return [
         "## How it was run",
         "",
+        # the docs test parses the command rather than rerunning the study (tests/test_docs.py)
+        "<!-- docs-test: parse-only the command that ran the study this page reports -->",
         "```console",
         *(f"$ {c}" for c in study_commands),
         "```",
