@@ -202,8 +202,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("tips-gym: interrupted", file=sys.stderr)
         return 130
     except (ValueError, TypeError, OSError, ImportError) as exc:
-        print(f"tips-gym: error: {exc}", file=sys.stderr)
+        print(f"tips-gym: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except Exception as exc:
+        import gymnasium
+
+        if not isinstance(exc, gymnasium.error.Error):
+            raise
+        print(f"tips-gym: error: {_one_line(exc)}", file=sys.stderr)  # an unknown env id, ...
+        return 2
+
+
+def _one_line(exc: BaseException) -> str:
+    """An error's message on one line (messages of other libraries can hold several)."""
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:

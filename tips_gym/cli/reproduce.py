@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from tips_gym.core.folder_lock import folder_lock
 from tips_gym.study import report
 from tips_gym.study.reproduce import (
     BACKENDS,
@@ -91,16 +92,19 @@ def main(args: Any, argv: Sequence[str] | None = None) -> int:
             quick=args.quick,
         )
         out = Path(args.out or ("runs/reproduce-quick" if args.quick else "runs/reproduce"))
+        if not str(args.out if args.out is not None else out).strip():
+            raise ValueError("--out must name a folder, got ''")
         try:
-            reproduce(
-                jobs,
-                out,
-                workers=1 if args.workers is None else args.workers,
-                backend=args.backend or "process",
-                progress=not args.quiet,
-                address=args.address,
-                command=shlex.join(["tips-gym", *(sys.argv[1:] if argv is None else argv)]),
-            )
+            with folder_lock(out, operation="reproduce"):  # one writer per study folder
+                reproduce(
+                    jobs,
+                    out,
+                    workers=1 if args.workers is None else args.workers,
+                    backend=args.backend or "process",
+                    progress=not args.quiet,
+                    address=args.address,
+                    command=shlex.join(["tips-gym", *(sys.argv[1:] if argv is None else argv)]),
+                )
         except ImportError as exc:
             print(f"tips-gym: error: {exc}", file=sys.stderr)
             return 2

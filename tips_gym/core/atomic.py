@@ -96,10 +96,17 @@ def atomic_file(
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         tmp.unlink(missing_ok=True)
+        _name(exc, path)
         raise
     _sync_folder(path.parent)
+
+
+def _name(exc: BaseException, path: Path) -> None:
+    """Let an ``OSError`` (a full disk: ``ENOSPC``) name the file it failed to write."""
+    if isinstance(exc, OSError) and exc.errno is not None and exc.filename is None:
+        exc.filename = os.fspath(path)
 
 
 def write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
@@ -170,16 +177,23 @@ def append_text(
     path = Path(path)
     _check_folder(path)
     created = not path.exists()
-    with path.open("a", encoding=encoding, newline=newline) as handle:
-        handle.write(text)
-        handle.flush()
-        os.fsync(handle.fileno())
+    try:
+        with path.open("a", encoding=encoding, newline=newline) as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+    except OSError as exc:
+        _name(exc, path)
+        raise
     if created:
         _sync_folder(path.parent)
 
 
 def remove_temporaries(folder: str | os.PathLike[str], name: str | None = None) -> None:
     """Delete the temporary files a killed writer left in ``folder``.
+
+    These are ``.<name>.<random>.tmp`` (this module's) and ``.<name>.tmp.<suffix>``
+    (what releases before 0.2 left beside a figure).
 
     Args:
         folder: The folder to clean; nothing happens when it does not exist.
@@ -189,8 +203,11 @@ def remove_temporaries(folder: str | os.PathLike[str], name: str | None = None) 
     folder = Path(folder)
     if not folder.is_dir():
         return
-    for stale in folder.glob(f".{name}.*.tmp" if name else ".*.tmp"):
-        stale.unlink(missing_ok=True)
+    stem = f".{name}." if name else ".*."
+    for pattern in (f"{stem}*.tmp", f"{stem}tmp.*"):
+        for stale in folder.glob(pattern):
+            if stale.is_file():
+                stale.unlink(missing_ok=True)
 
 
 def _check_folder(path: Path) -> None:

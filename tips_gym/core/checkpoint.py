@@ -6,6 +6,8 @@ import hashlib
 import io
 import json
 import os
+import pickle
+import re
 from pathlib import Path
 from typing import Any
 
@@ -56,12 +58,25 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"no checkpoint file at {path}")
+    if path.stat().st_size == 0:
+        raise CheckpointError(f"checkpoint {path} is empty (0 bytes): not a tips_gym checkpoint")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        found = re.search(r"GLOBAL ([\w.]+)", str(exc))
+        if found is not None:
+            raise CheckpointError(
+                f"{path} holds objects a tips_gym checkpoint never holds ({found.group(1)}): "
+                "it was not loaded, and must not be loaded unsafely (it could run code it "
+                "carries)"
+            ) from None
+        raise CheckpointError(
+            f"checkpoint {path} cannot be read (truncated or corrupted): {_reason(exc)}"
+        ) from None
     except Exception as exc:
         raise CheckpointError(
-            f"checkpoint {path} cannot be read (truncated or corrupted): {exc}"
-        ) from exc
+            f"checkpoint {path} cannot be read (truncated or corrupted): {_reason(exc)}"
+        ) from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not a tips_gym checkpoint")
     if payload.get("version") != VERSION:
@@ -81,6 +96,17 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     if not isinstance(content, dict):
         raise CheckpointError(f"{path} is not a tips_gym checkpoint (its content is not a dict)")
     return content
+
+
+def _reason(exc: Exception) -> str:
+    """The reason torch gives for refusing a file, without its advice on loading it unsafely."""
+    paragraphs = [p.strip() for p in str(exc).split("\n\n") if p.strip()]
+    kept = [
+        p for p in paragraphs
+        if not p.startswith(("Weights only load failed", "Check the documentation"))
+    ]  # fmt: skip
+    reason = " ".join(" ".join(kept or paragraphs[:1]).split())
+    return reason if len(reason) > 20 else f"{type(exc).__name__} {reason!r}"
 
 
 def _to_tensors(obj: Any) -> Any:

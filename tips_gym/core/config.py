@@ -162,9 +162,11 @@ def _device(value: Any) -> str:
 def _seed(value: Any) -> Any:
     if value is None:
         return int(np.random.default_rng().integers(2**31))
-    return int(value) if _is_int(value) and value >= 0 else REFUSED
+    return int(value) if _is_int(value) and 0 <= value <= MAX_SEED else REFUSED
 
 
+#: The largest seed (torch's generators take 64-bit seeds; offsets are added to it).
+MAX_SEED = 2**63 - 1
 #: An int >= 1: a count, a size, an interval.
 POSITIVE_INT = _int_at_least(1)
 #: An int >= 0: steps or updates that may be none.
@@ -180,7 +182,7 @@ POSITIVE_NUMBER = _number(strictly_positive=True)
 #: A torch device (``"cpu"``, ``"cuda:0"``, a ``torch.device``), stored as its name.
 DEVICE = Rule("a torch device such as 'cpu'", _device)
 #: A seed: an int >= 0, or ``None`` for a random one (drawn once, then stored).
-SEED = Rule("an int >= 0 (or None for a random one)", _seed)
+SEED = Rule("an int in [0, 2**63) (or None for a random one)", _seed)
 #: Checked against the env by the wrapper before the configuration is made; kept as given.
 RESOLVED = Rule("checked by the wrapper", lambda v: v)
 
@@ -212,10 +214,18 @@ def error_constant(
         dtype: The array's type (the methods keep the one they compute with).
 
     Raises:
+        TypeError: Text instead of numbers.
         ValueError: Not numbers, the wrong count, or one not finite and positive.
 
     """
     names = tuple(names)
+    if isinstance(value, str | bytes) or (
+        isinstance(value, Sequence) and any(isinstance(v, str | bytes) for v in value)
+    ):
+        raise TypeError(
+            f"error_constant must be a positive number or one per feedback coordinate "
+            f"{names}, got {value!r} (text such as '0.1' is not a number)"
+        )
     try:
         arr = np.asarray(value, dtype=dtype)
     except (TypeError, ValueError) as exc:

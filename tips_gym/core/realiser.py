@@ -247,9 +247,9 @@ class Realiser:
         if self.skipped and "nonfinite" not in self.warned:
             self.warned.add("nonfinite")
             warnings.warn(
-                f"TIPSWrapper skipped {self.skipped} steps with NaN or inf in the observation "
-                "or the feedback; they were not trained on (running count in "
-                "last_episode['skipped_nonfinite'])",
+                f"TIPSWrapper skipped {self.skipped} steps with NaN or inf in the observation, "
+                "the feedback or the desired feedback coordinates; they were not trained on "
+                "(running count in last_episode['skipped_nonfinite'])",
                 RuntimeWarning,
                 stacklevel=_STEP_STACKLEVEL,
             )

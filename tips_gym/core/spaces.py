@@ -134,6 +134,18 @@ class FeedbackSpace:
             )
         if not np.all(np.isfinite(out.astype(np.float64))):
             raise ValueError(f"the FeedbackSpace map returned non-finite values {out!r}")
+        pair = _batch_of_two(sample)
+        try:
+            shape = np.shape(self.fn(pair))
+        except Exception as exc:
+            raise ValueError(
+                f"the FeedbackSpace map failed on a batch of two observations: {exc!r}"
+            ) from exc
+        if shape != (2, self.k):
+            raise ValueError(
+                f"the FeedbackSpace map returned shape {shape} for a batch of two observations; "
+                f"expected (2, {self.k}): it must map every row of the batch, not only one"
+            )
 
     def __repr__(self) -> str:
         if self.indices is not None:
@@ -154,6 +166,12 @@ def batch_of_one(obs: Any) -> Any:
     if isinstance(obs, Mapping):
         return {key: batch_of_one(value) for key, value in obs.items()}
     return np.asarray(obs)[None]
+
+
+def _batch_of_two(obs: Any) -> Any:
+    if isinstance(obs, Mapping):
+        return {key: _batch_of_two(value) for key, value in obs.items()}
+    return np.stack([np.asarray(obs)] * 2)
 
 
 def batch_unflatten(observation_space: spaces.Space[Any], flat: np.ndarray) -> Any:

@@ -123,6 +123,9 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         self._obs: Any = None
         self._info: dict[str, Any] = {}
         self._stats = EpisodeStats()
+        self._finite_actions = isinstance(
+            env.action_space, gym.spaces.Discrete | gym.spaces.MultiDiscrete
+        )
 
     # ------------------------------------------------------------------ public
     @property
@@ -179,8 +182,10 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         """Ask the source about ``action``, execute the method's choice, learn, report."""
         if not self._episode_open:
             raise RuntimeError("call reset() before step(), and after an episode ends")
+        if self._finite_actions and not self.action_space.contains(action):
+            raise ValueError(f"action {action!r} is not in the env's {self.action_space}")
         h = self._ask(action)
-        control = self._control() if self._control is not None else Control.NONE
+        control = _control(self._control()) if self._control is not None else Control.NONE
         tips: TipsInfo = {
             "feedback": self._zero.copy() if h is None else h,  # each info owns its array
             "substituted": False,
@@ -285,6 +290,15 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
             "skipped_nonfinite": self._skipped(),
         }
         self.episodes += 1
+
+
+def _control(value: Any) -> Control:
+    if not isinstance(value, Control):
+        raise TypeError(
+            f"a feedback source's control() must return a tips_gym.feedback.Control (such as "
+            f"Control.NONE or Control.END_EPISODE), got {value!r}"
+        )
+    return value
 
 
 def check_source(feedback: Any) -> None:

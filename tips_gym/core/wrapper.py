@@ -202,6 +202,7 @@ class TIPSWrapper(TeachingWrapper):
         self._imitator = self.models.imitator
         self.model_ready = fdm is not None
         self._raw = np.zeros(codec.raw_dim, dtype=np.float32)
+        self._skip = False
 
     # ------------------------------------------------------------------ public
     @property
@@ -269,20 +270,23 @@ class TIPSWrapper(TeachingWrapper):
     def _act(self, tips: TipsInfo, h: np.ndarray | None) -> None:
         """With feedback: the action realising ``g(s) + h * e``, demonstrated and learnt."""
         realiser = self._realiser
+        self._skip = h is None
         if h is not None and h.any() and realiser.finite:
             selection, desired = realiser.realise(h, tips["action"])
-            raw = selection.action
-            self._imitator.demonstrate(realiser.flat, raw, self._stats)
-            tips["action"] = self._codec.to_env(raw)
-            tips["substituted"] = True
-            tips["desired"] = desired
-            tips["disagreement"] = selection.disagreement
-        else:
-            raw = self._codec.to_raw(tips["action"])
-        self._raw = raw
+            if np.isfinite(desired).all():
+                raw = selection.action
+                self._imitator.demonstrate(realiser.flat, raw, self._stats)
+                tips["action"] = self._codec.to_env(raw)
+                tips["substituted"] = True
+                tips["desired"] = desired
+                tips["disagreement"] = selection.disagreement
+                self._raw = raw
+                return
+            self._skip = True  # the feedback space gave NaN or inf: skipped, counted, warned
+        self._raw = self._codec.to_raw(tips["action"])
 
     def _observe(self, obs: Any, h: np.ndarray | None, done: bool) -> None:
-        self._realiser.record(self._raw, obs, skipped=h is None)
+        self._realiser.record(self._raw, obs, skipped=self._skip)
         self._imitator.every_t_update(self.total_steps, self._stats)
 
     def _begin(self, obs: Any) -> None:
@@ -310,7 +314,13 @@ class TIPSWrapper(TeachingWrapper):
                 feedback spaces, or other network sizes.
 
         """
-        self._restore_counters(self.models.load_state_dict(state))
+        try:
+            counters = self.models.load_state_dict(state)
+        except KeyError as exc:
+            raise ValueError(
+                f"the state lacks the entry {exc.args[0]!r}; pass what state_dict() returned"
+            ) from exc
+        self._restore_counters(counters)
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write a checkpoint atomically (see :func:`tips_gym.core.checkpoint.save_checkpoint`)."""
@@ -560,6 +570,11 @@ def rebuild(
         if isinstance(env.action_space, spaces.Discrete)
         else {"type": "Box", "shape": list(env.action_space.shape or ())},
     }
+    if "feedback" in saved and list(saved["feedback"]) != list(space.names):
+        raise ValueError(
+            f"the checkpoint {path} was made with the feedback coordinates {saved['feedback']}, "
+            f"but the given space has {list(space.names)}; load it with the same FeedbackSpace"
+        )
     saved_action = dict(saved.get("action", {}))
     saved_action.pop("bounds", None)
     check_spaces({**saved, "action": saved_action}, current)

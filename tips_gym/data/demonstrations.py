@@ -29,6 +29,7 @@ array                shape              meaning
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import re
 from collections.abc import Iterator
@@ -154,8 +155,9 @@ class TrajectoryRecorder(gym.Wrapper[Any, Any, Any, Any]):
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         path = folder / f"episode-{episode:06d}.npz"
-        with atomic.atomic_file(path) as handle:
-            np.savez(handle, **arrays)
+        buffer = io.BytesIO()  # zipped in memory: a full disk fails the write, not the zip
+        np.savez(buffer, **arrays)
+        atomic.write_bytes(path, buffer.getvalue())
         return path
 
 

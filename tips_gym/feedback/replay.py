@@ -16,6 +16,7 @@ from tips_gym.core.protocol import Control
 __all__ = ["FeedbackLog", "ReplayFeedback", "read_log"]
 
 FORMAT = "tips_gym.feedback_log"
+VERSION = 1
 
 
 class FeedbackLog:
@@ -38,7 +39,7 @@ class FeedbackLog:
         self.names = list(names)
         self._pending: list[str] = []
         if not self.path.exists() or self.path.stat().st_size == 0:
-            header = {"format": FORMAT, "version": 1, "names": self.names}
+            header = {"format": FORMAT, "version": VERSION, "names": self.names}
             self._write([json.dumps(header)])
         else:
             saved = _read_header(self.path, self.path.read_text().splitlines()[:1])["names"]
@@ -83,35 +84,158 @@ def _episode_of(line: str) -> float:
         return float("inf")
 
 
-def read_log(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Parse a feedback log into its names and, per episode, ``{step: (h, control)}``.
+def read_log(
+    path: str | os.PathLike[str],
+    names: Sequence[str] | None = None,
+    steps: Sequence[int] | None = None,
+) -> dict[str, Any]:
+    """Parse and check a feedback log: its names and, per episode, ``{step: (h, control)}``.
+
+    Every line is checked: the header's format, version and names; on the other lines
+    the keys, an ``episode`` that has not ended yet, a ``step`` that is new and lies
+    before the episode's end, ``h`` with one entry in ``{-1, 0, 1}`` per name, a known
+    ``control``; episodes end in order 0, 1, 2, ... Lines after the last end marker
+    belong to an episode a crash interrupted (its lines reach the disk only with its
+    end): they are returned in ``"unfinished"`` (line numbers) and not replayed.
+
+    Args:
+        path: The log file.
+        names: When given, the header's names must be these (the run's coordinates).
+        steps: When given, the log must end exactly these episodes, each after its
+            number of steps (the run's ``metrics.csv``).
+
+    Returns:
+        ``{"names", "episodes", "ended", "unfinished"}``: ``ended`` maps every finished
+        episode to its steps.
 
     Raises:
-        ValueError: Naming the file and line, when it is not a tips_gym feedback log or a
-            line is malformed.
+        ValueError: Naming the file and the line, and what is wrong with it.
 
     """
     path = Path(path)
-    lines = path.read_text().splitlines()
+    if not path.is_file():
+        raise ValueError(f"no feedback log at {path}")
+    text = path.read_text()
+    lines = text.splitlines()
     header = _read_header(path, lines)
-    episodes: dict[int, dict[int, tuple[np.ndarray, str]]] = {}
-    ended: dict[int, int] = {}
-    k = len(header["names"])
+    if names is not None and header["names"] != list(names):
+        raise ValueError(
+            f"{path}, line 1: the log's coordinates are {header['names']}, the run's are "
+            f"{list(names)}"
+        )
+    parser = _LogParser(path, len(header["names"]))
     for number, line in enumerate(lines[1:], start=2):
         if not line.strip():
             continue
+        torn = number == len(lines) and not text.endswith("\n")
+        parser.line(number, line, torn=torn)
+    log = parser.result(header["names"])
+    if steps is not None:
+        _check_steps(path, log, list(steps), parser.end_lines)
+    return log
+
+
+def _check_steps(
+    path: Path, log: dict[str, Any], steps: list[int], end_lines: dict[int, int]
+) -> None:
+    ended = log["ended"]
+    if len(ended) != len(steps):
+        raise ValueError(
+            f"{path} ends {len(ended)} episodes (line {end_lines.get(len(ended) - 1, 1)}), "
+            f"the run's metrics.csv has {len(steps)}"
+        )
+    for episode, want in enumerate(steps):
+        if ended[episode] != want:
+            raise ValueError(
+                f"{path}, line {end_lines[episode]}: episode {episode} ends after "
+                f"{ended[episode]} steps, its row in metrics.csv says {want}"
+            )
+
+
+class _LogParser:
+    """The checks of :func:`read_log`, one line at a time."""
+
+    def __init__(self, path: Path, k: int) -> None:
+        self.path, self.k = path, k
+        self.episodes: dict[int, dict[int, tuple[np.ndarray, str]]] = {}
+        self.ended: dict[int, int] = {}
+        self.end_lines: dict[int, int] = {}
+        self.unfinished: list[int] = []
+        self._open = 0  # the episode whose lines may come now
+        self._last_step = -1
+
+    def line(self, number: int, line: str, *, torn: bool) -> None:
         try:
             entry = json.loads(line)
-            episode = int(entry["episode"])
-            if "end" in entry:
-                ended[episode] = int(entry["end"])
-                continue
-            h = _feedback(entry["h"], k)
+        except json.JSONDecodeError as exc:
+            if torn:  # the last line, cut by a crash while it was appended
+                self.unfinished.append(number)
+                return
+            raise self._error(number, f"is not JSON ({exc.msg})") from exc
+        if not isinstance(entry, dict):
+            raise self._error(number, f"is not a JSON object: {line[:60]!r}")
+        episode = entry.get("episode")
+        if type(episode) is not int or episode < 0:
+            raise self._error(number, f"needs an integer 'episode' >= 0, got {episode!r}")
+        if episode != self._open:
+            raise self._error(
+                number,
+                f"belongs to episode {episode}, but episode {self._open} is the next to "
+                "end (episodes are logged in order, each ends once)",
+            )
+        if "end" in entry:
+            self._end(number, entry, episode)
+        else:
+            self._step(number, entry, episode)
+
+    def _end(self, number: int, entry: dict[str, Any], episode: int) -> None:
+        if set(entry) != {"episode", "end"}:
+            raise self._error(number, f"has unknown keys {sorted(set(entry) - {'episode', 'end'})}")
+        end = entry["end"]
+        if type(end) is not int or end < 1 or end <= self._last_step:
+            raise self._error(
+                number,
+                f"ends episode {episode} after {end!r} steps; expected an integer above its "
+                f"last logged step ({self._last_step})",
+            )
+        self.ended[episode] = end
+        self.end_lines[episode] = number
+        self.unfinished = []
+        self._open, self._last_step = episode + 1, -1
+
+    def _step(self, number: int, entry: dict[str, Any], episode: int) -> None:
+        unknown = set(entry) - {"episode", "step", "h", "control"}
+        if unknown:
+            raise self._error(number, f"has unknown keys {sorted(unknown)}")
+        step = entry.get("step")
+        if type(step) is not int or step <= self._last_step:
+            raise self._error(
+                number,
+                f"needs an integer 'step' after the episode's previous one ({self._last_step}), "
+                f"got {step!r}",
+            )
+        try:
+            h = _feedback(entry.get("h"), self.k)
             control = Control(entry.get("control", Control.NONE.value)).value
-            episodes.setdefault(episode, {})[int(entry["step"])] = (h, control)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"{path}, line {number} is malformed: {exc}") from exc
-    return {"names": header["names"], "episodes": episodes, "ended": ended}
+        except ValueError as exc:
+            raise self._error(number, str(exc)) from exc
+        self.episodes.setdefault(episode, {})[step] = (h, control)
+        self.unfinished.append(number)
+        self._last_step = step
+
+    def result(self, names: list[str]) -> dict[str, Any]:
+        for episode in list(self.episodes):
+            if episode not in self.ended:
+                del self.episodes[episode]  # interrupted: its lines are not replayed
+        return {
+            "names": names,
+            "episodes": self.episodes,
+            "ended": self.ended,
+            "unfinished": list(self.unfinished),
+        }
+
+    def _error(self, number: int, what: str) -> ValueError:
+        return ValueError(f"{self.path}, line {number} {what}")
 
 
 def _feedback(raw: Any, k: int) -> np.ndarray:
@@ -125,9 +249,22 @@ def _read_header(path: Path, lines: list[str]) -> dict[str, Any]:
     try:
         header = json.loads(lines[0])
     except (IndexError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path} is not a tips_gym feedback log (no header line)") from exc
+        raise ValueError(f"{path}, line 1: not a tips_gym feedback log (no header line)") from exc
     if not isinstance(header, dict) or header.get("format") != FORMAT:
-        raise ValueError(f"{path} is not a tips_gym feedback log (header {lines[0][:80]!r})")
+        raise ValueError(f"{path}, line 1: not a tips_gym feedback log (header {lines[0][:80]!r})")
+    version = header.get("version")
+    if type(version) is not int or version != VERSION:
+        raise ValueError(
+            f"{path}, line 1: feedback log format version {version!r}; this tips_gym reads "
+            f"version {VERSION}"
+        )
+    names = header.get("names")
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise ValueError(
+            f"{path}, line 1: 'names' must be a list of coordinate names, got {names!r}"
+        )
+    if len(set(names)) != len(names):
+        raise ValueError(f"{path}, line 1: the names {names} repeat one")
     return header
 
 

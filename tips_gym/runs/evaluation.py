@@ -13,7 +13,7 @@ from tips_gym.core.checkpoint import CheckpointError, load_checkpoint
 from tips_gym.core.protocol import NoFeedback
 from tips_gym.data.demonstrations import FOLDER as DEMONSTRATIONS
 from tips_gym.methods import registry as methods
-from tips_gym.runs.folder import CHECKPOINT, METRICS_FILE
+from tips_gym.runs.folder import CHECKPOINT, CONFIG, METRICS_FILE
 from tips_gym.tasks.evaluation import evaluate_policy
 from tips_gym.tasks.registry import get as get_preset
 
@@ -24,6 +24,8 @@ def load_run(path: str | os.PathLike[str]) -> tuple[Any, dict[str, Any]]:
     """A wrapper (with no feedback) rebuilt from a run folder or a checkpoint file."""
     path = Path(path)
     checkpoint = path / CHECKPOINT if path.is_dir() else path
+    if path.is_dir() and not checkpoint.exists() and not (path / CONFIG).exists():
+        raise CheckpointError(f"{path} is not a run folder: it has no {CONFIG} and no {CHECKPOINT}")
     if path.is_dir() and not checkpoint.exists():
         raise CheckpointError(
             f"run {path} has no {CHECKPOINT} yet (no episode finished); nothing to load"

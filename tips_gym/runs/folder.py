@@ -2,15 +2,22 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import math
 import os
+import re
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 from tips_gym.core import atomic
+from tips_gym.core.config import SEED
+from tips_gym.core.folder_lock import LOCK, folder_lock
+from tips_gym.data.demonstrations import FOLDER as DEMONSTRATIONS
+from tips_gym.feedback.replay import read_log
 
 __all__ = [
     "CHECKPOINT",
@@ -20,11 +27,16 @@ __all__ = [
     "METRICS",
     "METRICS_FILE",
     "MetricsFile",
+    "check_history",
+    "check_out",
     "check_positive",
     "checkpoint_payload",
     "feedback_names",
     "read_config",
+    "read_metrics",
     "slug",
+    "unexpected_files",
+    "writing",
 ]
 
 CONFIG, METRICS_FILE, LOG, CHECKPOINT, FIGURE = (
@@ -53,11 +65,10 @@ class MetricsFile:
 
     @staticmethod
     def read(path: Path) -> list[dict[str, str]]:
-        """The rows of the file at ``path`` (none when it does not exist)."""
+        """The checked rows of ``path`` (:func:`read_metrics`; none when it is missing)."""
         if not path.exists():
             return []
-        with path.open(newline="") as handle:
-            return list(csv.DictReader(handle))
+        return read_metrics(path, torn_last=True)[0]
 
     def _rewrite(self, rows: list[dict[str, str]]) -> None:
         with atomic.atomic_file(self.path, "w", newline="") as handle:
@@ -90,9 +101,23 @@ def read_config(run: str | os.PathLike[str]) -> dict[str, Any]:
         config = json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise ValueError(f"{path} is not valid JSON: {exc}") from exc
+    if not isinstance(config, dict):
+        raise ValueError(f"{path} is not a run's configuration (not a JSON object)")
     missing = [key for key in ("env_id", "teacher", "episodes", "seed") if key not in config]
     if missing:
         raise ValueError(f"{path} lacks the entries {missing}")
+    for key in ("env_id", "teacher"):
+        if not isinstance(config[key], str) or not config[key]:
+            raise ValueError(f"{path}: {key} must be a non-empty string, got {config[key]!r}")
+    try:
+        check_positive("episodes", config["episodes"])
+        SEED("seed", config["seed"])
+        check_positive("eval_episodes", config.get("eval_episodes", 0), minimum=0)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from exc
+    names = config.get("feedback_space", [])
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ValueError(f"{path}: feedback_space must be a list of names, got {names!r}")
     return dict(config)
 
 
@@ -121,3 +146,188 @@ def checkpoint_payload(wrapper: Any, config: dict[str, Any]) -> dict[str, Any]:
     if callable(source_state):
         run["feedback_state"] = source_state()
     return {**wrapper.state_dict(), "run": run}
+
+
+def read_metrics(
+    path: str | os.PathLike[str], *, torn_last: bool = False
+) -> tuple[list[dict[str, str]], str | None]:
+    """The rows of a ``metrics.csv``, every line checked; and a torn last line, if any.
+
+    Args:
+        path: The file.
+        torn_last: Accept a last line cut short by a crash (it does not end the file
+            with a line break) and return its text instead of refusing it.
+
+    Raises:
+        ValueError: Naming the file and line: no header or another one, a row with
+            another number of fields, an ``episode`` out of order, a count or a
+            number that does not parse.
+
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"no {METRICS_FILE} at {path}")
+    with path.open(newline="") as handle:
+        text = handle.read()
+    lines = text.splitlines(keepends=True)
+    if not lines or next(csv.reader([lines[0]]), None) != METRICS:
+        raise ValueError(
+            f"{path}, line 1: not the header of {METRICS_FILE} (expected the columns "
+            f"{','.join(METRICS)})"
+        )
+    rows, torn = [], None
+    for number, line in enumerate(lines[1:], start=2):
+        if torn_last and number == len(lines) and not line.endswith("\n"):
+            torn = line
+            break
+        fields = next(csv.reader([line]), [])
+        if len(fields) != len(METRICS):
+            raise ValueError(
+                f"{path}, line {number} has {len(fields)} fields, expected {len(METRICS)}: "
+                f"{line.strip()[:80]!r}"
+            )
+        row = dict(zip(METRICS, fields, strict=True))
+        problem = _row_problem(row, len(rows))
+        if problem:
+            raise ValueError(f"{path}, line {number}: {problem}")
+        rows.append(row)
+    return rows, torn
+
+
+_COUNTS = ("episode", "steps", "feedback_steps", "demonstrations", "skipped_nonfinite")
+_NUMBERS = ("return", "normalised_return", "feedback_rate", "seconds")
+
+
+def _row_problem(row: dict[str, str], index: int) -> str | None:
+    for key in _COUNTS:
+        if not row[key].isdigit():
+            return f"{key} must be a count, got {row[key]!r}"
+    if int(row["episode"]) != index:
+        return f"episode {row['episode']} where episode {index} comes next"
+    if int(row["steps"]) < 1 or int(row["feedback_steps"]) > int(row["steps"]):
+        return f"steps {row['steps']} and feedback_steps {row['feedback_steps']} do not fit"
+    for key in METRICS:
+        if key in _COUNTS or (not row[key] and key not in _NUMBERS):
+            continue
+        try:
+            value = float(row[key])
+        except ValueError:
+            return f"{key} must be a number, got {row[key]!r}"
+        if not math.isfinite(value):
+            return f"{key} must be finite, got {row[key]!r}"
+    return None
+
+
+def check_out(out: Any) -> Path:
+    """A new run folder's path: not empty text, not a file, not a folder of other files.
+
+    Raises:
+        ValueError: Saying what ``out`` is and what is accepted.
+
+    """
+    if not isinstance(out, str | os.PathLike) or not os.fspath(out).strip():
+        raise ValueError(
+            f"the run folder must be a path, got {out!r} (an empty path would write the run "
+            "into the current folder)"
+        )
+    run = Path(out)
+    if run.exists() and not run.is_dir():
+        raise ValueError(f"{run} is a file, not a run folder; choose another --out")
+    return run
+
+
+def unexpected_files(run: Path) -> list[str]:
+    """What a folder holds besides its lock file and temporaries (a fresh run has none)."""
+    if not run.is_dir():
+        return []
+    return sorted(p.name for p in run.iterdir() if p.name != LOCK and not _TEMPORARY.match(p.name))
+
+
+_TEMPORARY = re.compile(r"^\..+\.tmp(\.\w+)?$")
+
+
+def check_history(run: Path, done: int, names: list[str]) -> list[str]:
+    """Check that a run's files hold the history of its checkpoint's ``done`` episodes.
+
+    Nothing is written. What resuming will drop (rows, log lines and recorded episodes of
+    an episode interrupted before its checkpoint, a torn last line) is returned, one
+    sentence each.
+
+    Raises:
+        ValueError: When history is lost: rows or log lines of checkpointed episodes
+            are missing, or finished episodes are recorded without a checkpoint.
+
+    """
+    repairs: list[str] = []
+    metrics, log = run / METRICS_FILE, run / LOG
+    rows, torn = read_metrics(metrics, torn_last=True) if metrics.exists() else ([], None)
+    if len(rows) > done + 1:  # more than the one episode a crash may interrupt while saved
+        held = f"holds {done} episode(s)" if (run / CHECKPOINT).exists() else "is missing"
+        raise ValueError(
+            f"{run} has {len(rows)} finished episodes in {METRICS_FILE}, but its {CHECKPOINT} "
+            f"{held}: the models and the policy of the later episodes are lost, and resuming "
+            f"would teach them again over their records. Restore {CHECKPOINT}, or teach a new run"
+        )
+    if done and not metrics.exists():
+        raise ValueError(
+            f"{run} has no {METRICS_FILE}, but its checkpoint holds {done} episode(s): their "
+            f"rows are lost; restore {METRICS_FILE} from a copy to resume it"
+        )
+    if len(rows) < done:
+        raise ValueError(
+            f"{metrics} has {len(rows)} row(s), but the checkpoint holds {done} episodes: rows "
+            f"are lost; restore {METRICS_FILE} from a copy to resume it"
+        )
+    if torn is not None:
+        repairs.append(f"dropped the torn last line of {METRICS_FILE}: {torn.strip()!r}")
+    if len(rows) > done:
+        repairs.append(
+            f"dropped the {METRICS_FILE} row(s) of episode(s) {done}..{len(rows) - 1}, written "
+            "before an interruption while their checkpoint was saved"
+        )
+    repairs += _check_log(run, log, done, names, [int(r["steps"]) for r in rows[:done]])
+    return repairs
+
+
+def _check_log(run: Path, log: Path, done: int, names: list[str], steps: list[int]) -> list[str]:
+    if not log.exists():
+        if done:
+            raise ValueError(
+                f"{run} has no {LOG}, but its checkpoint holds {done} episode(s): their "
+                f"feedback is lost (the run could not be replayed); restore {LOG} to resume it"
+            )
+        return []
+    parsed = read_log(log, names)
+    ended = len(parsed["ended"])
+    if ended < done:
+        raise ValueError(
+            f"{log} ends {ended} episode(s), but the checkpoint holds {done}: feedback is lost; "
+            f"restore {LOG} to resume the run"
+        )
+    read_log(log, names, [*steps, *(parsed["ended"][e] for e in range(done, ended))])
+    repairs = []
+    if ended > done:
+        repairs.append(f"dropped the {LOG} lines of episode(s) {done}..{ended - 1}")
+    if parsed["unfinished"]:
+        repairs.append(
+            f"dropped {len(parsed['unfinished'])} line(s) of an unfinished episode from {LOG} "
+            f"(lines {parsed['unfinished'][0]}..{parsed['unfinished'][-1]})"
+        )
+    return repairs
+
+
+@contextlib.contextmanager
+def writing(run: Path, operation: str) -> Iterator[Path]:
+    """Hold the run folder's lock for the block (one writer).
+
+    What killed writers left (temporary files of the run's atomic writes) is deleted
+    first: with the lock held, nobody else is writing them.
+
+    Raises:
+        tips_gym.core.folder_lock.FolderLockedError: Naming the process that writes it.
+
+    """
+    with folder_lock(run, operation=operation):
+        for folder in (run, run / DEMONSTRATIONS):
+            atomic.remove_temporaries(folder)
+        yield run

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import signal
 import sys
 import threading
@@ -19,13 +20,15 @@ from tqdm.auto import tqdm
 
 from tips_gym import presets
 from tips_gym.core.atomic import write_json
-from tips_gym.core.checkpoint import load_checkpoint, save_checkpoint
+from tips_gym.core.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from tips_gym.core.config import SEED
+from tips_gym.core.folder_lock import LOCK
 from tips_gym.core.protocol import FeedbackSource
 from tips_gym.core.version import __version__
 from tips_gym.data.demonstrations import FOLDER as DEMONSTRATIONS
 from tips_gym.data.demonstrations import TrajectoryRecorder, find_recorder, truncate_episodes
 from tips_gym.feedback.demonstrators import ReplayDemonstrator
-from tips_gym.feedback.replay import FeedbackLog, ReplayFeedback
+from tips_gym.feedback.replay import FeedbackLog, ReplayFeedback, read_log
 from tips_gym.feedback.teachers import NOISE_PRESETS
 from tips_gym.methods import registry as methods
 from tips_gym.runs.evaluation import evaluate_policy
@@ -37,11 +40,16 @@ from tips_gym.runs.folder import (
     METRICS,
     METRICS_FILE,
     MetricsFile,
+    check_history,
+    check_out,
     check_positive,
     checkpoint_payload,
     feedback_names,
     read_config,
+    read_metrics,
     slug,
+    unexpected_files,
+    writing,
 )
 
 if TYPE_CHECKING:
@@ -106,8 +114,33 @@ def teach(
             invalid overrides.
 
     """
+    return _teach(
+        env_id, teacher=teacher, episodes=episodes, seed=seed, out=out,
+        eval_episodes=eval_episodes, feedback=feedback, window=window, method=method,
+        quiet=quiet, echo=echo, overrides=overrides,
+    )  # fmt: skip
+
+
+def _teach(
+    env_id: str,
+    *,
+    teacher: str,
+    episodes: int,
+    seed: int,
+    out: str | os.PathLike[str] | None,
+    eval_episodes: int,
+    feedback: FeedbackSource | None,
+    window: TeachingWindow | None,
+    method: str,
+    quiet: bool,
+    echo: Callable[[str], None] | None,
+    overrides: dict[str, Any] | None,
+    replay_of: str | None = None,
+) -> Path:
+    """:func:`teach`; a replay names the run it replays (its earlier folder is replaced)."""
     check_positive("episodes", episodes)
     check_positive("eval_episodes", eval_episodes, minimum=0)
+    SEED("seed", seed)
     spec = methods.get(method)
     if not spec.learns_policy and eval_episodes:
         raise ValueError(
@@ -117,31 +150,66 @@ def teach(
     overrides = _check_overrides(method, overrides)
     preset = presets.get(env_id)
     name = f"{slug(env_id)}-{'' if method == 'tips' else method + '-'}{teacher}-seed{seed}"
-    run = Path(out) if out is not None else Path("runs") / name
+    run = check_out(out) if out is not None else Path("runs") / name
+    with writing(run, "replay" if replay_of else "teach"):  # first: a writer is named
+        _claim(run, replay_of)
+        render_mode = "rgb_array" if window is not None else None
+        wrapper = _make_wrapper(
+            method, env_id, teacher, seed, feedback, render_mode, quiet, overrides
+        )
+        config = {
+            "env_id": env_id,
+            "method": method,
+            "teacher": teacher if feedback is None else type(feedback).__name__,
+            "episodes": episodes,
+            "seed": seed,
+            "eval_episodes": eval_episodes,
+            "feedback_space": list(feedback_names(wrapper)),
+            "return_range": list(preset.return_range),
+            "overrides": overrides,
+            "wrapper": wrapper.config,
+            "tips_gym_version": __version__,
+            "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        }
+        if replay_of is not None:
+            config["replay_of"] = replay_of
+        write_json(run / CONFIG, config)
+        return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window)
+
+
+def _claim(run: Path, replay_of: str | None) -> None:
+    """Refuse a folder that holds a run or other files.
+
+    An earlier replay of the same run is deleted: a replay is made again from its run.
+    """
+    if replay_of is not None and _replay_of(run) == replay_of:
+        for path in run.iterdir():
+            if path.is_dir():
+                shutil.rmtree(path)
+            elif path.name != LOCK:
+                path.unlink()
+        return
     if (run / CONFIG).exists() or (run / CHECKPOINT).exists():
         raise ValueError(
             f"{run} already holds a run; continue it with `tips-gym teach --resume {run}` "
             "or choose another --out"
         )
-    render_mode = "rgb_array" if window is not None else None
-    wrapper = _make_wrapper(method, env_id, teacher, seed, feedback, render_mode, quiet, overrides)
-    run.mkdir(parents=True, exist_ok=True)
-    config = {
-        "env_id": env_id,
-        "method": method,
-        "teacher": teacher if feedback is None else type(feedback).__name__,
-        "episodes": episodes,
-        "seed": seed,
-        "eval_episodes": eval_episodes,
-        "feedback_space": list(feedback_names(wrapper)),
-        "return_range": list(preset.return_range),
-        "overrides": overrides,
-        "wrapper": wrapper.config,
-        "tips_gym_version": __version__,
-        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-    }
-    write_json(run / CONFIG, config)
-    return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window)
+    other = unexpected_files(run)
+    if other:
+        shown = ", ".join(other[:5]) + (", ..." if len(other) > 5 else "")
+        raise ValueError(
+            f"{run} is not empty ({shown}) and holds no run; a run needs a new or empty "
+            "folder: choose another --out"
+        )
+
+
+def _replay_of(run: Path) -> str | None:
+    """The run a folder is a replay of (``config.json``'s ``replay_of``), if it is one."""
+    try:
+        config = json.loads((run / CONFIG).read_text())
+    except (OSError, ValueError):
+        return None
+    return config.get("replay_of") if isinstance(config, dict) else None
 
 
 def resume(
@@ -165,57 +233,90 @@ def resume(
 
     """
     run = Path(run)
-    config = read_config(run)
+    if not run.is_dir():
+        read_config(run)  # not a run folder: refused before anything is touched
+    with writing(run, "resume"):
+        config = read_config(run)
+        saved, done, repairs = _check_resume(run, config, episodes, feedback)
+        wrapper = _resumed_wrapper(run, config, saved, feedback, window, quiet)
+        if episodes is not None and episodes != config["episodes"]:
+            config["episodes"] = episodes
+            write_json(run / CONFIG, config)
+        say = echo or tqdm.write
+        for repair in repairs:
+            say(f"repaired {run}: {repair}")
+        return _loop(run, wrapper, config, start=done, quiet=quiet, echo=echo, window=window)
+
+
+def _check_resume(
+    run: Path, config: dict[str, Any], episodes: int | None, feedback: FeedbackSource | None
+) -> tuple[dict[str, Any] | None, int, list[str]]:
+    """Everything resuming needs, checked before anything is written.
+
+    Returns:
+        The checkpoint (``None`` when no episode finished yet), its episode count, and
+        what resuming will repair (see :func:`~tips_gym.runs.folder.check_history`).
+
+    """
+    saved = load_checkpoint(run / CHECKPOINT) if (run / CHECKPOINT).exists() else None
+    try:
+        done = int(saved["counters"]["episodes"]) if saved is not None else 0
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{run / CHECKPOINT} has no episode counter: {exc!r}") from exc
     if episodes is not None:
         check_positive("episodes", episodes)
-        config["episodes"] = episodes
-        write_json(run / CONFIG, config)
-    env_id = config["env_id"]
-    method = str(config.get("method", "tips"))
-    spec = methods.get(method)
-    overrides = _check_overrides(method, config.get("overrides"))
-    render_mode = "rgb_array" if window is not None else None
-    if not (run / CHECKPOINT).exists():
-        if feedback is None and config["teacher"] not in NOISE_PRESETS:
+        if episodes < done:
             raise ValueError(
-                f"{run} was taught with {config['teacher']}; pass that feedback source to resume it"
+                f"{run} already has {done} finished episodes; the new total of episodes must "
+                f"be at least {done}, got {episodes}"
             )
-        wrapper = _make_wrapper(
-            method, env_id, config["teacher"], config["seed"], feedback, render_mode, quiet,
-            overrides,
-        )  # fmt: skip
-        return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window)
-    saved = load_checkpoint(run / CHECKPOINT)
-    done = int(saved["counters"]["episodes"])
     if feedback is None and config["teacher"] not in NOISE_PRESETS:
+        spec = methods.get(str(config.get("method", "tips")))
         replayer = "ReplayDemonstrator" if spec.replays_actions else "ReplayFeedback"
         raise ValueError(
             f"{run} was taught with {config['teacher']}, not a simulated teacher; pass that "
             f"feedback source to resume it (e.g. a {replayer} with first_episode={done})"
         )
+    names = config.get("feedback_space") or None
+    return saved, done, check_history(run, done, names)
+
+
+def _resumed_wrapper(
+    run: Path,
+    config: dict[str, Any],
+    saved: dict[str, Any] | None,
+    feedback: FeedbackSource | None,
+    window: TeachingWindow | None,
+    quiet: bool,
+) -> Any:
+    """The run's wrapper, restored from its checkpoint (a new one when there is none)."""
+    env_id = config["env_id"]
+    method = str(config.get("method", "tips"))
+    spec = methods.get(method)
+    overrides = _check_overrides(method, config.get("overrides"))
+    render_mode = "rgb_array" if window is not None else None
+    make = (method, env_id, config["teacher"], config["seed"], feedback, render_mode, quiet)
+    if saved is None:
+        return _make_wrapper(*make, overrides)
     feedback_state = saved.get("run", {}).get("feedback_state")
     if not spec.has_model:
-        rebuilt = _make_wrapper(
-            method, env_id, config["teacher"], config["seed"], feedback, render_mode, quiet,
-            overrides,
-        )  # fmt: skip
+        rebuilt = _make_wrapper(*make, overrides)
         if feedback is None and feedback_state is not None:
             rebuilt.feedback.load_state_dict(feedback_state)
         rebuilt.load_state_dict(saved)
-        return _loop(run, rebuilt, config, start=done, quiet=quiet, echo=echo, window=window)
+        return rebuilt
     env = presets.get(env_id).make_env(render_mode)
     if feedback is None:
         feedback = presets.make_teacher(env, env_id, config["teacher"], seed=config["seed"] + 7919)
         if feedback_state is not None:
             feedback.load_state_dict(feedback_state)  # type: ignore[attr-defined]
-    wrapper = spec.wrapper.load(
+    return spec.wrapper.load(
         run / CHECKPOINT,
         TrajectoryRecorder(env),
         feedback,
         presets.get(env_id).space(),
         progress=not quiet,
     )
-    return _loop(run, wrapper, config, start=done, quiet=quiet, echo=echo, window=window)
 
 
 def replay(
@@ -244,25 +345,32 @@ def replay(
     """
     run = Path(run)
     config = read_config(run)
-    original = MetricsFile.read(run / METRICS_FILE)
+    original = read_metrics(run / METRICS_FILE)[0] if (run / METRICS_FILE).exists() else []
     if not original:
         raise ValueError(f"{run} has no finished episode to replay")
-    out = Path(out) if out is not None else run.with_name(f"{run.name}-replay")
+    out = check_out(out) if out is not None else run.with_name(f"{run.name}-replay")
+    if out.absolute() == run.absolute():
+        raise ValueError(f"a replay cannot be written into the run it replays ({run})")
+    names = config.get("feedback_space") or None
+    read_log(run / LOG, names, [int(row["steps"]) for row in original])  # line-numbered errors
     method = str(config.get("method", "tips"))
     source: Any = ReplayFeedback(run / LOG)
     if methods.get(method).replays_actions:  # the commands are actions: replay them
         source = ReplayDemonstrator(run)
-    replayed = teach(
+    replayed = _teach(
         config["env_id"],
+        teacher=str(config["teacher"]),
         episodes=len(original),
         seed=int(config["seed"]),
         out=out,
         eval_episodes=int(config.get("eval_episodes", 0)),
         feedback=source,
+        window=None,
         method=method,
         quiet=quiet,
         echo=echo,
         overrides=config.get("overrides"),
+        replay_of=os.fspath(run.absolute()),
     )
     if read_config(replayed)["wrapper"] != config["wrapper"]:
         raise ValueError(
@@ -311,14 +419,14 @@ def _loop(
     recorder = find_recorder(wrapper)
     say = echo or tqdm.write
     total = config["episodes"]
-    if not wrapper.model_ready:
-        wrapper.learn_model()
-    if recorder is not None:
-        recorder.recording = True  # after model learning: its random steps are no demonstrations
     if window is not None:
         window.run = run
     bar = tqdm(range(start, total), desc="teaching", unit="episode", disable=quiet, initial=0)
     try:
+        if not wrapper.model_ready:
+            wrapper.learn_model()
+        if recorder is not None:
+            recorder.recording = True  # after model learning: its steps are no demonstrations
         for episode in bar:
             t0 = time.perf_counter()
             seed = episode_seed(config["seed"], episode)
@@ -332,8 +440,8 @@ def _loop(
             row["normalised_return"] = preset.normalise(row["return"])
             if config.get("eval_episodes"):
                 row.update(_eval_columns(wrapper, config, preset))
-            with _interrupts_deferred():  # a finished episode is written whole
-                metrics.append(row)
+            with _interrupts_deferred(), _written(run, episode):
+                metrics.append(row)  # a finished episode is written whole
                 log.end_episode(episode, row["steps"])
                 if recorder is not None and recorder.steps:
                     recorder.save(run / DEMONSTRATIONS, episode)
@@ -344,9 +452,10 @@ def _loop(
             if wrapper.quit_requested or (window is not None and window.quit):
                 break
     except KeyboardInterrupt:
+        when = "" if wrapper.model_ready else " during model learning"
         print(
-            f"\ninterrupted: {run} keeps its {wrapper.episodes} finished episodes; continue "
-            f"with `tips-gym teach --resume {run}`",
+            f"\ninterrupted{when}: {run} keeps its {wrapper.episodes} finished episodes; "
+            f"continue with `tips-gym teach --resume {run}`",
             file=sys.stderr,
         )
         raise
@@ -355,8 +464,32 @@ def _loop(
         wrapper.close()
         if window is not None:
             window.close()
-        plot_learning_curve(run)
+        _draw(run)
     return run
+
+
+@contextlib.contextmanager
+def _written(run: Path, done: int) -> Iterator[None]:
+    """Name the file and the way to continue when an episode's files cannot be written."""
+    try:
+        yield
+    except OSError as exc:
+        raise OSError(
+            exc.errno,
+            f"cannot write {exc.filename or run}: {exc.strerror or exc}. The run keeps its "
+            f"{done} checkpointed episodes; free space (or fix the folder) and continue with "
+            f"`tips-gym teach --resume {run}`",
+        ) from exc
+
+
+def _draw(run: Path) -> None:
+    """Redraw the learning curve; when that fails during another error, only say so."""
+    try:
+        plot_learning_curve(run)
+    except (OSError, ValueError) as exc:
+        if sys.exc_info()[1] is exc and sys.exc_info()[1].__context__ is None:
+            raise
+        print(f"tips-gym: the learning curve of {run} was not drawn: {exc}", file=sys.stderr)
 
 
 @contextlib.contextmanager

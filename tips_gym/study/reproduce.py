@@ -40,6 +40,7 @@ from tips_gym import presets, runs
 from tips_gym.baselines.bc import train_bc
 from tips_gym.baselines.gail import train_gail
 from tips_gym.core import atomic
+from tips_gym.core.folder_lock import LOCK
 from tips_gym.methods import registry as methods
 from tips_gym.runs import export_minari
 
@@ -561,7 +562,7 @@ def _claim(out: Path, jobs: list[Job]) -> None:
                 "choose another --out, or rerun it with the arguments that made it"
             )
         return
-    if out.exists() and any(out.iterdir()):
+    if out.exists() and any(p.name != LOCK for p in out.iterdir()):
         raise ValueError(f"{out} is not empty and holds no study {PLAN}; choose another --out")
     out.mkdir(parents=True, exist_ok=True)
     atomic.write_json(path, {"study": "tips-gym reproduce", "jobs": wanted}, default=str)

@@ -126,6 +126,7 @@ class RobosuiteEnv(gym.Env[np.ndarray, np.ndarray]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset the task; its random draws come from ``self.np_random``."""
+        self._check_open()
         super().reset(seed=seed)
         self.task.rng = self.np_random
         self.task.reset()
@@ -134,6 +135,7 @@ class RobosuiteEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One control step: the horizon is ``truncated``; success ``terminated`` if asked."""
+        self._check_open()
         action = self._check_action(action)
         _, reward, _, _ = self.task.step(action)
         terminated = bool(getattr(self.task, "terminate_on_success", False)) and bool(
@@ -174,9 +176,16 @@ class RobosuiteEnv(gym.Env[np.ndarray, np.ndarray]):
             task.close()
             self.task = None
 
+    def _check_open(self) -> None:
+        if getattr(self, "task", None) is None:
+            raise gym.error.ClosedEnvironmentError(
+                f"{type(self).__name__} was closed; make a new env to reset or step it again"
+            )
+
     # ------------------------------------------------------------------ look-ahead
     def save_state(self) -> tuple[Any, ...]:
         """A snapshot of everything a step changes: MuJoCo's state, the task's Python state, RNG."""
+        self._check_open()
         state = np.empty(self._state_size)
         mujoco.mj_getState(self.model, self.data, state, _STATE)
         return state, copy.deepcopy(self.task.python_state()), self._rng_state()

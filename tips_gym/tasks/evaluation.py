@@ -8,6 +8,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from tips_gym.core.config import SEED
 from tips_gym.tasks.registry import get, names
 
 __all__ = ["evaluate_policy"]
@@ -19,6 +20,7 @@ def evaluate_policy(
     """Run a policy alone (no feedback, no learning) for ``episodes`` on ``env_id``."""
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")
+    SEED("seed", seed)
     env = get(env_id).make_env() if env_id in names() else gym.make(env_id)
     returns = []
     try:
