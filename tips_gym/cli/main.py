@@ -429,8 +429,14 @@ def _bench_selection(args: argparse.Namespace) -> int:
 
 
 def _bench_envs(args: argparse.Namespace) -> int:
+    import gymnasium
+
+    from tips_gym import presets
     from tips_gym.study import env_bench
 
+    for env_id in args.envs:
+        if env_id not in presets.names():
+            gymnasium.spec(env_id)  # an unknown id: refused before anything is timed
     steps = 300 if args.steps is None else args.steps
     out = "bench-envs.json" if args.out == "bench.json" else args.out
     records = env_bench.time_envs(args.envs, steps=steps, out=out)

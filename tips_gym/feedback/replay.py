@@ -163,6 +163,7 @@ class _LogParser:
         self.unfinished: list[int] = []
         self._open = 0  # the episode whose lines may come now
         self._last_step = -1
+        self._last_line = 0
 
     def line(self, number: int, line: str, *, torn: bool) -> None:
         try:
@@ -192,11 +193,12 @@ class _LogParser:
         if set(entry) != {"episode", "end"}:
             raise self._error(number, f"has unknown keys {sorted(set(entry) - {'episode', 'end'})}")
         end = entry["end"]
-        if type(end) is not int or end < 1 or end <= self._last_step:
-            raise self._error(
-                number,
-                f"ends episode {episode} after {end!r} steps; expected an integer above its "
-                f"last logged step ({self._last_step})",
+        if type(end) is not int or end < 1:
+            raise self._error(number, f"ends episode {episode} after {end!r} steps (an int >= 1)")
+        if end <= self._last_step:
+            raise ValueError(
+                f"{self.path}, line {self._last_line}: step {self._last_step} lies beyond the end "
+                f"of episode {episode} after {end} steps (line {number})"
             )
         self.ended[episode] = end
         self.end_lines[episode] = number
@@ -221,7 +223,7 @@ class _LogParser:
             raise self._error(number, str(exc)) from exc
         self.episodes.setdefault(episode, {})[step] = (h, control)
         self.unfinished.append(number)
-        self._last_step = step
+        self._last_step, self._last_line = step, number
 
     def result(self, names: list[str]) -> dict[str, Any]:
         for episode in list(self.episodes):
@@ -252,6 +254,9 @@ def _read_header(path: Path, lines: list[str]) -> dict[str, Any]:
         raise ValueError(f"{path}, line 1: not a tips_gym feedback log (no header line)") from exc
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise ValueError(f"{path}, line 1: not a tips_gym feedback log (header {lines[0][:80]!r})")
+    unknown = sorted(set(header) - {"format", "version", "names"})
+    if unknown:
+        raise ValueError(f"{path}, line 1: the header has unknown keys {unknown}")
     version = header.get("version")
     if type(version) is not int or version != VERSION:
         raise ValueError(
