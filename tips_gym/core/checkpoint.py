@@ -95,7 +95,28 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
         )
     if not isinstance(content, dict):
         raise CheckpointError(f"{path} is not a tips_gym checkpoint (its content is not a dict)")
+    marked = _requiring_grad(content)
+    if marked is not None:  # a flag outside the digest: a flipped bit can set it
+        raise CheckpointError(
+            f"checkpoint {path} is corrupted: its tensor {marked} is marked as requiring "
+            "gradients, which a tips_gym checkpoint never stores"
+        )
     return content
+
+
+def _requiring_grad(obj: Any, where: str = "") -> str | None:
+    """The key path of the first tensor with ``requires_grad`` set, if any."""
+    if isinstance(obj, torch.Tensor):
+        return (where or "/") if obj.requires_grad else None
+    if isinstance(obj, dict):
+        items: Any = obj.items()
+    else:
+        items = enumerate(obj) if isinstance(obj, list) else ()
+    for key, value in items:
+        found = _requiring_grad(value, f"{where}/{key}")
+        if found is not None:
+            return found
+    return None
 
 
 def _reason(exc: Exception) -> str:
@@ -110,6 +131,8 @@ def _reason(exc: Exception) -> str:
 
 
 def _to_tensors(obj: Any) -> Any:
+    if isinstance(obj, torch.Tensor):
+        return obj.detach()
     if isinstance(obj, np.ndarray):
         return torch.from_numpy(np.ascontiguousarray(obj))
     if isinstance(obj, dict):
