@@ -175,7 +175,8 @@ def read_metrics(
             f"{path}, line 1: not the header of {METRICS_FILE} (expected the columns "
             f"{','.join(METRICS)})"
         )
-    rows, torn = [], None
+    rows: list[dict[str, str]] = []
+    torn = None
     for number, line in enumerate(lines[1:], start=2):
         if torn_last and number == len(lines) and not line.endswith("\n"):
             torn = line
@@ -246,7 +247,7 @@ def unexpected_files(run: Path) -> list[str]:
 _TEMPORARY = re.compile(r"^\..+\.tmp(\.\w+)?$")
 
 
-def check_history(run: Path, done: int, names: list[str]) -> list[str]:
+def check_history(run: Path, done: int, names: list[str] | None) -> list[str]:
     """Check that a run's files hold the history of its checkpoint's ``done`` episodes.
 
     Nothing is written. What resuming will drop (rows, log lines and recorded episodes of
@@ -289,7 +290,9 @@ def check_history(run: Path, done: int, names: list[str]) -> list[str]:
     return repairs
 
 
-def _check_log(run: Path, log: Path, done: int, names: list[str], steps: list[int]) -> list[str]:
+def _check_log(
+    run: Path, log: Path, done: int, names: list[str] | None, steps: list[int]
+) -> list[str]:
     if not log.exists():
         if done:
             raise ValueError(

@@ -487,7 +487,7 @@ def _draw(run: Path) -> None:
     try:
         plot_learning_curve(run)
     except (OSError, ValueError) as exc:
-        if sys.exc_info()[1] is exc and sys.exc_info()[1].__context__ is None:
+        if exc.__context__ is None:  # no other error on its way out: this one is the news
             raise
         print(f"tips-gym: the learning curve of {run} was not drawn: {exc}", file=sys.stderr)
 
