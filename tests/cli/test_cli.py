@@ -198,10 +198,25 @@ def test_replay_prints_whether_the_run_is_reproduced(
         shutil.copy(taught_run / name, changed / name)
     text = (taught_run / "metrics.csv").read_text().splitlines()
     cells = text[1].split(",")
-    cells[3] = str(int(cells[3]) + 1)  # steps of the first episode
+    cells[1] = str(int(cells[1]) + 1)  # the return of the first episode
     (changed / "metrics.csv").write_text("\n".join([text[0], ",".join(cells), *text[2:]]) + "\n")
     assert main(["replay", str(changed), "--out", str(tmp_path / "other"), "--quiet"]) == 1
-    assert "episode 0: steps was" in capsys.readouterr().out
+    assert "episode 0: return was" in capsys.readouterr().out
+
+
+def test_replay_refuses_a_log_whose_episodes_end_elsewhere_than_the_metrics_say(
+    taught_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    changed = tmp_path / "changed"
+    shutil.copytree(taught_run, changed)
+    text = (taught_run / "metrics.csv").read_text().splitlines()
+    cells = text[1].split(",")
+    cells[3] = str(int(cells[3]) + 1)  # steps of the first episode
+    (changed / "metrics.csv").write_text("\n".join([text[0], ",".join(cells), *text[2:]]) + "\n")
+    assert main(["replay", str(changed), "--out", str(tmp_path / "other"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "feedback.jsonl, line" in err and "episode 0 ends after" in err
+    assert not (tmp_path / "other").exists()
 
 
 def test_replay_of_a_folder_that_is_no_run_exits_2(

@@ -179,7 +179,7 @@ API_CASES: list[tuple[str, Callable[[Path, Path], Any], type[Exception], str]] =
     ("config.json with seed 'zero'", resume_seed_zero, ValueError, "'zero'"),
     ("another number of coordinates", other_coordinates, ValueError, r"\['tip', 'cart'\]"),
     ("load_state_dict without a key", missing_key, ValueError, "'policy'"),
-    ("error_constant='0.1'", lambda r, t: cartpole(error_constant="0.1"), TypeError, "'0.1'"),
+    ("error_constant='0.1'", lambda r, t: cartpole(error_constant="0.1"), ValueError, "'0.1'"),
     ("metrics.csv without its header", replay_no_header, ValueError, "line 1"),
     ("evaluate with seed -1", lambda r, t: runs.evaluate(r, episodes=1, seed=-1), ValueError, "-1"),
 ]  # fmt: skip

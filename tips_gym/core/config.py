@@ -214,15 +214,15 @@ def error_constant(
         dtype: The array's type (the methods keep the one they compute with).
 
     Raises:
-        TypeError: Text instead of numbers.
-        ValueError: Not numbers, the wrong count, or one not finite and positive.
+        ValueError: Not numbers (text included), the wrong count, or one not finite and
+            positive.
 
     """
     names = tuple(names)
     if isinstance(value, str | bytes) or (
         isinstance(value, Sequence) and any(isinstance(v, str | bytes) for v in value)
     ):
-        raise TypeError(
+        raise ValueError(
             f"error_constant must be a positive number or one per feedback coordinate "
             f"{names}, got {value!r} (text such as '0.1' is not a number)"
         )

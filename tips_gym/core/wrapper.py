@@ -572,8 +572,9 @@ def rebuild(
     }
     if "feedback" in saved and list(saved["feedback"]) != list(space.names):
         raise ValueError(
-            f"the checkpoint {path} was made with the feedback coordinates {saved['feedback']}, "
-            f"but the given space has {list(space.names)}; load it with the same FeedbackSpace"
+            f"the checkpoint {path} was made for a feedback space with the coordinates "
+            f"{saved['feedback']}, but the given feedback space has {list(space.names)}; load "
+            "it with the same FeedbackSpace"
         )
     saved_action = dict(saved.get("action", {}))
     saved_action.pop("bounds", None)
