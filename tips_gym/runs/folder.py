@@ -287,6 +287,13 @@ def check_history(run: Path, done: int, names: list[str] | None) -> list[str]:
             "before an interruption while their checkpoint was saved"
         )
     repairs += _check_log(run, log, done, names, [int(r["steps"]) for r in rows[:done]])
+    later = [
+        p.name
+        for p in (run / DEMONSTRATIONS).glob("episode-*.npz")
+        if p.stem[len("episode-") :].isdigit() and int(p.stem[len("episode-") :]) >= done
+    ]
+    if later:
+        repairs.append(f"dropped the recorded episode(s) {', '.join(sorted(later))}")
     return repairs
 
 

@@ -85,8 +85,9 @@ def teach(
         teacher: The simulated teacher's noise preset (``expert``, ``non_expert``).
         episodes: Teaching episodes.
         seed: Seeds the env, the wrapper and the teacher.
-        out: The run folder; default ``runs/<env>-<teacher>-seed<seed>``. It must not
-            already hold a run (resume that one with :func:`resume`).
+        out: The run folder; default ``runs/<env>-<teacher>-seed<seed>``. It must be new
+            or empty (resume a run with :func:`resume`). The folder is locked for the
+            whole call: one writer at a time (:mod:`tips_gym.core.folder_lock`).
         eval_episodes: After every teaching episode, evaluate the policy alone this often.
         feedback: Another feedback source instead of the simulated teacher.
         window: A :class:`~tips_gym.runs.window.TeachingWindow` to teach in (a person's
@@ -229,7 +230,18 @@ def resume(
         feedback: Another feedback source instead of the run's simulated teacher.
         window: A teaching window for a person's input (see :func:`teach`).
         quiet: No progress bars.
-        echo: Where episode lines go.
+        echo: Where episode lines go (and one line per repair, see below).
+
+    Everything is checked before anything is written: the configuration, the
+    checkpoint, and that ``metrics.csv`` and the feedback log hold the checkpoint's
+    episodes (:func:`~tips_gym.runs.folder.check_history`). The rows and log lines of an
+    episode interrupted while it was saved, and a torn last line, are dropped, and each
+    such repair is said.
+
+    Raises:
+        ValueError: Not a run folder, a damaged checkpoint (``CheckpointError``), lost
+            history, ``episodes`` below the episodes done, a folder another process is
+            writing (``FolderLockedError``).
 
     """
     run = Path(run)
