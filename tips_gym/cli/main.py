@@ -244,8 +244,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("tips-gym: interrupted", file=sys.stderr)
         return 130
     except (ValueError, TypeError, OSError, ImportError) as exc:
-        print(f"tips-gym: error: {exc}", file=sys.stderr)
+        print(f"tips-gym: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except Exception as exc:
+        import gymnasium
+
+        if not isinstance(exc, gymnasium.error.Error):
+            raise
+        print(f"tips-gym: error: {_one_line(exc)}", file=sys.stderr)  # an unknown env id, ...
+        return 2
+
+
+def _one_line(exc: BaseException) -> str:
+    """An error's message on one line (messages of other libraries can hold several)."""
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
@@ -456,8 +468,14 @@ def _bench_selection(args: argparse.Namespace) -> int:
 
 
 def _bench_envs(args: argparse.Namespace) -> int:
+    import gymnasium
+
+    from tips_gym import presets
     from tips_gym.study import env_bench
 
+    for env_id in args.envs:
+        if env_id not in presets.names():
+            gymnasium.spec(env_id)  # an unknown id: refused before anything is timed
     steps = 300 if args.steps is None else args.steps
     out = "bench-envs.json" if args.out == "bench.json" else args.out
     records = env_bench.time_envs(args.envs, steps=steps, out=out)
