@@ -63,7 +63,7 @@ def main(args: Args) -> list[float]:
         obs, _ = env.reset(seed=args.seed + episode)
         done = False
         while not done:
-            obs, _, terminated, truncated, _ = env.step(env.predict(obs))
+            obs, _, terminated, truncated, _ = env.step(env.predict(obs)[0])
             done = terminated or truncated
         stats = env.last_episode
         returns.append(stats["return"])

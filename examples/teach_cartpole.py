@@ -11,7 +11,7 @@ def main(episodes: int = 10, seed: int = 0) -> float:
         obs, _ = env.reset(seed=seed + episode)  # the first reset learns the FDM
         done = False
         while not done:
-            obs, _, terminated, truncated, _ = env.step(env.predict(obs))
+            obs, _, terminated, truncated, _ = env.step(env.predict(obs)[0])
             done = terminated or truncated
         print(
             f"episode {episode + 1}: {env.last_episode['return']:.0f}, "
@@ -20,7 +20,7 @@ def main(episodes: int = 10, seed: int = 0) -> float:
     test_env, total, done = gym.make("CartPole-v1"), 0.0, False
     obs, _ = test_env.reset(seed=1234)
     while not done:  # the policy alone: no teacher, no learning
-        obs, reward, terminated, truncated, _ = test_env.step(env.predict(obs))
+        obs, reward, terminated, truncated, _ = test_env.step(env.predict(obs)[0])
         total, done = total + float(reward), terminated or truncated
     print(f"policy alone: return {total:.0f}")
     return total

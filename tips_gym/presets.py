@@ -19,11 +19,12 @@ from tips_gym.feedback.teachers import ActionTeacher, StateTeacher
 from tips_gym.methods import registry as methods
 from tips_gym.methods.dcoach import DCOACHWrapper
 from tips_gym.methods.teleoperation import ActionTeleopWrapper, StateTeleopWrapper
-from tips_gym.tasks.registry import Preset, get, names, register
+from tips_gym.tasks.registry import Preset, get, load, names, origin, register
 
 __all__ = [
     "Preset",
     "get",
+    "load",
     "make_action_teacher",
     "make_dcoach",
     "make_demonstrator",
@@ -32,6 +33,7 @@ __all__ = [
     "make_teleop",
     "make_wrapper",
     "names",
+    "origin",
     "register",
 ]
 
@@ -49,7 +51,7 @@ def make_teacher(
         return preset.teacher(env, noise, seed)
     return StateTeacher(
         env,
-        preset.expert(env),
+        _expert(preset, env),
         preset.space(),
         threshold=preset.teacher_threshold,
         noise=noise,
@@ -70,7 +72,7 @@ def make_action_teacher(
     preset = get(env_id)
     box = env.action_space if isinstance(env.action_space, gym.spaces.Box) else None
     return ActionTeacher(
-        preset.expert(env),
+        _expert(preset, env),
         threshold=preset.action_threshold,
         noise=noise,
         seed=seed,
@@ -170,7 +172,7 @@ def make_demonstrator(
     """
     preset = get(env_id)
     return SimulatedDemonstrator(
-        preset.expert(env),
+        _expert(preset, env),
         env.action_space,
         threshold=preset.action_threshold,
         noise=noise,
@@ -278,3 +280,13 @@ _BUILDERS: dict[str, Callable[..., Any]] = {
     "teleop-action": _teleop_action,
     "teleop-state": _teleop_state,
 }
+
+
+def _expert(preset: Preset, env: gym.Env[Any, Any]) -> Any:
+    """The preset's expert on ``env``; a clear error for a preset that has none."""
+    if preset.expert is None:
+        raise ValueError(
+            f"the preset of {preset.env_id!r} has no expert, so no simulated teacher or "
+            "demonstrator can be made for it; pass your own feedback source (feedback=...)"
+        )
+    return preset.expert(env)

@@ -122,7 +122,7 @@ def test_bc_writes_its_files_and_the_policy_loads(cartpole_run: bc.BCResult) -> 
     assert float(rows[-1]["train_loss"]) < float(rows[0]["train_loss"])
     loaded = bc.load_bc_policy(out)
     obs = np.array([0.01, -0.2, 0.03, 0.3], dtype=np.float32)
-    assert loaded.predict(obs) == cartpole_run.predict(obs)
+    assert loaded.predict(obs)[0] == cartpole_run.predict(obs)[0]
     assert bc.load_bc_policy(out / "policy.pt").policy.config["hidden"] == [16, 16]
     assert not list(out.glob(".*tmp"))
 
@@ -184,5 +184,5 @@ def test_bc_on_reacher_beats_zero_torque(minari_root: Path) -> None:
     assert run.result["episodes_used"] == 18
     zero = presets.get("TIPS/ReacherFixedTarget-v0").return_range[0]  # zero torque's return
     assert run.result["eval_return_mean"] > zero + 1.0, run.result["eval_returns"]
-    action = run.predict(np.zeros(10, dtype=np.float32))
+    action = run.predict(np.zeros(10, dtype=np.float32))[0]
     assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)

@@ -64,7 +64,7 @@ def test_short_run_writes_its_files(short_run: gail.GAILResult) -> None:
     assert int(rows[-1]["timesteps"]) == result["total_timesteps"]
     policy = gail.load_gail_policy(out)
     obs = np.array([0.0, 0.1, -0.02, 0.0], dtype=np.float32)
-    assert policy.predict(obs) == short_run.predict(obs) in (0, 1)
+    assert policy.predict(obs)[0] == short_run.predict(obs)[0] in (0, 1)
     loaded = gail.load_discriminator(out)
     pairs = (np.tile(obs, (2, 1)), np.array([[0.0], [1.0]], dtype=np.float32))
     np.testing.assert_allclose(

@@ -254,7 +254,7 @@ def run_episodes(wrapper: TIPSWrapper, seeds: list[int]) -> list[Any]:
         obs, _ = wrapper.reset(seed=seed)
         done = False
         while not done:
-            obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs))
+            obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs)[0])
             trace.append((int(info["tips"]["action"]), bool(info["tips"]["substituted"])))
             done = terminated or truncated
         stats = wrapper.last_episode

@@ -210,7 +210,7 @@ def test_ensemble_checkpoint_round_trip(tmp_path):
     )
     obs, _ = wrapper.reset(seed=0)
     for _ in range(15):
-        obs, *_ = wrapper.step(wrapper.predict(obs))
+        obs, *_ = wrapper.step(wrapper.predict(obs)[0])
     path = wrapper.save(tmp_path / "w.pt")
     loaded = TIPSWrapper.load(
         path,

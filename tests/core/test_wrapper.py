@@ -95,7 +95,7 @@ def test_executed_discrete_action_is_the_argmin(h, expected):
     _, _, _, _, info = wrapper.step(5)
     assert info["tips"]["action"] == expected
     assert info["tips"]["substituted"] == (h != 0)
-    assert wrapper.predict(obs) in range(3, 8)
+    assert wrapper.predict(obs)[0] in range(3, 8)
 
 
 def test_perfect_model_realises_the_desired_coordinates():
@@ -168,7 +168,7 @@ def test_no_transition_crosses_a_reset():
     for _ in range(3):
         done = False
         while not done:
-            obs, _, terminated, truncated, _ = wrapper.step(wrapper.predict(obs))
+            obs, _, terminated, truncated, _ = wrapper.step(wrapper.predict(obs)[0])
             done = terminated or truncated
         obs, _ = wrapper.reset()
     data = wrapper.experience.all()
@@ -206,10 +206,10 @@ def test_dict_observations_with_a_custom_map():
         seed=0,
     )
     obs, _ = wrapper.reset(seed=0)
-    new, _, _, _, info = wrapper.step(wrapper.predict(obs))
+    new, _, _, _, info = wrapper.step(wrapper.predict(obs)[0])
     assert info["tips"]["substituted"]
     assert new["pos"][0] - obs["pos"][0] == pytest.approx(0.2, abs=0.1)
-    assert env.action_space.contains(wrapper.predict(new))
+    assert env.action_space.contains(wrapper.predict(new)[0])
 
 
 def test_fdm_is_retrained_after_every_episode_and_only_then():
@@ -217,9 +217,9 @@ def test_fdm_is_retrained_after_every_episode_and_only_then():
     obs, _ = wrapper.reset(seed=0)
     before = [p.clone() for p in wrapper.fdm.parameters()]
     for _ in range(19):
-        obs, *_ = wrapper.step(wrapper.predict(obs))
+        obs, *_ = wrapper.step(wrapper.predict(obs)[0])
     assert all(torch.equal(a, b) for a, b in zip(before, wrapper.fdm.parameters(), strict=True))
-    _, _, _, truncated, _ = wrapper.step(wrapper.predict(obs))
+    _, _, _, truncated, _ = wrapper.step(wrapper.predict(obs)[0])
     assert truncated
     assert not all(torch.equal(a, b) for a, b in zip(before, wrapper.fdm.parameters(), strict=True))
     assert np.isfinite(wrapper.last_episode["fdm_loss"])
@@ -230,10 +230,10 @@ def test_policy_moves_toward_demonstrations():
     obs, _ = wrapper.reset(seed=0)
     executed = []
     for _ in range(19):
-        obs, _, _, _, info = wrapper.step(wrapper.predict(obs))
+        obs, _, _, _, info = wrapper.step(wrapper.predict(obs)[0])
         executed.append(info["tips"]["action"])
     target = np.mean(executed, axis=0)
-    np.testing.assert_allclose(wrapper.predict(obs), target, atol=0.25)
+    np.testing.assert_allclose(wrapper.predict(obs)[0], target, atol=0.25)
     assert wrapper.last_episode == {}  # the episode has not ended yet
 
 
@@ -308,7 +308,7 @@ def test_same_seed_same_steps():
         obs, _ = wrapper.reset(seed=0)
         actions = []
         for _ in range(15):
-            obs, _, _, _, info = wrapper.step(wrapper.predict(obs))
+            obs, _, _, _, info = wrapper.step(wrapper.predict(obs)[0])
             actions.append(np.asarray(info["tips"]["action"]))
         return np.array(actions)
 
@@ -415,7 +415,7 @@ def test_works_on_a_real_gymnasium_env():
     )
     obs, _ = wrapper.reset(seed=0)
     for _ in range(5):
-        obs, _, _, _, info = wrapper.step(wrapper.predict(obs))
+        obs, _, _, _, info = wrapper.step(wrapper.predict(obs)[0])
         assert env.action_space.contains(info["tips"]["action"])
     assert wrapper.config["candidate_bounds"] == [[-2.0], [2.0]]
 
@@ -447,7 +447,7 @@ def test_a_given_fdm_is_copied_not_shared():
     original = [p.clone() for p in fdm.parameters()]
     obs, _ = wrapper.reset(seed=0)
     for _ in range(20):
-        obs, *_ = wrapper.step(wrapper.predict(obs))
+        obs, *_ = wrapper.step(wrapper.predict(obs)[0])
     assert all(torch.equal(a, b) for a, b in zip(original, fdm.parameters(), strict=True))
 
 
@@ -475,7 +475,7 @@ def test_from_indices_on_dict_observations_uses_the_flat_order():
     np.testing.assert_array_equal(space(batch)[:, 0], [0, 1, 2])
     wrapper = TIPSWrapper(env, ScriptedFeedback([[1]]), space, 0.3, 50, **SMALL)
     obs, _ = wrapper.reset(seed=0)
-    _, _, _, _, info = wrapper.step(wrapper.predict(obs))
+    _, _, _, _, info = wrapper.step(wrapper.predict(obs)[0])
     assert info["tips"]["substituted"]
 
 

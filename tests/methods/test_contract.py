@@ -100,7 +100,7 @@ def play(wrapper: Any, steps: int, *, seed: int) -> list[Any]:
     out = []
     obs, _ = wrapper.reset(seed=seed)
     for _ in range(steps):
-        proposed = wrapper.predict(obs)
+        proposed = wrapper.predict(obs)[0]
         obs, reward, terminated, truncated, info = wrapper.step(proposed)
         out.append((proposed, obs, reward, terminated, truncated, info["tips"]))
         if terminated or truncated:
@@ -142,7 +142,7 @@ def test_an_episode_steps_reports_and_counts(name: str) -> None:
     obs, _ = wrapper.reset(seed=0)
     steps, done = 0, False
     while not done:
-        obs, reward, terminated, truncated, info = wrapper.step(wrapper.predict(obs))
+        obs, reward, terminated, truncated, info = wrapper.step(wrapper.predict(obs)[0])
         assert wrapper.observation_space.contains(obs)
         assert isinstance(float(reward), float)
         steps += 1
@@ -154,7 +154,7 @@ def test_an_episode_steps_reports_and_counts(name: str) -> None:
     assert summary["feedback_rate"] == summary["feedback_steps"] / steps
     assert wrapper.model_ready
     with pytest.raises(RuntimeError, match="reset"):
-        wrapper.step(wrapper.predict(obs))  # the episode is over
+        wrapper.step(wrapper.predict(obs)[0])  # the episode is over
 
 
 @every_method
@@ -172,7 +172,7 @@ def test_a_reset_closes_the_open_episode_but_only_one_with_steps(name: str) -> N
     assert wrapper.episodes == 0  # no step: nothing to count
     obs, _ = wrapper.reset(seed=2)
     for _ in range(3):
-        obs, *_ = wrapper.step(wrapper.predict(obs))
+        obs, *_ = wrapper.step(wrapper.predict(obs)[0])
     wrapper.reset(seed=3)
     assert wrapper.episodes == 1 and wrapper.last_episode["steps"] == 3
 
@@ -184,9 +184,9 @@ def test_control_requests_truncate_the_episode(name: str, request_: Control) -> 
     wrapper = make(name, source)
     obs, _ = wrapper.reset(seed=0)
     for _ in range(2):
-        obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs))
+        obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs)[0])
         assert not (terminated or truncated) and info["tips"]["control"] == Control.NONE.value
-    obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs))
+    obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs)[0])
     assert truncated and not terminated
     assert info["tips"]["control"] == request_.value
     assert wrapper.episodes == 1 and wrapper.last_episode["steps"] == 3
@@ -247,7 +247,7 @@ def test_a_fresh_wrapper_given_the_state_continues_identically(name: str) -> Non
     old = make(name, Scripted(method, request=Control.END_EPISODE, request_at=30))
     obs, _ = old.reset(seed=0)
     while not old.episodes:  # one whole episode: a state is taken between episodes
-        obs, *_ = old.step(old.predict(obs))
+        obs, *_ = old.step(old.predict(obs)[0])
     new = make(name, Scripted(method))
     new.load_state_dict(old.state_dict())
     assert new.model_ready and new.episodes == 1

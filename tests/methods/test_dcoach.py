@@ -61,10 +61,10 @@ def test_the_policy_learns_the_teachers_actions() -> None:
     env = wrap(base, teacher, error_constant=0.2, n_normalisation_steps=200)
     obs, _ = env.reset(seed=0)
     for _ in range(600):
-        obs, _, terminated, truncated, _ = env.step(env.predict(obs))
+        obs, _, terminated, truncated, _ = env.step(env.predict(obs)[0])
         if terminated or truncated:
             obs, _ = env.reset()
-    np.testing.assert_allclose(env.predict(obs), target, atol=0.1)
+    np.testing.assert_allclose(env.predict(obs)[0], target, atol=0.1)
     assert env.episodes == 12
     assert env.last_episode["feedback_rate"] < 0.5
 
@@ -133,7 +133,7 @@ def test_cartpole_action_teacher_maps_the_two_pushes() -> None:
     obs, _ = wrapper.reset(seed=0)
     expert = presets.get("CartPole-v1").expert(env)
     for _ in range(20):
-        proposed = wrapper.predict(obs)
+        proposed = wrapper.predict(obs)[0]
         obs_before = obs
         obs, _, terminated, truncated, info = wrapper.step(proposed)
         assert info["tips"]["action"] == expert(obs_before)  # the correction is the expert's

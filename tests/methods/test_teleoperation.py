@@ -168,7 +168,7 @@ def test_the_command_is_executed_and_held_and_the_agent_is_ignored() -> None:
     env = ActionTeleopWrapper(linear_env(np.eye(2)), script)
     obs, _ = env.reset(seed=0)
     assert script.resets == 1
-    np.testing.assert_array_equal(env.predict(obs), [0.0, 0.0])  # neutral before a command
+    np.testing.assert_array_equal(env.predict(obs)[0], [0.0, 0.0])  # neutral before a command
     *_, info = env.step(np.array([-1.0, -1.0], np.float32))
     np.testing.assert_allclose(info["tips"]["action"], [0.5, 0.0])
     assert info["tips"]["substituted"] and info["tips"]["feedback"].tolist() == [1, 0]
@@ -178,7 +178,7 @@ def test_the_command_is_executed_and_held_and_the_agent_is_ignored() -> None:
     *_, info = env.step(np.array([-1.0, -1.0], np.float32))  # released to neutral
     np.testing.assert_allclose(info["tips"]["action"], [0.0, 0.0])
     assert not info["tips"]["substituted"]
-    np.testing.assert_allclose(env.predict(obs), [0.0, 0.0])
+    np.testing.assert_allclose(env.predict(obs)[0], [0.0, 0.0])
 
 
 def test_an_episode_reports_the_demonstrators_return_and_command_rate() -> None:
@@ -187,7 +187,7 @@ def test_an_episode_reports_the_demonstrators_return_and_command_rate() -> None:
     obs, _ = env.reset(seed=0)
     done = False
     while not done:
-        obs, _, terminated, truncated, _ = env.step(env.predict(obs))
+        obs, _, terminated, truncated, _ = env.step(env.predict(obs)[0])
         done = terminated or truncated
     row = env.last_episode
     assert row["return"] == -8.0 and row["steps"] == 8
@@ -261,12 +261,12 @@ def test_state_teleop_selects_like_tips_and_holds_without_feedback() -> None:
     tips = state_teleop(ScriptedFeedback(script), cls=TIPSWrapper)
     obs_a, _ = teleop.reset(seed=1)
     obs_b, _ = tips.reset(seed=1)
-    np.testing.assert_array_equal(teleop.predict(obs_a), [0.0, 0.0])  # neutral at the start
+    np.testing.assert_array_equal(teleop.predict(obs_a)[0], [0.0, 0.0])  # neutral at the start
     before = [p.detach().clone() for p in teleop.policy.parameters()]
     executed = []
     for i in range(4):
         *_, a = teleop.step(np.ones(2, np.float32))
-        *_, b = tips.step(tips.predict(obs_b))
+        *_, b = tips.step(tips.predict(obs_b)[0])
         executed.append(a["tips"]["action"])
         assert a["tips"]["substituted"] == (i in (0, 3))
         if i == 0:  # same state, same feedback: the same selection as TIPS
@@ -320,7 +320,7 @@ def test_state_teleop_episodes_report_feedback_and_fdm_loss_but_no_policy_loss()
     obs, _ = teleop.reset(seed=0)
     done = False
     while not done:
-        obs, _, terminated, truncated, _ = teleop.step(teleop.predict(obs))
+        obs, _, terminated, truncated, _ = teleop.step(teleop.predict(obs)[0])
         done = terminated or truncated
     row = teleop.last_episode
     assert row["steps"] == 10 and row["feedback_steps"] == 5

@@ -159,7 +159,7 @@ def test_replay_through_make_wrapper_gives_the_same_returns(taught_run: Path) ->
         obs, _ = wrapper.reset(seed=runs.episode_seed(TAUGHT_SEED, episode))
         done = False
         while not done:
-            obs, _, terminated, truncated, _ = wrapper.step(wrapper.predict(obs))
+            obs, _, terminated, truncated, _ = wrapper.step(wrapper.predict(obs)[0])
             done = terminated or truncated
         seen.append((wrapper.last_episode["return"], wrapper.last_episode["feedback_steps"]))
     wrapper.close()
@@ -398,7 +398,7 @@ def test_load_run_gives_a_wrapper_with_the_runs_policy(taught_run: Path) -> None
     assert wrapper.episodes == TAUGHT_EPISODES
     assert wrapper.model_ready
     obs = np.zeros(4, dtype=np.float32)
-    assert wrapper.predict(obs) in (0, 1)
+    assert wrapper.predict(obs)[0] in (0, 1)
 
 
 def test_resume_on_a_folder_that_is_not_a_run_raises(tmp_path: Path) -> None:

@@ -69,6 +69,6 @@ def test_wrapper_runs_on_fetch_reach_with_the_gradient_selector():
     )  # fmt: skip
     obs, _ = wrapper.reset(seed=0)
     for _ in range(5):
-        obs, _, _, _, info = wrapper.step(wrapper.predict(obs))
+        obs, _, _, _, info = wrapper.step(wrapper.predict(obs)[0])
     assert info["tips"]["action"].shape == (4,)
     assert len(wrapper.demonstrations) > 0

@@ -230,7 +230,7 @@ def test_make_wrapper_runs_a_short_teaching_episode() -> None:
         obs, _ = wrapper.reset(seed=0)
         substituted = 0
         for _ in range(10):
-            obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs))
+            obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs)[0])
             substituted += info["tips"]["substituted"]
             assert not (terminated or truncated)
         assert substituted > 0 and len(wrapper.demonstrations) == substituted

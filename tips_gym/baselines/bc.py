@@ -32,6 +32,7 @@ from tips_gym.core.actions import ActionCodec, make_codec
 from tips_gym.core.checkpoint import load_checkpoint, save_checkpoint
 from tips_gym.core.learners import PolicyLearner
 from tips_gym.core.models import Policy
+from tips_gym.core.observations import sb3_predict
 from tips_gym.data.demonstrations import load_demonstrations
 from tips_gym.tasks import registry as presets
 from tips_gym.tasks.evaluation import evaluate_policy
@@ -208,7 +209,7 @@ class BCPolicy:
     Example:
         >>> import gymnasium as gym
         >>> policy = BCPolicy.build(gym.spaces.Box(-1, 1, (4,)), gym.spaces.Discrete(2), (16, 16))
-        >>> policy.predict([0.0, 0.0, 0.0, 0.0]) in (0, 1)
+        >>> policy.predict([0.0, 0.0, 0.0, 0.0])[0] in (0, 1)
         True
 
     """
@@ -226,7 +227,7 @@ class BCPolicy:
         return cls(Policy(obs_dim, out, hidden, discrete=codec.discrete), codec)
 
     @torch.no_grad()
-    def predict(self, obs: Any) -> Any:
+    def __call__(self, obs: Any) -> Any:
         """The action for one observation (numpy in, env action out)."""
         flat = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
         out = self.policy(flat)[0]
@@ -234,7 +235,20 @@ class BCPolicy:
             return int(out.argmax()) + self.codec.start
         return self.codec.to_env(self.codec.decode(out).numpy())
 
-    __call__ = predict
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[Any, Any]:
+        """Stable-Baselines3's ``predict``: ``(action, state)`` for one observation or a batch.
+
+        See :meth:`tips_gym.TIPSWrapper.predict`; the observation is checked against
+        a ``Box`` of the policy's input size.
+        """
+        space = gym.spaces.Box(-np.inf, np.inf, (self.policy.config["obs_dim"],), np.float32)
+        return sb3_predict(self, space, observation, state)
 
     def save(self, path: str | os.PathLike[str], **extra: Any) -> Path:
         """Write the policy atomically (a :func:`tips_gym.core.checkpoint.save_checkpoint`)."""
@@ -286,9 +300,15 @@ class BCResult:
     history: list[dict[str, float]]
     out: Path | None = None
 
-    def predict(self, obs: Any) -> Any:
-        """The cloned policy's action for one observation."""
-        return self.policy.predict(obs)
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[Any, Any]:
+        """The cloned policy's ``(action, state)`` (:meth:`BCPolicy.predict`)."""
+        return self.policy.predict(observation, state, episode_start, deterministic)
 
 
 def train_bc(
@@ -374,7 +394,7 @@ def train_bc(
     bc.policy.eval()
     if folder is not None:
         bc.save(folder / "policy.pt", env_id=env_id, seed=seed)
-    evaluation = _evaluate(bc.predict, env_id, eval_episodes, seed)
+    evaluation = _evaluate(bc, env_id, eval_episodes, seed)
     result = {
         "method": "bc",
         "env_id": env_id,

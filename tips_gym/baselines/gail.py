@@ -64,6 +64,7 @@ from tips_gym.core import atomic
 from tips_gym.core.actions import ActionCodec, make_codec
 from tips_gym.core.checkpoint import load_checkpoint, save_checkpoint
 from tips_gym.core.models import Normaliser, mlp
+from tips_gym.core.observations import sb3_predict
 from tips_gym.tasks import registry as presets
 
 if TYPE_CHECKING:
@@ -412,18 +413,29 @@ def build_gail(
 
 # ---------------------------------------------------------------------- the run
 class GAILPolicy:
-    """The generator's deterministic policy, as ``predict(obs) -> env action``."""
+    """The generator's deterministic policy: ``policy(obs)`` is the env action."""
 
     def __init__(self, model: Any, discrete: bool) -> None:
         self.model = model
         self.discrete = discrete
 
-    def predict(self, obs: Any) -> Any:
+    def __call__(self, obs: Any) -> Any:
         """The action for one observation (the mode of PPO's distribution)."""
         action, _ = self.model.predict(np.asarray(obs), deterministic=True)
         return int(action) if self.discrete else np.asarray(action)
 
-    __call__ = predict
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[Any, Any]:
+        """Stable-Baselines3's ``predict``: ``(action, state)`` for one observation or a batch.
+
+        The action is always the mode of PPO's distribution (``deterministic`` aside).
+        """
+        return sb3_predict(self, self.model.observation_space, observation, state)
 
 
 def load_gail_policy(path: str | os.PathLike[str]) -> GAILPolicy:
@@ -455,9 +467,15 @@ class GAILResult:
     history: list[dict[str, float]]
     out: Path | None = None
 
-    def predict(self, obs: Any) -> Any:
-        """The generator's deterministic action for one observation."""
-        return self.policy.predict(obs)
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[Any, Any]:
+        """The generator's deterministic ``(action, state)`` (:meth:`GAILPolicy.predict`)."""
+        return self.policy.predict(observation, state, episode_start, deterministic)
 
 
 def train_gail(
@@ -521,7 +539,7 @@ def train_gail(
                 "env_id": env_id,
             },
         )
-    evaluation = _evaluate(policy.predict, env_id, eval_episodes, seed)
+    evaluation = _evaluate(policy, env_id, eval_episodes, seed)
     history = callback.history
     result = {
         "method": "gail",

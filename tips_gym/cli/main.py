@@ -66,6 +66,14 @@ def _parser() -> argparse.ArgumentParser:
         help="evaluate the policy alone this many episodes after each episode",
     )
     teach.add_argument("--quiet", action="store_true", help="no progress bars")
+    teach.add_argument("--preset", metavar="MODULE:FUNCTION", help="module:function that registers the env's preset or returns one (a task of your own); "
+        "a run records it, so later commands load it themselves")
+    teach.add_argument(
+        "--tensorboard",
+        metavar="DIR",
+        help="also write each episode's metrics as TensorBoard scalars into DIR "
+        "(needs the tensorboard package)",
+    )
     window = teach.add_argument_group("teaching window (--feedback keyboard or gamepad)")
     window.add_argument(
         "--fps", type=float, default=None, help="steps per second (default: the task's rate)"
@@ -93,6 +101,8 @@ def _parser() -> argparse.ArgumentParser:
     replay.add_argument("run", metavar="RUN")
     replay.add_argument("--out", help="the replay's run folder (default RUN-replay)")
     replay.add_argument("--quiet", action="store_true", help="no progress bars")
+    replay.add_argument("--preset", metavar="MODULE:FUNCTION", help="module:function that registers the env's preset or returns one (a task of your own); "
+        "a run records it, so later commands load it themselves")
 
     evaluate = sub.add_parser("evaluate", help="run a taught policy alone and report its return")
     evaluate.add_argument("run", metavar="RUN_OR_CHECKPOINT")
@@ -103,14 +113,26 @@ def _parser() -> argparse.ArgumentParser:
         default=10_000,
         help="seed of the first evaluation episode (default 10000)",
     )
+    evaluate.add_argument("--preset", metavar="MODULE:FUNCTION", help="module:function that registers the env's preset or returns one (a task of your own); "
+        "a run records it, so later commands load it themselves")
 
     export = sub.add_parser(
-        "export", help="write a run's recorded episodes (demonstrations/) as a Minari dataset"
+        "export",
+        help="write a run's policy as TorchScript or ONNX (--policy), or its recorded "
+        "episodes as a Minari dataset (--minari)",
     )
     export.add_argument("run", metavar="RUN")
     export.add_argument(
-        "--minari", required=True, metavar="NAME", help="dataset id: [namespace/]name-v<version>"
+        "--minari", metavar="NAME", help="dataset id: [namespace/]name-v<version>"
     )
+    export.add_argument(
+        "--policy",
+        metavar="FILE",
+        help="write the policy (input standardisation and action decoding inside) to FILE: "
+        ".pt for TorchScript, .onnx for ONNX (needs the onnx package)",
+    )
+    export.add_argument("--preset", metavar="MODULE:FUNCTION", help="module:function that registers the env's preset or returns one (a task of your own); "
+        "a run records it, so later commands load it themselves")
     export.add_argument(
         "--dir", default=None, help="datasets folder (default MINARI_DATASETS_PATH or ~/.minari)"
     )
@@ -181,8 +203,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = _parser()
     args = parser.parse_args(argv)
+    if args.command == "export" and not (args.minari or args.policy):
+        parser.error("export needs --policy FILE, --minari NAME or both")
     _single_thread()
     try:
+        _load_preset(args)
         if args.command == "teach":
             return _teach(parser, args)
         if args.command == "replay":
@@ -224,7 +249,12 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         saved = _run_config(args.resume)
         source, window = _person(args, saved["env_id"], mode, saved.get("method", "tips"))
         run = runs.resume(
-            args.resume, episodes=args.episodes, feedback=source, window=window, quiet=args.quiet
+            args.resume,
+            episodes=args.episodes,
+            feedback=source,
+            window=window,
+            quiet=args.quiet,
+            tensorboard=args.tensorboard,
         )
     else:
         if not args.env_id:
@@ -241,6 +271,8 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             window=window,
             method=args.method or "tips",
             quiet=args.quiet,
+            preset=args.preset,
+            tensorboard=args.tensorboard,
         )
     if window is not None:
         _report_window(window.summary())
@@ -375,13 +407,23 @@ def _evaluate(args: argparse.Namespace) -> int:
         f"  return {result['return_mean']:.1f} ± {result['return_std']:.1f} (mean ± std)\n"
         f"  normalised return {result['normalised_return']:.3f} (range {low:g} to {high:g})"
     )
+    if "success_rate" in result:
+        print(
+            f"  success rate {100 * result['success_rate']:.0f}% "
+            f"({sum(result['successes'])} of {args.episodes} episodes)"
+        )
     return 0
 
 
 def _export(args: argparse.Namespace) -> int:
     from tips_gym.data.demonstrations import load_demonstrations
-    from tips_gym.runs import export_minari
+    from tips_gym.runs import POLICY_FORMATS, export_minari, export_policy
 
+    if args.policy:
+        written = export_policy(args.run, args.policy)
+        print(f"policy of {args.run} as {POLICY_FORMATS[written.suffix]}: {written}")
+    if not args.minari:
+        return 0
     path = export_minari(args.run, args.minari, root=args.dir, successful_only=args.successful_only)
     dataset = load_demonstrations(path)
     print(
@@ -425,6 +467,14 @@ def _bench_envs(args: argparse.Namespace) -> int:
     print(env_bench.format_table(records))
     print(f"written to {out}")
     return 0
+
+
+def _load_preset(args: argparse.Namespace) -> None:
+    """Register the presets of ``--preset module:function`` before the command runs."""
+    if getattr(args, "preset", None):
+        from tips_gym import presets
+
+        presets.load(args.preset)
 
 
 def _single_thread() -> None:

@@ -49,7 +49,7 @@ class TipsInfo(TypedDict):
         >>> from tips_gym.methods.dcoach import DCOACHWrapper
         >>> env = DCOACHWrapper(gym.make("CartPole-v1"), NoFeedback(1), n_normalisation_steps=5)
         >>> obs, _ = env.reset(seed=0)
-        >>> sorted(env.step(env.predict(obs))[4]["tips"]) == sorted(TipsInfo.__required_keys__)
+        >>> sorted(env.step(env.predict(obs)[0])[4]["tips"]) == sorted(TipsInfo.__required_keys__)
         True
 
     """

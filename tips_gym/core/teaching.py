@@ -7,8 +7,10 @@ from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
+import torch
 
 from tips_gym.core.config import Config
+from tips_gym.core.observations import sb3_predict
 from tips_gym.core.protocol import Control, TipsInfo, check_feedback
 
 __all__ = ["EpisodeStats", "TeachingWrapper", "check_source"]
@@ -50,8 +52,11 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
     the open episode (when it had a step), runs :meth:`learn_model` until
     :attr:`model_ready`, and starts the next one (:meth:`_begin`, the source's ``reset``).
 
+    :meth:`predict` has Stable-Baselines3's signature and returns ``(action, state)``;
+    it checks the observation against the observation space first.
+
     A subclass checks its arguments, calls ``super().__init__`` and implements
-    :meth:`predict`, :meth:`state_dict` and :meth:`load_state_dict`, and those hooks it
+    :meth:`_action`, :meth:`state_dict` and :meth:`load_state_dict`, and those hooks it
     needs: :meth:`_ask`, :meth:`_act`, :meth:`_observe`, :meth:`_begin`,
     :meth:`_learn_after_episode`, :meth:`learn_model`, :meth:`_recorded`,
     :meth:`_skipped`.
@@ -85,14 +90,15 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         ... class Settings(Config):
         ...     pass
         >>> class Echo(TeachingWrapper):
-        ...     def predict(self, obs):
+        ...     def _action(self, obs):
         ...         return 0
         ...     def _act(self, tips, h):
         ...         if h is not None and h.any():
         ...             tips["action"], tips["substituted"] = int(h[0] > 0), True
         >>> env = Echo(gym.make("CartPole-v1"), NoFeedback(1), ["push"], Settings())
         >>> obs, info = env.reset(seed=0)
-        >>> obs, *_, info = env.step(env.predict(obs))
+        >>> action, _ = env.predict(obs)
+        >>> obs, *_, info = env.step(action)
         >>> info["tips"]["substituted"], env.total_steps, env.feedback_names
         (False, 1, ('push',))
 
@@ -143,9 +149,47 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
     def learn_model(self) -> None:
         """Prepare for teaching (the first :meth:`reset` calls it); here, nothing."""
 
-    def predict(self, obs: Any) -> Any:
-        """The action the agent proposes for ``obs`` (numpy in, env action out)."""
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[Any, Any]:
+        """The action the agent proposes, Stable-Baselines3's way: ``(action, state)``.
+
+        ``observation`` is one observation of the env's observation space (then the
+        action is the env's: an ``int`` for ``Discrete``, an array for ``Box``) or a
+        batch of them (an array of actions), so
+        ``stable_baselines3.common.evaluation.evaluate_policy(wrapper, env)`` works. The
+        policies are deterministic and not recurrent: ``deterministic`` and
+        ``episode_start`` change nothing, and ``state`` comes back as given.
+
+        Raises:
+            TypeError: ``observation`` is not numbers (e.g. ``None``) or not a dict for
+                ``Dict`` observations.
+            ValueError: Its shape is neither the space's nor a batch of it, or it holds
+                NaN or inf.
+
+        """
+        return sb3_predict(self._action, self.observation_space, observation, state)
+
+    def _action(self, obs: Any) -> Any:
+        """The action the agent proposes for one checked observation (the env's action)."""
         raise NotImplementedError
+
+    def action_policy(self) -> torch.nn.Module:
+        """The learnt policy as one torch module: flat observations in, env actions out.
+
+        A copy (:class:`~tips_gym.core.action_policy.ActionPolicy`) with the input
+        standardisation and the action decoding inside; it matches :meth:`predict`, and
+        compiles with ``torch.jit.script`` and exports to ONNX.
+
+        Raises:
+            TypeError: The method learns no policy (tele-operation).
+
+        """
+        raise TypeError(f"{type(self).__name__} learns no policy; there is none to export")
 
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to continue teaching."""

@@ -12,6 +12,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
+from tips_gym.core.action_policy import ActionPolicy
 from tips_gym.core.actions import ActionCodec, Bounds, make_codec
 from tips_gym.core.buffers import DemonstrationBuffer, ExperienceBuffer
 from tips_gym.core.checkpoint import CheckpointError, load_checkpoint, plain, save_checkpoint
@@ -113,7 +114,7 @@ class TIPSWrapper(TeachingWrapper):
         ...                   FeedbackSpace.from_indices([3]), n_exploration_steps=50,
         ...                   fdm_initial_updates=10, seed=0, progress=False)
         >>> obs, info = env.reset(seed=0)
-        >>> obs, *_, info = env.step(env.predict(obs))
+        >>> obs, *_, info = env.step(env.predict(obs)[0])
         >>> info["tips"]["substituted"]
         False
 
@@ -244,9 +245,13 @@ class TIPSWrapper(TeachingWrapper):
         """``e``, one entry per feedback coordinate."""
         return self._error.copy()
 
-    def predict(self, obs: Any) -> Any:
-        """The policy's action for one observation (numpy in, env action out)."""
+    def _action(self, obs: Any) -> Any:
+        """The policy's action for one observation (see :meth:`predict`)."""
         return self._imitator.predict(self._realiser.flatten(obs))
+
+    def action_policy(self) -> ActionPolicy:
+        """The policy as one torch module (see :meth:`TeachingWrapper.action_policy`)."""
+        return ActionPolicy(self._imitator.policy, self._imitator.codec)
 
     def learn_model(self) -> None:
         """Run the model-learning phase now: random exploration into E, then FDM training.

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
+from tips_gym.core.action_policy import ActionPolicy
 from tips_gym.core.actions import make_codec
 from tips_gym.core.buffers import DemonstrationBuffer
 from tips_gym.core.config import DCOACHConfig, error_constant
@@ -71,7 +72,7 @@ class DCOACHWrapper(TeachingWrapper):
         >>> env = DCOACHWrapper(gym.make("Pendulum-v1"), NoFeedback(1), error_constant=0.5,
         ...                     n_normalisation_steps=20, seed=0)
         >>> obs, info = env.reset(seed=0)
-        >>> obs, *_, info = env.step(env.predict(obs))
+        >>> obs, *_, info = env.step(env.predict(obs)[0])
         >>> info["tips"]["substituted"]
         False
 
@@ -160,9 +161,13 @@ class DCOACHWrapper(TeachingWrapper):
         self.policy.normaliser.fit(np.stack(rows))
         self.model_ready = True
 
-    def predict(self, obs: Any) -> Any:
-        """The policy's action for one observation (numpy in, env action out)."""
+    def _action(self, obs: Any) -> Any:
+        """The policy's action for one observation (see :meth:`predict`)."""
         return self._imitator.predict(np.asarray(obs, dtype=np.float32).reshape(-1))
+
+    def action_policy(self) -> ActionPolicy:
+        """The policy as one torch module (see :meth:`TeachingWrapper.action_policy`)."""
+        return ActionPolicy(self._imitator.policy, self._imitator.codec)
 
     # ------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:

@@ -106,8 +106,8 @@ class ActionTeleopWrapper(TeachingWrapper):
         >>> import gymnasium as gym
         >>> env = ActionTeleopWrapper(gym.make("CartPole-v1"), lambda obs: 1)
         >>> obs, info = env.reset(seed=0)
-        >>> obs, *_, info = env.step(env.predict(obs))  # the passed action is ignored
-        >>> info["tips"]["action"], info["tips"]["substituted"], env.predict(obs)
+        >>> obs, *_, info = env.step(env.predict(obs)[0])  # the passed action is ignored
+        >>> info["tips"]["action"], info["tips"]["substituted"], env.predict(obs)[0]
         (1, True, 1)
 
     """
@@ -138,7 +138,7 @@ class ActionTeleopWrapper(TeachingWrapper):
         """The action held before the demonstrator's first command."""
         return self._neutral
 
-    def predict(self, obs: Any) -> Any:
+    def _action(self, obs: Any) -> Any:
         """The held command (what is executed when the demonstrator gives none)."""
         return _copy_action(self._held)
 
@@ -343,7 +343,7 @@ class StateTeleopWrapper(TeachingWrapper):
         """The action held at an episode's start."""
         return self._neutral
 
-    def predict(self, obs: Any) -> Any:
+    def _action(self, obs: Any) -> Any:
         """The held action (teleoperation has no policy)."""
         return _copy_action(self._held)
 

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from tips_gym.methods.registry import names as _method_names
 from tips_gym.runs.evaluation import evaluate, evaluate_policy, load_run
-from tips_gym.runs.export import export_minari
+from tips_gym.runs.callbacks import TeachingCallback, TensorBoardCallback
+from tips_gym.runs.export import POLICY_FORMATS, export_minari, export_policy
 from tips_gym.runs.figures import plot_learning_curve
 from tips_gym.runs.folder import (
     CHECKPOINT,
@@ -30,11 +31,15 @@ __all__ = [
     "METHODS",
     "METRICS",
     "METRICS_FILE",
+    "POLICY_FORMATS",
+    "TeachingCallback",
+    "TensorBoardCallback",
     "compare_metrics",
     "episode_seed",
     "evaluate",
     "evaluate_policy",
     "export_minari",
+    "export_policy",
     "load_run",
     "plot_learning_curve",
     "read_config",

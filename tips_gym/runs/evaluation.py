@@ -13,11 +13,11 @@ from tips_gym.core.checkpoint import CheckpointError, load_checkpoint
 from tips_gym.core.protocol import NoFeedback
 from tips_gym.data.demonstrations import FOLDER as DEMONSTRATIONS
 from tips_gym.methods import registry as methods
-from tips_gym.runs.folder import CHECKPOINT, METRICS_FILE
+from tips_gym.runs.folder import CHECKPOINT, CONFIG, METRICS_FILE, read_config
 from tips_gym.tasks.evaluation import evaluate_policy
 from tips_gym.tasks.registry import get as get_preset
 
-__all__ = ["evaluate", "evaluate_policy", "load_run"]
+__all__ = ["evaluate", "evaluate_policy", "load_preset", "load_run"]
 
 
 def load_run(path: str | os.PathLike[str]) -> tuple[Any, dict[str, Any]]:
@@ -31,6 +31,9 @@ def load_run(path: str | os.PathLike[str]) -> tuple[Any, dict[str, Any]]:
     info = load_checkpoint(checkpoint).get("run")
     if not isinstance(info, dict) or "env_id" not in info:
         raise CheckpointError(f"checkpoint {checkpoint} does not say which env it was made on")
+    load_preset(info)
+    if path.is_dir() and (path / CONFIG).exists():
+        load_preset(read_config(path))
     env_id = str(info["env_id"])
     method = methods.get(str(info.get("method", "tips")))
     if not method.learns_policy:
@@ -53,12 +56,19 @@ def load_run(path: str | os.PathLike[str]) -> tuple[Any, dict[str, Any]]:
     return wrapper, {**info, "checkpoint": str(checkpoint)}
 
 
+def load_preset(config: dict[str, Any]) -> None:
+    """Load the preset entry point a run recorded (``"preset"`` in its config), if any."""
+    entry = config.get("preset")
+    if entry is not None:
+        presets.load(str(entry))
+
+
 def evaluate(
     path: str | os.PathLike[str], *, episodes: int = 10, seed: int = 10_000
 ) -> dict[str, Any]:
     """Evaluate the policy of a run folder or checkpoint; returns returns and their summary."""
     wrapper, info = load_run(path)
-    result = evaluate_policy(wrapper.predict, info["env_id"], episodes=episodes, seed=seed)
+    result = evaluate_policy(wrapper, info["env_id"], episodes=episodes, seed=seed)
     preset = get_preset(info["env_id"])
     result.update(
         env_id=info["env_id"],

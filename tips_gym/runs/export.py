@@ -1,12 +1,15 @@
-"""Export a run's recorded episodes as a Minari dataset."""
+"""Export a run: its policy as TorchScript or ONNX, its recorded episodes as a Minari dataset."""
 
 from __future__ import annotations
 
+import io
 import os
 import shutil
 import warnings
 from pathlib import Path
 from typing import Any
+
+import torch
 
 from tips_gym.core import atomic
 from tips_gym.data.demonstrations import (
@@ -15,10 +18,83 @@ from tips_gym.data.demonstrations import (
     episode_buffer,
     read_episodes,
 )
+from tips_gym.runs.evaluation import load_run
 from tips_gym.runs.folder import read_config
 from tips_gym.tasks.registry import get as get_preset
 
-__all__ = ["export_minari"]
+__all__ = ["POLICY_FORMATS", "export_minari", "export_policy"]
+
+#: The policy files :func:`export_policy` writes, by suffix.
+POLICY_FORMATS = {".pt": "TorchScript", ".onnx": "ONNX"}
+
+
+def export_policy(run: str | os.PathLike[str], path: str | os.PathLike[str]) -> Path:
+    """Write a run's policy as one self-contained file: TorchScript (``.pt``) or ONNX.
+
+    The file holds the policy with its input standardisation and its action decoding
+    (:class:`~tips_gym.core.action_policy.ActionPolicy`): a batch of flat float32
+    observations ``(n, obs_dim)`` in, the env's actions out (``Discrete``: int64
+    indices ``(n,)``; ``Box``: float32 ``(n, *shape)``), as ``predict`` gives them.
+    Load it without tips_gym: ``torch.jit.load(path)``, or an ONNX Runtime
+    ``InferenceSession(path)`` with input ``observation`` and output ``action``
+    (ONNX needs the ``onnx`` package: ``pip install tips_gym[export]``).
+
+    Args:
+        run: A run folder or checkpoint (:func:`~tips_gym.runs.load_run`).
+        path: The file to write; its suffix chooses the format (:data:`POLICY_FORMATS`).
+
+    Raises:
+        ValueError: Another suffix, or a run whose method learns no policy.
+        ImportError: ONNX without the ``onnx`` package.
+
+    """
+    path = Path(path)
+    if path.suffix not in POLICY_FORMATS:
+        raise ValueError(
+            f"the policy file's suffix chooses its format: .pt (TorchScript) or .onnx (ONNX); "
+            f"got {str(path)!r}"
+        )
+    wrapper, _ = load_run(run)
+    try:
+        module = wrapper.action_policy()
+        obs_dim = int(module.mean.shape[0])
+    finally:
+        wrapper.close()
+    buffer = io.BytesIO()
+    with warnings.catch_warnings():  # torch 2.9+ calls both formats legacy; both still load
+        warnings.simplefilter("ignore", DeprecationWarning)
+        if path.suffix == ".pt":
+            torch.jit.save(torch.jit.script(module), buffer)
+        else:
+            _onnx(module, obs_dim, buffer)
+    atomic.write_bytes(path, buffer.getvalue())
+    return path
+
+
+def _onnx(module: torch.nn.Module, obs_dim: int, buffer: io.BytesIO) -> None:
+    """ONNX with a dynamic batch axis (TorchScript-based exporter unless onnxscript is there)."""
+    try:
+        import onnx  # noqa: F401  (torch's exporter needs it)
+    except ImportError as exc:
+        raise ImportError(
+            "exporting to ONNX needs the onnx package: pip install 'tips_gym[export]' "
+            "(onnx and onnxruntime), or export TorchScript (.pt)"
+        ) from exc
+    try:
+        import onnxscript  # noqa: F401
+    except ImportError:
+        dynamo = False
+    else:
+        dynamo = True
+    torch.onnx.export(
+        module,
+        (torch.zeros(1, obs_dim),),
+        buffer,
+        input_names=["observation"],
+        output_names=["action"],
+        dynamic_axes={"observation": {0: "batch"}, "action": {0: "batch"}},
+        dynamo=dynamo,
+    )
 
 
 def export_minari(

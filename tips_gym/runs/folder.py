@@ -117,6 +117,8 @@ def checkpoint_payload(wrapper: Any, config: dict[str, Any]) -> dict[str, Any]:
     """The wrapper's state, the run's description and, if it has one, the source's state."""
     run = {key: config[key] for key in ("env_id", "teacher", "seed")}
     run["method"] = config.get("method", "tips")
+    if config.get("preset"):
+        run["preset"] = config["preset"]  # where a preset from outside tips_gym comes from
     source_state = getattr(wrapper.feedback, "state_dict", None)
     if callable(source_state):
         run["feedback_state"] = source_state()

@@ -9,7 +9,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -28,7 +28,8 @@ from tips_gym.feedback.demonstrators import ReplayDemonstrator
 from tips_gym.feedback.replay import FeedbackLog, ReplayFeedback
 from tips_gym.feedback.teachers import NOISE_PRESETS
 from tips_gym.methods import registry as methods
-from tips_gym.runs.evaluation import evaluate_policy
+from tips_gym.runs.callbacks import Callbacks, TensorBoardCallback
+from tips_gym.runs.evaluation import evaluate_policy, load_preset
 from tips_gym.runs.figures import plot_learning_curve
 from tips_gym.runs.folder import (
     CHECKPOINT,
@@ -69,6 +70,9 @@ def teach(
     quiet: bool = False,
     echo: Callable[[str], None] | None = None,
     overrides: dict[str, Any] | None = None,
+    preset: str | None = None,
+    callbacks: Sequence[Any] | None = None,
+    tensorboard: str | os.PathLike[str] | None = None,
 ) -> Path:
     """Teach ``env_id`` with its preset and a simulated teacher, writing a run folder.
 
@@ -95,6 +99,15 @@ def teach(
         overrides: Wrapper settings replacing the preset's (e.g.
             ``{"n_exploration_steps": 200}``); stored in ``config.json`` and used again
             by :func:`resume` and :func:`replay`. JSON values only.
+        preset: ``"module:function"`` that registers the preset of ``env_id`` or
+            returns it (:func:`tips_gym.presets.load`); a preset that came from such an
+            entry point is recorded in ``config.json`` (``"preset"``), and
+            :func:`resume`, :func:`replay` and :func:`~tips_gym.runs.evaluate` load it
+            again.
+        callbacks: Objects with ``on_step`` and/or ``on_episode``
+            (:class:`~tips_gym.runs.callbacks.TeachingCallback`), called in order.
+        tensorboard: A folder to write each episode's metrics to as TensorBoard scalars
+            (:class:`~tips_gym.runs.callbacks.TensorBoardCallback`).
 
     Returns:
         The run folder. Every finished episode is also recorded in
@@ -115,7 +128,10 @@ def teach(
             "are in metrics.csv): use eval_episodes=0"
         )
     overrides = _check_overrides(method, overrides)
-    preset = presets.get(env_id)
+    if preset is not None:
+        presets.load(preset)
+    hooks = _callbacks(callbacks, tensorboard)
+    task = presets.get(env_id)
     name = f"{slug(env_id)}-{'' if method == 'tips' else method + '-'}{teacher}-seed{seed}"
     run = Path(out) if out is not None else Path("runs") / name
     if (run / CONFIG).exists() or (run / CHECKPOINT).exists():
@@ -134,14 +150,17 @@ def teach(
         "seed": seed,
         "eval_episodes": eval_episodes,
         "feedback_space": list(feedback_names(wrapper)),
-        "return_range": list(preset.return_range),
+        "return_range": list(task.return_range),
         "overrides": overrides,
         "wrapper": wrapper.config,
         "tips_gym_version": __version__,
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }
+    config.update(_preset_origin(env_id))
     write_json(run / CONFIG, config)
-    return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window)
+    return _loop(
+        run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window, callbacks=hooks
+    )
 
 
 def resume(
@@ -152,6 +171,8 @@ def resume(
     window: TeachingWindow | None = None,
     quiet: bool = False,
     echo: Callable[[str], None] | None = None,
+    callbacks: Sequence[Any] | None = None,
+    tensorboard: str | os.PathLike[str] | None = None,
 ) -> Path:
     """Continue a run from its last checkpoint (an interrupted episode is taught again).
 
@@ -162,10 +183,14 @@ def resume(
         window: A teaching window for a person's input (see :func:`teach`).
         quiet: No progress bars.
         echo: Where episode lines go.
+        callbacks: See :func:`teach`.
+        tensorboard: See :func:`teach`.
 
     """
     run = Path(run)
     config = read_config(run)
+    load_preset(config)
+    hooks = _callbacks(callbacks, tensorboard)
     if episodes is not None:
         check_positive("episodes", episodes)
         config["episodes"] = episodes
@@ -184,7 +209,9 @@ def resume(
             method, env_id, config["teacher"], config["seed"], feedback, render_mode, quiet,
             overrides,
         )  # fmt: skip
-        return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window)
+        return _loop(
+            run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window, callbacks=hooks
+        )
     saved = load_checkpoint(run / CHECKPOINT)
     done = int(saved["counters"]["episodes"])
     if feedback is None and config["teacher"] not in NOISE_PRESETS:
@@ -202,7 +229,10 @@ def resume(
         if feedback is None and feedback_state is not None:
             rebuilt.feedback.load_state_dict(feedback_state)
         rebuilt.load_state_dict(saved)
-        return _loop(run, rebuilt, config, start=done, quiet=quiet, echo=echo, window=window)
+        return _loop(
+            run, rebuilt, config, start=done, quiet=quiet, echo=echo, window=window,
+            callbacks=hooks,
+        )  # fmt: skip
     env = presets.get(env_id).make_env(render_mode)
     if feedback is None:
         feedback = presets.make_teacher(env, env_id, config["teacher"], seed=config["seed"] + 7919)
@@ -215,7 +245,9 @@ def resume(
         presets.get(env_id).space(),
         progress=not quiet,
     )
-    return _loop(run, wrapper, config, start=done, quiet=quiet, echo=echo, window=window)
+    return _loop(
+        run, wrapper, config, start=done, quiet=quiet, echo=echo, window=window, callbacks=hooks
+    )
 
 
 def replay(
@@ -244,6 +276,7 @@ def replay(
     """
     run = Path(run)
     config = read_config(run)
+    load_preset(config)
     original = MetricsFile.read(run / METRICS_FILE)
     if not original:
         raise ValueError(f"{run} has no finished episode to replay")
@@ -263,6 +296,7 @@ def replay(
         quiet=quiet,
         echo=echo,
         overrides=config.get("overrides"),
+        preset=config.get("preset"),
     )
     if read_config(replayed)["wrapper"] != config["wrapper"]:
         raise ValueError(
@@ -301,12 +335,15 @@ def _loop(
     quiet: bool,
     echo: Callable[[str], None] | None,
     window: TeachingWindow | None = None,
+    callbacks: Callbacks | None = None,
 ) -> Path:
     """Teach episodes ``start .. config['episodes'] - 1``, checkpointing after each."""
     preset = presets.get(config["env_id"])
+    hooks = callbacks if callbacks is not None else Callbacks(None)
     metrics = MetricsFile(run / METRICS_FILE, keep=start)
-    log = FeedbackLog(run / LOG, feedback_names(wrapper))
-    log.truncate(start)
+    feedback_log = FeedbackLog(run / LOG, feedback_names(wrapper))
+    feedback_log.truncate(start)
+    log: Any = _StepCallbackLog(feedback_log, wrapper, hooks) if hooks.per_step else feedback_log
     truncate_episodes(run / DEMONSTRATIONS, start)
     recorder = find_recorder(wrapper)
     say = echo or tqdm.write
@@ -341,6 +378,8 @@ def _loop(
             say(_episode_line(row, total))
             if window is not None:
                 window.after_episode(wrapper, row, preset.normalise)
+            if not hooks.episode(wrapper, row):
+                break
             if wrapper.quit_requested or (window is not None and window.quit):
                 break
     except KeyboardInterrupt:
@@ -353,6 +392,7 @@ def _loop(
     finally:
         bar.close()
         wrapper.close()
+        hooks.close()
         if window is not None:
             window.close()
         plot_learning_curve(run)
@@ -375,11 +415,39 @@ def _interrupts_deferred() -> Iterator[None]:
         raise KeyboardInterrupt
 
 
+class _StepCallbackLog:
+    """The feedback log, calling the step callbacks after each step is recorded."""
+
+    def __init__(self, log: FeedbackLog, wrapper: Any, callbacks: Callbacks) -> None:
+        self._log, self._wrapper, self._callbacks = log, wrapper, callbacks
+
+    def record(self, episode: int, step: int, tips: Any) -> None:
+        self._log.record(episode, step, tips)
+        self._callbacks.step(self._wrapper, episode, step, tips)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._log, name)
+
+
+def _callbacks(callbacks: Sequence[Any] | None, tensorboard: Any) -> Callbacks:
+    """The run's callbacks, TensorBoard's last."""
+    extra = [] if tensorboard is None else [TensorBoardCallback(tensorboard)]
+    return Callbacks([*(callbacks or ()), *extra])
+
+
+def _preset_origin(env_id: str) -> dict[str, str]:
+    """``{"preset": "module:function"}`` for a preset from outside tips_gym, else ``{}``."""
+    entry = presets.origin(env_id)
+    if entry is None or entry.startswith("tips_gym."):
+        return {}
+    return {"preset": entry}
+
+
 def _run_episode(wrapper: Any, log: FeedbackLog, episode: int, *, seed: int) -> None:
     obs, _ = wrapper.reset(seed=seed)
     step, done = 0, False
     while not done:
-        obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs))
+        obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs)[0])
         log.record(episode, step, info["tips"])
         step += 1
         done = terminated or truncated
@@ -387,7 +455,7 @@ def _run_episode(wrapper: Any, log: FeedbackLog, episode: int, *, seed: int) -> 
 
 def _eval_columns(wrapper: Any, config: dict[str, Any], preset: Any) -> dict[str, float]:
     result = evaluate_policy(
-        wrapper.predict,
+        wrapper,
         config["env_id"],
         episodes=config["eval_episodes"],
         seed=10_000 + config["seed"],

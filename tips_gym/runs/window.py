@@ -281,7 +281,7 @@ class TeachingWindow:
             self.hold_while_paused(frame)
             if self.quit and step == 0:
                 return False
-            obs, reward, terminated, truncated, info = wrapper.step(wrapper.predict(obs))
+            obs, reward, terminated, truncated, info = wrapper.step(wrapper.predict(obs)[0])
             tips = info["tips"]
             self._note_step(episode, step, tips)
             log.record(episode, step, tips)
@@ -330,7 +330,7 @@ class TeachingWindow:
             self.pump()
             frame = env.render()
             self.hold_while_paused(frame)
-            obs, reward, terminated, truncated, _ = env.step(wrapper.predict(obs))
+            obs, reward, terminated, truncated, _ = env.step(wrapper.predict(obs)[0])
             total += float(reward)
             steps += 1
             self.hud.update(step=steps, episode_return=total)

@@ -184,7 +184,7 @@ def _run_steps(wrapper: TIPSWrapper, timed: TimedEnv, steps: int) -> dict[str, n
     obs, _ = wrapper.reset(seed=0)
     for i in range(steps):
         start = time.perf_counter()
-        action = wrapper.predict(obs)
+        action, _ = wrapper.predict(obs)
         middle = time.perf_counter()
         before = len(timed.durations)
         obs, _, terminated, truncated, _ = wrapper.step(action)

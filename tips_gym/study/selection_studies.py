@@ -104,7 +104,7 @@ def teach_and_evaluate(
         obs, _ = wrapper.reset(seed=seed * 1000 + episode)
         done = False
         while not done:
-            obs, _, terminated, truncated, _ = wrapper.step(wrapper.predict(obs))
+            obs, _, terminated, truncated, _ = wrapper.step(wrapper.predict(obs)[0])
             done = terminated or truncated
         returns.append(float(wrapper.last_episode["return"]))
         feedback.append(float(wrapper.last_episode["feedback_rate"]))
@@ -113,7 +113,7 @@ def teach_and_evaluate(
         obs, info = eval_env.reset(seed=10_000 + seed * 1000 + i)
         total, done = 0.0, False
         while not done:
-            obs, reward, terminated, truncated, info = eval_env.step(wrapper.predict(obs))
+            obs, reward, terminated, truncated, info = eval_env.step(wrapper.predict(obs)[0])
             total += float(reward)
             done = terminated or truncated
         evaluation.append(total)

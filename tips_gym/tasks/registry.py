@@ -13,7 +13,7 @@ from tips_gym.core.protocol import FeedbackSource
 from tips_gym.core.spaces import FeedbackSpace
 from tips_gym.feedback.lookahead import Lookahead
 
-__all__ = ["Preset", "get", "names", "register"]
+__all__ = ["Preset", "get", "load", "names", "origin", "register"]
 
 
 @dataclass(frozen=True)
@@ -25,7 +25,9 @@ class Preset:
         space: Builds the task's feedback space.
         wrapper: Keyword arguments of :class:`~tips_gym.TIPSWrapper` (Table 1).
         return_range: ``(low, high)`` episode returns that normalise to 0 and 1.
-        expert: Builds the simulated teacher's expert from the env.
+        expert: Builds the simulated teacher's expert from the env; ``None`` for a task
+            taught only with the user's own feedback source (a person, a teacher of
+            one's own): then no simulated teacher or demonstrator can be made for it.
         teacher_threshold: Differences below this give no simulated feedback.
         notes: How the settings were chosen.
         make_kwargs: Keyword arguments of ``gym.make``.
@@ -45,8 +47,8 @@ class Preset:
     space: Callable[[], FeedbackSpace]
     wrapper: dict[str, Any]
     return_range: tuple[float, float]
-    expert: Callable[[gym.Env[Any, Any]], Callable[[Any], Any]]
-    teacher_threshold: float
+    expert: Callable[[gym.Env[Any, Any]], Callable[[Any], Any]] | None = None
+    teacher_threshold: float = 0.0
     notes: str = ""
     make_kwargs: dict[str, Any] = field(default_factory=dict)
     fps: float = 30.0
@@ -66,6 +68,8 @@ class Preset:
 
 
 _PRESETS: dict[str, Preset | str] = {}
+_ORIGINS: dict[str, str] = {}  # env id -> the "module:function" its preset came from
+_LOADED: set[str] = set()  # the entry points load() has called
 
 
 def register(env_id: str, preset: Preset | str) -> None:
@@ -85,6 +89,52 @@ def register(env_id: str, preset: Preset | str) -> None:
     if not isinstance(preset, Preset | str):
         raise ValueError(f"preset must be a Preset or 'module:function', got {preset!r}")
     _PRESETS[env_id] = preset
+    if isinstance(preset, str):
+        _ORIGINS[env_id] = preset
+
+
+def load(entry: str) -> list[str]:
+    """Call ``"module:function"``, which registers presets or returns one; the ids added.
+
+    A returned :class:`Preset` is registered. Every preset the call added remembers
+    ``entry`` (:func:`origin`), so a run taught with it can load it again. Loading the
+    same entry again does nothing.
+
+    Raises:
+        ValueError: ``entry`` is not ``module:function``, or the module or function
+            cannot be found.
+        TypeError: The function returns something other than a ``Preset`` or ``None``.
+
+    """
+    module_name, sep, function_name = str(entry).partition(":")
+    if not sep or not module_name or not function_name or ":" in function_name:
+        raise ValueError(f"a preset entry point looks like 'module:function', got {entry!r}")
+    if entry in _LOADED:
+        return [env_id for env_id, where in _ORIGINS.items() if where == entry]
+    try:
+        function = getattr(importlib.import_module(module_name), function_name)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"cannot load the preset entry point {entry!r}: {exc}") from exc
+    before = set(_PRESETS)
+    result = function()
+    if isinstance(result, Preset):
+        if result.env_id not in _PRESETS:
+            _PRESETS[result.env_id] = result
+    elif result is not None:
+        raise TypeError(
+            f"the preset entry point {entry!r} must register presets or return a Preset, "
+            f"returned {result!r}"
+        )
+    _LOADED.add(entry)
+    added = sorted(set(_PRESETS) - before)
+    for env_id in added:
+        _ORIGINS.setdefault(env_id, entry)
+    return added
+
+
+def origin(env_id: str) -> str | None:
+    """The ``"module:function"`` the preset of ``env_id`` came from (``None``: code)."""
+    return _ORIGINS.get(env_id)
 
 
 def names() -> list[str]:
@@ -104,8 +154,10 @@ def get(env_id: str) -> Preset:
         entry = _PRESETS[env_id]
     except KeyError:
         raise ValueError(
-            f"no TIPS preset for {env_id!r}; presets exist for {names()}. Build a "
-            "TIPSWrapper with your own FeedbackSpace and settings for other envs."
+            f"no TIPS preset for {env_id!r}; presets exist for {names()}. Register one "
+            "(tips_gym.presets.register), name its module on the command line "
+            "(--preset module:function), or build a TIPSWrapper with your own "
+            "FeedbackSpace and settings."
         ) from None
     if isinstance(entry, str):
         module, function = entry.split(":")

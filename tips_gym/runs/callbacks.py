@@ -1,0 +1,128 @@
+"""Callbacks on the teaching loop: called per step and per episode; TensorBoard's is one."""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+from tips_gym.core.protocol import TipsInfo
+
+__all__ = ["Callbacks", "TeachingCallback", "TensorBoardCallback"]
+
+
+@runtime_checkable
+class TeachingCallback(Protocol):
+    """What :func:`tips_gym.runs.teach` calls; a callback may define either method or both.
+
+    ``on_step(wrapper, episode, step, tips)``: after every teaching step, with the
+    wrapper, the episode number (from 0), the step in the episode (from 0) and that
+    step's ``info["tips"]``. ``on_episode(wrapper, row)``: after every finished episode
+    has been written (metrics row, log, checkpoint), with its ``metrics.csv`` row as a
+    dict; returning ``False`` stops teaching there (the run stays resumable). Other
+    return values are ignored.
+
+    Example:
+        >>> class Count:
+        ...     steps = 0
+        ...     def on_step(self, wrapper, episode, step, tips):
+        ...         self.steps += 1
+        >>> isinstance(Count(), TeachingCallback)
+        True
+
+    """
+
+
+class Callbacks:
+    """A list of callbacks called in order; checked up front."""
+
+    def __init__(self, callbacks: Sequence[Any] | None) -> None:
+        callbacks = list(callbacks or ())
+        for callback in callbacks:
+            if not any(callable(getattr(callback, n, None)) for n in ("on_step", "on_episode")):
+                raise TypeError(
+                    "a teaching callback has on_step(wrapper, episode, step, tips) and/or "
+                    f"on_episode(wrapper, row); {callback!r} has neither"
+                )
+        self._steps = [c.on_step for c in callbacks if callable(getattr(c, "on_step", None))]
+        self._episodes = [
+            c.on_episode for c in callbacks if callable(getattr(c, "on_episode", None))
+        ]
+        self._closers = [c.close for c in callbacks if callable(getattr(c, "close", None))]
+
+    def __bool__(self) -> bool:
+        return bool(self._steps or self._episodes)
+
+    @property
+    def per_step(self) -> bool:
+        """Whether any callback wants every step."""
+        return bool(self._steps)
+
+    def step(self, wrapper: Any, episode: int, step: int, tips: TipsInfo) -> None:
+        """Call every ``on_step``."""
+        for on_step in self._steps:
+            on_step(wrapper, episode, step, tips)
+
+    def episode(self, wrapper: Any, row: dict[str, Any]) -> bool:
+        """Call every ``on_episode``; ``False`` when one of them asks to stop."""
+        answers = [on_episode(wrapper, dict(row)) for on_episode in self._episodes]
+        return not any(answer is False for answer in answers)
+
+    def close(self) -> None:
+        """Close the callbacks that can be closed (a TensorBoard writer)."""
+        for close in self._closers:
+            close()
+
+
+class TensorBoardCallback:
+    """Write each episode's metrics as TensorBoard scalars (``torch.utils.tensorboard``).
+
+    Tags are ``teaching/<column>`` of ``metrics.csv`` (return, normalised return,
+    feedback rate, losses, evaluation columns when present), with the episode number
+    (from 1) as the step. Needs the ``tensorboard`` package (``pip install
+    'tips_gym[tensorboard]'``).
+
+    Args:
+        log_dir: The TensorBoard log folder (``tensorboard --logdir`` it).
+
+    Raises:
+        ImportError: Without the ``tensorboard`` package.
+
+    """
+
+    COLUMNS = (
+        "return",
+        "normalised_return",
+        "steps",
+        "feedback_rate",
+        "policy_loss",
+        "fdm_loss",
+        "eval_return_mean",
+        "eval_normalised_return",
+    )
+
+    def __init__(self, log_dir: str | os.PathLike[str]) -> None:
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+        except ImportError as exc:
+            raise ImportError(
+                "--tensorboard needs the tensorboard package: pip install "
+                "'tips_gym[tensorboard]'"
+            ) from exc
+        self.log_dir = Path(log_dir)
+        self._writer = SummaryWriter(log_dir=str(self.log_dir))
+
+    def on_episode(self, wrapper: Any, row: dict[str, Any]) -> None:
+        """Add the row's scalars at step ``episode + 1``."""
+        step = int(row["episode"]) + 1
+        for column in self.COLUMNS:
+            value = row.get(column)
+            if isinstance(value, int | float) and math.isfinite(value):
+                self._writer.add_scalar(f"teaching/{column}", float(value), step)
+        self._writer.flush()
+
+    def close(self) -> None:
+        """Flush and close the writer."""
+        self._writer.close()
