@@ -36,7 +36,8 @@ test docs: export NO_MKDOCS_2_WARNING := 1
 
 help:
 	@echo "make demo    create $(VENV), install, teach CartPole-v1 (10 episodes, simulated"
-	@echo "             non-expert teacher, headless) into runs/demo-<time>, then evaluate"
+	@echo "             non-expert teacher, headless, the policy evaluated alone after each"
+	@echo "             episode) into runs/demo-<time>, then evaluate"
 	@echo "make test    install, then ruff, mypy, mkdocs build --strict and pytest"
 	@echo "make bench   time the wrapper per step (writes bench.json)"
 	@echo "make docs    serve the documentation locally"
@@ -51,7 +52,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/tips-gym teach CartPole-v1 --teacher non_expert --episodes 10 --seed 0 --out $(DEMO_RUN)
+	$(BIN)/tips-gym teach CartPole-v1 --teacher non_expert --episodes 10 --seed 0 --eval-episodes 5 --out $(DEMO_RUN)
 	$(BIN)/tips-gym evaluate $(DEMO_RUN) --episodes 10
 
 test: $(STAMP)

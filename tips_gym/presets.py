@@ -28,6 +28,7 @@ __all__ = [
     "make_action_teacher",
     "make_dcoach",
     "make_demonstrator",
+    "make_expert",
     "make_method",
     "make_teacher",
     "make_teleop",
@@ -282,7 +283,17 @@ _BUILDERS: dict[str, Callable[..., Any]] = {
 }
 
 
-def _expert(preset: Preset, env: gym.Env[Any, Any]) -> Any:
+def make_expert(env: gym.Env[Any, Any], env_id: str) -> Callable[[Any], Any]:
+    """The task's expert (``obs -> action``) on ``env``, which the simulated teachers follow.
+
+    Raises:
+        ValueError: The preset has none (a task taught with one's own feedback source).
+
+    """
+    return _expert(get(env_id), env)
+
+
+def _expert(preset: Preset, env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
     """The preset's expert on ``env``; a clear error for a preset that has none."""
     if preset.expert is None:
         raise ValueError(

@@ -77,9 +77,7 @@ def test_stable_baselines3_evaluate_policy_runs_the_wrapper(cartpole: TIPSWrappe
 
 
 def test_dict_observations_are_checked_per_key() -> None:
-    space = spaces.Dict(
-        {"a": spaces.Box(-1.0, 1.0, (2,)), "b": spaces.Box(-1.0, 1.0, (1,))}
-    )
+    space = spaces.Dict({"a": spaces.Box(-1.0, 1.0, (2,)), "b": spaces.Box(-1.0, 1.0, (1,))})
     rows, batched = observation_rows(space, {"a": np.zeros(2), "b": np.zeros(1)})
     assert not batched and set(rows[0]) == {"a", "b"}
     rows, batched = observation_rows(space, {"a": np.zeros((3, 2)), "b": np.zeros((3, 1))})

@@ -77,7 +77,7 @@ def test_an_episode_callback_returning_false_stops_teaching(tmp_path: Path) -> N
 
 
 def test_a_callback_without_the_methods_is_refused(tmp_path: Path) -> None:
-    with pytest.raises(TypeError, match="on_step.*on_episode"):
+    with pytest.raises(TypeError, match=r"on_step.*on_episode"):
         runs.teach("CartPole-v1", episodes=1, out=tmp_path / "run", callbacks=[object()])
     assert not (tmp_path / "run").exists()
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+
 import gymnasium as gym
 import pytest
 from custom_presets import ENTRY, ENV_ID, forget_presets_of_elsewhere, pendulum, pendulum_run

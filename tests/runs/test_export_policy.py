@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-
 from custom_presets import pendulum_run  # noqa: F401  (a fixture)
 
 from tips_gym import runs

@@ -12,6 +12,10 @@ __all__ = ["main"]
 
 TEACHERS = ("expert", "non_expert")
 FEEDBACK = ("keyboard", "gamepad", "teacher")
+PRESET_HELP = (
+    "module:function that registers the env's preset or returns one (a task of your own); "
+    "a run records it, so later commands load it themselves"
+)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -66,8 +70,7 @@ def _parser() -> argparse.ArgumentParser:
         help="evaluate the policy alone this many episodes after each episode",
     )
     teach.add_argument("--quiet", action="store_true", help="no progress bars")
-    teach.add_argument("--preset", metavar="MODULE:FUNCTION", help="module:function that registers the env's preset or returns one (a task of your own); "
-        "a run records it, so later commands load it themselves")
+    teach.add_argument("--preset", metavar="MODULE:FUNCTION", help=PRESET_HELP)
     teach.add_argument(
         "--tensorboard",
         metavar="DIR",
@@ -101,8 +104,7 @@ def _parser() -> argparse.ArgumentParser:
     replay.add_argument("run", metavar="RUN")
     replay.add_argument("--out", help="the replay's run folder (default RUN-replay)")
     replay.add_argument("--quiet", action="store_true", help="no progress bars")
-    replay.add_argument("--preset", metavar="MODULE:FUNCTION", help="module:function that registers the env's preset or returns one (a task of your own); "
-        "a run records it, so later commands load it themselves")
+    replay.add_argument("--preset", metavar="MODULE:FUNCTION", help=PRESET_HELP)
 
     evaluate = sub.add_parser("evaluate", help="run a taught policy alone and report its return")
     evaluate.add_argument("run", metavar="RUN_OR_CHECKPOINT")
@@ -113,8 +115,7 @@ def _parser() -> argparse.ArgumentParser:
         default=10_000,
         help="seed of the first evaluation episode (default 10000)",
     )
-    evaluate.add_argument("--preset", metavar="MODULE:FUNCTION", help="module:function that registers the env's preset or returns one (a task of your own); "
-        "a run records it, so later commands load it themselves")
+    evaluate.add_argument("--preset", metavar="MODULE:FUNCTION", help=PRESET_HELP)
 
     export = sub.add_parser(
         "export",
@@ -122,17 +123,14 @@ def _parser() -> argparse.ArgumentParser:
         "episodes as a Minari dataset (--minari)",
     )
     export.add_argument("run", metavar="RUN")
-    export.add_argument(
-        "--minari", metavar="NAME", help="dataset id: [namespace/]name-v<version>"
-    )
+    export.add_argument("--minari", metavar="NAME", help="dataset id: [namespace/]name-v<version>")
     export.add_argument(
         "--policy",
         metavar="FILE",
         help="write the policy (input standardisation and action decoding inside) to FILE: "
         ".pt for TorchScript, .onnx for ONNX (needs the onnx package)",
     )
-    export.add_argument("--preset", metavar="MODULE:FUNCTION", help="module:function that registers the env's preset or returns one (a task of your own); "
-        "a run records it, so later commands load it themselves")
+    export.add_argument("--preset", metavar="MODULE:FUNCTION", help=PRESET_HELP)
     export.add_argument(
         "--dir", default=None, help="datasets folder (default MINARI_DATASETS_PATH or ~/.minari)"
     )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from typing import TYPE_CHECKING
 
 import torch
 from torch import nn
@@ -38,6 +39,12 @@ class ActionPolicy(nn.Module):
 
     """
 
+    if TYPE_CHECKING:  # the buffers, for type checkers (TorchScript reads no string annotations)
+        mean: torch.Tensor
+        std: torch.Tensor
+        offset: torch.Tensor
+        scale: torch.Tensor
+
     def __init__(self, policy: Policy, codec: ActionCodec) -> None:
         super().__init__()
         self.net = copy.deepcopy(policy.net).cpu().eval()
@@ -58,4 +65,4 @@ class ActionPolicy(nn.Module):
         if self.discrete:
             return torch.argmax(out, dim=-1) + self.start
         action = torch.tanh(out) * self.scale + self.offset
-        return action.reshape([obs.shape[0]] + self.shape)
+        return action.reshape([obs.shape[0]] + self.shape)  # noqa: RUF005 (TorchScript)

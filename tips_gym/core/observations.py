@@ -93,8 +93,7 @@ def _dict_rows(space: spaces.Dict, obs: Any) -> tuple[list[Any], bool]:
     missing = sorted(set(space.spaces) - set(obs))
     if missing:
         raise ValueError(
-            f"the observation lacks the key(s) {missing} of the Dict space "
-            f"{sorted(space.spaces)}"
+            f"the observation lacks the key(s) {missing} of the Dict space {sorted(space.spaces)}"
         )
     parts = {key: observation_rows(sub, obs[key]) for key, sub in space.spaces.items()}
     kinds = {(batched, len(rows)) for rows, batched in parts.values()}

@@ -8,8 +8,8 @@ after every finished episode, the recorded demonstrations and a learning-curve f
 from __future__ import annotations
 
 from tips_gym.methods.registry import names as _method_names
-from tips_gym.runs.evaluation import evaluate, evaluate_policy, load_run
 from tips_gym.runs.callbacks import TeachingCallback, TensorBoardCallback
+from tips_gym.runs.evaluation import evaluate, evaluate_policy, load_run
 from tips_gym.runs.export import POLICY_FORMATS, export_minari, export_policy
 from tips_gym.runs.figures import plot_learning_curve
 from tips_gym.runs.folder import (

@@ -108,8 +108,7 @@ class TensorBoardCallback:
             from torch.utils.tensorboard import SummaryWriter
         except ImportError as exc:
             raise ImportError(
-                "--tensorboard needs the tensorboard package: pip install "
-                "'tips_gym[tensorboard]'"
+                "--tensorboard needs the tensorboard package: pip install 'tips_gym[tensorboard]'"
             ) from exc
         self.log_dir = Path(log_dir)
         self._writer = SummaryWriter(log_dir=str(self.log_dir))

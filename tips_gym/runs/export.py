@@ -89,7 +89,7 @@ def _onnx(module: torch.nn.Module, obs_dim: int, buffer: io.BytesIO) -> None:
     torch.onnx.export(
         module,
         (torch.zeros(1, obs_dim),),
-        buffer,
+        buffer,  # type: ignore[arg-type]  # the TorchScript-based exporter takes a file object
         input_names=["observation"],
         output_names=["action"],
         dynamic_axes={"observation": {0: "batch"}, "action": {0: "batch"}},

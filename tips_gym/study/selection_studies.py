@@ -136,7 +136,7 @@ def _angle_maker(horizon: int, noise: str) -> Callable[[int], TIPSWrapper]:
 def _angle_wrapper(horizon: int, seed: int, noise: str) -> TIPSWrapper:
     env = gym.make("CartPole-v1")
     space = FeedbackSpace.from_indices([2], names=["pole_angle"])
-    expert = presets.get("CartPole-v1").expert(env)
+    expert = presets.make_expert(env, "CartPole-v1")
     teacher = StateTeacher(
         env,
         expert,

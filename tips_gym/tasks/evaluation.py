@@ -62,9 +62,10 @@ def evaluate_policy(
         "return_mean": float(np.mean(returns)),
         "return_std": float(np.std(returns)),
     }
-    if all(s is not None for s in successes):
-        result["successes"] = successes
-        result["success_rate"] = float(np.mean(successes))
+    reached = [s for s in successes if s is not None]
+    if len(reached) == len(successes):
+        result["successes"] = reached
+        result["success_rate"] = float(np.mean(reached))
     return result
 
 
@@ -79,7 +80,7 @@ def policy_function(policy: Any) -> Callable[[Any], Any]:
     if callable(predict):
         return lambda obs: predict(obs)[0]
     if callable(policy):
-        return policy  # type: ignore[no-any-return]
+        return policy
     raise TypeError(
         "policy must have Stable-Baselines3's predict(obs) -> (action, state) or be a "
         f"callable obs -> action, got {policy!r}"
