@@ -82,6 +82,13 @@ def test_a_callback_without_the_methods_is_refused(tmp_path: Path) -> None:
     assert not (tmp_path / "run").exists()
 
 
+def test_a_refused_teach_writes_no_tensorboard_folder(taught_run: Path, tmp_path: Path) -> None:
+    pytest.importorskip("tensorboard", reason="tensorboard: pip install 'tips_gym[tensorboard]'")
+    with pytest.raises(ValueError, match="already holds a run"):
+        runs.teach("CartPole-v1", out=taught_run, tensorboard=tmp_path / "tb")
+    assert not (tmp_path / "tb").exists()
+
+
 class Goal(gym.Env[np.ndarray, int]):
     """Reaches its goal in episodes with an even reset seed; says so as ``key``."""
 

@@ -245,6 +245,9 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             )
             parser.error(f"--resume RUN keeps the run's own settings; drop {flags}")
         saved = _run_config(args.resume)
+        from tips_gym.runs.evaluation import load_preset
+
+        load_preset(saved)  # a task of one's own, recorded by the run
         source, window = _person(args, saved["env_id"], mode, saved.get("method", "tips"))
         run = runs.resume(
             args.resume,

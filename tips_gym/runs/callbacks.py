@@ -111,10 +111,13 @@ class TensorBoardCallback:
                 "--tensorboard needs the tensorboard package: pip install 'tips_gym[tensorboard]'"
             ) from exc
         self.log_dir = Path(log_dir)
-        self._writer = SummaryWriter(log_dir=str(self.log_dir))
+        self._make_writer = SummaryWriter
+        self._writer: Any = None  # made at the first episode: a failed command writes nothing
 
     def on_episode(self, wrapper: Any, row: dict[str, Any]) -> None:
         """Add the row's scalars at step ``episode + 1``."""
+        if self._writer is None:
+            self._writer = self._make_writer(log_dir=str(self.log_dir))
         step = int(row["episode"]) + 1
         for column in self.COLUMNS:
             value = row.get(column)
@@ -123,5 +126,7 @@ class TensorBoardCallback:
         self._writer.flush()
 
     def close(self) -> None:
-        """Flush and close the writer."""
-        self._writer.close()
+        """Flush and close the writer (if an episode opened it)."""
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
