@@ -10,7 +10,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -32,7 +32,8 @@ from tips_gym.feedback.demonstrators import ReplayDemonstrator
 from tips_gym.feedback.replay import FeedbackLog, ReplayFeedback, read_log
 from tips_gym.feedback.teachers import NOISE_PRESETS
 from tips_gym.methods import registry as methods
-from tips_gym.runs.evaluation import evaluate_policy
+from tips_gym.runs.callbacks import Callbacks, TensorBoardCallback
+from tips_gym.runs.evaluation import evaluate_policy, load_preset
 from tips_gym.runs.figures import plot_learning_curve
 from tips_gym.runs.folder import (
     CHECKPOINT,
@@ -78,6 +79,9 @@ def teach(
     quiet: bool = False,
     echo: Callable[[str], None] | None = None,
     overrides: dict[str, Any] | None = None,
+    preset: str | None = None,
+    callbacks: Sequence[Any] | None = None,
+    tensorboard: str | os.PathLike[str] | None = None,
 ) -> Path:
     """Teach ``env_id`` with its preset and a simulated teacher, writing a run folder.
 
@@ -105,6 +109,15 @@ def teach(
         overrides: Wrapper settings replacing the preset's (e.g.
             ``{"n_exploration_steps": 200}``); stored in ``config.json`` and used again
             by :func:`resume` and :func:`replay`. JSON values only.
+        preset: ``"module:function"`` that registers the preset of ``env_id`` or
+            returns it (:func:`tips_gym.presets.load`); a preset that came from such an
+            entry point is recorded in ``config.json`` (``"preset"``), and
+            :func:`resume`, :func:`replay` and :func:`~tips_gym.runs.evaluate` load it
+            again.
+        callbacks: Objects with ``on_step`` and/or ``on_episode``
+            (:class:`~tips_gym.runs.callbacks.TeachingCallback`), called in order.
+        tensorboard: A folder to write each episode's metrics to as TensorBoard scalars
+            (:class:`~tips_gym.runs.callbacks.TensorBoardCallback`).
 
     Returns:
         The run folder. Every finished episode is also recorded in
@@ -119,7 +132,8 @@ def teach(
     return _teach(
         env_id, teacher=teacher, episodes=episodes, seed=seed, out=out,
         eval_episodes=eval_episodes, feedback=feedback, window=window, method=method,
-        quiet=quiet, echo=echo, overrides=overrides,
+        quiet=quiet, echo=echo, overrides=overrides, preset=preset, callbacks=callbacks,
+        tensorboard=tensorboard,
     )  # fmt: skip
 
 
@@ -137,6 +151,9 @@ def _teach(
     quiet: bool,
     echo: Callable[[str], None] | None,
     overrides: dict[str, Any] | None,
+    preset: str | None = None,
+    callbacks: Sequence[Any] | None = None,
+    tensorboard: str | os.PathLike[str] | None = None,
     replay_of: str | None = None,
 ) -> Path:
     """:func:`teach`; a replay names the run it replays (its earlier folder is replaced)."""
@@ -150,7 +167,10 @@ def _teach(
             "are in metrics.csv): use eval_episodes=0"
         )
     overrides = _check_overrides(method, overrides)
-    preset = presets.get(env_id)
+    if preset is not None:
+        presets.load(preset)
+    hooks = _callbacks(callbacks, tensorboard)
+    task = presets.get(env_id)
     name = f"{slug(env_id)}-{'' if method == 'tips' else method + '-'}{teacher}-seed{seed}"
     run = check_out(out) if out is not None else Path("runs") / name
     with writing(run, "replay" if replay_of else "teach"):  # first: a writer is named
@@ -167,16 +187,19 @@ def _teach(
             "seed": seed,
             "eval_episodes": eval_episodes,
             "feedback_space": list(feedback_names(wrapper)),
-            "return_range": list(preset.return_range),
+            "return_range": list(task.return_range),
             "overrides": overrides,
             "wrapper": wrapper.config,
             "tips_gym_version": __version__,
             "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         }
+        config.update(_preset_origin(env_id))
         if replay_of is not None:
             config["replay_of"] = replay_of
         write_json(run / CONFIG, config)
-        return _loop(run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window)
+        return _loop(
+            run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window, callbacks=hooks
+        )
 
 
 def _claim(run: Path, replay_of: str | None) -> None:
@@ -222,6 +245,8 @@ def resume(
     window: TeachingWindow | None = None,
     quiet: bool = False,
     echo: Callable[[str], None] | None = None,
+    callbacks: Sequence[Any] | None = None,
+    tensorboard: str | os.PathLike[str] | None = None,
 ) -> Path:
     """Continue a run from its last checkpoint (an interrupted episode is taught again).
 
@@ -232,6 +257,8 @@ def resume(
         window: A teaching window for a person's input (see :func:`teach`).
         quiet: No progress bars.
         echo: Where episode lines go (and one line per repair, see below).
+        callbacks: See :func:`teach`.
+        tensorboard: See :func:`teach`.
 
     Everything is checked before anything is written: the configuration, the
     checkpoint, and that ``metrics.csv`` and the feedback log hold the checkpoint's
@@ -250,6 +277,8 @@ def resume(
         read_config(run)  # not a run folder: refused before anything is touched
     with writing(run, "resume"):
         config = read_config(run)
+        load_preset(config)
+        hooks = _callbacks(callbacks, tensorboard)
         saved, done, repairs = _check_resume(run, config, episodes, feedback)
         wrapper = _resumed_wrapper(run, config, saved, feedback, window, quiet)
         if episodes is not None and episodes != config["episodes"]:
@@ -258,7 +287,10 @@ def resume(
         say = echo or tqdm.write
         for repair in repairs:
             say(f"repaired {run}: {repair}")
-        return _loop(run, wrapper, config, start=done, quiet=quiet, echo=echo, window=window)
+        return _loop(
+            run, wrapper, config, start=done, quiet=quiet, echo=echo, window=window,
+            callbacks=hooks,
+        )  # fmt: skip
 
 
 def _check_resume(
@@ -358,6 +390,7 @@ def replay(
     """
     run = Path(run)
     config = read_config(run)
+    load_preset(config)
     original = read_metrics(run / METRICS_FILE)[0] if (run / METRICS_FILE).exists() else []
     if not original:
         raise ValueError(f"{run} has no finished episode to replay")
@@ -384,6 +417,7 @@ def replay(
         echo=echo,
         overrides=config.get("overrides"),
         replay_of=os.fspath(run.absolute()),
+        preset=config.get("preset"),
     )
     if read_config(replayed)["wrapper"] != config["wrapper"]:
         raise ValueError(
@@ -422,6 +456,7 @@ def _loop(
     quiet: bool,
     echo: Callable[[str], None] | None,
     window: TeachingWindow | None = None,
+    callbacks: Callbacks | None = None,
 ) -> Path:
     """Teach episodes ``start .. config['episodes'] - 1``, checkpointing after each."""
     if start >= config["episodes"]:
@@ -432,9 +467,11 @@ def _loop(
         wrapper.close()
         return run
     preset = presets.get(config["env_id"])
+    hooks = callbacks if callbacks is not None else Callbacks(None)
     metrics = MetricsFile(run / METRICS_FILE, keep=start)
-    log = FeedbackLog(run / LOG, feedback_names(wrapper))
-    log.truncate(start)
+    feedback_log = FeedbackLog(run / LOG, feedback_names(wrapper))
+    feedback_log.truncate(start)
+    log: Any = _StepCallbackLog(feedback_log, wrapper, hooks) if hooks.per_step else feedback_log
     truncate_episodes(run / DEMONSTRATIONS, start)
     recorder = find_recorder(wrapper)
     say = echo or tqdm.write
@@ -469,6 +506,8 @@ def _loop(
             say(_episode_line(row, total))
             if window is not None:
                 window.after_episode(wrapper, row, preset.normalise)
+            if not hooks.episode(wrapper, row):
+                break
             if wrapper.quit_requested or (window is not None and window.quit):
                 break
     except KeyboardInterrupt:
@@ -482,6 +521,7 @@ def _loop(
     finally:
         bar.close()
         wrapper.close()
+        hooks.close()
         if window is not None:
             window.close()
         _draw(run)
@@ -528,11 +568,39 @@ def _interrupts_deferred() -> Iterator[None]:
         raise KeyboardInterrupt
 
 
+class _StepCallbackLog:
+    """The feedback log, calling the step callbacks after each step is recorded."""
+
+    def __init__(self, log: FeedbackLog, wrapper: Any, callbacks: Callbacks) -> None:
+        self._log, self._wrapper, self._callbacks = log, wrapper, callbacks
+
+    def record(self, episode: int, step: int, tips: Any) -> None:
+        self._log.record(episode, step, tips)
+        self._callbacks.step(self._wrapper, episode, step, tips)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._log, name)
+
+
+def _callbacks(callbacks: Sequence[Any] | None, tensorboard: Any) -> Callbacks:
+    """The run's callbacks, TensorBoard's last."""
+    extra = [] if tensorboard is None else [TensorBoardCallback(tensorboard)]
+    return Callbacks([*(callbacks or ()), *extra])
+
+
+def _preset_origin(env_id: str) -> dict[str, str]:
+    """``{"preset": "module:function"}`` for a preset from outside tips_gym, else ``{}``."""
+    entry = presets.origin(env_id)
+    if entry is None or entry.startswith("tips_gym."):
+        return {}
+    return {"preset": entry}
+
+
 def _run_episode(wrapper: Any, log: FeedbackLog, episode: int, *, seed: int) -> None:
     obs, _ = wrapper.reset(seed=seed)
     step, done = 0, False
     while not done:
-        obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs))
+        obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs)[0])
         log.record(episode, step, info["tips"])
         step += 1
         done = terminated or truncated
@@ -540,7 +608,7 @@ def _run_episode(wrapper: Any, log: FeedbackLog, episode: int, *, seed: int) -> 
 
 def _eval_columns(wrapper: Any, config: dict[str, Any], preset: Any) -> dict[str, float]:
     result = evaluate_policy(
-        wrapper.predict,
+        wrapper,
         config["env_id"],
         episodes=config["eval_episodes"],
         seed=10_000 + config["seed"],
