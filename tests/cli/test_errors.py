@@ -150,7 +150,7 @@ def batch_ignored(taught_run: Path, tmp_path: Path) -> None:
 def control_text(taught_run: Path, tmp_path: Path) -> None:
     env = cartpole(Counting(control="end"))
     obs, _ = env.reset(seed=0)
-    env.step(env.predict(obs))
+    env.step(env.predict(obs)[0])
 
 
 def other_coordinates(taught_run: Path, tmp_path: Path) -> None:
@@ -227,7 +227,7 @@ def test_nan_desired_coordinates_are_skipped_counted_and_warned_not_demonstrated
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         while not done:
-            obs, _, terminated, truncated, info = env.step(env.predict(obs))
+            obs, _, terminated, truncated, info = env.step(env.predict(obs)[0])
             substituted.append(info["tips"]["substituted"])
             steps += 1
             done = terminated or truncated

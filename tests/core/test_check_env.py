@@ -96,15 +96,15 @@ def test_gym_make_of_the_spec_re_makes_the_wrapper_on_a_new_env() -> None:
     assert again.env.unwrapped is not wrapper.env.unwrapped
     assert again.feedback is wrapper.feedback and again.space is wrapper.space
     obs, _ = again.reset(seed=0)
-    _, _, _, _, info = again.step(again.predict(obs))
+    _, _, _, _, info = again.step(again.predict(obs)[0])
     assert info["tips"]["substituted"] is False
 
 
 def test_no_feedback_gives_a_new_array_and_a_finite_disagreement_every_step() -> None:
     wrapper = _cartpole()
     obs, _ = wrapper.reset(seed=0)
-    obs, *_, first = wrapper.step(wrapper.predict(obs))
-    obs, *_, second = wrapper.step(wrapper.predict(obs))
+    obs, *_, first = wrapper.step(wrapper.predict(obs)[0])
+    obs, *_, second = wrapper.step(wrapper.predict(obs)[0])
     assert first["tips"]["feedback"] is not second["tips"]["feedback"]
     assert first["tips"]["disagreement"] == second["tips"]["disagreement"] == 0.0
     source = NoFeedback(2)

@@ -42,7 +42,7 @@ def test_a_pickled_wrapper_round_trips_and_steps_like_the_original(selector: str
     )  # fmt: skip
     obs, _ = wrapper.reset(seed=0)
     for _ in range(3):
-        obs, *_ = wrapper.step(wrapper.predict(obs))
+        obs, *_ = wrapper.step(wrapper.predict(obs)[0])
     copy = pickle.loads(pickle.dumps(wrapper))
     assert copy is not wrapper and copy.config == wrapper.config
     assert len(copy.demonstrations) == len(wrapper.demonstrations) > 0
@@ -50,8 +50,8 @@ def test_a_pickled_wrapper_round_trips_and_steps_like_the_original(selector: str
         torch.testing.assert_close(copy.policy.state_dict()[name], value)
     copy_obs = obs.copy()
     for _ in range(4):  # the same steps, with feedback, from the same state
-        obs, _, _, _, info = wrapper.step(wrapper.predict(obs))
-        copy_obs, _, _, _, copy_info = copy.step(copy.predict(copy_obs))
+        obs, _, _, _, info = wrapper.step(wrapper.predict(obs)[0])
+        copy_obs, _, _, _, copy_info = copy.step(copy.predict(copy_obs)[0])
         np.testing.assert_array_equal(copy_obs, obs)
         assert copy_info["tips"]["substituted"] == info["tips"]["substituted"]
     assert copy.total_steps == wrapper.total_steps == 7
@@ -64,11 +64,11 @@ def test_a_wrapper_on_dict_observations_pickles() -> None:
     wrapper = presets.make_wrapper("FetchReach-v4", feedback=NoFeedback(3), **SMALL)
     obs, _ = wrapper.reset(seed=0)
     copy = pickle.loads(pickle.dumps(wrapper))
-    np.testing.assert_array_equal(copy.predict(obs), wrapper.predict(obs))
+    np.testing.assert_array_equal(copy.predict(obs)[0], wrapper.predict(obs)[0])
     # Gymnasium-Robotics' envs pickle by their constructor arguments (EzPickle): the
     # copy's simulation starts anew, so its episode starts with a reset.
     obs, _ = copy.reset(seed=0)
-    _, _, _, _, info = copy.step(copy.predict(obs))
+    _, _, _, _, info = copy.step(copy.predict(obs)[0])
     assert info["tips"]["substituted"] is False
     wrapper.close()
     copy.close()

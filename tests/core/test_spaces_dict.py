@@ -59,5 +59,5 @@ def test_teacher_and_wrapper_see_the_same_numbers_on_fetch(env_id: str) -> None:
         wrapper_sees = realiser.coordinates(realiser.flatten(obs)[None])
         np.testing.assert_allclose(teacher_sees, wrapper_sees, rtol=1e-6)
         np.testing.assert_allclose(teacher_sees[0], obs["achieved_goal"], rtol=1e-6)
-        obs, *_ = wrapper.step(wrapper.predict(obs))
+        obs, *_ = wrapper.step(wrapper.predict(obs)[0])
     wrapper.close()

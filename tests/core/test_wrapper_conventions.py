@@ -69,8 +69,8 @@ def test_predict_through_an_outer_wrapper_is_reached_with_get_wrapper_attr() -> 
     predict = env.get_wrapper_attr("predict")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        obs, *_ = env.step(predict(obs))
-        env.step(predict(obs))
+        obs, *_ = env.step(predict(obs)[0])
+        env.step(predict(obs)[0])
 
 
 def test_an_inner_record_episode_statistics_counts_the_exploration_episodes_too() -> None:
@@ -82,7 +82,7 @@ def test_an_inner_record_episode_statistics_counts_the_exploration_episodes_too(
     obs, _ = wrapper.reset(seed=0)
     done = False
     while not done:
-        obs, _, terminated, truncated, _ = wrapper.step(wrapper.predict(obs))
+        obs, _, terminated, truncated, _ = wrapper.step(wrapper.predict(obs)[0])
         done = terminated or truncated
     assert inner.episode_count == explored + 1 and wrapper.episodes == 1
 
@@ -121,7 +121,7 @@ def test_normalize_observation_outside_then_predict_warns_once() -> None:
     obs, _ = env.reset(seed=0)
     predict = env.get_wrapper_attr("predict")
     with pytest.warns(RuntimeWarning, match="put such wrappers inside"):
-        obs, *_ = env.step(predict(obs))
+        obs, *_ = env.step(predict(obs)[0])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         predict(obs)  # once is enough

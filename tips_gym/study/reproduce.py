@@ -40,8 +40,8 @@ from tips_gym import presets, runs
 from tips_gym.baselines.bc import train_bc
 from tips_gym.baselines.gail import train_gail
 from tips_gym.core import atomic
-from tips_gym.core.progress import bar as progress_bar
 from tips_gym.core.folder_lock import LOCK
+from tips_gym.core.progress import bar as progress_bar
 from tips_gym.methods import registry as methods
 from tips_gym.runs import export_minari
 
