@@ -9,10 +9,11 @@ import numpy as np
 import torch
 
 from tips_gym.core.actions import ActionCodec
-from tips_gym.core.buffers import DemonstrationBuffer
+from tips_gym.core.buffers import DemonstrationBatch, DemonstrationBuffer
 from tips_gym.core.learners import PolicyLearner
 from tips_gym.core.models import Policy
 from tips_gym.core.teaching import EpisodeStats
+from tips_gym.core.worker import Lane, torch_threads
 
 __all__ = ["Imitator"]
 
@@ -32,6 +33,7 @@ class Imitator:
         capacity: Size of D (oldest overwritten first).
         t_update: Steps between batch updates.
         rng: The generator batches are drawn with (shared with the wrapper).
+        lane: Where the gradient steps run (default: a new overlapping ``Lane``).
 
     Example:
         >>> from gymnasium import spaces
@@ -43,6 +45,7 @@ class Imitator:
         ...                     rng=np.random.default_rng(0))
         >>> stats = EpisodeStats()
         >>> imitator.demonstrate(np.zeros(3, np.float32), np.ones(1, np.float32), stats)
+        >>> imitator.lane.join()
         >>> len(imitator.demonstrations), stats.policy_updates
         (1, 2)
 
@@ -58,8 +61,10 @@ class Imitator:
         capacity: int,
         t_update: int,
         rng: np.random.Generator,
+        lane: Lane | None = None,
     ) -> None:
         self.policy = policy
+        self.lane = Lane("policy") if lane is None else lane
         self.codec = codec
         self.demonstrations = DemonstrationBuffer(capacity, policy.config["obs_dim"], codec.raw_dim)
         self.learner = PolicyLearner(policy, codec, learning_rate, batch_size)
@@ -70,20 +75,28 @@ class Imitator:
     def demonstrate(self, flat: np.ndarray, raw: np.ndarray, stats: EpisodeStats) -> None:
         """Store ``(flat, raw)`` in D and train on it and on a batch of D."""
         self.demonstrations.add(flat, raw)
-        stats.policy_loss += self.learner.step(flat[None], raw[None])
-        stats.policy_loss += self.learner.batch_step(self.demonstrations, self._rng)
+        batch = self.demonstrations.sample(self.learner.batch_size, self._rng)
         stats.policy_updates += 2
+        pair = DemonstrationBatch(flat[None].copy(), raw[None].copy())
+        stats.pending.append(self.lane.submit(self._train, stats, pair, batch))
 
     def every_t_update(self, total_steps: int, stats: EpisodeStats) -> None:
         """Train on a batch of D when ``total_steps`` is a multiple of ``t_update``."""
         if total_steps % self._t_update == 0 and len(self.demonstrations):
-            stats.policy_loss += self.learner.batch_step(self.demonstrations, self._rng)
+            batch = self.demonstrations.sample(self.learner.batch_size, self._rng)
             stats.policy_updates += 1
+            stats.pending.append(self.lane.submit(self._train, stats, batch))
 
-    @torch.no_grad()
+    def _train(self, stats: EpisodeStats, *batches: DemonstrationBatch) -> None:
+        """One gradient step per batch, in order; their losses added to ``stats``."""
+        for batch in batches:
+            stats.policy_loss += self.learner.step(batch.observations, batch.actions)
+
     def predict(self, flat: np.ndarray) -> Any:
-        """The policy's env action for one flat observation."""
-        out = self.policy(torch.as_tensor(flat, device=self._device)[None])[0]
+        """The policy's env action for one flat observation (after the pending updates)."""
+        self.lane.join()
+        with torch_threads(self.lane.threads), torch.no_grad():
+            out = self.policy(torch.as_tensor(flat, device=self._device)[None])[0]
         codec = self.codec
         if codec.discrete:
             return int(out.argmax()) + codec.start
@@ -92,6 +105,7 @@ class Imitator:
     # ------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:
         """The checkpoint entries ``policy``, ``policy_optimizer`` and ``demonstrations``."""
+        self.lane.join()
         return {
             "policy": {"config": self.policy.config, "state": self.policy.state_dict()},
             "policy_optimizer": self.learner.optimizer.state_dict(),
@@ -119,6 +133,7 @@ class Imitator:
 
         """
         self.check(state)
+        self.lane.join()
         self.policy.load_state_dict(state["policy"]["state"])
         self.learner.optimizer.load_state_dict(copy.deepcopy(state["policy_optimizer"]))
         self.demonstrations.load_state_dict(state["demonstrations"])

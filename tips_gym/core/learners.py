@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 import torch
 from tqdm.auto import tqdm
@@ -78,11 +80,30 @@ class DynamicsLearner:
         description: str = "training the forward dynamics model",
     ) -> float:
         """``n_updates`` gradient steps; returns the mean loss of the last tenth of them."""
+        batches = (self.draw(buffer, 1, rng)[0] for _ in range(n_updates))
+        return self.fit(batches, n_updates, progress=progress, description=description)
+
+    def draw(
+        self, buffer: ExperienceBuffer, n_updates: int, rng: np.random.Generator
+    ) -> list[ExperienceBatch]:
+        """The batches of ``n_updates`` gradient steps, drawn now (as :meth:`train` draws)."""
+        size = self.batch_size * members_of(self.fdm)
+        return [buffer.sample(size, rng) for _ in range(n_updates)]
+
+    def fit(
+        self,
+        batches: Iterable[ExperienceBatch],
+        n_updates: int,
+        *,
+        progress: bool = False,
+        description: str = "training the forward dynamics model",
+    ) -> float:
+        """A gradient step on each of ``n_updates`` batches (see :meth:`draw`); as :meth:`train`."""
         losses = []
-        bar = tqdm(range(n_updates), desc=description, disable=not progress, leave=False)
+        bar = tqdm(batches, total=n_updates, desc=description, disable=not progress, leave=False)
         members = members_of(self.fdm)
-        for i in bar:
-            loss = self._loss(buffer.sample(self.batch_size * members, rng), members)
+        for i, batch in enumerate(bar):
+            loss = self._loss(batch, members)
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             self.optimizer.step()

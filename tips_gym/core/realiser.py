@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import warnings
 from collections.abc import Callable
+from concurrent.futures import Future
 from typing import Any
 
 import gymnasium as gym
@@ -27,6 +28,7 @@ from tips_gym.core.learners import DynamicsLearner
 from tips_gym.core.models import ForwardDynamicsModel
 from tips_gym.core.selection import Selection, make_selector, torch_coordinates, unrealisable
 from tips_gym.core.spaces import FeedbackSpace, batch_unflatten
+from tips_gym.core.worker import Lane, torch_threads
 
 __all__ = ["Realiser", "check_fdm", "make_fdm"]
 
@@ -58,6 +60,8 @@ class Realiser:
         generator: The torch generator of candidate actions (:attr:`generator`).
         device: The networks' torch device.
         progress: Progress bars in the model-learning phase.
+        lane: Where the FDM update after an episode runs (default: a new overlapping
+            ``Lane``).
 
     Attributes:
         flatten: One observation to its flat float32 vector.
@@ -103,8 +107,10 @@ class Realiser:
         generator: torch.Generator,
         device: torch.device,
         progress: bool = True,
+        lane: Lane | None = None,
     ) -> None:
         obs_dim = spaces.flatdim(observation_space)
+        self.lane = Lane("fdm") if lane is None else lane
         self.space = space
         self.error = error
         self.codec = codec
@@ -169,7 +175,9 @@ class Realiser:
         if self._proximity and action is not None:
             raw = torch.as_tensor(self.codec.to_raw(action), device=self.device)
             reference = self.codec.encode(raw[None])[0]
-        selection = self.selector(self.fdm, obs, desired, reference)
+        self.lane.join()
+        with torch_threads(self.lane.threads):
+            selection = self.selector(self.fdm, obs, desired, reference)
         self._check_realisable(h, selection.spread)
         return selection, desired
 
@@ -177,7 +185,9 @@ class Realiser:
         """The raw action whose predicted feedback coordinates stay where they are now."""
         obs = torch.as_tensor(self.flat, device=self.device)[None]
         desired = self.coordinates(self.flat[None])[0]
-        action: np.ndarray = self.selector(self.fdm, obs, desired).action
+        self.lane.join()
+        with torch_threads(self.lane.threads):
+            action: np.ndarray = self.selector(self.fdm, obs, desired).action
         return action
 
     def record(self, raw: np.ndarray, obs: Any, *, skipped: bool = False) -> None:
@@ -203,6 +213,11 @@ class Realiser:
             RuntimeError: When exploration gave no finite transition.
 
         """
+        self.lane.join()
+        with torch_threads(self.lane.threads):
+            return self._learn_model(env)
+
+    def _learn_model(self, env: gym.Env[Any, Any]) -> float:
         cfg = self.settings
         obs, _ = env.reset(seed=cfg.seed + 1_000_003)
         flat = self.flatten(obs)
@@ -235,15 +250,17 @@ class Realiser:
             description="model learning: training the forward dynamics model",
         )
 
-    def end_episode(self) -> float:
-        """Update the FDM on E after an episode; its loss (NaN without updates).
+    def end_episode(self) -> float | Future[float]:
+        """Update the FDM on E after an episode; its loss (NaN without updates) or its job.
 
-        The first time steps were skipped for NaN or inf, a warning says so.
+        The batches are drawn now; the update runs on :attr:`lane`. The first time
+        steps were skipped for NaN or inf, a warning says so.
         """
-        loss = float("nan")
+        loss: float | Future[float] = float("nan")
         updates = self.settings.fdm_updates_per_episode
         if updates and len(self.experience):
-            loss = self.learner.train(self.experience, updates, self.rng)
+            batches = self.learner.draw(self.experience, updates, self.rng)
+            loss = self.lane.submit(self.learner.fit, batches, updates)
         if self.skipped and "nonfinite" not in self.warned:
             self.warned.add("nonfinite")
             warnings.warn(
@@ -277,6 +294,7 @@ class Realiser:
     # ------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:
         """The checkpoint entries ``fdm``, ``fdm_optimizer`` and ``experience``."""
+        self.lane.join()
         return {
             "fdm": {"config": self.fdm.config, "state": self.fdm.state_dict()},
             "fdm_optimizer": self.learner.optimizer.state_dict(),
@@ -290,6 +308,7 @@ class Realiser:
             ValueError: Naming both configurations.
 
         """
+        self.lane.join()
         if state["fdm"]["config"] != self.fdm.config:
             raise ValueError(
                 f"the checkpoint's fdm has configuration {state['fdm']['config']}, "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from concurrent.futures import Future
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -10,6 +11,7 @@ import numpy as np
 
 from tips_gym.core.config import Config
 from tips_gym.core.protocol import Control, TipsInfo, check_feedback
+from tips_gym.core.worker import resolve
 
 __all__ = ["EpisodeStats", "TeachingWrapper", "check_source"]
 
@@ -25,10 +27,11 @@ class EpisodeStats:
         feedback_steps: Steps whose action feedback (or a command) chose.
         policy_loss: The sum of the policy's training losses.
         policy_updates: The policy's gradient steps (the loss is averaged over them).
+        pending: The jobs still adding to ``policy_loss`` (see :meth:`settle`).
 
     """
 
-    __slots__ = ("feedback_steps", "policy_loss", "policy_updates", "reward", "steps")
+    __slots__ = ("feedback_steps", "pending", "policy_loss", "policy_updates", "reward", "steps")
 
     def __init__(self) -> None:
         self.steps = 0
@@ -36,6 +39,22 @@ class EpisodeStats:
         self.feedback_steps = 0
         self.policy_loss = 0.0
         self.policy_updates = 0
+        self.pending: list[Future[Any]] = []
+
+    def settle(self) -> None:
+        """Wait for the :attr:`pending` jobs (raising what one raised); forget them."""
+        pending, self.pending = self.pending, []
+        for job in pending:
+            job.result()
+
+    def __getstate__(self) -> dict[str, Any]:
+        self.settle()
+        return {name: getattr(self, name) for name in self.__slots__ if name != "pending"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.pending = []
+        for name, value in state.items():
+            setattr(self, name, value)
 
 
 class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
@@ -43,7 +62,8 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
 
     One step: refuse without an open episode; ask the source (:meth:`_ask`) and take its
     control request; let the method choose the executed action and learn from the
-    feedback (:meth:`_act`); step the env; count; let the method record the transition
+    feedback (:meth:`_act`, whose learning may still run beside the env's step, see
+    :mod:`tips_gym.core.worker`); step the env; count; let the method record the transition
     (:meth:`_observe`); a control request ``END_EPISODE`` or ``QUIT`` truncates the
     episode (``QUIT`` also sets :attr:`quit_requested`); report ``info["tips"]``
     (:class:`~tips_gym.core.protocol.TipsInfo`); close an ended episode. A reset closes
@@ -116,7 +136,8 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         self._zero = np.zeros(self._k, dtype=np.int8)
         self.episodes = 0
         self.total_steps = 0
-        self.last_episode: dict[str, Any] = {}
+        self._last_episode: dict[str, Any] = {}
+        self._closing: tuple[Any, ...] | None = None
         self.quit_requested = False
         self.model_ready = True
         self._episode_open = False
@@ -139,6 +160,21 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
     def feedback_names(self) -> tuple[str, ...]:
         """One name per entry of ``h``, ``info["tips"]["feedback"]``."""
         return self._names
+
+    @property
+    def last_episode(self) -> dict[str, Any]:
+        """The summary of the last finished episode (see the class's attributes).
+
+        Reading it waits for that episode's learning still running beside the env.
+        """
+        if self._closing is not None:
+            self._last_episode = _summary(*self._closing)
+            self._closing = None
+        return self._last_episode
+
+    @last_episode.setter
+    def last_episode(self, value: dict[str, Any]) -> None:
+        self._last_episode, self._closing = value, None
 
     def learn_model(self) -> None:
         """Prepare for teaching (the first :meth:`reset` calls it); here, nothing."""
@@ -240,8 +276,8 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
     def _begin(self, obs: Any) -> None:
         """An episode starts with ``obs`` (before the source's ``reset``)."""
 
-    def _learn_after_episode(self) -> float:
-        """Learn at an episode's end; returns the FDM's loss (NaN: none)."""
+    def _learn_after_episode(self) -> float | Future[float]:
+        """Learn at an episode's end; returns the FDM's loss (NaN: none), or its job."""
         return _NAN
 
     def _recorded(self) -> int:
@@ -270,21 +306,30 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
     def _end_episode(self) -> None:
         self._episode_open = False
         fdm_loss = self._learn_after_episode()
-        stats = self._stats
-        self.last_episode = {
-            "episode": self.episodes,
-            "return": stats.reward,
-            "steps": stats.steps,
-            "feedback_steps": stats.feedback_steps,
-            "feedback_rate": stats.feedback_steps / max(stats.steps, 1),
-            "policy_loss": stats.policy_loss / stats.policy_updates
-            if stats.policy_updates
-            else _NAN,
-            "fdm_loss": fdm_loss,
-            "demonstrations": self._recorded(),
-            "skipped_nonfinite": self._skipped(),
-        }
+        self._closing = (self.episodes, self._stats, fdm_loss, self._recorded(), self._skipped())
         self.episodes += 1
+
+    def __getstate__(self) -> dict[str, Any]:
+        self.last_episode  # noqa: B018  # settles the learning still running
+        return self.__dict__.copy()
+
+
+def _summary(
+    episode: int, stats: EpisodeStats, fdm_loss: float | Future[float], recorded: int, skipped: int
+) -> dict[str, Any]:
+    """``last_episode`` of a finished episode, once its learning is done."""
+    stats.settle()
+    return {
+        "episode": episode,
+        "return": stats.reward,
+        "steps": stats.steps,
+        "feedback_steps": stats.feedback_steps,
+        "feedback_rate": stats.feedback_steps / max(stats.steps, 1),
+        "policy_loss": stats.policy_loss / stats.policy_updates if stats.policy_updates else _NAN,
+        "fdm_loss": resolve(fdm_loss),
+        "demonstrations": recorded,
+        "skipped_nonfinite": skipped,
+    }
 
 
 def check_source(feedback: Any) -> None:

@@ -24,6 +24,7 @@ from tips_gym.core.protocol import FeedbackSource, TipsInfo
 from tips_gym.core.realiser import Realiser, make_fdm
 from tips_gym.core.spaces import FeedbackSpace, check_observation_space
 from tips_gym.core.teaching import TeachingWrapper, check_source
+from tips_gym.core.worker import Lane
 
 __all__ = [
     "TIPSModels",
@@ -211,13 +212,43 @@ class TIPSWrapper(TeachingWrapper):
 
     @property
     def fdm(self) -> DynamicsModel:
-        """The forward dynamics model (or ensemble)."""
+        """The forward dynamics model (or ensemble), its pending update done."""
+        self._realiser.lane.join()
         return self._realiser.fdm
 
     @property
     def policy(self) -> Policy:
-        """The TIPS policy."""
+        """The TIPS policy, its pending updates done."""
+        self._imitator.lane.join()
         return self._imitator.policy
+
+    @property
+    def overlap(self) -> bool:
+        """Whether learning runs beside the env (default) or inline, as in the paper's loop.
+
+        Both give the same results bit for bit (see :mod:`tips_gym.core.worker`): the
+        policy updates of a step run while the env steps and are joined by the next
+        :meth:`predict`; the FDM update after an episode runs while the env resets and
+        is joined by the next selection (a step with feedback). Setting it joins first.
+        """
+        return self.models.overlap
+
+    @overlap.setter
+    def overlap(self, value: bool) -> None:
+        self.models.overlap = value
+
+    @property
+    def torch_threads(self) -> int | None:
+        """Torch threads of the wrapper's own torch work (default 1; ``None``: torch's).
+
+        The limit holds in the threads doing that work only; the caller's setting
+        (``torch.set_num_threads``) is restored after every call.
+        """
+        return self.models.threads
+
+    @torch_threads.setter
+    def torch_threads(self, value: int | None) -> None:
+        self.models.threads = value
 
     @property
     def experience(self) -> ExperienceBuffer:
@@ -264,6 +295,13 @@ class TIPSWrapper(TeachingWrapper):
             )
         self.initial_fdm_loss = self.models.learn_model(self.env)
         self.model_ready = True
+
+    def close(self) -> None:
+        """Finish the pending learning and stop its threads; close the source and the env."""
+        try:
+            self.models.close()
+        finally:
+            super().close()
 
     # ------------------------------------------------------------------ the TIPS step
     def _act(self, tips: TipsInfo, h: np.ndarray | None) -> None:
@@ -365,6 +403,47 @@ class TIPSModels:
         self.imitator = imitator
         self.observation_space = observation_space
 
+    @property
+    def lanes(self) -> tuple[Lane, Lane]:
+        """Where the FDM's and the policy's updates run."""
+        return self.realiser.lane, self.imitator.lane
+
+    def join(self) -> None:
+        """Wait for every pending update (raising what one raised)."""
+        for lane in self.lanes:
+            lane.join()
+
+    def close(self) -> None:
+        """Join and stop the lanes' threads."""
+        for lane in self.lanes:
+            lane.close()
+
+    @property
+    def overlap(self) -> bool:
+        """Whether the updates run beside the caller (see ``TIPSWrapper.overlap``)."""
+        return self.realiser.lane.overlap
+
+    @overlap.setter
+    def overlap(self, value: bool) -> None:
+        if not isinstance(value, bool):
+            raise TypeError(f"overlap must be True or False, got {value!r}")
+        self.join()
+        for lane in self.lanes:
+            lane.overlap = value
+
+    @property
+    def threads(self) -> int | None:
+        """Torch threads of the models' work (see ``TIPSWrapper.torch_threads``)."""
+        return self.realiser.lane.threads
+
+    @threads.setter
+    def threads(self, value: int | None) -> None:
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+            raise ValueError(f"torch_threads must be None or an int >= 1, got {value!r}")
+        self.close()  # a lane's thread keeps the limit it started with
+        for lane in self.lanes:
+            lane.threads = value
+
     def spec(self) -> dict[str, Any]:
         """The spaces a checkpoint is checked against (:func:`spaces_spec`)."""
         realiser = self.realiser
@@ -426,6 +505,7 @@ class TIPSModels:
 
     def standardise_policy(self) -> None:
         """Give the policy's input normaliser the FDM's state statistics."""
+        self.join()
         self.imitator.policy.normaliser.load_state_dict(
             self.realiser.fdm.state_normaliser.state_dict()
         )

@@ -1,0 +1,219 @@
+"""Learning beside the env: the same run bit for bit, errors in the caller, thread limits."""
+
+from __future__ import annotations
+
+import copy
+import pickle
+import threading
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from tips_gym import FeedbackSpace, TIPSWrapper
+from tips_gym.core.worker import Lane, torch_threads
+from tips_gym.study.bench import PointMassEnv
+
+
+class RandomFeedback:
+    """Non-zero feedback on a seeded half of the steps."""
+
+    def __init__(self, k: int, seed: int) -> None:
+        self.k = k
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self, obs: Any, info: dict[str, Any]) -> None:
+        pass
+
+    def __call__(self, obs: Any, action: Any, info: dict[str, Any]) -> np.ndarray:
+        if self.rng.random() < 0.5:
+            return np.zeros(self.k, dtype=np.int8)
+        h = self.rng.integers(-1, 2, size=self.k).astype(np.int8)
+        h[self.rng.integers(self.k)] = 1
+        return h
+
+    def close(self) -> None:
+        pass
+
+
+def _wrapper(env_id: str, overlap: bool, **settings: Any) -> TIPSWrapper:
+    if env_id == "point-mass":
+        env: gym.Env[Any, Any] = gym.wrappers.TimeLimit(PointMassEnv(max_steps=60), 60)
+        space, error = FeedbackSpace.from_indices([2, 3]), 0.02
+    else:
+        env = gym.make("CartPole-v1")
+        space, error = FeedbackSpace.from_indices([3]), 0.1
+    wrapper = TIPSWrapper(
+        env, RandomFeedback(space.k, seed=7), space, error, n_action_samples=64,
+        n_exploration_steps=200, fdm_initial_updates=50, fdm_updates_per_episode=40,
+        fdm_hidden=(16,), policy_hidden=(16,), batch_size=8, t_update=3, seed=3,
+        progress=False, **settings,
+    )  # fmt: skip
+    wrapper.overlap = overlap
+    return wrapper
+
+
+def _teach(wrapper: TIPSWrapper, episodes: int) -> tuple[list[dict[str, Any]], list[Any]]:
+    rows, actions = [], []
+    for episode in range(episodes):
+        obs, _ = wrapper.reset(seed=episode)
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs))
+            actions.append(np.asarray(info["tips"]["action"]).tolist())
+            done = terminated or truncated
+        rows.append(dict(wrapper.last_episode))
+    return rows, actions
+
+
+def _flat(state: Any, prefix: str = "") -> dict[str, Any]:
+    """Every leaf of a checkpoint, keyed by its path."""
+    if isinstance(state, dict):
+        out: dict[str, Any] = {}
+        for key, value in state.items():
+            out.update(_flat(value, f"{prefix}/{key}"))
+        return out
+    if isinstance(state, list | tuple):
+        out = {}
+        for i, value in enumerate(state):
+            out.update(_flat(value, f"{prefix}/{i}"))
+        return out
+    return {prefix: state}
+
+
+def _assert_same(a: Any, b: Any) -> None:
+    left, right = _flat(a), _flat(b)
+    assert left.keys() == right.keys()
+    for key, x in left.items():
+        y = right[key]
+        if isinstance(x, torch.Tensor):
+            assert torch.equal(x, y), key
+        elif isinstance(x, np.ndarray):
+            assert np.array_equal(x, y), key
+        else:
+            assert x == y or (x != x and y != y), key
+
+
+@pytest.mark.parametrize(
+    ("env_id", "settings"),
+    [("point-mass", {}), ("cartpole", {}), ("point-mass", {"fdm_members": 2})],
+    ids=["box", "discrete", "ensemble"],
+)
+def test_a_run_is_the_same_bit_for_bit_with_and_without_overlap(
+    env_id: str, settings: dict[str, Any]
+) -> None:
+    runs = []
+    for overlap in (True, False):
+        wrapper = _wrapper(env_id, overlap, **settings)
+        rows, actions = _teach(wrapper, 3)
+        runs.append((rows, actions, wrapper.state_dict()))
+        wrapper.close()
+    (rows_a, actions_a, state_a), (rows_b, actions_b, state_b) = runs
+    assert actions_a == actions_b
+    _assert_same(rows_a, rows_b)
+    _assert_same(state_a, state_b)
+    assert any(r["feedback_steps"] for r in rows_a)
+    assert all(np.isfinite(r["fdm_loss"]) and np.isfinite(r["policy_loss"]) for r in rows_a)
+
+
+def test_the_learning_runs_on_threads_of_its_own_when_it_overlaps() -> None:
+    wrapper = _wrapper("point-mass", True)
+    seen: set[str] = set()
+    step = wrapper.models.imitator.learner.step
+
+    def spy(*args: Any) -> float:
+        seen.add(threading.current_thread().name)
+        return step(*args)
+
+    wrapper.models.imitator.learner.step = spy  # type: ignore[method-assign]
+    _teach(wrapper, 1)
+    assert seen and all(name.startswith("tips-policy") for name in seen)
+    wrapper.overlap = False
+    seen.clear()
+    _teach(wrapper, 1)
+    assert seen == {threading.current_thread().name}
+    wrapper.close()
+
+
+def test_an_error_in_the_background_is_raised_in_the_caller() -> None:
+    wrapper = _wrapper("point-mass", True)
+    obs, _ = wrapper.reset(seed=0)
+
+    def broken(*args: Any) -> float:
+        raise FloatingPointError("the policy update failed")
+
+    wrapper.models.imitator.learner.step = broken  # type: ignore[method-assign]
+    with pytest.raises(FloatingPointError, match="policy update failed"):
+        for _ in range(20):
+            obs, *_ = wrapper.step(wrapper.predict(obs))
+
+
+def test_a_checkpoint_waits_for_the_update_after_an_episode() -> None:
+    wrapper = _wrapper("point-mass", True)
+    _teach(wrapper, 1)
+    inline = _wrapper("point-mass", False)
+    _teach(inline, 1)
+    # the end of the next episode submits an FDM update; state_dict must contain it
+    for w in (wrapper, inline):
+        obs, _ = w.reset(seed=1)
+        done = False
+        while not done:
+            obs, _, terminated, truncated, _ = w.step(w.predict(obs))
+            done = terminated or truncated
+    _assert_same(wrapper.state_dict(), inline.state_dict())
+    assert not any(lane.busy for lane in wrapper.models.lanes)
+
+
+def test_a_wrapper_with_pending_learning_pickles_and_copies() -> None:
+    wrapper = _wrapper("point-mass", True)
+    obs, _ = wrapper.reset(seed=0)
+    for _ in range(5):
+        obs, *_ = wrapper.step(wrapper.predict(obs))
+    lanes = [pickle.loads(pickle.dumps(lane)) for lane in wrapper.models.lanes]
+    assert [lane.overlap for lane in lanes] == [True, True]
+    copied = copy.deepcopy(wrapper.models)
+    assert copied.lanes[0] is not wrapper.models.lanes[0]
+    assert torch.equal(
+        next(copied.imitator.policy.parameters()), next(wrapper.policy.parameters())
+    )
+
+
+def test_lanes_run_jobs_in_order_and_inline_at_once() -> None:
+    order: list[int] = []
+    lane = Lane("test")
+    for i in range(50):
+        lane.submit(order.append, i)
+    lane.join()
+    assert order == list(range(50))
+    inline = Lane("test", overlap=False)
+    inline.submit(order.append, 99)
+    assert order[-1] == 99
+    with pytest.raises(ZeroDivisionError):
+        inline.submit(lambda: 1 / 0)
+    lane.close()
+
+
+def test_torch_threads_limits_the_block_and_restores_the_caller() -> None:
+    before = torch.get_num_threads()
+    with torch_threads(1):
+        assert torch.get_num_threads() == 1
+    assert torch.get_num_threads() == before
+    seen = []
+    lane = Lane("threads", threads=1)
+    lane.submit(lambda: seen.append(torch.get_num_threads()))
+    lane.join()
+    assert seen == [1]
+    assert torch.get_num_threads() == before
+    lane.close()
+
+
+def test_the_wrapper_refuses_bad_overlap_and_thread_settings() -> None:
+    wrapper = _wrapper("point-mass", True)
+    with pytest.raises(TypeError, match="overlap must be True or False"):
+        wrapper.overlap = 1  # type: ignore[assignment]
+    with pytest.raises(ValueError, match="torch_threads must be None or an int >= 1"):
+        wrapper.torch_threads = 0
+    wrapper.torch_threads = None
+    assert wrapper.torch_threads is None

@@ -1,0 +1,143 @@
+"""Learning beside the simulator: a background lane for torch work, and a torch thread limit.
+
+A :class:`Lane` runs the jobs given to it one after another, in the order they were
+given, on a thread of its own (torch releases the GIL while it computes, so the env
+steps meanwhile). Whoever reads what the jobs write calls :meth:`Lane.join` first; the
+jobs' inputs (batches drawn from a buffer, random numbers) are drawn by the caller when
+it submits, so every update sees what it would have seen run inline, and the results
+are the same bit for bit. A lane that does not overlap runs each job at once.
+
+Torch work runs under :func:`torch_threads`: the networks are small, and torch's
+default of one thread per core makes each of their operations slower, often much
+slower on a busy machine. The limit is the calling thread's own (torch keeps its
+thread setting per thread) and is restored afterwards; a lane's thread keeps it for
+good.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Any, TypeVar
+
+import torch
+
+__all__ = ["Lane", "resolve", "torch_threads"]
+
+T = TypeVar("T")
+
+
+@contextlib.contextmanager
+def torch_threads(n: int | None) -> Iterator[None]:
+    """Run the block with ``n`` torch threads in this thread; restore the setting after.
+
+    ``None`` leaves the setting as it is.
+    """
+    if n is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    if before == n:
+        yield
+        return
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def resolve(value: float | Future[float]) -> float:
+    """A job's result (waiting for it), or ``value`` itself when it is a number."""
+    return value.result() if isinstance(value, Future) else value
+
+
+class Lane:
+    """Jobs run one at a time in submission order, beside the caller or inline.
+
+    Args:
+        name: Names the lane's thread (``tips-<name>``).
+        overlap: Run jobs on the lane's thread (``True``) or at once in the caller's.
+        threads: Torch threads for the jobs (see :func:`torch_threads`); ``None``: torch's.
+
+    The thread starts with the first job that overlaps; pickling or copying a lane
+    joins it and keeps its settings, not its thread. An exception in a job is raised by
+    the next :meth:`join` (in the caller's thread), after the jobs before it have run.
+
+    Example:
+        >>> lane = Lane("example")
+        >>> results = []
+        >>> for i in range(3):
+        ...     _ = lane.submit(results.append, i)
+        >>> lane.join()
+        >>> results
+        [0, 1, 2]
+
+    """
+
+    def __init__(self, name: str, *, overlap: bool = True, threads: int | None = 1) -> None:
+        self.name = name
+        self.overlap = bool(overlap)
+        self.threads = threads
+        self._executor: ThreadPoolExecutor | None = None
+        self._pending: list[Future[Any]] = []
+
+    def submit(self, fn: Callable[..., T], *args: Any) -> Future[T]:
+        """Run ``fn(*args)`` after the jobs before it; its future (done already inline)."""
+        if not self.overlap:
+            done: Future[T] = Future()
+            with torch_threads(self.threads):
+                done.set_result(fn(*args))  # an exception is raised here, at once
+            return done
+        if self._executor is None:
+            self._executor = ThreadPoolExecutor(
+                max_workers=1,
+                thread_name_prefix=f"tips-{self.name}",
+                initializer=_limit,
+                initargs=(self.threads,),
+            )
+        future = self._executor.submit(fn, *args)
+        self._pending.append(future)
+        return future
+
+    @property
+    def busy(self) -> bool:
+        """Whether a job is still queued or running."""
+        return any(not f.done() for f in self._pending)
+
+    def join(self) -> None:
+        """Wait for every job given so far; raise the first exception one of them raised."""
+        pending, self._pending = self._pending, []
+        error: BaseException | None = None
+        for future in pending:
+            exc = future.exception()
+            if exc is not None and error is None:
+                error = exc
+        if error is not None:
+            raise error
+
+    def close(self) -> None:
+        """Join, then stop the thread (a later job starts a new one)."""
+        try:
+            self.join()
+        finally:
+            if self._executor is not None:
+                self._executor.shutdown(wait=True)
+                self._executor = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        self.join()
+        return {"name": self.name, "overlap": self.overlap, "threads": self.threads}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(state["name"], overlap=state["overlap"], threads=state["threads"])  # type: ignore[misc]
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> Lane:
+        self.join()
+        return Lane(self.name, overlap=self.overlap, threads=self.threads)
+
+
+def _limit(threads: int | None) -> None:
+    if threads is not None:
+        torch.set_num_threads(threads)
