@@ -256,3 +256,35 @@ def test_exploration_study_tiny():
     for row in rows:
         assert len(row["validation_error"]) == 2
         assert all(np.isfinite(row["validation_error"]))
+
+
+@pytest.mark.parametrize("shape", [(7, 4), (3, 7, 4)], ids=["shared rows", "own rows"])
+def test_the_batched_members_equal_each_members_own_forward_pass(shape):
+    torch.manual_seed(0)
+    fdm = EnsembleDynamicsModel(4, 2, hidden=(16, 8), members=3)
+    obs, action = torch.randn(*shape), torch.randn(*shape[:-1], 2)
+    looped = fdm(obs, action)  # autograd on: every member on its own
+    with torch.no_grad():
+        batched = fdm(obs, action)
+    assert batched.shape == looped.shape == (3, 7, 4)
+    assert torch.allclose(batched, looped.detach(), atol=1e-6, rtol=1e-5)
+
+
+def test_selection_over_many_candidates_is_chunked_and_equal_to_one_pass(monkeypatch):
+    from tips_gym.core import selection
+
+    torch.manual_seed(0)
+    fdm = EnsembleDynamicsModel(4, 2, hidden=(16,), members=2)
+    obs, encoded = torch.randn(1, 4), torch.rand(5000, 2) * 2 - 1
+    with torch.no_grad():
+        monkeypatch.setattr(selection, "CHUNK", 10**9)
+        whole = selection.rollout(fdm, obs, encoded, horizon=2)
+        monkeypatch.setattr(selection, "CHUNK", 1000)
+        calls = []
+        original = selection._rollout
+        monkeypatch.setattr(
+            selection, "_rollout", lambda *a: calls.append(len(a[2])) or original(*a)
+        )
+        chunked = selection.rollout(fdm, obs, encoded, horizon=2)
+    assert calls == [1000] * 5
+    assert torch.allclose(whole, chunked, atol=1e-6, rtol=1e-5)

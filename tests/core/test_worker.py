@@ -217,3 +217,25 @@ def test_the_wrapper_refuses_bad_overlap_and_thread_settings() -> None:
         wrapper.torch_threads = 0
     wrapper.torch_threads = None
     assert wrapper.torch_threads is None
+
+
+def test_a_lane_keeps_its_limit_when_the_caller_changes_its_own() -> None:
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    seen: list[int] = []
+
+    def job() -> None:
+        x = torch.randn(64, 64, requires_grad=True)
+        x.relu().sum().backward()
+        seen.append(torch.get_num_threads())
+
+    lane = Lane("keep", threads=1)
+    try:
+        for _ in range(50):
+            with torch_threads(1):  # the caller's own limit, restored to 2 after each
+                lane.submit(job)
+        lane.join()
+    finally:
+        lane.close()
+        torch.set_num_threads(before)
+    assert set(seen) == {1}

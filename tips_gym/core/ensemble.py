@@ -75,9 +75,30 @@ class EnsembleDynamicsModel(nn.Module):
         ``(K, n, ·)`` (member ``i`` sees rows ``[i]``).
         """
         x = torch.cat([self.state_normaliser(obs), action], dim=-1)
+        if not torch.is_grad_enabled():
+            return self._batched(x)
         if x.dim() == 2:
             return torch.stack([net(x) for net in self.nets])
         return torch.stack([net(x[i]) for i, net in enumerate(self.nets)])
+
+    def _batched(self, x: torch.Tensor) -> torch.Tensor:
+        """All members in one batched matrix product per layer (no autograd: selection).
+
+        Equal to the members' own forward passes within float rounding.
+        """
+        h = x.expand(self.members, -1, -1) if x.dim() == 2 else x
+        layers = [
+            [net[i] for net in self.nets]
+            for i in range(len(self.nets[0]))
+            if isinstance(self.nets[0][i], nn.Linear)
+        ]
+        for j, linears in enumerate(layers):
+            weight = torch.stack([layer.weight for layer in linears]).transpose(1, 2)
+            bias = torch.stack([layer.bias for layer in linears]).unsqueeze(1)
+            h = torch.baddbmm(bias, h, weight)
+            if j < len(layers) - 1:
+                h = torch.relu(h)
+        return h
 
     def predict_members(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Each member's predicted next observation, shape ``(K, n, D)``."""

@@ -82,8 +82,16 @@ class Selection(NamedTuple):
     disagreement: float = math.nan
 
 
+CHUNK = 2048
+"""Candidates evaluated in one pass through the FDM; more are split into chunks of this
+size (the activations of a chunk stay in the processor's cache)."""
+
+
 def rollout(fdm: DynamicsModel, obs: torch.Tensor, encoded: torch.Tensor, horizon: int) -> Any:
     """Each member's predicted observation after ``horizon`` steps with ``encoded`` held.
+
+    More than :data:`CHUNK` candidates are rolled in chunks of that size (without
+    autograd; with it, in one pass).
 
     Args:
         fdm: A single model or an ensemble.
@@ -95,6 +103,13 @@ def rollout(fdm: DynamicsModel, obs: torch.Tensor, encoded: torch.Tensor, horizo
         A tensor of shape ``(K, n, D)`` (``K = 1`` for a single model).
 
     """
+    if len(encoded) > CHUNK and not torch.is_grad_enabled():
+        parts = [_rollout(fdm, obs, chunk, horizon) for chunk in encoded.split(CHUNK)]
+        return torch.cat(parts, dim=1)
+    return _rollout(fdm, obs, encoded, horizon)
+
+
+def _rollout(fdm: DynamicsModel, obs: torch.Tensor, encoded: torch.Tensor, horizon: int) -> Any:
     state = obs.expand(len(encoded), -1)
     if not isinstance(fdm, EnsembleDynamicsModel):
         for _ in range(horizon):

@@ -97,7 +97,7 @@ class Lane:
                 initializer=_limit,
                 initargs=(self.threads,),
             )
-        future = self._executor.submit(fn, *args)
+        future = self._executor.submit(_limited, self.threads, fn, *args)
         self._pending.append(future)
         return future
 
@@ -139,5 +139,15 @@ class Lane:
 
 
 def _limit(threads: int | None) -> None:
-    if threads is not None:
+    """Set a lane thread's limit, after torch's lazy set-up of the thread.
+
+    Torch gives a thread, at its first parallel operation, the thread count set last in
+    any thread; asking for the count first runs that set-up, so the limit stays.
+    """
+    if threads is not None and torch.get_num_threads() != threads:
         torch.set_num_threads(threads)
+
+
+def _limited(threads: int | None, fn: Callable[..., T], *args: Any) -> T:
+    _limit(threads)
+    return fn(*args)

@@ -29,6 +29,7 @@ from tips_gym.core import atomic
 from tips_gym.core.protocol import NoFeedback
 from tips_gym.core.spaces import FeedbackSpace
 from tips_gym.core.wrapper import TIPSWrapper
+from tips_gym.study.latency import cartpole_wrapper, teaching_latency, thread_comparison
 
 __all__ = ["PointMassEnv", "format_table", "run_benchmark"]
 
@@ -61,7 +62,19 @@ NOTES = {
     ),
     "without_feedback": "NoFeedback(2), measured at each N_a (it should not depend on N_a)",
     "with_feedback": "a random non-zero h in {-1, 0, 1}^2 at every step",
+    "latency": (
+        "wall time of every predict, step and loop iteration of a whole teaching run after "
+        "the first reset, episode ends included; overlap off is the paper's loop (learning "
+        "inside step); both give the same numbers"
+    ),
+    "threads": (
+        "the README's CartPole example with one torch thread per core (torch's default) and "
+        "with the wrapper's default of one thread for its own torch work"
+    ),
 }
+
+LATENCY_SAMPLES = (1000, 10000)
+"""The point mass's ``N_a`` values whose teaching runs are timed whole."""
 
 
 class PointMassEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -267,11 +280,28 @@ def _machine() -> dict[str, Any]:
     }
 
 
+def _latency(steps: int, thread_steps: int, samples: Sequence[int]) -> dict[str, Any]:
+    """Whole teaching runs with and without overlap; the thread comparison."""
+    rows = []
+    for n in samples:
+        for overlap in (True, False):
+            row = teaching_latency(lambda n=n: _make(n, True)[0], steps, overlap=overlap)
+            rows.append({"config": f"point mass, N_a={n}, feedback every step", **row})
+    for overlap in (True, False):
+        row = teaching_latency(cartpole_wrapper, steps, overlap=overlap)
+        rows.append({"config": "CartPole README example (N_a=10)", **row})
+    return {"runs": rows, "threads": thread_comparison(thread_steps) if thread_steps else []}
+
+
 def run_benchmark(
     steps: int = 2000,
     out: str | Path | None = "bench.json",
     n_samples: Sequence[int] = (10, 100, 1000, 10000),
     progress: bool = True,
+    *,
+    latency: bool = True,
+    thread_steps: int | None = None,
+    latency_samples: Sequence[int] = LATENCY_SAMPLES,
 ) -> dict[str, Any]:
     """Measure the wrapper's own time per step on :class:`PointMassEnv`.
 
@@ -285,10 +315,16 @@ def run_benchmark(
         out: Where to write the result as JSON; ``None`` writes nothing.
         n_samples: The ``N_a`` values to measure.
         progress: Show a progress bar over the configurations.
+        latency: Also time whole teaching runs (``latency``, see
+            :mod:`tips_gym.study.latency`): the point mass at each of ``latency_samples``
+            and the README's CartPole example, each with and without overlap, ``steps``
+            steps each; and that example with torch's default threads and one thread.
+        thread_steps: Steps of each thread-comparison run (default ``steps``; 0 skips it).
+        latency_samples: The point mass's ``N_a`` values of the latency runs.
 
     Returns:
         A JSON-able dict: ``machine``, ``settings``, ``notes``, ``point_mass`` (one record
-        per ``N_a`` and feedback mode) and ``cartpole``.
+        per ``N_a`` and feedback mode), ``cartpole`` and (with ``latency``) ``latency``.
 
     """
     if steps <= WARMUP_STEPS:
@@ -308,6 +344,11 @@ def run_benchmark(
         bar.set_postfix_str("CartPole initial training")
         result["cartpole"] = _cartpole_training()
         bar.update()
+        if latency:
+            bar.set_postfix_str("teaching runs: latency and threads")
+            result["latency"] = _latency(
+                steps, steps if thread_steps is None else thread_steps, latency_samples
+            )
     if out is not None:
         atomic.write_json(out, result)
     return result
@@ -396,4 +437,44 @@ def format_table(result: dict[str, Any]) -> str:
             f"  = {cart['n_exploration_steps']} exploration steps + "
             f"{cart['fdm_initial_updates']} FDM updates",
         ]
+    if result.get("latency"):
+        lines += ["", *_latency_table(result["latency"])]
     return "\n".join(lines)
+
+
+def _latency_table(latency: dict[str, Any]) -> list[str]:
+    """The whole-run timings and the thread comparison as table lines."""
+    names = ["median", "p99", "max", "fb med", "end max", "median", "median", "p99", "max"]
+    lines = [
+        "Teaching runs, wall time in ms (episode ends included, after the first reset)",
+        f"{'':44} {'step':^49} {'predict':>9} {'loop (predict + step + reset)':^29}",
+        f"{'configuration':36} {'overlap':>7} " + " ".join(f"{c:>9}" for c in names),
+    ]
+    lines.append("-" * len(lines[-1]))
+    for row in latency.get("runs", []):
+        step, loop = row["step_ms"], row["loop_ms"]
+        cells = [
+            step["median"], step["p99"], step["max"], row["step_feedback_ms"]["median"],
+            row["step_episode_end_ms"]["max"], row["predict_ms"]["median"],
+            loop["median"], loop["p99"], loop["max"],
+        ]  # fmt: skip
+        mode = "on" if row["overlap"] else "off"
+        lines.append(f"{row['config']:36} {mode:>7} " + " ".join(_fmt(c) for c in cells))
+    lines += [
+        "overlap off: the paper's loop, learning inside step (the reference rows).",
+        "fb med: median step with feedback; end max: the slowest step that ends an episode.",
+    ]
+    threads = latency.get("threads") or []
+    if threads:
+        lines += ["", "Default threads vs one thread (the README's example, whole run):"]
+        for row in threads:
+            label = (
+                f"torch's default ({row['threads_used']} threads)"
+                if row["torch_threads"] is None
+                else f"one thread (the wrapper's default)"
+            )
+            lines.append(
+                f"  {label:34} {row['steps']} steps in {row['run_s']:7.2f} s, first reset "
+                f"{row['first_reset_s']:6.2f} s, loop median {_fmt(row['loop_ms']['median'])} ms"
+            )
+    return lines
