@@ -31,7 +31,10 @@ offscreen with ``mujoco.Renderer`` on the task's raw ``MjModel``/``MjData``
 
 :meth:`RobosuiteEnv.lookahead` returns the observation one step ahead and restores the
 env: MuJoCo's integration state (``mj_getState``/``mj_setState``; MuJoCo 3.3's Python
-bindings have no ``mj_copyData``), the task's Python state and the RNG.
+bindings have no ``mj_copyData``), the task's Python state and the RNG. It keeps what
+it reached: a ``step`` with the same action from the same state (a simulated teacher
+looks ahead at the agent's action, which is then executed when it gives no feedback)
+puts the env there instead of simulating the step again, with the same result.
 """
 
 from __future__ import annotations
@@ -116,6 +119,7 @@ class RobosuiteEnv(gym.Env[np.ndarray, np.ndarray]):
         )
         self.observation_space = self._observation_box
         self._state_size = mujoco.mj_stateSize(self.model, _STATE)
+        self._ahead: dict[bytes, tuple[Any, ...]] = {}
 
     def _bind(self) -> None:
         self.model: mujoco.MjModel = self.task.sim.model._model
@@ -127,6 +131,7 @@ class RobosuiteEnv(gym.Env[np.ndarray, np.ndarray]):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset the task; its random draws come from ``self.np_random``."""
         super().reset(seed=seed)
+        self._ahead = {}
         self.task.rng = self.np_random
         self.task.reset()
         self._bind()
@@ -135,6 +140,20 @@ class RobosuiteEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One control step: the horizon is ``truncated``; success ``terminated`` if asked."""
         action = self._check_action(action)
+        ahead = self._ahead.get(action.tobytes())
+        if ahead is not None and np.array_equal(ahead[0], self._physics()):
+            self.restore_state(ahead[1])  # where the look-ahead with this action arrived
+            obs, reward, terminated, truncated, info = ahead[2]
+            return obs.copy(), reward, terminated, truncated, copy.deepcopy(info)
+        self._ahead = {}
+        return self._simulate(action)
+
+    def _physics(self) -> np.ndarray:
+        state = np.empty(self._state_size)
+        mujoco.mj_getState(self.model, self.data, state, _STATE)
+        return state
+
+    def _simulate(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         _, reward, _, _ = self.task.step(action)
         terminated = bool(getattr(self.task, "terminate_on_success", False)) and bool(
             self.task._check_success()
@@ -177,12 +196,11 @@ class RobosuiteEnv(gym.Env[np.ndarray, np.ndarray]):
     # ------------------------------------------------------------------ look-ahead
     def save_state(self) -> tuple[Any, ...]:
         """A snapshot of everything a step changes: MuJoCo's state, the task's Python state, RNG."""
-        state = np.empty(self._state_size)
-        mujoco.mj_getState(self.model, self.data, state, _STATE)
-        return state, copy.deepcopy(self.task.python_state()), self._rng_state()
+        return self._physics(), copy.deepcopy(self.task.python_state()), self._rng_state()
 
     def restore_state(self, state: tuple[Any, ...]) -> None:
         """Put the env back to a :meth:`save_state` snapshot."""
+        self._ahead = {}
         physics, python_state, rng = state
         mujoco.mj_setState(self.model, self.data, physics, _STATE)
         mujoco.mj_kinematics(self.model, self.data)
@@ -201,14 +219,21 @@ class RobosuiteEnv(gym.Env[np.ndarray, np.ndarray]):
         site poses) are recomputed with ``mj_kinematics``, as the iiwa base does after
         every step; velocity- and contact-derived ones are the look-ahead's until the
         next step recomputes them, so read those inside the task's step.
+
+        The state reached is kept: a :meth:`step` with the same action from the same
+        MuJoCo state (checked) restores it and returns what this step returned, instead
+        of simulating again; a reset, a step or :meth:`restore_state` forgets it.
         """
         action = self._check_action(action)
-        saved = self.save_state()
+        saved, kept = self.save_state(), self._ahead
         try:
-            self.task.step(action)
-            return self._observation()
+            out = self._simulate(action)
+            reached = self.save_state()
         finally:
             self.restore_state(saved)
+        kept[action.tobytes()] = (saved[0], reached, out)
+        self._ahead = kept
+        return out[0].copy()
 
     # ------------------------------------------------------------------ internals
     def _check_action(self, action: Any) -> np.ndarray:
