@@ -175,9 +175,7 @@ def test_a_wrapper_with_pending_learning_pickles_and_copies() -> None:
     assert [lane.overlap for lane in lanes] == [True, True]
     copied = copy.deepcopy(wrapper.models)
     assert copied.lanes[0] is not wrapper.models.lanes[0]
-    assert torch.equal(
-        next(copied.imitator.policy.parameters()), next(wrapper.policy.parameters())
-    )
+    assert torch.equal(next(copied.imitator.policy.parameters()), next(wrapper.policy.parameters()))
 
 
 def test_lanes_run_jobs_in_order_and_inline_at_once() -> None:
@@ -239,3 +237,27 @@ def test_a_lane_keeps_its_limit_when_the_caller_changes_its_own() -> None:
         lane.close()
         torch.set_num_threads(before)
     assert set(seen) == {1}
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="needs os.fork")
+def test_a_forked_process_runs_the_jobs_on_a_thread_of_its_own() -> None:
+    import multiprocessing
+
+    lane = Lane("fork")
+    lane.submit(int)  # the parent's thread exists
+    lane.join()
+    context = multiprocessing.get_context("fork")
+    queue = context.Queue()
+    child = context.Process(target=_in_child, args=(lane, queue))
+    child.start()
+    child.join(timeout=60)
+    assert queue.get(timeout=5) == [1, 2]
+    lane.close()
+
+
+def _in_child(lane: Lane, queue: Any) -> None:
+    out: list[int] = []
+    lane.submit(out.append, 1)
+    lane.submit(out.append, 2)
+    lane.join()
+    queue.put(out)

@@ -10,7 +10,15 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from tips_gym.study.bench import PointMassEnv, TimedEnv, format_table, run_benchmark
+from tips_gym import FeedbackSpace, TIPSWrapper
+from tips_gym.study.bench import (
+    PointMassEnv,
+    TimedEnv,
+    _RandomFeedback,
+    format_table,
+    run_benchmark,
+)
+from tips_gym.study.latency import teaching_latency, thread_comparison
 
 N_SAMPLES = (10, 100)
 
@@ -18,7 +26,7 @@ N_SAMPLES = (10, 100)
 @pytest.fixture(scope="module")
 def bench(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], Path]:
     out = tmp_path_factory.mktemp("bench") / "b.json"
-    result = run_benchmark(steps=120, n_samples=N_SAMPLES, out=out, progress=False)
+    result = run_benchmark(steps=120, n_samples=N_SAMPLES, out=out, progress=False, latency=False)
     return result, out
 
 
@@ -131,3 +139,44 @@ def test_env_bench_refuses_zero_steps() -> None:
 
     with pytest.raises(ValueError, match="steps"):
         time_env("CartPole-v1", steps=0)
+
+
+def _small_wrapper() -> TIPSWrapper:
+    space = FeedbackSpace.from_indices([2, 3])
+    return TIPSWrapper(
+        PointMassEnv(max_steps=40), _RandomFeedback(2, seed=0), space, 0.02,
+        n_action_samples=50, n_exploration_steps=100, fdm_initial_updates=10,
+        fdm_updates_per_episode=20, fdm_hidden=(8,), policy_hidden=(8,), batch_size=8,
+        seed=0, progress=False,
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def latency() -> dict[str, Any]:
+    runs = [
+        {"config": "point mass N_a=50", **teaching_latency(_small_wrapper, 100, overlap=o)}
+        for o in (True, False)
+    ]
+    return {"runs": runs, "threads": thread_comparison(30, _small_wrapper)}
+
+
+def test_a_teaching_run_times_every_step_episode_ends_included(latency: dict[str, Any]) -> None:
+    on, off = latency["runs"]
+    assert (on["overlap"], off["overlap"]) == (True, False)
+    for row in (on, off):
+        assert row["steps"] == 100 and row["episodes"] == 2 and row["feedback_steps"] == 100
+        for key in ("step_ms", "step_episode_end_ms", "predict_ms", "loop_ms"):
+            stats = row[key]
+            assert _positive(stats["median"]), (key, stats)
+            assert stats["median"] <= stats["p99"] <= stats["max"]
+        assert row["loop_ms"]["max"] >= row["step_ms"]["max"]
+    threads = latency["threads"]
+    assert [row["torch_threads"] for row in threads] == [None, 1]
+    assert threads[1]["threads_used"] == 1 and _positive(threads[0]["run_s"])
+
+
+def test_the_table_shows_the_latency_rows_and_the_thread_rows(latency: dict[str, Any]) -> None:
+    table = format_table({"latency": latency})
+    assert "point mass N_a=50" in table and "paper's loop" in table
+    assert "torch's default" in table and "one thread" in table
+    assert max(len(line) for line in table.splitlines()) <= 100

@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("robosuite")
 
-from tips_gym.tasks.laser_drawing import IiwaLaserDrawingEnv  # noqa: E402
+from tips_gym.tasks.laser_drawing import IiwaLaserDrawingEnv
 
 
 def _same_python_state(a: dict, b: dict) -> bool:
@@ -15,7 +15,7 @@ def _same_python_state(a: dict, b: dict) -> bool:
     for key in a:
         x, y = a[key], b[key]
         if isinstance(x, list):
-            assert len(x) == len(y) and all(np.array_equal(p, q) for p, q in zip(x, y))
+            assert len(x) == len(y) and all(np.array_equal(p, q) for p, q in zip(x, y, strict=True))
         else:
             assert np.array_equal(np.asarray(x), np.asarray(y)), key
     return True

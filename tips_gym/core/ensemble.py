@@ -10,7 +10,7 @@ replacement from E (an online bootstrap), see
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -87,10 +87,11 @@ class EnsembleDynamicsModel(nn.Module):
         Equal to the members' own forward passes within float rounding.
         """
         h = x.expand(self.members, -1, -1) if x.dim() == 2 else x
+        nets = [cast(nn.Sequential, net) for net in self.nets]
         layers = [
-            [net[i] for net in self.nets]
-            for i in range(len(self.nets[0]))
-            if isinstance(self.nets[0][i], nn.Linear)
+            [cast(nn.Linear, net[i]) for net in nets]
+            for i in range(len(nets[0]))
+            if isinstance(nets[0][i], nn.Linear)
         ]
         for j, linears in enumerate(layers):
             weight = torch.stack([layer.weight for layer in linears]).transpose(1, 2)

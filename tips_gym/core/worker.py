@@ -17,6 +17,7 @@ good.
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, TypeVar
@@ -62,7 +63,8 @@ class Lane:
         threads: Torch threads for the jobs (see :func:`torch_threads`); ``None``: torch's.
 
     The thread starts with the first job that overlaps; pickling or copying a lane
-    joins it and keeps its settings, not its thread. An exception in a job is raised by
+    joins it and keeps its settings, not its thread, and a forked process starts its
+    own. An exception in a job is raised by
     the next :meth:`join` (in the caller's thread), after the jobs before it have run.
 
     Example:
@@ -82,6 +84,7 @@ class Lane:
         self.threads = threads
         self._executor: ThreadPoolExecutor | None = None
         self._pending: list[Future[Any]] = []
+        self._pid = os.getpid()
 
     def submit(self, fn: Callable[..., T], *args: Any) -> Future[T]:
         """Run ``fn(*args)`` after the jobs before it; its future (done already inline)."""
@@ -90,7 +93,10 @@ class Lane:
             with torch_threads(self.threads):
                 done.set_result(fn(*args))  # an exception is raised here, at once
             return done
+        if self._executor is not None and self._pid != os.getpid():  # forked: no thread
+            self._executor, self._pending = None, []
         if self._executor is None:
+            self._pid = os.getpid()
             self._executor = ThreadPoolExecutor(
                 max_workers=1,
                 thread_name_prefix=f"tips-{self.name}",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
@@ -326,7 +327,7 @@ class TIPSWrapper(TeachingWrapper):
     def _begin(self, obs: Any) -> None:
         self._realiser.start(obs)
 
-    def _learn_after_episode(self) -> float:
+    def _learn_after_episode(self) -> float | Future[float]:
         return self._realiser.end_episode()
 
     def _recorded(self) -> int:
@@ -438,7 +439,9 @@ class TIPSModels:
 
     @threads.setter
     def threads(self, value: int | None) -> None:
-        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+        if value is not None and (
+            isinstance(value, bool) or not isinstance(value, int) or value < 1
+        ):
             raise ValueError(f"torch_threads must be None or an int >= 1, got {value!r}")
         self.close()  # a lane's thread keeps the limit it started with
         for lane in self.lanes:

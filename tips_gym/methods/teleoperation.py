@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
@@ -394,7 +395,7 @@ class StateTeleopWrapper(TeachingWrapper):
         self._held = self._neutral
         self._realiser.start(obs)
 
-    def _learn_after_episode(self) -> float:
+    def _learn_after_episode(self) -> float | Future[float]:
         return self._realiser.end_episode()
 
     def _skipped(self) -> int:

@@ -9,6 +9,7 @@ the buffers, and re-training the FDM at the end of every episode.
 from __future__ import annotations
 
 import datetime
+import functools
 import os
 import platform
 import sys
@@ -280,16 +281,21 @@ def _machine() -> dict[str, Any]:
     }
 
 
+def _wrapper(n_samples: int) -> TIPSWrapper:
+    """The benchmarked wrapper with feedback at every step."""
+    return _make(n_samples, True)[0]
+
+
 def _latency(steps: int, thread_steps: int, samples: Sequence[int]) -> dict[str, Any]:
     """Whole teaching runs with and without overlap; the thread comparison."""
     rows = []
     for n in samples:
         for overlap in (True, False):
-            row = teaching_latency(lambda n=n: _make(n, True)[0], steps, overlap=overlap)
-            rows.append({"config": f"point mass, N_a={n}, feedback every step", **row})
+            row = teaching_latency(functools.partial(_wrapper, n), steps, overlap=overlap)
+            rows.append({"config": f"point mass N_a={n}", **row})
     for overlap in (True, False):
         row = teaching_latency(cartpole_wrapper, steps, overlap=overlap)
-        rows.append({"config": "CartPole README example (N_a=10)", **row})
+        rows.append({"config": "CartPole README (N_a=10)", **row})
     return {"runs": rows, "threads": thread_comparison(thread_steps) if thread_steps else []}
 
 
@@ -444,11 +450,11 @@ def format_table(result: dict[str, Any]) -> str:
 
 def _latency_table(latency: dict[str, Any]) -> list[str]:
     """The whole-run timings and the thread comparison as table lines."""
-    names = ["median", "p99", "max", "fb med", "end max", "median", "median", "p99", "max"]
+    names = ["median", "p99", "max", "fb med", "end max", "median", "median", "max"]
     lines = [
         "Teaching runs, wall time in ms (episode ends included, after the first reset)",
-        f"{'':44} {'step':^49} {'predict':>9} {'loop (predict + step + reset)':^29}",
-        f"{'configuration':36} {'overlap':>7} " + " ".join(f"{c:>9}" for c in names),
+        f"{'':28} {'step':^44} {'predict':>8} {'loop':^17}",
+        f"{'configuration':24} {'ovl':>3} " + " ".join(f"{c:>8}" for c in names),
     ]
     lines.append("-" * len(lines[-1]))
     for row in latency.get("runs", []):
@@ -456,25 +462,27 @@ def _latency_table(latency: dict[str, Any]) -> list[str]:
         cells = [
             step["median"], step["p99"], step["max"], row["step_feedback_ms"]["median"],
             row["step_episode_end_ms"]["max"], row["predict_ms"]["median"],
-            loop["median"], loop["p99"], loop["max"],
+            loop["median"], loop["max"],
         ]  # fmt: skip
         mode = "on" if row["overlap"] else "off"
-        lines.append(f"{row['config']:36} {mode:>7} " + " ".join(_fmt(c) for c in cells))
+        label = str(row["config"])[:24]
+        lines.append(f"{label:24} {mode:>3} " + " ".join(_fmt(c, 8) for c in cells))
     lines += [
-        "overlap off: the paper's loop, learning inside step (the reference rows).",
-        "fb med: median step with feedback; end max: the slowest step that ends an episode.",
+        "ovl off: the paper's loop, learning inside step (the reference rows). fb med: the",
+        "median step with feedback; end max: the slowest step ending an episode; loop:",
+        "predict + step (+ reset), predict waiting for the policy's updates when overlapping.",
     ]
     threads = latency.get("threads") or []
     if threads:
         lines += ["", "Default threads vs one thread (the README's example, whole run):"]
         for row in threads:
             label = (
-                f"torch's default ({row['threads_used']} threads)"
+                f"torch's default, {row['threads_used']} threads"
                 if row["torch_threads"] is None
-                else f"one thread (the wrapper's default)"
+                else "one thread (the wrapper's)"
             )
             lines.append(
-                f"  {label:34} {row['steps']} steps in {row['run_s']:7.2f} s, first reset "
-                f"{row['first_reset_s']:6.2f} s, loop median {_fmt(row['loop_ms']['median'])} ms"
+                f"  {label:27} {row['steps']} steps {row['run_s']:7.2f} s, first reset "
+                f"{row['first_reset_s']:6.2f} s, loop median {_fmt(row['loop_ms']['median'], 6)} ms"
             )
     return lines

@@ -104,10 +104,13 @@ def teaching_latency(
     }
 
 
-def thread_comparison(steps: int) -> list[dict[str, Any]]:
-    """The README's example with torch's default threads and with the wrapper's one thread.
+def thread_comparison(
+    steps: int, make: Callable[[], TIPSWrapper] = cartpole_wrapper
+) -> list[dict[str, Any]]:
+    """A teaching run (the README's example) with torch's default threads and with one.
 
-    "Default" is one torch thread per core, set for the run and restored afterwards.
+    "Default" is one torch thread per core, set for the run and restored afterwards;
+    one thread is the wrapper's default for its own torch work.
     """
     before = torch.get_num_threads()
     default = os.cpu_count() or before
@@ -115,7 +118,7 @@ def thread_comparison(steps: int) -> list[dict[str, Any]]:
     try:
         torch.set_num_threads(default)
         for threads in (None, 1):
-            row = teaching_latency(cartpole_wrapper, steps, overlap=True, threads=threads)
+            row = teaching_latency(make, steps, overlap=True, threads=threads)
             row["threads_used"] = default if threads is None else threads
             rows.append(row)
     finally:
