@@ -63,7 +63,7 @@ class Imitator:
         rng: np.random.Generator,
         lane: Lane | None = None,
     ) -> None:
-        self.policy = policy
+        self._policy = policy
         self.lane = Lane("policy") if lane is None else lane
         self.codec = codec
         self.demonstrations = DemonstrationBuffer(capacity, policy.config["obs_dim"], codec.raw_dim)
@@ -71,6 +71,12 @@ class Imitator:
         self._rng = rng
         self._t_update = t_update
         self._device = next(policy.parameters()).device
+
+    @property
+    def policy(self) -> Policy:
+        """The policy, its pending updates done."""
+        self.lane.join()
+        return self._policy
 
     def demonstrate(self, flat: np.ndarray, raw: np.ndarray, stats: EpisodeStats) -> None:
         """Store ``(flat, raw)`` in D and train on it and on a batch of D."""

@@ -114,7 +114,7 @@ class Realiser:
         self.space = space
         self.error = error
         self.codec = codec
-        self.fdm = fdm
+        self._fdm = fdm
         self.settings = settings
         self.device = device
         self.flatten = _flattener(observation_space)
@@ -154,6 +154,12 @@ class Realiser:
         self.generator = generator
         self._proximity = settings.proximity_weight > 0
         self._progress = progress
+
+    @property
+    def fdm(self) -> DynamicsModel:
+        """The FDM (or ensemble), its pending update done."""
+        self.lane.join()
+        return self._fdm
 
     # ------------------------------------------------------------------ a step
     def start(self, obs: Any) -> None:
