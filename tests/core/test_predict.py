@@ -82,8 +82,12 @@ def test_dict_observations_are_checked_per_key() -> None:
     assert not batched and set(rows[0]) == {"a", "b"}
     rows, batched = observation_rows(space, {"a": np.zeros((3, 2)), "b": np.zeros((3, 1))})
     assert batched and len(rows) == 3 and rows[2]["a"].shape == (2,)
+    rows, batched = observation_rows(space, np.zeros(3))  # flattened (FlattenObservation)
+    assert not batched and len(rows) == 1
+    with pytest.raises(ValueError, match="neither a dict with keys"):
+        observation_rows(space, np.zeros(4))
     with pytest.raises(TypeError, match="a dict with keys"):
-        observation_rows(space, np.zeros(3))
+        observation_rows(space, None)
     with pytest.raises(ValueError, match=r"lacks the key\(s\) \['b'\]"):
         observation_rows(space, {"a": np.zeros(2)})
     with pytest.raises(ValueError, match="same size"):

@@ -61,7 +61,7 @@ def _teach(wrapper: TIPSWrapper, episodes: int) -> tuple[list[dict[str, Any]], l
         obs, _ = wrapper.reset(seed=episode)
         done = False
         while not done:
-            obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs))
+            obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs)[0])
             actions.append(np.asarray(info["tips"]["action"]).tolist())
             done = terminated or truncated
         rows.append(dict(wrapper.last_episode))
@@ -147,7 +147,7 @@ def test_an_error_in_the_background_is_raised_in_the_caller() -> None:
     wrapper.models.imitator.learner.step = broken  # type: ignore[method-assign]
     with pytest.raises(FloatingPointError, match="policy update failed"):
         for _ in range(20):
-            obs, *_ = wrapper.step(wrapper.predict(obs))
+            obs, *_ = wrapper.step(wrapper.predict(obs)[0])
 
 
 def test_a_checkpoint_waits_for_the_update_after_an_episode() -> None:
@@ -160,7 +160,7 @@ def test_a_checkpoint_waits_for_the_update_after_an_episode() -> None:
         obs, _ = w.reset(seed=1)
         done = False
         while not done:
-            obs, _, terminated, truncated, _ = w.step(w.predict(obs))
+            obs, _, terminated, truncated, _ = w.step(w.predict(obs)[0])
             done = terminated or truncated
     _assert_same(wrapper.state_dict(), inline.state_dict())
     assert not any(lane.busy for lane in wrapper.models.lanes)
@@ -170,7 +170,7 @@ def test_a_wrapper_with_pending_learning_pickles_and_copies() -> None:
     wrapper = _wrapper("point-mass", True)
     obs, _ = wrapper.reset(seed=0)
     for _ in range(5):
-        obs, *_ = wrapper.step(wrapper.predict(obs))
+        obs, *_ = wrapper.step(wrapper.predict(obs)[0])
     lanes = [pickle.loads(pickle.dumps(lane)) for lane in wrapper.models.lanes]
     assert [lane.overlap for lane in lanes] == [True, True]
     copied = copy.deepcopy(wrapper.models)

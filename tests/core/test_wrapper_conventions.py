@@ -110,7 +110,7 @@ def test_flatten_observation_outside_a_dict_wrapper_then_predict_works() -> None
     assert obs.shape == (3,)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        action = env.get_wrapper_attr("predict")(obs)
+        action, _ = env.get_wrapper_attr("predict")(obs)
     assert action.shape == (1,)
     with pytest.raises(ValueError, match=r"observation of shape \(2,\)"):
         env.get_wrapper_attr("predict")(obs[:2])

@@ -14,7 +14,11 @@ from tips_gym.runs.folder import METRICS_FILE, MetricsFile
 def draw(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, evaluated: bool) -> Any:
     rows = []
     for episode, learnt in enumerate([14.0, 80.0, 500.0]):
-        row: dict[str, Any] = {"episode": episode, "return": 500.0, "feedback_rate": 0.1}
+        row: dict[str, Any] = {
+            "episode": episode, "return": 500.0, "normalised_return": 1.0, "steps": 500,
+            "feedback_steps": 50, "feedback_rate": 0.1, "demonstrations": 50,
+            "skipped_nonfinite": 0, "seconds": 1.0,
+        }  # fmt: skip
         if evaluated:
             row.update(eval_return_mean=learnt, eval_return_std=1.0, eval_normalised_return=0.0)
         rows.append(row)

@@ -21,7 +21,7 @@ def observation_rows(space: spaces.Space[Any], obs: Any) -> tuple[list[Any], boo
 
     Raises:
         TypeError: Not numbers (``None``, a string), or a ``Dict`` observation that is
-            not a mapping.
+            neither a mapping nor numbers (a flattened observation is taken).
         ValueError: A shape that is neither the space's nor a batch of it, missing keys,
             NaN or inf.
 
@@ -86,10 +86,7 @@ def _box_rows(array: np.ndarray, space: spaces.Box, obs: Any) -> tuple[list[Any]
 
 def _dict_rows(space: spaces.Dict, obs: Any) -> tuple[list[Any], bool]:
     if not isinstance(obs, Mapping):
-        raise TypeError(
-            f"an observation of a Dict space is a dict with keys {sorted(space.spaces)}, got "
-            f"{_short(obs)} ({type(obs).__name__})"
-        )
+        return _flat_rows(space, obs)
     missing = sorted(set(space.spaces) - set(obs))
     if missing:
         raise ValueError(
@@ -105,6 +102,33 @@ def _dict_rows(space: spaces.Dict, obs: Any) -> tuple[list[Any], bool]:
     ((batched, n),) = kinds
     rows = [{key: parts[key][0][i] for key in space.spaces} for i in range(n)]
     return rows, batched
+
+
+def _flat_rows(space: spaces.Dict, obs: Any) -> tuple[list[Any], bool]:
+    """A flattened Dict observation (``FlattenObservation`` outside), or a batch of them."""
+    size = spaces.flatdim(space)
+    error = TypeError(
+        f"an observation of a Dict space is a dict with keys {sorted(space.spaces)} or the "
+        f"flattened vector of {size} numbers (gymnasium.spaces.flatten), got {_short(obs)} "
+        f"({type(obs).__name__})"
+    )
+    if obs is None or isinstance(obs, str | bytes):
+        raise error
+    try:
+        array = np.asarray(obs, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise error from None
+    if array.shape != (size,) and not (array.ndim == 2 and array.shape[1] == size and len(array)):
+        raise ValueError(
+            f"an observation of shape {array.shape} is neither a dict with keys "
+            f"{sorted(space.spaces)} nor the flattened vector of {size} numbers (or a batch "
+            f"of them)"
+        )
+    if not np.isfinite(array).all():
+        raise ValueError(f"an observation must be finite, got {_short(obs)} (NaN or inf)")
+    if array.ndim == 1:
+        return [obs], False
+    return list(np.asarray(obs)), True
 
 
 def _short(obs: Any) -> str:

@@ -131,6 +131,10 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
 
     """
 
+    #: Whether ``step``'s action is the agent's proposal that the source judges; the
+    #: tele-operations ignore it (the demonstrator acts), so it may be ``None`` there.
+    takes_agent_action = True
+
     def __init__(
         self,
         env: gym.Env[Any, Any],
@@ -162,7 +166,7 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         self._obs: Any = None
         self._info: dict[str, Any] = {}
         self._stats = EpisodeStats()
-        self._finite_actions = isinstance(
+        self._finite_actions = self.takes_agent_action and isinstance(
             env.action_space, gym.spaces.Discrete | gym.spaces.MultiDiscrete
         )
 

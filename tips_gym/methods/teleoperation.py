@@ -113,6 +113,8 @@ class ActionTeleopWrapper(TeachingWrapper):
 
     """
 
+    takes_agent_action = False
+
     def __init__(
         self,
         env: gym.Env[Any, Any],
@@ -257,6 +259,8 @@ class StateTeleopWrapper(TeachingWrapper):
     """
 
     _settings: StateTeleopConfig
+
+    takes_agent_action = False
 
     def __init__(
         self,

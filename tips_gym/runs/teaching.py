@@ -38,6 +38,7 @@ from tips_gym.runs.figures import plot_learning_curve
 from tips_gym.runs.folder import (
     CHECKPOINT,
     CONFIG,
+    FIGURE,
     LOG,
     METRICS,
     METRICS_FILE,
@@ -459,7 +460,13 @@ def _loop(
     callbacks: Callbacks | None = None,
 ) -> Path:
     """Teach episodes ``start .. config['episodes'] - 1``, checkpointing after each."""
+    metrics = MetricsFile(run / METRICS_FILE, keep=start)
+    feedback_log = FeedbackLog(run / LOG, feedback_names(wrapper))
+    feedback_log.truncate(start)
+    truncate_episodes(run / DEMONSTRATIONS, start)
     if start >= config["episodes"]:
+        if not (run / FIGURE).exists():
+            _draw(run)  # the command that saved the last episode stopped before its figure
         (echo or print)(
             f"the run is complete: {run} has all its {config['episodes']} episodes; to teach "
             f"more, give a larger total (`tips-gym teach --resume {run} --episodes N`)"
@@ -468,11 +475,7 @@ def _loop(
         return run
     preset = presets.get(config["env_id"])
     hooks = callbacks if callbacks is not None else Callbacks(None)
-    metrics = MetricsFile(run / METRICS_FILE, keep=start)
-    feedback_log = FeedbackLog(run / LOG, feedback_names(wrapper))
-    feedback_log.truncate(start)
     log: Any = _StepCallbackLog(feedback_log, wrapper, hooks) if hooks.per_step else feedback_log
-    truncate_episodes(run / DEMONSTRATIONS, start)
     recorder = find_recorder(wrapper)
     say = echo or tqdm.write
     total = config["episodes"]

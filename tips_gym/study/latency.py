@@ -76,7 +76,7 @@ def teaching_latency(
     run_start = time.perf_counter()
     for i in range(steps):
         t0 = time.perf_counter()
-        action = wrapper.predict(obs)
+        action, _ = wrapper.predict(obs)
         t1 = time.perf_counter()
         obs, _, terminated, truncated, info = wrapper.step(action)
         t2 = time.perf_counter()
