@@ -71,7 +71,7 @@ def _numbers(obs: Any, space: spaces.Box) -> np.ndarray:
 def _box_rows(array: np.ndarray, space: spaces.Box, obs: Any) -> tuple[list[Any], bool]:
     shape = tuple(space.shape)
     if array.shape == shape:
-        rows, batched = [array], False
+        rows, batched = [obs if isinstance(obs, np.ndarray) else array], False  # the same object
     elif array.ndim == len(shape) + 1 and array.shape[1:] == shape and len(array):
         rows, batched = list(array), True
     else:
