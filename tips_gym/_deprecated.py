@@ -77,6 +77,7 @@ SPLIT: dict[str, dict[str, str]] = {
         "export_minari": "tips_gym.runs",
         "successful_episodes": "tips_gym.baselines.bc",
     },
+    "tips_gym.experiments.report": {"write_page": "tips_gym.study.page"},
     "tips_gym.experiments.reproduce": {
         "add_parser": "tips_gym.cli.reproduce",
         "main": "tips_gym.cli.reproduce",

@@ -19,10 +19,14 @@ from tips_gym.feedback.teachers import ActionTeacher, StateTeacher
 from tips_gym.methods import registry as methods
 from tips_gym.methods.dcoach import DCOACHWrapper
 from tips_gym.methods.teleoperation import ActionTeleopWrapper, StateTeleopWrapper
+from tips_gym.tasks import fair
 from tips_gym.tasks.registry import Preset, get, load, names, origin, register
 
 __all__ = [
+    "FAIR_METHODS",
+    "TEACHER_MODELS",
     "Preset",
+    "check_teacher_model",
     "get",
     "load",
     "make_action_teacher",
@@ -43,10 +47,38 @@ __all__ = [
 EnvWrapper = Callable[[gym.Env[Any, Any]], gym.Env[Any, Any]]
 
 
+#: The simulated teachers: ``oracle`` (the expert's own answer, an upper bound:
+#: :mod:`tips_gym.feedback.teachers`) and ``fair`` (knows only where the state should go,
+#: as a person does: :mod:`tips_gym.feedback.fair`).
+TEACHER_MODELS = ("oracle", "fair")
+#: The methods whose simulated teacher has a fair model (the action demonstrator of
+#: tele-operation in action space, and so BC and GAIL, has only the oracle).
+FAIR_METHODS = ("tips", "dcoach", "teleop-state")
+
+
+def check_teacher_model(model: str) -> str:
+    """``model`` if it is one of :data:`TEACHER_MODELS`, else a ValueError naming them."""
+    if model not in TEACHER_MODELS:
+        raise ValueError(
+            f"unknown teacher model {model!r}; choose from {', '.join(TEACHER_MODELS)}"
+        )
+    return model
+
+
 def make_teacher(
-    env: gym.Env[Any, Any], env_id: str, noise: Any = "non_expert", seed: int | None = None
+    env: gym.Env[Any, Any],
+    env_id: str,
+    noise: Any = "non_expert",
+    seed: int | None = None,
+    model: str = "oracle",
 ) -> FeedbackSource:
-    """The task's simulated state-space teacher (an expert with look-ahead) on ``env``."""
+    """The task's simulated state-space teacher on ``env``.
+
+    ``model="oracle"``: an expert with look-ahead (``StateTeacher``, or the preset's own
+    teacher); ``model="fair"``: :func:`tips_gym.tasks.fair.fair_state_teacher`.
+    """
+    if check_teacher_model(model) == "fair":
+        return fair.fair_state_teacher(env, env_id, noise, seed=seed)
     preset = get(env_id)
     if preset.teacher is not None:
         return preset.teacher(env, noise, seed)
@@ -62,14 +94,22 @@ def make_teacher(
 
 
 def make_action_teacher(
-    env: gym.Env[Any, Any], env_id: str, noise: Any = "non_expert", seed: int | None = None
+    env: gym.Env[Any, Any],
+    env_id: str,
+    noise: Any = "non_expert",
+    seed: int | None = None,
+    model: str = "oracle",
 ) -> FeedbackSource:
     """The task's simulated action-space teacher (for D-COACH), sharing expert and noise.
 
-    It gives ``sign(a* - a)`` per action dimension where the difference exceeds the
-    preset's ``action_threshold``; for CartPole's two actions, +1 asks for the push to
-    the right (action 1) and -1 for the push to the left (action 0).
+    The oracle gives ``sign(a* - a)`` per action dimension where the difference exceeds
+    the preset's ``action_threshold``; for CartPole's two actions, +1 asks for the push
+    to the right (action 1) and -1 for the push to the left (action 0). The fair one
+    (``model="fair"``, :func:`tips_gym.tasks.fair.fair_action_teacher`) maps the state
+    teacher's intention to action keys through an internal model.
     """
+    if check_teacher_model(model) == "fair":
+        return fair.fair_action_teacher(env, env_id, noise, seed=seed)
     preset = get(env_id)
     box = env.action_space if isinstance(env.action_space, gym.spaces.Box) else None
     return ActionTeacher(
@@ -90,6 +130,7 @@ def make_wrapper(
     render_mode: str | None = None,
     env_kwargs: dict[str, Any] | None = None,
     wrap_env: EnvWrapper | None = None,
+    teacher_model: str = "oracle",
     **overrides: Any,
 ) -> TIPSWrapper:
     """A :class:`~tips_gym.TIPSWrapper` on ``gym.make(env_id)`` with the paper's settings.
@@ -105,13 +146,14 @@ def make_wrapper(
         env_kwargs: More keyword arguments of ``gym.make`` (e.g. ``{"character": "S"}``).
         wrap_env: Wraps the env under the TIPS wrapper, after the simulated teacher is
             built on the bare env (a run puts its trajectory recorder there).
+        teacher_model: ``"oracle"`` or ``"fair"`` (:data:`TEACHER_MODELS`).
         **overrides: Replace preset wrapper settings.
 
     """
     preset = get(env_id)
     env = preset.make_env(render_mode, **(env_kwargs or {}))
     if feedback is None:
-        feedback = make_teacher(env, env_id, teacher, seed=seed + 7919)
+        feedback = make_teacher(env, env_id, teacher, seed=seed + 7919, model=teacher_model)
     kwargs = {**preset.wrapper, **overrides}
     inner = env if wrap_env is None else wrap_env(env)
     return TIPSWrapper(inner, feedback, preset.space(), seed=seed, **kwargs)
@@ -125,6 +167,7 @@ def make_dcoach(
     feedback: FeedbackSource | None = None,
     render_mode: str | None = None,
     wrap_env: EnvWrapper | None = None,
+    teacher_model: str = "oracle",
     **overrides: Any,
 ) -> DCOACHWrapper:
     """A :class:`~tips_gym.methods.dcoach.DCOACHWrapper` with the task's policy settings.
@@ -141,13 +184,14 @@ def make_dcoach(
         feedback: Another source with one coordinate per action dimension.
         render_mode: Passed to ``gym.make``.
         wrap_env: Wraps the env under the D-COACH wrapper, after the teacher is built.
+        teacher_model: ``"oracle"`` or ``"fair"`` (:data:`TEACHER_MODELS`).
         **overrides: Replace D-COACH settings.
 
     """
     preset = get(env_id)
     env = preset.make_env(render_mode)
     if feedback is None:
-        feedback = make_action_teacher(env, env_id, teacher, seed=seed + 7919)
+        feedback = make_action_teacher(env, env_id, teacher, seed=seed + 7919, model=teacher_model)
     table = preset.wrapper
     kwargs: dict[str, Any] = {
         "error_constant": preset.dcoach_error_constant,
@@ -190,6 +234,7 @@ def make_teleop(
     feedback: Any = None,
     render_mode: str | None = None,
     wrap_env: EnvWrapper | None = None,
+    teacher_model: str = "oracle",
     **overrides: Any,
 ) -> ActionTeleopWrapper | StateTeleopWrapper:
     """A tele-operation wrapper for ``env_id``: ``mode`` is ``"action"`` or ``"state"``.
@@ -213,16 +258,24 @@ def make_teleop(
         render_mode: Passed to ``gym.make``.
         wrap_env: Wraps the env under the tele-operation wrapper, after the simulated
             demonstrator is built on the bare env.
+        teacher_model: ``"oracle"`` or ``"fair"`` (state mode only: the action
+            demonstrator is the expert itself).
         **overrides: Replace wrapper settings (state mode: TIPS's, e.g.
             ``n_exploration_steps``; both: ``neutral_action``).
 
     Raises:
-        ValueError: An unknown mode.
+        ValueError: An unknown mode, or a fair teacher for the action mode.
 
     """
     mode = mode.removeprefix("teleop-")
     if mode not in ("action", "state"):
         raise ValueError(f"mode must be 'action' or 'state', got {mode!r}")
+    check_teacher_model(teacher_model)
+    if mode == "action" and feedback is None and teacher_model != "oracle":
+        raise ValueError(
+            "tele-operation in action space has only the oracle demonstrator (the task's "
+            f"expert); teacher_model {teacher_model!r} is for {', '.join(FAIR_METHODS)}"
+        )
     preset = get(env_id)
     env = preset.make_env(render_mode)
     if mode == "action":
@@ -231,7 +284,7 @@ def make_teleop(
         inner = env if wrap_env is None else wrap_env(env)
         return ActionTeleopWrapper(inner, feedback, **overrides)
     if feedback is None:
-        feedback = make_teacher(env, env_id, teacher, seed=seed + 7919)
+        feedback = make_teacher(env, env_id, teacher, seed=seed + 7919, model=teacher_model)
     kwargs = {**preset.wrapper, **overrides}
     inner = env if wrap_env is None else wrap_env(env)
     return StateTeleopWrapper(inner, feedback, preset.space(), seed=seed, **kwargs)
@@ -254,7 +307,8 @@ def make_method(
         teacher: The simulated teacher's (or demonstrator's) noise preset.
         seed: Seeds the wrapper; the teacher gets ``seed + 7919``.
         progress: Progress bars of the model-learning phase (methods with a model).
-        **common: ``feedback``, ``render_mode``, ``wrap_env`` and wrapper settings.
+        **common: ``feedback``, ``render_mode``, ``wrap_env``, ``teacher_model``
+            (:data:`TEACHER_MODELS`) and wrapper settings.
 
     Raises:
         ValueError: An unknown method.

@@ -60,6 +60,13 @@ def _parser() -> argparse.ArgumentParser:
         help="the simulated teacher's noise preset (default: non_expert)",
     )
     teach.add_argument(
+        "--teacher-model",
+        choices=("oracle", "fair"),
+        default=None,
+        help="the simulated teacher: oracle (the expert's own answer, default) or fair "
+        "(knows only where the state should go, as a person does)",
+    )
+    teach.add_argument(
         "--episodes",
         type=int,
         default=None,
@@ -291,7 +298,15 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.resume:
         given = [
             name
-            for name in ("env_id", "out", "teacher", "seed", "eval_episodes", "method")
+            for name in (
+                "env_id",
+                "out",
+                "teacher",
+                "teacher_model",
+                "seed",
+                "eval_episodes",
+                "method",
+            )
             if getattr(args, name) is not None
         ]
         if given:
@@ -329,6 +344,7 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             quiet=args.quiet,
             preset=args.preset,
             tensorboard=args.tensorboard,
+            teacher_model=args.teacher_model or "oracle",
         )
     if window is not None:
         _report_window(window.summary())

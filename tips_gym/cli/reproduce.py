@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from tips_gym.core.folder_lock import folder_lock
+from tips_gym.study import page as results_page
 from tips_gym.study import report
 from tips_gym.study.reproduce import (
     BACKENDS,
@@ -44,6 +45,12 @@ def add_parser(sub: Any) -> Any:
         "--teacher", choices=TEACHERS, default=None,
         help="the simulated teacher's noise preset (default: non_expert)",
     )  # fmt: skip
+    parser.add_argument(
+        "--teacher-models", nargs="+", metavar="MODEL",
+        help="simulated teachers, comma- or space-separated: oracle (the expert's own answer) "
+        "and/or fair (knows only where the state should go); a fair teacher teaches tips, "
+        "dcoach and teleop-state (default: oracle)",
+    )  # fmt: skip
     parser.add_argument("--seeds", type=int, default=None, help="seeds per job (default 5)")
     parser.add_argument("--workers", type=int, default=None, help="jobs at once (default 1)")
     parser.add_argument(
@@ -75,9 +82,9 @@ def main(args: Any, argv: Sequence[str] | None = None) -> int:
     """``tips-gym reproduce``: 0 when every job finished, 1 when one failed, 2 bad input."""
     if args.report is not None:
         given = [
-            "--" + name
-            for name in ("envs", "methods", "teacher", "seeds", "workers", "out", "backend",
-                         "address")
+            "--" + name.replace("_", "-")
+            for name in ("envs", "methods", "teacher", "teacher_models", "seeds", "workers",
+                         "out", "backend", "address")
             if getattr(args, name) is not None
         ] + (["--quick"] if args.quick else [])  # fmt: skip
         if given:
@@ -90,6 +97,7 @@ def main(args: Any, argv: Sequence[str] | None = None) -> int:
             seeds=5 if args.seeds is None else args.seeds,
             teacher=args.teacher or "non_expert",
             quick=args.quick,
+            teacher_models=parse_list(args.teacher_models, ("oracle",)),
         )
         out = Path(args.out or ("runs/reproduce-quick" if args.quick else "runs/reproduce"))
         if not str(args.out if args.out is not None else out).strip():
@@ -110,18 +118,21 @@ def main(args: Any, argv: Sequence[str] | None = None) -> int:
             print(f"tips-gym: error: {exc}", file=sys.stderr)
             return 2
     built = report.build(out)
-    print("\nfinal normalised return (mean ± s.e. over seeds) and AUC over 20 episodes:")
-    print(report.format_summary(built["summary"]))
-    if built["claims"]:
-        print("\nthe paper's claims:")
-        print(report.format_claims(built["claims"]))
+    for model in report.teacher_models(built["summary"]):
+        print(f"\n{model} teachers: final normalised return (mean ± s.e. over seeds) and AUC "
+              "over 20 episodes:")  # fmt: skip
+        print(report.format_summary(report.of_model(built["summary"], model)))
+        claims = report.of_model(built["claims"], model)
+        if claims:
+            print(f"\nthe paper's claims, {model} teachers:")
+            print(report.format_claims(claims))
     status = report.format_status(built["summary"])
     if status:
         print("\njobs that are not ok:")
         print(status)
     print(f"\nstudy folder: {out}  (summary.csv, episodes.csv, claims.csv, figures/)")
     if args.page is not None:
-        page = report.write_page(
+        page = results_page.write_page(
             out, args.page, command=f"tips-gym reproduce --report {out} --page {args.page}"
         )
         print(f"results page: {page}")

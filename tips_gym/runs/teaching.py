@@ -83,6 +83,7 @@ def teach(
     preset: str | None = None,
     callbacks: Sequence[Any] | None = None,
     tensorboard: str | os.PathLike[str] | None = None,
+    teacher_model: str = "oracle",
 ) -> Path:
     """Teach ``env_id`` with its preset and a simulated teacher, writing a run folder.
 
@@ -119,6 +120,9 @@ def teach(
             (:class:`~tips_gym.runs.callbacks.TeachingCallback`), called in order.
         tensorboard: A folder to write each episode's metrics to as TensorBoard scalars
             (:class:`~tips_gym.runs.callbacks.TensorBoardCallback`).
+        teacher_model: The simulated teacher: ``"oracle"`` (the expert's own answer) or
+            ``"fair"`` (knows only where the state should go; :mod:`tips_gym.feedback.fair`).
+            Recorded in ``config.json``; ignored when ``feedback`` is given.
 
     Returns:
         The run folder. Every finished episode is also recorded in
@@ -134,7 +138,7 @@ def teach(
         env_id, teacher=teacher, episodes=episodes, seed=seed, out=out,
         eval_episodes=eval_episodes, feedback=feedback, window=window, method=method,
         quiet=quiet, echo=echo, overrides=overrides, preset=preset, callbacks=callbacks,
-        tensorboard=tensorboard,
+        tensorboard=tensorboard, teacher_model=teacher_model,
     )  # fmt: skip
 
 
@@ -156,6 +160,7 @@ def _teach(
     callbacks: Sequence[Any] | None = None,
     tensorboard: str | os.PathLike[str] | None = None,
     replay_of: str | None = None,
+    teacher_model: str = "oracle",
 ) -> Path:
     """:func:`teach`; a replay names the run it replays (its earlier folder is replaced)."""
     check_positive("episodes", episodes)
@@ -168,22 +173,27 @@ def _teach(
             "are in metrics.csv): use eval_episodes=0"
         )
     overrides = _check_overrides(method, overrides)
+    presets.check_teacher_model(teacher_model)
+    if feedback is not None:
+        teacher_model = "oracle"  # no simulated teacher: nothing to record
     if preset is not None:
         presets.load(preset)
     hooks = _callbacks(callbacks, tensorboard)
     task = presets.get(env_id)
-    name = f"{slug(env_id)}-{'' if method == 'tips' else method + '-'}{teacher}-seed{seed}"
+    model = "" if teacher_model == "oracle" else teacher_model + "-"
+    name = f"{slug(env_id)}-{'' if method == 'tips' else method + '-'}{model}{teacher}-seed{seed}"
     run = check_out(out) if out is not None else Path("runs") / name
     with writing(run, "replay" if replay_of else "teach"):  # first: a writer is named
         _claim(run, replay_of)
         render_mode = "rgb_array" if window is not None else None
         wrapper = _make_wrapper(
-            method, env_id, teacher, seed, feedback, render_mode, quiet, overrides
+            method, env_id, teacher, seed, feedback, render_mode, quiet, overrides, teacher_model
         )
         config = {
             "env_id": env_id,
             "method": method,
             "teacher": teacher if feedback is None else type(feedback).__name__,
+            "teacher_model": teacher_model,
             "episodes": episodes,
             "seed": seed,
             "eval_episodes": eval_episodes,
@@ -342,18 +352,21 @@ def _resumed_wrapper(
     overrides = _check_overrides(method, config.get("overrides"))
     render_mode = "rgb_array" if window is not None else None
     make = (method, env_id, config["teacher"], config["seed"], feedback, render_mode, quiet)
+    model = str(config.get("teacher_model", "oracle"))  # 0.1.0 runs: the oracle
     if saved is None:
-        return _make_wrapper(*make, overrides)
+        return _make_wrapper(*make, overrides, model)
     feedback_state = saved.get("run", {}).get("feedback_state")
     if not spec.has_model:
-        rebuilt = _make_wrapper(*make, overrides)
+        rebuilt = _make_wrapper(*make, overrides, model)
         if feedback is None and feedback_state is not None:
             rebuilt.feedback.load_state_dict(feedback_state)
         rebuilt.load_state_dict(saved)
         return rebuilt
     env = presets.get(env_id).make_env(render_mode)
     if feedback is None:
-        feedback = presets.make_teacher(env, env_id, config["teacher"], seed=config["seed"] + 7919)
+        feedback = presets.make_teacher(
+            env, env_id, config["teacher"], seed=config["seed"] + 7919, model=model
+        )
         if feedback_state is not None:
             feedback.load_state_dict(feedback_state)  # type: ignore[attr-defined]
     return spec.wrapper.load(
@@ -642,6 +655,7 @@ def _make_wrapper(
     render_mode: str | None,
     quiet: bool,
     overrides: dict[str, Any] | None = None,
+    teacher_model: str = "oracle",
 ) -> Any:
     """The method's wrapper with the task's preset (and its simulated teacher).
 
@@ -655,6 +669,8 @@ def _make_wrapper(
         "wrap_env": TrajectoryRecorder,
         **(overrides or {}),
     }
+    if feedback is None:
+        common["teacher_model"] = teacher_model
     return presets.make_method(method, env_id, teacher, progress=not quiet, **common)
 
 

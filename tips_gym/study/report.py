@@ -3,14 +3,18 @@
 Everything here is computed from the job folders (``<out>/jobs/*/*/``): their
 ``result.json`` and, for the methods with teaching episodes, ``run/metrics.csv``.
 
-* ``episodes.csv``: one row per method, task, seed and teaching (or demonstration)
-  episode; ``summary.csv``: one row per job; ``claims.csv``: the paper's claims,
-  checked per task.
+* ``episodes.csv``: one row per teacher model, method, task, seed and teaching (or
+  demonstration) episode; ``summary.csv``: one row per job; ``claims.csv``: the paper's
+  claims, checked per teacher model and task; ``paired.csv``: TIPS minus D-COACH, seed
+  by seed, with 95 % intervals (:mod:`tips_gym.study.paired`); ``effort.csv``: the
+  teacher's effort per method (:mod:`tips_gym.study.effort`).
 * ``figures/final-normalised-return.png``: normalised final return per method and
   task (mean ± standard error over seeds); ``figures/learning-curves.png``: TIPS's and
   D-COACH's policy-alone normalised return per teaching episode, and their feedback
-  rates below.
-* :func:`write_page`: a Markdown page with the tables and figures, generated.
+  rates below. A study with the fair teachers adds the same two figures with ``-fair``
+  in their names.
+
+:mod:`tips_gym.study.page` writes the results page from these files.
 """
 
 from __future__ import annotations
@@ -25,32 +29,55 @@ from pathlib import Path
 from typing import Any
 
 from tips_gym.core import atomic
+from tips_gym.study import effort as teacher_effort
 from tips_gym.study import reproduce as rp
+from tips_gym.study.paired import paired_difference
 
 __all__ = [
     "CLAIM_COLUMNS",
+    "EFFORT_COLUMNS",
     "EPISODE_COLUMNS",
+    "PAIRED_COLUMNS",
     "SUMMARY_COLUMNS",
+    "as_float",
     "build",
+    "cell",
     "claims",
+    "effort",
+    "figure_names",
     "format_claims",
     "format_summary",
+    "format_table",
     "mean_se",
-    "write_page",
+    "of_model",
+    "paired",
+    "teacher_models",
 ]
 
 EPISODE_COLUMNS = [
     "method", "env_id", "seed", "episode", "return", "normalised_return",
-    "eval_normalised_return", "feedback_rate", "steps", "seconds",
+    "eval_normalised_return", "feedback_rate", "steps", "seconds", "feedback_steps",
+    "key_presses", "teacher_model",
 ]  # fmt: skip
 SUMMARY_COLUMNS = [
     "method", "env_id", "seed", "status", "final_return", "final_normalised_return",
-    "auc_20", "wall_seconds", "error",
+    "auc_20", "wall_seconds", "error", "teacher_model", "feedback_signals", "key_presses",
+    "episodes_to_threshold", "signals_to_threshold", "presses_to_threshold",
 ]  # fmt: skip
 CLAIM_COLUMNS = [
     "env_id", "claim", "measure", "tips_mean", "tips_se", "tips_n", "method",
-    "other_mean", "other_se", "other_n", "margin", "holds",
+    "other_mean", "other_se", "other_n", "margin", "holds", "teacher_model",
 ]  # fmt: skip
+PAIRED_COLUMNS = [
+    "teacher_model", "env_id", "measure", "tips_mean", "dcoach_mean", "difference", "low",
+    "high", "n", "tips_better", "tips_worse",
+]  # fmt: skip
+EFFORT_COLUMNS = [
+    "teacher_model", "env_id", "method", "n", "feedback_signals", "key_presses",
+    "reached", "episodes_to_threshold", "signals_to_threshold", "presses_to_threshold",
+]  # fmt: skip
+#: The methods whose effort is reported (a teacher gives feedback or commands the state).
+EFFORT_METHODS = ("tips", "dcoach", "teleop-state")
 
 #: Tasks where claim (i) compares the AUC; elsewhere it compares the final return.
 AUC_TASKS = ("CartPole-v1", "TIPS/ReacherFixedTarget-v0")
@@ -73,6 +100,15 @@ SHORT = {
     "LunarLanderContinuous-v3": "LunarLander",
 }
 FIGURES = ("final-normalised-return.png", "learning-curves.png")
+
+
+def figure_names(model: str) -> tuple[str, str]:
+    """The two figures of one teacher model (the oracle's keep :data:`FIGURES`' names)."""
+    if model == "oracle":
+        return FIGURES
+    return tuple(name.replace(".png", f"-{model}.png") for name in FIGURES)  # type: ignore[return-value]
+
+
 #: The bar chart's axis stops here; a bar below it is labelled with its value.
 FLOOR = -0.5
 
@@ -101,27 +137,52 @@ def collect(out: str | os.PathLike[str]) -> tuple[list[dict[str, Any]], list[dic
                 "env_id": job.env_id,
                 "seed": job.seed,
                 "status": result.get("status", "missing"),
-                "final_return": result.get("final_return"),
-                "final_normalised_return": result.get("final_normalised_return"),
-                "auc_20": result.get("auc_20"),
-                "wall_seconds": result.get("wall_seconds"),
+                **{key: result.get(key) for key in SUMMARY_COLUMNS[4:8]},
                 "error": _one_line(result.get("error")),
+                "teacher_model": job.teacher_model,
+                **{key: result.get(key) for key in SUMMARY_COLUMNS[10:]},
             }
         )
         metrics = folder / "run" / "metrics.csv"
         if job.method in rp.IMITATION or result.get("status") != "ok" or not metrics.is_file():
             continue
+        presses = result.get("episode_key_presses") or []
         with metrics.open(newline="") as handle:
-            for row in csv.DictReader(handle):
-                episodes.append(
-                    {
-                        "method": job.method,
-                        "env_id": job.env_id,
-                        "seed": job.seed,
-                        **{key: row.get(key, "") for key in EPISODE_COLUMNS[3:]},
-                    }
-                )
+            rows = [
+                {
+                    "method": job.method,
+                    "env_id": job.env_id,
+                    "seed": job.seed,
+                    **{key: row.get(key, "") for key in EPISODE_COLUMNS[3:11]},
+                    "key_presses": presses[index] if index < len(presses) else None,
+                    "teacher_model": job.teacher_model,
+                }
+                for index, row in enumerate(csv.DictReader(handle))
+            ]
+        episodes += rows
+        summary[-1].update(_to_threshold(rows, learner=job.method in rp.LEARNERS))
     return episodes, summary
+
+
+def _to_threshold(rows: list[dict[str, Any]], learner: bool) -> dict[str, Any]:
+    """Episodes, signals and presses until the curve reaches the effort threshold.
+
+    The curve is the policy-alone evaluation of a learner, the demonstrator's own
+    normalised return for tele-operation (:func:`tips_gym.study.effort.until`).
+    """
+    if any(row["key_presses"] is None for row in rows):
+        return {}
+    column = "eval_normalised_return" if learner else "normalised_return"
+    effort = [
+        {"feedback_signals": int(row["feedback_steps"] or 0), "key_presses": row["key_presses"]}
+        for row in rows
+    ]
+    reached = teacher_effort.until(effort, [as_float(row[column]) for row in rows])
+    return {
+        "episodes_to_threshold": reached["episodes"],
+        "signals_to_threshold": reached["feedback_signals"],
+        "presses_to_threshold": reached["key_presses"],
+    }
 
 
 def _one_line(text: Any) -> str:
@@ -150,12 +211,32 @@ def _group(
     values: dict[tuple[str, str], list[float | None]] = defaultdict(list)
     for row in summary:
         ok = row["status"] == "ok"
-        values[(row["env_id"], row["method"])].append(_float(row[key]) if ok else None)
+        values[(row["env_id"], row["method"])].append(as_float(row[key]) if ok else None)
     return {k: mean_se(v) for k, v in values.items()}
 
 
+def teacher_models(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """The teacher models of the rows, the oracle first."""
+    found = {row.get("teacher_model") or "oracle" for row in rows}
+    return [m for m in rp.TEACHER_MODELS if m in found] + sorted(found - set(rp.TEACHER_MODELS))
+
+
+def of_model(rows: Sequence[dict[str, Any]], model: str) -> list[dict[str, Any]]:
+    """The rows of one teacher model (rows without one are the oracle's)."""
+    return [row for row in rows if (row.get("teacher_model") or "oracle") == model]
+
+
 def claims(summary: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """The paper's claims per task, from the summary rows.
+    """The paper's claims per teacher model and task (:func:`claims_of`), tagged with the model."""
+    return [
+        {**row, "teacher_model": model}
+        for model in teacher_models(summary)
+        for row in claims_of(of_model(summary, model))
+    ]
+
+
+def claims_of(summary: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The paper's claims per task, from the summary rows of one teacher model.
 
     (i) CartPole and Reacher: TIPS's AUC over the first 20 episodes is above D-COACH's;
     other tasks (LunarLander): TIPS's final normalised return is at least D-COACH's
@@ -229,27 +310,125 @@ def _claim_text(row: dict[str, Any]) -> str:
     return f"final: TIPS ≥ {other}"
 
 
+def paired(summary: list[dict[str, Any]], confidence: float = 0.95) -> list[dict[str, Any]]:
+    """TIPS minus D-COACH, seed by seed, per teacher model, task and measure.
+
+    Measures: ``auc_20`` and ``final`` (the final normalised return); each row has both
+    means, the mean difference with its ``confidence`` interval and the seeds on which
+    TIPS is ahead and behind (:func:`~tips_gym.study.paired.paired_difference`).
+    """
+    rows = []
+    for model in teacher_models(summary):
+        mine = of_model(summary, model)
+        for env_id in dict.fromkeys(row["env_id"] for row in mine):
+            arms = {
+                method: [r for r in mine if r["env_id"] == env_id and r["method"] == method]
+                for method in ("tips", "dcoach")
+            }
+            if not arms["tips"] or not arms["dcoach"]:
+                continue
+            for measure, key in (("auc_20", "auc_20"), ("final", "final_normalised_return")):
+                tips, dcoach = (_by_seed(arms[m], key) for m in ("tips", "dcoach"))
+                diff = paired_difference(dcoach, tips, confidence)
+                rows.append(
+                    {
+                        "teacher_model": model,
+                        "env_id": env_id,
+                        "measure": measure,
+                        "tips_mean": mean_se(list(tips.values()))[0],
+                        "dcoach_mean": mean_se(list(dcoach.values()))[0],
+                        "difference": None if diff is None else diff.mean,
+                        "low": None if diff is None else diff.low,
+                        "high": None if diff is None else diff.high,
+                        "n": 0 if diff is None else diff.n,
+                        "tips_better": 0 if diff is None else diff.better,
+                        "tips_worse": 0 if diff is None else diff.worse,
+                    }
+                )
+    return rows
+
+
+def _by_seed(rows: list[dict[str, Any]], key: str) -> dict[int, float | None]:
+    return {int(r["seed"]): as_float(r[key]) if r["status"] == "ok" else None for r in rows}
+
+
+def effort(summary: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The teacher's effort per teacher model, task and method (:data:`EFFORT_METHODS`).
+
+    Means over the finished jobs of the feedback signals and key presses of the whole
+    run, how many jobs reached the effort threshold
+    (:data:`tips_gym.study.effort.THRESHOLD`), and for those the mean episodes, signals
+    and presses it took.
+    """
+    rows = []
+    for model in teacher_models(summary):
+        mine = [r for r in of_model(summary, model) if r["status"] == "ok"]
+        for env_id in dict.fromkeys(row["env_id"] for row in mine):
+            for method in EFFORT_METHODS:
+                jobs = [r for r in mine if r["env_id"] == env_id and r["method"] == method]
+                if not jobs:
+                    continue
+                reached = [r for r in jobs if as_float(r["episodes_to_threshold"]) is not None]
+                mean = lambda rs, k: mean_se([as_float(r[k]) for r in rs])[0]  # noqa: E731
+                rows.append(
+                    {
+                        "teacher_model": model,
+                        "env_id": env_id,
+                        "method": method,
+                        "n": len(jobs),
+                        "feedback_signals": mean(jobs, "feedback_signals"),
+                        "key_presses": mean(jobs, "key_presses"),
+                        "reached": len(reached),
+                        **{
+                            key: mean(reached, key) if reached else None
+                            for key in EFFORT_COLUMNS[7:]
+                        },
+                    }
+                )
+    return rows
+
+
+#: The tidy tables :func:`build` writes, with their columns.
+TABLES = {
+    "episodes.csv": EPISODE_COLUMNS,
+    "summary.csv": SUMMARY_COLUMNS,
+    "claims.csv": CLAIM_COLUMNS,
+    "paired.csv": PAIRED_COLUMNS,
+    "effort.csv": EFFORT_COLUMNS,
+}
+
+
 def build(out: str | os.PathLike[str]) -> dict[str, Any]:
-    """Write ``episodes.csv``, ``summary.csv``, ``claims.csv`` and the figures into ``out``.
+    """Write the :data:`TABLES` and the figures of every teacher model into ``out``.
 
     Returns the rows and the paths written.
     """
     out = Path(out)
     episodes, summary = collect(out)
-    claim_rows = claims(summary)
-    _write_csv(out / "episodes.csv", EPISODE_COLUMNS, episodes)
-    _write_csv(out / "summary.csv", SUMMARY_COLUMNS, summary)
-    _write_csv(out / "claims.csv", CLAIM_COLUMNS, claim_rows)
+    tables = {
+        "episodes.csv": episodes,
+        "summary.csv": summary,
+        "claims.csv": claims(summary),
+        "paired.csv": paired(summary),
+        "effort.csv": effort(summary),
+    }
+    for name, rows in tables.items():
+        _write_csv(out / name, TABLES[name], rows)
     figures = out / "figures"
     figures.mkdir(exist_ok=True)
-    plot_final(summary, figures / FIGURES[0])
-    plot_curves(episodes, summary, figures / FIGURES[1])
+    drawn = []
+    for model in teacher_models(summary):
+        bars, curves = (figures / name for name in figure_names(model))
+        plot_final(of_model(summary, model), bars)
+        plot_curves(of_model(episodes, model), of_model(summary, model), curves)
+        drawn += [bars, curves]
     return {
         "episodes": episodes,
         "summary": summary,
-        "claims": claim_rows,
-        "files": [out / "episodes.csv", out / "summary.csv", out / "claims.csv"]
-        + [figures / name for name in FIGURES],
+        "claims": tables["claims.csv"],
+        "paired": tables["paired.csv"],
+        "effort": tables["effort.csv"],
+        "files": [out / name for name in TABLES] + drawn,
     }
 
 
@@ -258,10 +437,11 @@ def _write_csv(path: Path, columns: list[str], rows: list[dict[str, Any]]) -> No
         writer = csv.DictWriter(handle, columns, extrasaction="ignore")
         writer.writeheader()
         for row in rows:
-            writer.writerow({k: _cell(row.get(k)) for k in columns})
+            writer.writerow({k: cell(row.get(k)) for k in columns})
 
 
-def _cell(value: Any) -> Any:
+def cell(value: Any) -> Any:
+    """A table cell: ``""`` for a missing value, six significant digits for a float."""
     if value is None:
         return ""
     if isinstance(value, float):
@@ -269,7 +449,8 @@ def _cell(value: Any) -> Any:
     return value
 
 
-def _float(value: Any) -> float | None:
+def as_float(value: Any) -> float | None:
+    """``value`` as a finite float (a CSV cell, a number), else ``None``."""
     try:
         number = float(value)
     except (TypeError, ValueError):
@@ -289,7 +470,8 @@ def _fmt(mean: float | None, se: float | None, n: int, digits: int = 2) -> str:
     return text + ("" if n >= 2 or n == 0 else " (n=1)")
 
 
-def _table(header: list[str], rows: list[list[str]], markdown: bool) -> str:
+def format_table(header: list[str], rows: list[list[str]], markdown: bool) -> str:
+    """A Markdown table, or aligned plain text."""
     if markdown:
         lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         lines += ["| " + " | ".join(row) + " |" for row in rows]
@@ -312,7 +494,7 @@ def format_summary(summary: list[dict[str, Any]], markdown: bool = False) -> str
         cells += [_fmt(*final.get((env_id, m), (None, None, 0))) for m in methods]
         cells += [_fmt(*auc.get((env_id, m), (None, None, 0))) for m in learners]
         rows.append(cells)
-    return _table(header, rows, markdown)
+    return format_table(header, rows, markdown)
 
 
 def format_claims(claim_rows: list[dict[str, Any]], markdown: bool = False) -> str:
@@ -329,7 +511,7 @@ def format_claims(claim_rows: list[dict[str, Any]], markdown: bool = False) -> s
         ]
         for r in claim_rows
     ]
-    return _table(header, rows, markdown)
+    return format_table(header, rows, markdown)
 
 
 def format_status(summary: list[dict[str, Any]]) -> str:
@@ -407,12 +589,12 @@ def plot_curves(episodes: list[dict[str, Any]], summary: list[dict[str, Any]], p
             if not rows:
                 continue
             column = "eval_normalised_return"
-            if all(_float(r[column]) is None for r in rows):
+            if all(as_float(r[column]) is None for r in rows):
                 column = "normalised_return"  # no policy-alone evaluation in this study
             for key, ax, scale in ((column, top, 1.0), ("feedback_rate", bottom, 100.0)):
                 by_episode: dict[int, list[float | None]] = defaultdict(list)
                 for r in rows:
-                    by_episode[int(r["episode"]) + 1].append(_float(r[key]))
+                    by_episode[int(r["episode"]) + 1].append(as_float(r[key]))
                 x = sorted(by_episode)
                 stats = [mean_se(by_episode[e]) for e in x]
                 mean = np.array([np.nan if m is None else m * scale for m, _, _ in stats])
@@ -435,192 +617,3 @@ def plot_curves(episodes: list[dict[str, Any]], summary: list[dict[str, Any]], p
     fig.tight_layout()
     atomic.save_figure(fig, path, dpi=110)
     return path
-
-
-# ------------------------------------------------------------------------------ the page
-
-
-def write_page(
-    out: str | os.PathLike[str], page: str | os.PathLike[str], command: str | None = None
-) -> Path:
-    """Write the results page ``page`` (Markdown) from the study folder ``out``.
-
-    The figures are copied to ``images/results/`` and the CSVs to ``data/results/``
-    beside the page. ``command`` is the command that generated the page (recorded on it).
-    """
-    out, page = Path(out), Path(page)
-    built = build(out)
-    images = page.parent / "images" / "results"
-    data = page.parent / "data" / "results"
-    images.mkdir(parents=True, exist_ok=True)
-    data.mkdir(parents=True, exist_ok=True)
-    for name in FIGURES:
-        atomic.write_bytes(images / name, (out / "figures" / name).read_bytes())
-    for name in ("summary.csv", "claims.csv", "episodes.csv"):
-        atomic.write_bytes(data / name, (out / name).read_bytes())
-    study_path = out / rp.STUDY
-    study = json.loads(study_path.read_text()) if study_path.is_file() else {}
-    jobs = rp.load_plan(out)
-    summary = built["summary"]
-    command = command or f"tips-gym reproduce --report {out} --page {page}"
-    text = _page(jobs, summary, built["claims"], study, command, images, data, page.parent)
-    page.parent.mkdir(parents=True, exist_ok=True)
-    atomic.write_text(page, text)
-    return page
-
-
-def _page(
-    jobs: list[rp.Job],
-    summary: list[dict[str, Any]],
-    claim_rows: list[dict[str, Any]],
-    study: dict[str, Any],
-    command: str,
-    images: Path,
-    data: Path,
-    root: Path,
-) -> str:
-    rel = lambda p: os.path.relpath(p, root).replace(os.sep, "/")  # noqa: E731
-    lines = [
-        "# Results: the paper's comparison, reproduced",
-        "",
-        "<!-- Generated by `" + command + "`; do not edit by hand. -->",
-        "",
-        f"*This page is generated from the study folder by `{command}`; every number, "
-        "table and figure below comes from the CSVs written there. Do not edit it by hand: "
-        "rerun the command.*",
-        "",
-    ]
-    if any(j.overrides for j in jobs) or all(j.episodes < rp.EPISODES for j in jobs):
-        lines += [
-            '!!! warning "A `--quick` smoke test"',
-            "    These numbers come from the `--quick` plan (a couple of episodes, a short "
-            "exploration): they check the pipeline, they are not results.",
-            "",
-        ]
-    lines += _how_it_was_run(jobs, summary, study)
-    lines += _results_sections(
-        summary, claim_rows, rel(images / FIGURES[0]), rel(images / FIGURES[1])
-    )
-    lines += _every_job(
-        summary, {name: rel(data / name) for name in ("summary.csv", "episodes.csv", "claims.csv")}
-    )
-    return "\n".join(lines)
-
-
-def _how_it_was_run(
-    jobs: list[rp.Job], summary: list[dict[str, Any]], study: dict[str, Any]
-) -> list[str]:
-    """The page's account of the study: commands, plan, backend, times, machine."""
-    sessions = study.get("sessions", [])
-    wall = sum(float(s.get("wall_seconds") or 0.0) for s in sessions)
-    job_seconds = sum(_float(r["wall_seconds"]) or 0.0 for r in summary)
-    machine = study.get("machine", {})
-    counts: dict[str, int] = defaultdict(int)
-    for row in summary:
-        counts[row["status"]] += 1
-    envs = list(dict.fromkeys(j.env_id for j in jobs))
-    methods = list(dict.fromkeys(j.method for j in jobs))
-    seeds = sorted({j.seed for j in jobs})
-    first = {j.env_id: j for j in jobs if j.method in rp.LEARNERS}
-    study_commands = list(dict.fromkeys(s.get("command", "") for s in sessions if s.get("command")))
-    backends = sorted({f"{s.get('backend')} × {s.get('workers')}" for s in sessions})
-    episodes: Any = sorted({j.episodes for j in jobs})
-    episodes = episodes[0] if len(episodes) == 1 else episodes
-    return [
-        "## How it was run",
-        "",
-        # the docs test parses the command rather than rerunning the study (tests/test_docs.py)
-        "<!-- docs-test: parse-only the command that ran the study this page reports -->",
-        "```console",
-        *(f"$ {c}" for c in study_commands),
-        "```",
-        "",
-        f"- tasks: {', '.join(f'`{e}`' for e in envs)}",
-        f"- methods: {', '.join(f'`{m}`' for m in methods)}",
-        f"- seeds: {len(seeds)} ({', '.join(map(str, seeds))}); teacher: `{jobs[0].teacher}`",
-        f"- teaching / demonstration episodes E = {episodes}",
-        "- policy-alone evaluation episodes after every teaching episode V: "
-        + (", ".join(f"{SHORT.get(e, e)} {j.eval_episodes}" for e, j in first.items()) or "—"),
-        f"- final evaluation episodes F = {jobs[0].final_eval_episodes} "
-        f"(seeds {rp.FINAL_EVAL_SEED} …)",
-        f"- jobs: {len(summary)} ({', '.join(f'{n} {s}' for s, n in sorted(counts.items()))})",
-        f"- backend: {', '.join(backends) or '—'}",
-        f"- wall time of the study: {_duration(wall)} over {len(sessions)} session(s); "
-        f"the jobs' own times add up to {_duration(job_seconds)}",
-        f"- machine: {machine.get('cpu', '?')}, {machine.get('cores', '?')} cores, "
-        f"{machine.get('system', '?')}, Python {machine.get('python', '?')}, "
-        f"torch {machine.get('torch', '?')}",
-        "",
-    ]
-
-
-def _results_sections(
-    summary: list[dict[str, Any]], claim_rows: list[dict[str, Any]], bars: str, curves: str
-) -> list[str]:
-    """The summary table, the two figures and the claims table."""
-    return [
-        "## Final normalised return",
-        "",
-        "Mean ± standard error over seeds. 0 and 1 are the ends of each task's return "
-        "range (`Preset.return_range`); AUC₂₀ is the mean policy-alone normalised return "
-        "over the first 20 teaching episodes.",
-        "",
-        format_summary(summary, markdown=True),
-        "",
-        f"![Final normalised return]({bars})",
-        "",
-        "## Learning curves",
-        "",
-        f"![Learning curves of TIPS and D-COACH]({curves})",
-        "",
-        "## The paper's claims",
-        "",
-        "(i) CartPole and Reacher: TIPS's AUC₂₀ is above D-COACH's; LunarLander: TIPS's "
-        "final normalised return is at least D-COACH's minus one standard error of the "
-        "difference of the means. (ii) Every task: TIPS's final normalised return is at "
-        "least that of tele-operation in action space, BC and GAIL (tele-operation in "
-        "state space is reported beside it). `n/a`: one side has no value.",
-        "",
-        format_claims(claim_rows, markdown=True),
-        "",
-    ]
-
-
-def _every_job(summary: list[dict[str, Any]], links: dict[str, str]) -> list[str]:
-    """Links to the tidy tables and a folded table with one row per job."""
-    rows = [
-        [
-            r["method"],
-            SHORT.get(r["env_id"], r["env_id"]),
-            str(r["seed"]),
-            r["status"],
-            _num(r["final_return"], 1),
-            _num(r["final_normalised_return"], 3),
-            _num(r["auc_20"], 3),
-            _num(r["wall_seconds"], 0),
-        ]
-        for r in summary
-    ]
-    header = ["method", "task", "seed", "status", "final return", "normalised", "AUC₂₀", "s"]
-    return [
-        "## Every job",
-        "",
-        "The tidy tables: " + ", ".join(f"[{name}]({path})" for name, path in links.items()) + ".",
-        "",
-        "<details><summary>One row per job</summary>",
-        "",
-        _table(header, rows, markdown=True),
-        "",
-        "</details>",
-        "",
-    ]
-
-
-def _num(value: Any, digits: int) -> str:
-    number = _float(value)
-    return "—" if number is None else f"{number:.{digits}f}"
-
-
-def _duration(seconds: float) -> str:
-    minutes, secs = divmod(round(seconds), 60)
-    return f"{minutes} min {secs:02d} s" if minutes else f"{secs} s"

@@ -44,6 +44,8 @@ from tips_gym.core.folder_lock import LOCK
 from tips_gym.core.progress import bar as progress_bar
 from tips_gym.methods import registry as methods
 from tips_gym.runs import export_minari
+from tips_gym.study import effort as teacher_effort
+from tips_gym.study import provenance
 
 __all__ = [
     "BACKENDS",
@@ -72,6 +74,10 @@ IMITATION = ("bc", "gail")
 #: The study's tasks (each has a preset).
 ENVS = ("CartPole-v1", "TIPS/ReacherFixedTarget-v0", "LunarLanderContinuous-v3")
 TEACHERS = ("expert", "non_expert")
+#: The simulated teachers' models: the oracles (upper bounds) and the fair teachers.
+TEACHER_MODELS = presets.TEACHER_MODELS
+#: The methods a fair teacher can teach (the others have only an oracle demonstrator).
+FAIR_METHODS = presets.FAIR_METHODS
 BACKENDS = ("process", "ray")
 
 #: Teaching episodes (tips, dcoach) and demonstration episodes (teleop, bc's and gail's
@@ -128,6 +134,8 @@ class Job:
         env_id: A task with a preset.
         seed: Seeds env, wrapper, teacher (and the baseline's training).
         teacher: The simulated teacher's noise preset (``expert``, ``non_expert``).
+        teacher_model: ``oracle`` (the expert's own answer) or ``fair`` (knows only
+            where the state should go): :data:`TEACHER_MODELS`.
         episodes: Teaching episodes (tips, dcoach) or demonstration episodes (teleop,
             and bc's and gail's demonstrator).
         eval_episodes: Policy-alone evaluation episodes after every teaching episode
@@ -148,12 +156,19 @@ class Job:
     final_eval_episodes: int = FINAL_EVAL_EPISODES
     overrides: dict[str, Any] = field(default_factory=dict)
     gail_timesteps: int | None = None
+    teacher_model: str = "oracle"
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"unknown method {self.method!r}; choose from {list(METHODS)}")
         if self.teacher not in TEACHERS:
             raise ValueError(f"unknown teacher {self.teacher!r}; choose from {list(TEACHERS)}")
+        presets.check_teacher_model(self.teacher_model)
+        if self.teacher_model != "oracle" and self.method not in FAIR_METHODS:
+            raise ValueError(
+                f"{self.method} has only the oracle teacher; the {self.teacher_model} "
+                f"teacher teaches {', '.join(FAIR_METHODS)}"
+            )
         _check_env(self.env_id)
         for name, minimum in (
             ("seed", 0),
@@ -169,12 +184,18 @@ class Job:
 
     @property
     def name(self) -> str:
-        """``<env>/<method>-seed<seed>``: the job folder below ``<out>/jobs``."""
-        return f"{_slug(self.env_id)}/{self.method}-seed{self.seed}"
+        """``<env>/<method>-seed<seed>`` (``<method>-fair-seed<seed>`` for a fair teacher).
+
+        The job folder below ``<out>/jobs``.
+        """
+        model = "" if self.teacher_model == "oracle" else f"-{self.teacher_model}"
+        return f"{_slug(self.env_id)}/{self.method}{model}-seed{self.seed}"
 
     def to_dict(self) -> dict[str, Any]:
-        """The job as plain JSON types."""
+        """The job as plain JSON types (the default oracle is left out, as in older plans)."""
         data: dict[str, Any] = json.loads(json.dumps(asdict(self)))
+        if data["teacher_model"] == "oracle":
+            del data["teacher_model"]
         return data
 
     @classmethod
@@ -193,6 +214,7 @@ def plan(
     seeds: int = 5,
     teacher: str = "non_expert",
     quick: bool = False,
+    teacher_models: Sequence[str] = ("oracle",),
 ) -> list[Job]:
     """The study's jobs: every method on every task with seeds ``0 .. seeds - 1``.
 
@@ -203,6 +225,8 @@ def plan(
         teacher: The simulated teacher's noise preset.
         quick: Two episodes, one evaluation episode, a short exploration and a tiny
             GAIL budget: checks the pipeline end to end in minutes.
+        teacher_models: The simulated teachers (:data:`TEACHER_MODELS`); a fair teacher
+            teaches the methods of :data:`FAIR_METHODS` among ``methods``, the oracle all.
 
     """
     envs, methods = list(envs), list(methods)
@@ -218,21 +242,35 @@ def plan(
     if teacher not in TEACHERS:
         raise ValueError(f"unknown teacher {teacher!r}; choose from {', '.join(TEACHERS)}")
     _check_int("seeds", seeds, 1)
-    for name, values in (("envs", envs), ("methods", methods)):
+    models = list(teacher_models)
+    for model in models:
+        presets.check_teacher_model(model)
+    for name, values in (("envs", envs), ("methods", methods), ("teacher_models", models)):
+        if not values:
+            raise ValueError(f"no {name} given")
         if len(set(values)) != len(values):
             raise ValueError(f"{name} name one twice: {values}")
+    if models != ["oracle"] and not set(methods) & set(FAIR_METHODS):
+        raise ValueError(
+            f"a fair teacher teaches {', '.join(FAIR_METHODS)}; none of them is among the "
+            f"methods {methods}"
+        )
     jobs = []
-    for env_id in envs:
-        for method in methods:
-            for seed in range(1 if quick else seeds):
-                jobs.append(_job(method, env_id, seed, teacher, quick))
+    for model in models:
+        taught = [m for m in methods if model == "oracle" or m in FAIR_METHODS]
+        for env_id in envs:
+            for method in taught:
+                for seed in range(1 if quick else seeds):
+                    jobs.append(_job(method, env_id, seed, teacher, quick, model))
     return jobs
 
 
-def _job(method: str, env_id: str, seed: int, teacher: str, quick: bool) -> Job:
+def _job(
+    method: str, env_id: str, seed: int, teacher: str, quick: bool, model: str = "oracle"
+) -> Job:
     eval_episodes = DEFAULT_EVAL_EPISODES.get(env_id, 5) if method in LEARNERS else 0
     if not quick:
-        return Job(method, env_id, seed, teacher, eval_episodes=eval_episodes)
+        return Job(method, env_id, seed, teacher, eval_episodes=eval_episodes, teacher_model=model)
     overrides: dict[str, Any] = {}
     spec = methods.METHODS.get(method)
     if spec is not None and spec.has_model:
@@ -249,6 +287,7 @@ def _job(method: str, env_id: str, seed: int, teacher: str, quick: bool) -> Job:
         final_eval_episodes=QUICK["final_eval_episodes"],
         overrides=overrides,
         gail_timesteps=QUICK["gail_timesteps"] if method == "gail" else None,
+        teacher_model=model,
     )
 
 
@@ -328,6 +367,7 @@ def _teach(job: Job, out: Path, method: str, eval_episodes: int) -> Path:
         out=out,
         eval_episodes=eval_episodes,
         quiet=True,
+        teacher_model=job.teacher_model,
         **kwargs,
     )
 
@@ -364,6 +404,7 @@ def _run_learner(job: Job, folder: Path) -> dict[str, Any]:
         "final_normalised_return": final["normalised_return"],
         "auc_20": _auc(rows),
         "teaching_episodes": len(rows),
+        **_effort(run),
     }
 
 
@@ -377,6 +418,17 @@ def _run_teleop(job: Job, folder: Path) -> dict[str, Any]:
         "final_return_std": _std(returns),
         "final_normalised_return": sum(normalised) / len(normalised),
         "teaching_episodes": len(rows),
+        **_effort(run),
+    }
+
+
+def _effort(run: Path) -> dict[str, Any]:
+    """The teacher's effort (:mod:`tips_gym.study.effort`): totals and per episode."""
+    episodes = teacher_effort.episode_effort(run)
+    return {
+        "feedback_signals": sum(e["feedback_signals"] for e in episodes),
+        "key_presses": sum(e["key_presses"] for e in episodes),
+        "episode_key_presses": [e["key_presses"] for e in episodes],
     }
 
 
@@ -637,8 +689,11 @@ def _record_session(
     path = out / STUDY
     study = json.loads(path.read_text()) if path.is_file() else {"sessions": []}
     study["machine"] = machine()
+    study["fingerprint"] = provenance.fingerprint()
     study["sessions"].append(
         {
+            **provenance.commit(),
+            "source_digest": provenance.source_digest(),
             "started": datetime.fromtimestamp(
                 time.time() - (time.perf_counter() - started), timezone.utc
             ).isoformat(timespec="seconds"),
