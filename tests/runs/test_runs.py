@@ -454,3 +454,35 @@ def test_ctrl_c_while_an_episode_is_written_waits_for_the_writes() -> None:
             written.append("checkpoint")  # still reached: the interrupt was held back
     assert written == ["checkpoint"]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+# ----------------------------------------------------------------------------- teacher models
+
+
+@pytest.mark.parametrize("method", ["tips", "dcoach"])
+def test_a_fair_teacher_is_recorded_and_a_resumed_run_keeps_it(tmp_path: Path, method: str) -> None:
+    kwargs: dict[str, Any] = {"method": method, "seed": 4, "quiet": True}
+    kwargs["overrides"] = {"n_exploration_steps": 200} if method == "tips" else None
+    env = "TIPS/ReacherFixedTarget-v0"
+    straight = runs.teach(env, episodes=3, out=tmp_path / "a", teacher_model="fair", **kwargs)
+    split = runs.teach(env, episodes=2, out=tmp_path / "b", teacher_model="fair", **kwargs)
+    oracle = runs.teach(env, episodes=3, out=tmp_path / "c", **kwargs)
+    assert json.loads((straight / "config.json").read_text())["teacher_model"] == "fair"
+    assert json.loads((oracle / "config.json").read_text())["teacher_model"] == "oracle"
+    runs.resume(split, episodes=3, quiet=True)
+    assert without_seconds(metrics(split)) == without_seconds(metrics(straight))
+    # the fair teacher answers otherwise than the oracle
+    assert (straight / "feedback.jsonl").read_text() != (oracle / "feedback.jsonl").read_text()
+
+
+def test_an_unknown_teacher_model_and_a_fair_action_demonstrator_are_refused(
+    tmp_path: Path,
+) -> None:
+    with pytest.raises(ValueError, match="unknown teacher model 'human'; choose from oracle, fair"):
+        runs.teach("CartPole-v1", teacher_model="human", out=tmp_path / "a", quiet=True)
+    with pytest.raises(ValueError, match="only the oracle demonstrator"):
+        runs.teach(
+            "CartPole-v1", method="teleop-action", teacher_model="fair", out=tmp_path / "b",
+            quiet=True,
+        )  # fmt: skip
+    assert not (tmp_path / "b" / "config.json").exists()

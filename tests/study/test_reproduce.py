@@ -13,7 +13,8 @@ from typing import Any
 import pytest
 
 from tips_gym import cli, runs
-from tips_gym.study import report
+from tips_gym.study import page as results_page
+from tips_gym.study import provenance, report
 from tips_gym.study import reproduce as rp
 
 pytestmark = pytest.mark.simulator
@@ -60,7 +61,8 @@ def quick_study(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     methods = available_methods()
     argv = [
         "reproduce", "--quick", "--envs", ",".join(QUICK_ENVS), "--methods", *methods,
-        "--workers", "2", "--out", str(out), "--page", str(page), "--quiet",
+        "--teacher-models", "oracle,fair", "--workers", "2", "--out", str(out),
+        "--page", str(page), "--quiet",
     ]  # fmt: skip
     code = cli.main(argv)
     return {"out": out, "page": page, "methods": methods, "code": code, "argv": argv}
@@ -70,9 +72,10 @@ def test_quick_study_writes_every_job_and_the_tidy_tables(quick_study: dict[str,
     out, methods = quick_study["out"], quick_study["methods"]
     assert quick_study["code"] == 0
     jobs = rp.load_plan(out)
-    assert [(j.env_id, j.method, j.seed) for j in jobs] == [
-        (e, m, 0) for e in QUICK_ENVS for m in methods
-    ]
+    fair = [m for m in methods if m in rp.FAIR_METHODS]
+    assert [(j.teacher_model, j.env_id, j.method, j.seed) for j in jobs] == [
+        ("oracle", e, m, 0) for e in QUICK_ENVS for m in methods
+    ] + [("fair", e, m, 0) for e in QUICK_ENVS for m in fair]
     for job in jobs:
         assert job.episodes == 2 and job.final_eval_episodes == 2
         folder = rp.job_folder(out, job)
@@ -93,17 +96,20 @@ def test_quick_study_writes_every_job_and_the_tidy_tables(quick_study: dict[str,
     columns, episodes = read_csv(out / "episodes.csv")
     assert columns == report.EPISODE_COLUMNS
     with_episodes = [m for m in methods if m not in rp.IMITATION]
-    assert len(episodes) == len(QUICK_ENVS) * len(with_episodes) * 2
+    assert len(episodes) == len(QUICK_ENVS) * (len(with_episodes) + len(fair)) * 2
     assert {r["episode"] for r in episodes} == {"0", "1"}
     for row in episodes:
         if row["method"] in rp.LEARNERS:
             assert row["eval_normalised_return"] != ""
+        # a press starts a signal, so there are no more presses than signal-steps x coords
+        assert 0 <= int(row["key_presses"]) <= 4 * int(row["feedback_steps"])
 
     columns, summary = read_csv(out / "summary.csv")
     assert columns == report.SUMMARY_COLUMNS
     assert len(summary) == len(jobs)
     for row, job in zip(summary, jobs, strict=True):
         assert (row["method"], row["env_id"], row["seed"]) == (job.method, job.env_id, "0")
+        assert row["teacher_model"] == job.teacher_model
         res = result(out, job)
         assert row["status"] == res["status"]
         if res["status"] == "ok":
@@ -115,15 +121,38 @@ def test_quick_study_writes_every_job_and_the_tidy_tables(quick_study: dict[str,
 
     columns, claims = read_csv(out / "claims.csv")
     assert columns == report.CLAIM_COLUMNS
-    assert [c["env_id"] for c in claims if c["claim"] == "(i)"] == QUICK_ENVS
+    assert [(c["teacher_model"], c["env_id"]) for c in claims if c["claim"] == "(i)"] == [
+        (m, e) for m in ("oracle", "fair") for e in QUICK_ENVS
+    ]
     assert all(c["holds"] in ("yes", "no", "n/a") for c in claims)
 
-    for name in report.FIGURES:
-        assert (out / "figures" / name).stat().st_size > 1000
+    columns, paired = read_csv(out / "paired.csv")
+    assert columns == report.PAIRED_COLUMNS
+    assert [(r["teacher_model"], r["env_id"], r["measure"]) for r in paired] == [
+        (m, e, k) for m in ("oracle", "fair") for e in QUICK_ENVS for k in ("auc_20", "final")
+    ]
+    for row in paired:  # one seed: a difference, no interval
+        assert float(row["difference"]) == pytest.approx(
+            float(row["tips_mean"]) - float(row["dcoach_mean"]), abs=2e-5
+        )
+        assert row["n"] == "1" and row["low"] == ""
+    columns, effort = read_csv(out / "effort.csv")
+    assert columns == report.EFFORT_COLUMNS
+    assert {(r["teacher_model"], r["method"]) for r in effort} >= {
+        ("fair", "tips"),
+        ("oracle", "dcoach"),
+    }
+
+    for model in ("oracle", "fair"):
+        for name in report.figure_names(model):
+            assert (out / "figures" / name).stat().st_size > 1000
     study = json.loads((out / "study.json").read_text())
     session = study["sessions"][-1]
     assert session["backend"] == "process" and session["workers"] == 2
     assert session["command"].startswith("tips-gym reproduce --quick")
+    assert session["source_digest"] == provenance.source_digest()
+    assert "commit" in session and "dirty" in session
+    assert provenance.same_fingerprint(study["fingerprint"], provenance.fingerprint())
     assert study["machine"]["cores"] >= 1
 
 
@@ -135,10 +164,20 @@ def test_quick_study_generates_the_results_page(quick_study: dict[str, Any]) -> 
     assert "tips-gym reproduce --quick" in text  # the command that ran the study
     assert "cores" in text and "wall time" in text
     assert "| task | claim |" in text
-    for name in report.FIGURES:
-        assert f"images/results/{name}" in text
-        assert (page.parent / "images" / "results" / name).is_file()
-    assert (page.parent / "data" / "results" / "summary.csv").is_file()
+    assert "## Oracle teachers" in text and "## Fair teachers" in text
+    assert "### TIPS minus D-COACH, seed by seed" in text and "### Teacher effort" in text
+    assert f"source digest `{provenance.source_digest()[:16]}`" in text
+    for model in ("oracle", "fair"):
+        for name in report.figure_names(model):
+            assert f"images/results/{name}" in text
+            assert (page.parent / "images" / "results" / name).is_file()
+    data = page.parent / "data" / "results"
+    for name in (*report.TABLES, "plan.json", "study.json", "page.json"):
+        assert (data / name).is_file(), name
+    # the page is a function of its data folder alone
+    assert results_page.render(data) == text
+    edited = text.replace("| Reacher |", "| Reacher (edited) |", 1)
+    assert edited != text and results_page.render(data) != edited
 
 
 def test_rerunning_the_study_skips_finished_jobs(

@@ -10,7 +10,7 @@ from typing import Any
 
 from tips_gym.core.folder_lock import folder_lock
 from tips_gym.study import page as results_page
-from tips_gym.study import report
+from tips_gym.study import report, staleness
 from tips_gym.study.reproduce import (
     BACKENDS,
     ENVS,
@@ -74,12 +74,40 @@ def add_parser(sub: Any) -> Any:
         "--page", metavar="PATH", default=None,
         help="also write the Markdown results page PATH (figures to images/results/ beside it)",
     )  # fmt: skip
+    parser.add_argument(
+        "--verify", metavar="DATA", default=None,
+        help="run nothing else: rerun a few jobs of the results page whose data folder is DATA "
+        "(e.g. docs/data/results) and say whether its numbers still come from this code",
+    )  # fmt: skip
+    parser.add_argument(
+        "--jobs", nargs="+", metavar="JOB", default=None,
+        help=f"with --verify: the jobs to rerun (default: {' '.join(staleness.CHECKED)})",
+    )  # fmt: skip
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
 
+def _verify(args: Any) -> int:
+    """``--verify DATA``: 0 when the page matches the code, 1 when it is stale."""
+    given = [
+        "--" + name.replace("_", "-")
+        for name in ("envs", "methods", "teacher", "teacher_models", "seeds", "workers", "out",
+                     "backend", "address", "report", "page")
+        if getattr(args, name) is not None
+    ] + (["--quick"] if args.quick else [])  # fmt: skip
+    if given:
+        raise ValueError(f"--verify DATA reruns the page's own jobs; drop {', '.join(given)}")
+    result = staleness.check(args.verify, jobs=args.jobs or staleness.CHECKED)
+    print(result)
+    return 1 if result.stale else 0
+
+
 def main(args: Any, argv: Sequence[str] | None = None) -> int:
     """``tips-gym reproduce``: 0 when every job finished, 1 when one failed, 2 bad input."""
+    if args.verify is not None:
+        return _verify(args)
+    if args.jobs is not None:
+        raise ValueError("--jobs names the jobs --verify reruns; add --verify DATA")
     if args.report is not None:
         given = [
             "--" + name.replace("_", "-")

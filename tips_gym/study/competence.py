@@ -15,7 +15,7 @@ import gymnasium as gym
 from tips_gym.feedback.competence import obey
 from tips_gym.feedback.teachers import NoiseModel
 from tips_gym.presets import get, make_action_teacher, make_teacher
-from tips_gym.tasks.fair import GOALS, fair_action_teacher, fair_state_teacher
+from tips_gym.tasks.fair import GOALS
 
 __all__ = ["KINDS", "TEACHERS", "competent"]
 
@@ -24,13 +24,8 @@ TEACHERS = ("fair", "oracle")
 
 
 def _teacher(env: gym.Env[Any, Any], env_id: str, kind: str, teacher: str, noise: Any) -> Any:
-    builders = {
-        ("state", "fair"): fair_state_teacher,
-        ("action", "fair"): fair_action_teacher,
-        ("state", "oracle"): make_teacher,
-        ("action", "oracle"): make_action_teacher,
-    }
-    return builders[kind, teacher](env, env_id, noise, seed=0)
+    make = make_teacher if kind == "state" else make_action_teacher
+    return make(env, env_id, noise, seed=0, model=teacher)
 
 
 def competent(

@@ -71,7 +71,7 @@ def fingerprint() -> dict[str, Any]:
                 flags = value.strip()
     except OSError:
         pass
-    versions = {}
+    versions: dict[str, str | None] = {}
     for name in LIBRARIES:
         try:
             versions[name] = importlib.metadata.version(name)

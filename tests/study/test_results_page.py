@@ -1,0 +1,71 @@
+"""The published results page describes the code: rendered from its data, and the data
+matches fresh runs of some of its jobs (:mod:`tips_gym.study.staleness`)."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+from pathlib import Path
+
+import pytest
+
+from tips_gym.study import page as results_page
+from tips_gym.study import staleness
+
+pytestmark = pytest.mark.simulator
+
+ROOT = Path(__file__).resolve().parents[2]
+PAGE = ROOT / "docs" / "results.md"
+DATA = ROOT / "docs" / "data" / "results"
+#: The cheapest job of the study, for the tests that edit a copy of the data.
+CHEAP = "TIPS_ReacherFixedTarget-v0/dcoach-fair-seed0"
+
+
+def test_the_page_is_its_data_rendered() -> None:
+    # a page edited by hand, or data changed without regenerating the page, fails here
+    assert results_page.render(DATA) == PAGE.read_text(), (
+        "docs/results.md is not what its data renders: regenerate it with the command on "
+        "the page instead of editing it"
+    )
+
+
+@pytest.mark.slow
+def test_the_pages_numbers_come_from_the_current_code(tmp_path: Path) -> None:
+    result = staleness.check(DATA, out=tmp_path)
+    assert result.jobs == list(staleness.CHECKED)
+    assert not result.stale, f"{result}\nthe page is stale: rerun the study it names"
+
+
+def _edited_copy(tmp_path: Path) -> Path:
+    data = tmp_path / "data" / "results"
+    shutil.copytree(DATA, data)
+    path = data / "episodes.csv"
+    with path.open(newline="") as handle:
+        reader = csv.DictReader(handle)
+        columns, rows = list(reader.fieldnames or []), list(reader)
+    method, model = "dcoach", "fair"
+    row = next(
+        r
+        for r in rows
+        if (r["method"], r["teacher_model"], r["seed"], r["episode"]) == (method, model, "0", "0")
+        and r["env_id"] == "TIPS/ReacherFixedTarget-v0"
+    )
+    row["return"] = str(float(row["return"]) + 1.0)
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, columns)
+        writer.writeheader()
+        writer.writerows(rows)
+    return data
+
+
+def test_an_edited_number_makes_the_page_stale(tmp_path: Path) -> None:
+    data = _edited_copy(tmp_path)
+    result = staleness.check(data, jobs=[CHEAP], out=tmp_path)
+    assert result.stale
+    assert any("episode 0 return" in line for line in result.required), result.required
+    assert "STALE" in str(result)
+
+
+def test_a_job_the_plan_lacks_is_refused() -> None:
+    with pytest.raises(ValueError, match="plan has no job"):
+        staleness.check(DATA, jobs=["CartPole-v1/tips-seed99"])
