@@ -11,6 +11,7 @@ FAIR = [
     ("CartPole-v1", "action"),
     pytest.param("TIPS/ReacherFixedTarget-v0", "state", marks=pytest.mark.simulator),
     pytest.param("TIPS/ReacherFixedTarget-v0", "action", marks=pytest.mark.simulator),
+    pytest.param("LunarLanderContinuous-v3", "state", marks=pytest.mark.simulator),
     pytest.param("LunarLanderContinuous-v3", "action", marks=pytest.mark.simulator),
 ]
 
@@ -24,6 +25,7 @@ ORACLES = [
     ("CartPole-v1", "state"),
     ("CartPole-v1", "action"),
     pytest.param("TIPS/ReacherFixedTarget-v0", "action", marks=pytest.mark.simulator),
+    pytest.param("LunarLanderContinuous-v3", "state", marks=pytest.mark.simulator),
     pytest.param("LunarLanderContinuous-v3", "action", marks=pytest.mark.simulator),
 ]
 

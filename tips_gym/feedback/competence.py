@@ -5,10 +5,12 @@ no policy and no learning, that does what the teacher says and nothing else, mus
 the task's goal with it:
 
 - obeying state-space feedback ``h``: execute the candidate action whose next feedback
-  coordinates (by the simulator's own look-ahead) lie nearest ``g(s) + h·e``; with no
-  feedback, repeat the last action;
+  coordinates (by the simulator's own look-ahead) lie nearest ``g(s) + h·e``;
 - obeying action-space feedback ``h``: execute ``a + e·h`` (clipped to the Box) where
   ``a`` is the last action; for Discrete actions, move ``h`` indices (clipped).
+
+With no feedback the agent repeats its last action (``silent="hold"``) or does nothing
+(``silent="idle"``: the Box action nearest zero, e.g. engines off or no torque).
 
 :func:`obey` runs such an agent and returns its episodes (:class:`Episode`).
 """
@@ -28,7 +30,10 @@ from tips_gym.core.protocol import FeedbackSource
 from tips_gym.core.spaces import FeedbackSpace, batch_of_one
 from tips_gym.feedback.lookahead import Lookahead, SimulatorLookahead
 
-__all__ = ["Episode", "candidate_actions", "obey"]
+__all__ = ["SILENT", "Episode", "candidate_actions", "obey"]
+
+#: What an obeying agent does on a step without feedback (:func:`obey`'s ``silent``).
+SILENT = ("hold", "idle")
 
 
 @dataclass(frozen=True)
@@ -105,6 +110,7 @@ def obey(
     seed: int = 0,
     per_dimension: int = 9,
     candidate_bounds: float | None = None,
+    silent: str = "hold",
 ) -> list[Episode]:
     """Run an agent that only obeys ``teacher`` on ``env``; return its episodes.
 
@@ -120,10 +126,20 @@ def obey(
         seed: The first episode's seed.
         per_dimension: Candidate values per Box dimension when realising state feedback.
         candidate_bounds: Narrows the candidates to ``[-b, b]`` (a preset's setting).
+        silent: Without feedback, ``"hold"`` repeats the last action, ``"idle"`` takes
+            the Box action nearest zero (Box action spaces only: a Discrete space has no
+            "do nothing").
 
     """
     if kind not in ("state", "action"):
         raise ValueError(f"kind must be 'state' or 'action', got {kind!r}")
+    if silent not in SILENT:
+        raise ValueError(f"silent must be one of {SILENT}, got {silent!r}")
+    if silent == "idle" and not isinstance(env.action_space, spaces.Box):
+        raise ValueError(
+            f"silent='idle' needs a Box action space (a Discrete space has no 'do nothing' "
+            f"action), got {env.action_space}; use silent='hold'"
+        )
     if kind == "state":
         if not isinstance(space, FeedbackSpace):
             raise TypeError(f"obeying state feedback needs space=, a FeedbackSpace, got {space!r}")
@@ -132,7 +148,7 @@ def obey(
     else:
         candidates = []
     return [
-        _episode(env, teacher, kind, error_constant, space, lookahead, candidates, seed + i)
+        _episode(env, teacher, kind, error_constant, space, lookahead, candidates, silent, seed + i)
         for i in range(episodes)
     ]
 
@@ -145,6 +161,7 @@ def _episode(
     space: FeedbackSpace | None,
     lookahead: Lookahead | None,
     candidates: Sequence[Any],
+    silent: str,
     seed: int,
 ) -> Episode:
     obs, info = env.reset(seed=seed)
@@ -159,6 +176,8 @@ def _episode(
                 action = _realise(obs, h, space, e, lookahead, candidates)  # type: ignore[arg-type]
             else:
                 action = _correct(action, h, float(error_constant), env.action_space)
+        elif silent == "idle":
+            action = _start_action(env.action_space)
         obs, r, terminated, truncated, info = env.step(action)
         observations.append(obs)
         reward += float(r)

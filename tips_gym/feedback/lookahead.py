@@ -158,7 +158,8 @@ def _snapshot_for(env: gym.Env[Any, Any]) -> _Snapshot:
         f"SimulatorLookahead cannot snapshot {type(env).__name__}: accepted are Gymnasium's "
         "classic-control envs (CartPole, Pendulum, MountainCar, MountainCarContinuous, "
         "Acrobot) and MuJoCo envs (gymnasium.envs.mujoco.MujocoEnv). For other envs "
-        "(e.g. Box2D) pass a custom lookahead= callable (action -> next observation)"
+        "(e.g. Box2D) pass a custom lookahead= callable (action -> next observation); "
+        "for LunarLander, tips_gym.tasks.lunar_lander.LunarLanderLookahead"
     )
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
+from gymnasium import spaces
 
 from tips_gym.feedback.competence import obey
 from tips_gym.feedback.teachers import NoiseModel
@@ -46,8 +47,10 @@ def competent(
 
     Args:
         env_id: A task of :data:`~tips_gym.tasks.fair.GOALS`.
-        kind: ``"state"`` (realised through the simulator's look-ahead, with the preset's
-            ``e`` and candidate bounds) or ``"action"`` (``a + e·h`` with D-COACH's ``e``).
+        kind: ``"state"`` (realised through the preset's look-ahead, with the preset's
+            ``e`` and candidate bounds; without feedback the agent idles, or holds its
+            last action where the actions are Discrete) or ``"action"`` (``a + e·h`` with
+            D-COACH's ``e``; without feedback the agent holds its last action).
         teacher: ``"fair"`` (:mod:`tips_gym.tasks.fair`) or ``"oracle"`` (the presets'
             :func:`~tips_gym.presets.make_teacher` and
             :func:`~tips_gym.presets.make_action_teacher`).
@@ -72,7 +75,9 @@ def competent(
                 kind="state",
                 error_constant=preset.wrapper["error_constant"],
                 space=preset.space(),
+                lookahead=None if preset.lookahead is None else preset.lookahead(env),
                 candidate_bounds=preset.wrapper.get("candidate_bounds"),
+                silent="idle" if isinstance(env.action_space, spaces.Box) else "hold",
                 episodes=episodes,
                 seed=seed,
             )

@@ -1,11 +1,19 @@
-"""LunarLanderContinuous-v3's preset: feedback on the vertical and angular velocity."""
+"""LunarLanderContinuous-v3's preset: feedback on the vertical and angular velocity.
+
+Box2D cannot copy or restore a world, so the preset's look-ahead
+(:class:`LunarLanderLookahead`) steps a twin lander instead of the env.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from typing import Any
 
+import Box2D
 import gymnasium as gym
+import numpy as np
+from Box2D.b2 import fixtureDef, revoluteJointDef
+from gymnasium.envs.box2d.lunar_lander import ContactDetector, LunarLander
 
 from tips_gym.core.protocol import FeedbackSource
 from tips_gym.core.spaces import FeedbackSpace
@@ -14,7 +22,137 @@ from tips_gym.tasks.experts import LunarLanderExpert
 from tips_gym.tasks.registry import Preset
 from tips_gym.tasks.table1 import TABLE_1_CONTINUOUS
 
-__all__ = ["LUNAR_LANDER", "preset"]
+__all__ = ["LUNAR_LANDER", "LunarLanderLookahead", "preset"]
+
+
+def _fixture_defs(body: Any) -> list[Any]:
+    return [
+        fixtureDef(
+            shape=f.shape,
+            density=f.density,
+            friction=f.friction,
+            restitution=f.restitution,
+            categoryBits=f.filterData.categoryBits,
+            maskBits=f.filterData.maskBits,
+        )
+        for f in body.fixtures
+    ]
+
+
+def _joint_def(joint: Any) -> dict[str, Any]:
+    return {
+        "localAnchorA": joint.GetLocalAnchorA(),
+        "localAnchorB": joint.GetLocalAnchorB(),
+        "referenceAngle": joint.GetReferenceAngle(),
+        "enableMotor": joint.motorEnabled,
+        "enableLimit": joint.limitEnabled,
+        "lowerAngle": joint.lowerLimit,
+        "upperAngle": joint.upperLimit,
+        "maxMotorTorque": joint.GetMaxMotorTorque(),
+        "motorSpeed": joint.motorSpeed,
+    }
+
+
+class LunarLanderLookahead:
+    """Where one action would take a Box2D lander, from a twin; the env is never stepped.
+
+    Box2D has no snapshot: stepping the env and setting its bodies back leaves the
+    contacts, the joints' impulses and the bodies' sleep timers of the look-ahead in
+    it, so the env's own run changes (its lander no longer falls asleep, so an episode
+    that lands never ends). This look-ahead instead keeps a twin
+    :class:`~gymnasium.envs.box2d.lunar_lander.LunarLander` with a copy of the env's
+    terrain; per call it builds the lander and its legs afresh in the twin's world
+    from the env's bodies (position, angle, velocities, awake), copies the env's
+    ``game_over``, ``prev_shaping``, wind indices and RNG state (the engines'
+    dispersion), steps the twin with Gymnasium's own ``step`` and returns its
+    observation. In flight the twin's next observation is the env's to float32
+    rounding; in contact it differs, because the twin's contacts and joints start
+    without the env's warm-start impulses (see ``docs/teachers.md``). The twin never
+    falls asleep, so its observation never reports a landing that ends the episode.
+
+    Args:
+        env: A ``LunarLander`` env (continuous or discrete, wrapped or not).
+
+    Raises:
+        TypeError: For any other env.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> import numpy as np
+        >>> env = gym.make("LunarLanderContinuous-v3")
+        >>> _ = env.reset(seed=0)
+        >>> lookahead = LunarLanderLookahead(env)
+        >>> ahead = lookahead(np.array([1.0, 0.0], dtype=np.float32))
+        >>> obs = env.step(np.array([1.0, 0.0], dtype=np.float32))[0]
+        >>> float(np.abs(ahead - obs).max()) < 1e-4
+        True
+
+    """
+
+    def __init__(self, env: gym.Env[Any, Any]) -> None:
+        real = env.unwrapped if isinstance(env, gym.Env) else env
+        if not isinstance(real, LunarLander):
+            raise TypeError(f"LunarLanderLookahead needs a LunarLander env, got {env!r}")
+        self._real = real
+        self._twin = LunarLander(
+            continuous=real.continuous,
+            gravity=real.gravity,
+            enable_wind=real.enable_wind,
+            wind_power=real.wind_power,
+            turbulence_power=real.turbulence_power,
+        )
+        self._moon: Any = None  # the env's terrain the twin's world copies
+
+    def __call__(self, action: Any) -> np.ndarray:
+        """Return the observation the env would reach with ``action``; the env is unchanged."""
+        real, twin = self._real, self._twin
+        if real.lander is None:
+            raise RuntimeError("the env has no lander yet; call env.reset() before a look-ahead")
+        if real.moon is not self._moon:
+            self._copy_terrain()
+        for body in [twin.lander, *twin.legs]:
+            if body is not None:
+                twin.world.DestroyBody(body)
+        twin.lander = self._copy_body(real.lander)
+        twin.legs = [self._copy_leg(leg, i) for i, leg in enumerate(real.legs)]
+        twin.game_over, twin.prev_shaping = real.game_over, real.prev_shaping
+        if real.enable_wind:
+            twin.wind_idx, twin.torque_idx = real.wind_idx, real.torque_idx
+        twin.np_random.bit_generator.state = real.np_random.bit_generator.state
+        return np.asarray(twin.step(action)[0])
+
+    def _copy_terrain(self) -> None:
+        real, twin = self._real, self._twin
+        twin.world = Box2D.b2World(gravity=(0, real.gravity))
+        twin.world.contactListener_keepref = ContactDetector(twin)
+        twin.world.contactListener = twin.world.contactListener_keepref
+        twin.moon = twin.world.CreateStaticBody(fixtures=_fixture_defs(real.moon))
+        twin.helipad_x1, twin.helipad_x2 = real.helipad_x1, real.helipad_x2
+        twin.helipad_y = real.helipad_y
+        twin.lander, twin.legs, twin.particles = None, [], []
+        self._lander_fixtures = _fixture_defs(real.lander)
+        self._leg_fixtures = [_fixture_defs(leg) for leg in real.legs]
+        self._joints = [_joint_def(leg.joint) for leg in real.legs]
+        self._moon = real.moon
+
+    def _copy_body(self, body: Any, fixtures: list[Any] | None = None) -> Any:
+        copy = self._twin.world.CreateDynamicBody(
+            position=body.position,
+            angle=body.angle,
+            awake=body.awake,
+            fixtures=self._lander_fixtures if fixtures is None else fixtures,
+        )
+        # After the fixtures: adding them moves the centre of mass and shifts a velocity
+        copy.linearVelocity, copy.angularVelocity = body.linearVelocity, body.angularVelocity
+        return copy
+
+    def _copy_leg(self, leg: Any, i: int) -> Any:
+        copy = self._copy_body(leg, self._leg_fixtures[i])
+        copy.ground_contact = False  # the twin's own contact listener sets it on touching
+        copy.joint = self._twin.world.CreateJoint(
+            revoluteJointDef(bodyA=self._twin.lander, bodyB=copy, **self._joints[i])
+        )
+        return copy
 
 
 def _lunar_lander_space() -> FeedbackSpace:
@@ -50,6 +188,7 @@ LUNAR_LANDER = Preset(
     teacher_threshold=_LUNAR_THRESHOLD,
     fps=50.0,
     teacher=_lunar_lander_teacher,
+    lookahead=LunarLanderLookahead,
     action_threshold=0.1,
     dcoach_error_constant=1.0,
     notes=(
@@ -57,11 +196,12 @@ LUNAR_LANDER = Preset(
         "(observation entries 3 and 5): the authors' implementation with Table 1's "
         "e = 0.15, N_a = 500 and N_e = 20000 corrects these, and one step cannot move the "
         "vertical position or the angle by e. D-COACH's error constant is the authors' 1.0. "
-        "Box2D cannot be copied for a look-ahead, so the "
-        "state-space teacher follows the heuristic lander's own corrections toward its "
-        "hover height and angle (TargetTeacher). Return range: -240 is the mean return "
-        "of uniformly random actions, 285 that of the heuristic lander (30 seeds each: "
-        "-239 and 286)."
+        "The state-space teacher follows the heuristic lander's own corrections toward "
+        "its hover height and angle (TargetTeacher), with no look-ahead; the preset's "
+        "look-ahead (LunarLanderLookahead: Box2D cannot copy a world, so it steps a twin "
+        "lander) serves StateTeacher and the competence check. Return range: -240 is the "
+        "mean return of uniformly random actions, 285 that of the heuristic lander (30 "
+        "seeds each: -239 and 286)."
     ),
 )
 
