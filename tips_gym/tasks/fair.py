@@ -12,7 +12,7 @@ person has of what the keys do:
   Jacobian says realise it, and a torque proportional to the change of joint velocity
   (kinematics without the arm's inertia or coupling).
 - LunarLanderContinuous-v3: the heuristic lander's own corrections of the vertical and
-  angular velocity (Box2D cannot be copied for a look-ahead); in action space, "main
+  angular velocity (its corrections, not a look-ahead); in action space, "main
   engine to rise, side engines to turn", with three quarters of the heuristic's gains.
 """
 
