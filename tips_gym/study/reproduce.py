@@ -107,7 +107,7 @@ QUICK = {
 }
 
 #: Seconds per job measured with the full study's settings (seed 0, two jobs at a time on
-#: two cores), so that long jobs start first and the last ones to finish are short.
+#: two cores), so that within a seed long jobs start first and the last ones are short.
 _COST = {
     ("CartPole-v1", "tips"): 27, ("CartPole-v1", "dcoach"): 18,
     ("CartPole-v1", "teleop-action"): 1, ("CartPole-v1", "teleop-state"): 11,
@@ -590,7 +590,9 @@ def reproduce(
             results[job.name] = done
         else:
             pending.append(job)
-    pending.sort(key=lambda j: -_COST.get((j.env_id, j.method), 10))  # long jobs first
+    # seed by seed, the long jobs of each seed first: a study stopped early has the same
+    # seeds of every method, task and teacher, and the last jobs to finish are short
+    pending.sort(key=lambda j: (j.seed, -_COST.get((j.env_id, j.method), 10)))
     from tqdm.auto import tqdm
 
     bar = progress_bar(
