@@ -55,16 +55,19 @@ def sb3_predict(
 
 
 def _numbers(obs: Any, space: spaces.Box) -> np.ndarray:
-    error = TypeError(
-        f"an observation must be numbers of shape {space.shape} (the observation space's), "
-        f"got {_short(obs)} ({type(obs).__name__})"
-    )
+    # the messages are built only on the way out: repr of an array costs more than a step
+    def error() -> TypeError:
+        return TypeError(
+            f"an observation must be numbers of shape {space.shape} (the observation "
+            f"space's), got {_short(obs)} ({type(obs).__name__})"
+        )
+
     if obs is None or isinstance(obs, str | bytes | Mapping):
-        raise error
+        raise error()
     try:
         array = np.asarray(obs, dtype=np.float64)
     except (TypeError, ValueError):
-        raise error from None
+        raise error() from None
     return array
 
 
@@ -107,17 +110,20 @@ def _dict_rows(space: spaces.Dict, obs: Any) -> tuple[list[Any], bool]:
 def _flat_rows(space: spaces.Dict, obs: Any) -> tuple[list[Any], bool]:
     """A flattened Dict observation (``FlattenObservation`` outside), or a batch of them."""
     size = spaces.flatdim(space)
-    error = TypeError(
-        f"an observation of a Dict space is a dict with keys {sorted(space.spaces)} or the "
-        f"flattened vector of {size} numbers (gymnasium.spaces.flatten), got {_short(obs)} "
-        f"({type(obs).__name__})"
-    )
+
+    def error() -> TypeError:
+        return TypeError(
+            f"an observation of a Dict space is a dict with keys {sorted(space.spaces)} or "
+            f"the flattened vector of {size} numbers (gymnasium.spaces.flatten), got "
+            f"{_short(obs)} ({type(obs).__name__})"
+        )
+
     if obs is None or isinstance(obs, str | bytes):
-        raise error
+        raise error()
     try:
         array = np.asarray(obs, dtype=np.float64)
     except (TypeError, ValueError):
-        raise error from None
+        raise error() from None
     if array.shape != (size,) and not (array.ndim == 2 and array.shape[1] == size and len(array)):
         raise ValueError(
             f"an observation of shape {array.shape} is neither a dict with keys "

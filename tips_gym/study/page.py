@@ -96,6 +96,16 @@ def render(data: str | os.PathLike[str]) -> str:
             "",
         ]
     summary = tables["summary.csv"]
+    unfinished = [r for r in summary if r["status"] == "missing"]
+    if unfinished:
+        seeds = sorted({int(r["seed"]) for r in summary} - {int(r["seed"]) for r in unfinished})
+        lines += [
+            '!!! warning "An unfinished study"',
+            f"    {len(summary) - len(unfinished)} of {len(summary)} jobs have finished "
+            f"(every job of seeds {_seeds(seeds)}); the tables below use the finished ones. "
+            "Rerunning the command on this page continues the study.",
+            "",
+        ]
     lines += _how_it_was_run(jobs, summary, study)
     for model in report.teacher_models(summary):
         figures = [rel(root / IMAGES / name) for name in report.figure_names(model)]
@@ -324,6 +334,14 @@ def _every_job(summary: list[dict[str, Any]], links: dict[str, str]) -> list[str
         "</details>",
         "",
     ]
+
+
+def _seeds(seeds: Sequence[int]) -> str:
+    if not seeds:
+        return "none"
+    if seeds == list(range(seeds[0], seeds[-1] + 1)) and len(seeds) > 2:
+        return f"{seeds[0]}-{seeds[-1]}"
+    return ", ".join(map(str, seeds))
 
 
 def _short(env_id: str) -> str:
