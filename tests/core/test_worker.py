@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import pickle
 import threading
 from typing import Any
@@ -38,7 +39,7 @@ class RandomFeedback:
         pass
 
 
-def _wrapper(env_id: str, overlap: bool, **settings: Any) -> TIPSWrapper:
+def _wrapper(env_id: str, overlap: bool, source: Any = None, **settings: Any) -> TIPSWrapper:
     if env_id == "point-mass":
         env: gym.Env[Any, Any] = gym.wrappers.TimeLimit(PointMassEnv(max_steps=60), 60)
         space, error = FeedbackSpace.from_indices([2, 3]), 0.02
@@ -46,7 +47,7 @@ def _wrapper(env_id: str, overlap: bool, **settings: Any) -> TIPSWrapper:
         env = gym.make("CartPole-v1")
         space, error = FeedbackSpace.from_indices([3]), 0.1
     wrapper = TIPSWrapper(
-        env, RandomFeedback(space.k, seed=7), space, error, n_action_samples=64,
+        env, source or RandomFeedback(space.k, seed=7), space, error, n_action_samples=64,
         n_exploration_steps=200, fdm_initial_updates=50, fdm_updates_per_episode=40,
         fdm_hidden=(16,), policy_hidden=(16,), batch_size=8, t_update=3, seed=3,
         progress=False, **settings,
@@ -98,8 +99,13 @@ def _assert_same(a: Any, b: Any) -> None:
 
 @pytest.mark.parametrize(
     ("env_id", "settings"),
-    [("point-mass", {}), ("cartpole", {}), ("point-mass", {"fdm_members": 2})],
-    ids=["box", "discrete", "ensemble"],
+    [
+        ("point-mass", {}),
+        ("cartpole", {}),
+        ("point-mass", {"fdm_members": 2}),
+        ("point-mass", {"fdm_updates_per_step": 3}),
+    ],
+    ids=["box", "discrete", "ensemble", "spread"],
 )
 def test_a_run_is_the_same_bit_for_bit_with_and_without_overlap(
     env_id: str, settings: dict[str, Any]
@@ -115,7 +121,9 @@ def test_a_run_is_the_same_bit_for_bit_with_and_without_overlap(
     _assert_same(rows_a, rows_b)
     _assert_same(state_a, state_b)
     assert any(r["feedback_steps"] for r in rows_a)
-    assert all(np.isfinite(r["fdm_loss"]) and np.isfinite(r["policy_loss"]) for r in rows_a)
+    spread = bool(settings.get("fdm_updates_per_step"))
+    assert all(np.isfinite(r["policy_loss"]) for r in rows_a)
+    assert all(np.isfinite(r["fdm_loss"]) for r in rows_a[spread:])  # spread: none in the 1st
 
 
 def test_the_learning_runs_on_threads_of_its_own_when_it_overlaps() -> None:
@@ -148,6 +156,67 @@ def test_an_error_in_the_background_is_raised_in_the_caller() -> None:
     with pytest.raises(FloatingPointError, match="policy update failed"):
         for _ in range(20):
             obs, *_ = wrapper.step(wrapper.predict(obs)[0])
+
+
+class EpisodeFeedback(RandomFeedback):
+    """Feedback drawn afresh each episode from the episode's first observation."""
+
+    def reset(self, obs: Any, info: dict[str, Any]) -> None:
+        self.rng = np.random.default_rng(int(1e6 * abs(float(np.asarray(obs).ravel()[0]))))
+
+
+@pytest.mark.parametrize(
+    ("updates", "expected"), [(40, [3] * 13 + [1]), (400, [3] * 60)], ids=["whole", "cut-short"]
+)
+def test_a_spread_update_gives_a_few_gradient_steps_a_step(
+    updates: int, expected: list[int]
+) -> None:
+    wrapper = _wrapper("point-mass", True, fdm_updates_per_step=3)
+    wrapper.models.realiser.settings = dataclasses.replace(
+        wrapper.models.realiser.settings, fdm_updates_per_episode=updates
+    )
+    sizes: list[int] = []
+    steps = wrapper.models.realiser.learner.steps
+
+    def spy(batches: Any, *args: Any, **kwargs: Any) -> None:
+        if isinstance(batches, list):  # not the model-learning phase's generator
+            sizes.append(len(batches))
+        steps(batches, *args, **kwargs)
+
+    wrapper.models.realiser.learner.steps = spy  # type: ignore[method-assign]
+    rows, _ = _teach(wrapper, 2)  # 60-step episodes: the 2nd gives the 1st's update
+    wrapper.close()
+    assert sizes == expected and np.isnan(rows[0]["fdm_loss"])
+    assert np.isfinite(rows[1]["fdm_loss"])
+
+
+def test_a_spread_run_resumed_from_an_episode_end_goes_on_as_it_would_have(
+    tmp_path: Any,
+) -> None:
+    def teach(wrapper: TIPSWrapper, episodes: range) -> list[Any]:
+        actions = []
+        for episode in episodes:
+            obs, _ = wrapper.reset(seed=episode)
+            done = False
+            while not done:
+                obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs)[0])
+                actions.append(np.asarray(info["tips"]["action"]).tolist())
+                done = terminated or truncated
+        return actions
+
+    settings = {"fdm_updates_per_step": 3}
+    whole = _wrapper("point-mass", True, EpisodeFeedback(2, seed=0), **settings)
+    expected = teach(whole, range(3))
+    first = _wrapper("point-mass", True, EpisodeFeedback(2, seed=0), **settings)
+    got = teach(first, range(2))
+    first.save(tmp_path / "at-2.pt")
+    env = gym.wrappers.TimeLimit(PointMassEnv(max_steps=60), 60)
+    resumed = TIPSWrapper.load(
+        tmp_path / "at-2.pt", env, EpisodeFeedback(2, seed=0), FeedbackSpace.from_indices([2, 3])
+    )
+    got += teach(resumed, range(2, 3))
+    assert got == expected
+    _assert_same(resumed.state_dict(), whole.state_dict())
 
 
 def test_a_checkpoint_waits_for_the_update_after_an_episode() -> None:

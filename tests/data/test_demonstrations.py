@@ -21,7 +21,7 @@ from tips_gym.data.demonstrations import (
     read_episodes,
 )
 from tips_gym.feedback import read_log
-from tips_gym.runs import export_minari, teaching
+from tips_gym.runs import episode_end, export_minari
 
 
 class Crash(Exception):
@@ -104,7 +104,7 @@ def test_every_method_records_its_episodes(tmp_path: Path, method: str) -> None:
 def test_a_crashed_episode_is_recorded_again_on_resume(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    real, calls = teaching.save_checkpoint, []
+    real, calls = episode_end.save_checkpoint, []
 
     def crash_on_second(path: Any, content: Any) -> Any:
         calls.append(path)
@@ -112,7 +112,7 @@ def test_a_crashed_episode_is_recorded_again_on_resume(
             raise Crash
         return real(path, content)
 
-    monkeypatch.setattr(teaching, "save_checkpoint", crash_on_second)
+    monkeypatch.setattr(episode_end, "save_checkpoint", crash_on_second)
     run = tmp_path / "run"
     with pytest.raises(Crash):
         runs.teach("CartPole-v1", method="teleop-action", episodes=3, seed=2, out=run, quiet=True)

@@ -177,17 +177,17 @@ def test_a_failed_replay_does_not_block_its_rerun(
     taught_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from tips_gym import runs
-    from tips_gym.runs import teaching
+    from tips_gym.runs import episode_end
 
     out = tmp_path / "replay"
-    real = teaching.save_checkpoint
+    real = episode_end.save_checkpoint
 
     def fail_second(path: Path, content: object) -> Path:
         if (out / "checkpoint.pt").exists():
             raise OSError(28, "No space left on device", str(path))
         return real(path, content)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(teaching, "save_checkpoint", fail_second)
+    monkeypatch.setattr(episode_end, "save_checkpoint", fail_second)
     with pytest.raises(OSError, match="--resume") as failure:
         runs.replay(taught_run, out=out, quiet=True)
     assert "checkpoint.pt" in str(failure.value) and "No space left" in str(failure.value)

@@ -17,7 +17,7 @@ import pytest
 from tips_gym import presets, runs
 from tips_gym.core.checkpoint import CheckpointError, load_checkpoint
 from tips_gym.feedback import ReplayFeedback, read_log
-from tips_gym.runs import teaching
+from tips_gym.runs import episode_end
 
 TAUGHT_SEED, TAUGHT_EPISODES = 3, 2  # the shared ``taught_run`` (conftest.py)
 
@@ -197,7 +197,7 @@ def test_resume_after_a_crash_between_metrics_and_checkpoint(
 ) -> None:
     # The narrowest crash window: episode 1's metrics row and log lines are on disk but
     # its checkpoint is not. Resuming must drop them and teach episode 1 again.
-    real = teaching.save_checkpoint
+    real = episode_end.save_checkpoint
     calls = []
 
     def crash_on_second(path: Any, content: Any) -> Any:
@@ -206,7 +206,7 @@ def test_resume_after_a_crash_between_metrics_and_checkpoint(
             raise Crash
         return real(path, content)
 
-    monkeypatch.setattr(teaching, "save_checkpoint", crash_on_second)
+    monkeypatch.setattr(episode_end, "save_checkpoint", crash_on_second)
     run = tmp_path / "run"
     with pytest.raises(Crash):
         runs.teach("CartPole-v1", episodes=3, seed=2, out=run, quiet=True)
@@ -448,7 +448,7 @@ def test_resume_refuses_a_bad_new_total(taught_run: Path) -> None:
 def test_ctrl_c_while_an_episode_is_written_waits_for_the_writes() -> None:
     written = []
     with pytest.raises(KeyboardInterrupt):
-        with teaching._interrupts_deferred():
+        with episode_end.interrupts_deferred():
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.05)
             written.append("checkpoint")  # still reached: the interrupt was held back

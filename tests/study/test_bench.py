@@ -18,7 +18,7 @@ from tips_gym.study.bench import (
     format_table,
     run_benchmark,
 )
-from tips_gym.study.latency import teaching_latency, thread_comparison
+from tips_gym.study.latency import key_wait, teaching_latency, thread_comparison
 
 N_SAMPLES = (10, 100)
 
@@ -180,3 +180,13 @@ def test_the_table_shows_the_latency_rows_and_the_thread_rows(latency: dict[str,
     assert "point mass N_a=50" in table and "paper's loop" in table
     assert "torch's default" in table and "one thread" in table
     assert max(len(line) for line in table.splitlines()) <= 100
+
+
+@pytest.mark.filterwarnings("ignore:the feedback on")  # a short model-learning phase
+def test_the_window_key_wait_counts_posted_presses_until_their_action() -> None:
+    row = key_wait(2, overrides={"n_exploration_steps": 100, "fdm_initial_updates": 20})
+    assert row["episodes"] == 2 and row["presses"] > 0
+    wait = row["wait_ms"]
+    assert 0 < wait["median"] <= wait["p99"] <= wait["max"]
+    table = format_table({"latency": {"runs": [], "key_wait": [{"schedule": "paper", **row}]}})
+    assert "Key press to executed action" in table and "presses over 2 episodes" in table

@@ -321,6 +321,7 @@ class TIPSConfig(Config):
     t_update: PositiveInt = 10
     fdm_initial_updates: NonNegativeInt = 2000
     fdm_updates_per_episode: NonNegativeInt = 200
+    fdm_updates_per_step: NonNegativeInt = 0
     experience_capacity: PositiveInt = 100_000
     demonstration_capacity: PositiveInt = 20_000
     fdm_hidden: Sizes = (64, 64)

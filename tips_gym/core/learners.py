@@ -13,7 +13,7 @@ from tips_gym.core.ensemble import DynamicsModel, EnsembleDynamicsModel, members
 from tips_gym.core.models import Policy
 from tips_gym.core.progress import bar as progress_bar
 
-__all__ = ["DynamicsLearner", "PolicyLearner"]
+__all__ = ["DynamicsLearner", "PolicyLearner", "tail_loss"]
 
 
 class PolicyLearner:
@@ -99,11 +99,23 @@ class DynamicsLearner:
         description: str = "training the forward dynamics model",
     ) -> float:
         """A gradient step on each of ``n_updates`` batches (see :meth:`draw`); as :meth:`train`."""
-        losses = []
+        losses: list[float] = []
+        self.steps(batches, losses, n_updates, progress=progress, description=description)
+        return tail_loss(losses, n_updates)
+
+    def steps(
+        self,
+        batches: Iterable[ExperienceBatch],
+        losses: list[float],
+        total: int | None = None,
+        *,
+        progress: bool = False,
+        description: str = "training the forward dynamics model",
+    ) -> None:
+        """A gradient step on each batch, in order; each step's loss appended to ``losses``."""
         bar = progress_bar(
-            batches, total=n_updates, desc=description, unit="update", enabled=progress,
-            leave=False,
-        )  # fmt: skip
+            batches, total=total, desc=description, unit="update", enabled=progress, leave=False
+        )
         members = members_of(self.fdm)
         for i, batch in enumerate(bar):
             loss = self._loss(batch, members)
@@ -113,8 +125,6 @@ class DynamicsLearner:
             losses.append(float(loss.detach()))
             if progress and i % 100 == 0:
                 bar.set_postfix(loss=f"{losses[-1]:.4f}")
-        tail = losses[-max(1, n_updates // 10) :]
-        return float(np.mean(tail)) if tail else float("nan")
 
     @torch.no_grad()
     def validation_error(self, buffer: ExperienceBuffer) -> float:
@@ -138,3 +148,9 @@ class DynamicsLearner:
                 x.reshape(members, -1, x.shape[-1]) for x in (obs, actions, next_obs)
             )
         return self.fdm.loss(obs, actions, next_obs)
+
+
+def tail_loss(losses: list[float], n_updates: int) -> float:
+    """The mean loss of the last tenth of an update's ``n_updates`` steps (NaN: none)."""
+    tail = losses[-max(1, n_updates // 10) :]
+    return float(np.mean(tail)) if tail else float("nan")

@@ -23,12 +23,12 @@ from tips_gym.core.ensemble import (
     members_of,
 )
 from tips_gym.core.exploration import DisagreementExplorer
-from tips_gym.core.learners import DynamicsLearner
+from tips_gym.core.learners import DynamicsLearner, tail_loss
 from tips_gym.core.models import ForwardDynamicsModel
 from tips_gym.core.progress import bar as progress_bar
 from tips_gym.core.selection import Selection, make_selector, torch_coordinates, unrealisable
 from tips_gym.core.spaces import FeedbackSpace, batch_unflatten
-from tips_gym.core.worker import Lane, torch_threads
+from tips_gym.core.worker import Lane, resolve, torch_threads
 
 __all__ = ["Realiser", "check_fdm", "make_fdm"]
 
@@ -154,6 +154,7 @@ class Realiser:
         self.generator = generator
         self._proximity = settings.proximity_weight > 0
         self._progress = progress
+        self._spread: _Spread | None = None
 
     @property
     def fdm(self) -> DynamicsModel:
@@ -210,6 +211,8 @@ class Realiser:
             skipped = True
         self.skipped += skipped
         self.flat, self.finite = flat, finite
+        if self._spread is not None and self._spread.owed:
+            self._give(self.settings.fdm_updates_per_step)
 
     # ------------------------------------------------------------------ learning
     def learn_model(self, env: gym.Env[Any, Any]) -> float:
@@ -260,12 +263,22 @@ class Realiser:
     def end_episode(self) -> float | Future[float]:
         """Update the FDM on E after an episode; its loss (NaN without updates) or its job.
 
-        The batches are drawn now; the update runs on :attr:`lane`. The first time
-        steps were skipped for NaN or inf, a warning says so.
+        The batches are drawn now; the update runs on :attr:`lane`. With
+        ``fdm_updates_per_step = m > 0`` the update is owed instead: :meth:`record` gives
+        ``m`` of its gradient steps at each step of the next episode (drawing their
+        batches then), so no step waits for more than ``m`` of them; an episode shorter
+        than ``fdm_updates_per_episode / m`` steps cuts the owed update short at its end.
+        The loss returned is then that of the update given during the episode now
+        ending (NaN after the first). The first time steps were skipped for NaN or inf,
+        a warning says so.
         """
         loss: float | Future[float] = float("nan")
         updates = self.settings.fdm_updates_per_episode
-        if updates and len(self.experience):
+        if self.settings.fdm_updates_per_step:
+            loss = self._finish_spread()
+            if updates and len(self.experience):
+                self._spread = _Spread(updates)
+        elif updates and len(self.experience):
             batches = self.learner.draw(self.experience, updates, self.rng)
             loss = self.lane.submit(self.learner.fit, batches, updates)
         if self.skipped and "nonfinite" not in self.warned:
@@ -278,6 +291,33 @@ class Realiser:
                 stacklevel=_STEP_STACKLEVEL,
             )
         return loss
+
+    def owe_update(self) -> None:
+        """Owe a whole FDM update, as after an episode's end (a checkpoint resumed there)."""
+        updates = self.settings.fdm_updates_per_episode
+        if self.settings.fdm_updates_per_step and updates and len(self.experience):
+            self._spread = _Spread(updates)
+
+    def _give(self, n: int) -> None:
+        """Draw the batches of ``n`` owed gradient steps now and run them on :attr:`lane`."""
+        spread = self._spread
+        assert spread is not None
+        n = min(n, spread.owed)
+        batches = self.learner.draw(self.experience, n, self.rng)
+        self.lane.submit(self.learner.steps, batches, spread.losses)
+        spread.owed -= n
+        if not spread.owed:
+            spread.loss = self.lane.submit(tail_loss, spread.losses, spread.updates)
+
+    def _finish_spread(self) -> float | Future[float]:
+        """End the owed update (cut short if steps are left); its loss (NaN: none given)."""
+        spread, self._spread = self._spread, None
+        if spread is None:
+            return float("nan")
+        given = spread.updates - spread.owed
+        if spread.owed and given:  # cut short: the loss of the steps it had
+            return self.lane.submit(tail_loss, spread.losses, given)
+        return spread.loss
 
     def _explorer(self) -> Callable[[int, np.ndarray], Any]:
         """The exploration policy ``(step, flat obs) -> env action`` (``exploration=``)."""
@@ -405,6 +445,18 @@ def check_fdm(fdm: Any, obs_dim: int, action_dim: int, members: int) -> None:
             f"the given fdm takes observations of size {got[0]} and encoded actions of size "
             f"{got[1]}; this env needs {obs_dim} and {action_dim}"
         )
+
+
+class _Spread:
+    """An FDM update owed over an episode's steps: gradient steps left, losses so far."""
+
+    def __init__(self, updates: int) -> None:
+        self.updates = self.owed = updates
+        self.losses: list[float] = []
+        self.loss: float | Future[float] = float("nan")
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {**self.__dict__, "loss": resolve(self.loss)}
 
 
 # The maps below are small classes, not closures, so that a wrapper pickles.

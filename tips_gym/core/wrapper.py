@@ -74,6 +74,14 @@ class TIPSWrapper(TeachingWrapper):
         t_update: ``T_update``, steps between policy updates on a batch of D.
         fdm_initial_updates: FDM gradient steps after exploration.
         fdm_updates_per_episode: FDM gradient steps after every episode.
+        fdm_updates_per_step: 0 (the paper's schedule): the FDM update after an episode
+            is done before the next episode's first selection. ``m > 0``: it is spread
+            over the next episode's steps, ``m`` gradient steps a step, so no step waits
+            for the whole update; the first steps of an episode then select with a model
+            still being updated, an episode shorter than ``fdm_updates_per_episode / m``
+            steps cuts the update short, and an episode's ``fdm_loss`` is that of the
+            update given during it (see
+            :meth:`~tips_gym.core.realiser.Realiser.end_episode`).
         experience_capacity: Size of the experience buffer E (oldest overwritten first).
         demonstration_capacity: Size of the demonstration buffer D.
         seed: Seeds network initialisation, exploration, candidates and batches.
@@ -145,6 +153,7 @@ class TIPSWrapper(TeachingWrapper):
         t_update: int = 10,
         fdm_initial_updates: int = 2000,
         fdm_updates_per_episode: int = 200,
+        fdm_updates_per_step: int = 0,
         experience_capacity: int = 100_000,
         demonstration_capacity: int = 20_000,
         seed: int | None = None,
@@ -177,6 +186,7 @@ class TIPSWrapper(TeachingWrapper):
             t_update=t_update,
             fdm_initial_updates=fdm_initial_updates,
             fdm_updates_per_episode=fdm_updates_per_episode,
+            fdm_updates_per_step=fdm_updates_per_step,
             experience_capacity=experience_capacity,
             demonstration_capacity=demonstration_capacity,
             fdm_hidden=fdm_hidden,
@@ -591,6 +601,8 @@ class TIPSModels:
         realiser.warned = set(counters.get("warned", []))
         realiser.rng.bit_generator.state = state["rng"]["numpy"]
         realiser.generator.set_state(state["rng"]["torch"])
+        if int(counters["episodes"]):  # saved at an episode's end: its FDM update is owed
+            realiser.owe_update()
         return counters
 
 

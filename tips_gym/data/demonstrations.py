@@ -54,6 +54,7 @@ __all__ = [
     "load_demonstrations",
     "read_episodes",
     "truncate_episodes",
+    "write_episode",
 ]
 
 #: The run folder's sub-folder of recorded episodes.
@@ -150,15 +151,21 @@ class TrajectoryRecorder(gym.Wrapper[Any, Any, Any, Any]):
 
     def save(self, folder: str | os.PathLike[str], episode: int) -> Path:
         """Write the episode to ``folder/episode-NNNNNN.npz`` atomically."""
-        arrays = self.episode()
-        arrays["episode"] = np.asarray(episode, dtype=np.int64)
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        path = folder / f"episode-{episode:06d}.npz"
-        buffer = io.BytesIO()  # zipped in memory: a full disk fails the write, not the zip
-        np.savez(buffer, **arrays)
-        atomic.write_bytes(path, buffer.getvalue())
-        return path
+        return write_episode(folder, episode, self.episode())
+
+
+def write_episode(
+    folder: str | os.PathLike[str], episode: int, arrays: dict[str, np.ndarray]
+) -> Path:
+    """Write an episode's arrays (:meth:`TrajectoryRecorder.episode`) as its file, atomically."""
+    arrays = {**arrays, "episode": np.asarray(episode, dtype=np.int64)}
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"episode-{episode:06d}.npz"
+    buffer = io.BytesIO()  # zipped in memory: a full disk fails the write, not the zip
+    np.savez(buffer, **arrays)
+    atomic.write_bytes(path, buffer.getvalue())
+    return path
 
 
 def _observation_arrays(observations: list[Any]) -> dict[str, np.ndarray]:

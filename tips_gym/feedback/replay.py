@@ -61,9 +61,17 @@ class FeedbackLog:
 
     def end_episode(self, episode: int, steps: int) -> None:
         """Write the episode's lines and its end marker to disk."""
-        self._pending.append(json.dumps({"episode": episode, "end": steps}))
-        self._write(self._pending)
-        self._pending = []
+        self.write(self.close_episode(episode, steps))
+
+    def close_episode(self, episode: int, steps: int) -> list[str]:
+        """The episode's lines and its end marker, to :meth:`write` (the next may start)."""
+        lines, self._pending = self._pending, []
+        lines.append(json.dumps({"episode": episode, "end": steps}))
+        return lines
+
+    def write(self, lines: list[str]) -> None:
+        """Append lines that :meth:`close_episode` gave to the file."""
+        self._write(lines)
 
     def truncate(self, episodes: int) -> None:
         """Keep only the first ``episodes`` finished episodes (used when resuming)."""

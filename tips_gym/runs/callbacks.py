@@ -60,6 +60,11 @@ class Callbacks:
         """Whether any callback wants every step."""
         return bool(self._steps)
 
+    @property
+    def per_episode(self) -> bool:
+        """Whether any callback wants every finished episode."""
+        return bool(self._episodes)
+
     def step(self, wrapper: Any, episode: int, step: int, tips: TipsInfo) -> None:
         """Call every ``on_step``."""
         for on_step in self._steps:

@@ -35,6 +35,7 @@ __all__ = [
     "read_config",
     "read_metrics",
     "slug",
+    "source_state",
     "unexpected_files",
     "writing",
 ]
@@ -138,16 +139,28 @@ def feedback_names(wrapper: Any) -> tuple[str, ...]:
     return tuple(names) if names is not None else tuple(wrapper.space.names)
 
 
-def checkpoint_payload(wrapper: Any, config: dict[str, Any]) -> dict[str, Any]:
-    """The wrapper's state, the run's description and, if it has one, the source's state."""
+def checkpoint_payload(
+    wrapper: Any, config: dict[str, Any], feedback_state: Any = None
+) -> dict[str, Any]:
+    """The wrapper's state, the run's description and, if it has one, the source's state.
+
+    ``feedback_state``: the source's state taken earlier (default: the source's now).
+    """
     run = {key: config[key] for key in ("env_id", "teacher", "seed")}
     run["method"] = config.get("method", "tips")
     if config.get("preset"):
         run["preset"] = config["preset"]  # where a preset from outside tips_gym comes from
-    source_state = getattr(wrapper.feedback, "state_dict", None)
-    if callable(source_state):
-        run["feedback_state"] = source_state()
+    if feedback_state is None:
+        feedback_state = source_state(wrapper)
+    if feedback_state is not None:
+        run["feedback_state"] = feedback_state
     return {**wrapper.state_dict(), "run": run}
+
+
+def source_state(wrapper: Any) -> Any:
+    """The feedback source's ``state_dict()``, or ``None`` when it has none."""
+    state_dict = getattr(wrapper.feedback, "state_dict", None)
+    return state_dict() if callable(state_dict) else None
 
 
 def read_metrics(

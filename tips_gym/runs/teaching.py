@@ -6,9 +6,7 @@ import contextlib
 import json
 import os
 import shutil
-import signal
 import sys
-import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from datetime import datetime, timezone
@@ -20,7 +18,7 @@ from tqdm.auto import tqdm
 
 from tips_gym import presets
 from tips_gym.core.atomic import write_json
-from tips_gym.core.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from tips_gym.core.checkpoint import CheckpointError, load_checkpoint
 from tips_gym.core.config import SEED
 from tips_gym.core.folder_lock import LOCK
 from tips_gym.core.progress import bar as progress_bar
@@ -33,6 +31,7 @@ from tips_gym.feedback.replay import FeedbackLog, ReplayFeedback, read_log
 from tips_gym.feedback.teachers import NOISE_PRESETS
 from tips_gym.methods import registry as methods
 from tips_gym.runs.callbacks import Callbacks, TensorBoardCallback
+from tips_gym.runs.episode_end import EpisodeEnd, writer
 from tips_gym.runs.evaluation import evaluate_policy, load_preset
 from tips_gym.runs.figures import plot_learning_curve
 from tips_gym.runs.folder import (
@@ -46,7 +45,6 @@ from tips_gym.runs.folder import (
     check_history,
     check_out,
     check_positive,
-    checkpoint_payload,
     feedback_names,
     read_config,
     read_metrics,
@@ -481,6 +479,34 @@ def _loop(
     total = config["episodes"]
     if window is not None:
         window.run = run
+    files = writer(wrapper)
+    end: EpisodeEnd | None = None  # the last episode, its files not yet handed over
+
+    def completed(row: dict[str, Any]) -> dict[str, Any]:
+        row["normalised_return"] = preset.normalise(row["return"])
+        if config.get("eval_episodes"):
+            row.update(_eval_columns(wrapper, config, preset))
+        return row
+
+    evaluate = True  # whether the window may run its evaluation episodes on the env now
+
+    def report(row: dict[str, Any]) -> bool:
+        say(_episode_line(row, total))
+        if window is not None:
+            window.after_episode(wrapper, row, preset.normalise, evaluate=evaluate)
+        if not hooks.per_episode:
+            return True
+        files.join()  # a callback sees the episode written
+        return bool(hooks.episode(wrapper, row))
+
+    def finish(before_steps: bool = False) -> bool:  # the last episode's files handed over
+        nonlocal evaluate
+        evaluate = not before_steps  # the next episode has reset: its env is not free
+        return end is None or end.finish(metrics, log, files, _written)
+
+    def before() -> bool:
+        return finish(before_steps=True)
+
     bar = progress_bar(range(start, total), desc="teaching", unit="episode", enabled=not quiet)
     try:
         if not wrapper.model_ready:
@@ -491,28 +517,18 @@ def _loop(
             t0 = time.perf_counter()
             seed = episode_seed(config["seed"], episode)
             if window is None:
-                _run_episode(wrapper, log, episode, seed=seed)
+                ran = _run_episode(wrapper, log, episode, seed=seed, before=before)
             else:
                 window.hud["episode"] = f"{episode + 1}/{total}"
-                if not window.run_episode(wrapper, log, episode, seed=seed):
+                ran = window.run_episode(wrapper, log, episode, seed=seed, before=before)
+            if not ran:
+                break
+            seconds = time.perf_counter() - t0
+            end = EpisodeEnd(run, wrapper, config, episode, seconds, recorder, completed, report)
+            stop = wrapper.quit_requested or (window is not None and window.quit)
+            if stop or (window is not None and window.evaluating):  # finished before going on
+                if not finish() or stop:
                     break
-            row = {**wrapper.last_episode, "seconds": time.perf_counter() - t0}
-            row["normalised_return"] = preset.normalise(row["return"])
-            if config.get("eval_episodes"):
-                row.update(_eval_columns(wrapper, config, preset))
-            with _interrupts_deferred(), _written(run, episode):
-                metrics.append(row)  # a finished episode is written whole
-                log.end_episode(episode, row["steps"])
-                if recorder is not None and recorder.steps:
-                    recorder.save(run / DEMONSTRATIONS, episode)
-                save_checkpoint(run / CHECKPOINT, checkpoint_payload(wrapper, config))
-            say(_episode_line(row, total))
-            if window is not None:
-                window.after_episode(wrapper, row, preset.normalise)
-            if not hooks.episode(wrapper, row):
-                break
-            if wrapper.quit_requested or (window is not None and window.quit):
-                break
     except KeyboardInterrupt:
         when = "" if wrapper.model_ready else " during model learning"
         print(
@@ -522,12 +538,18 @@ def _loop(
         )
         raise
     finally:
-        bar.close()
-        wrapper.close()
-        hooks.close()
-        if window is not None:
-            window.close()
-        _draw(run)
+        try:
+            try:
+                finish()  # the last finished episode is written whatever stopped the run
+            finally:
+                files.close()
+        finally:
+            bar.close()
+            wrapper.close()
+            hooks.close()
+            if window is not None:
+                window.close()
+            _draw(run)
     return run
 
 
@@ -553,22 +575,6 @@ def _draw(run: Path) -> None:
         if exc.__context__ is None:  # no other error on its way out: this one is the news
             raise
         print(f"tips-gym: the learning curve of {run} was not drawn: {exc}", file=sys.stderr)
-
-
-@contextlib.contextmanager
-def _interrupts_deferred() -> Iterator[None]:
-    """Hold back Ctrl-C (SIGINT) until the block is done; raise it afterwards."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    received: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda number, frame: received.append(number))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    if received:
-        raise KeyboardInterrupt
 
 
 class _StepCallbackLog:
@@ -599,14 +605,20 @@ def _preset_origin(env_id: str) -> dict[str, str]:
     return {"preset": entry}
 
 
-def _run_episode(wrapper: Any, log: FeedbackLog, episode: int, *, seed: int) -> None:
+def _run_episode(
+    wrapper: Any, log: FeedbackLog, episode: int, *, seed: int, before: Callable[[], bool]
+) -> bool:
+    """Reset, ``before()`` (False: stop), then the episode's steps; whether it ran."""
     obs, _ = wrapper.reset(seed=seed)
+    if not before():
+        return False
     step, done = 0, False
     while not done:
         obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs)[0])
         log.record(episode, step, info["tips"])
         step += 1
         done = terminated or truncated
+    return True
 
 
 def _eval_columns(wrapper: Any, config: dict[str, Any], preset: Any) -> dict[str, float]:

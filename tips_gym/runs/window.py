@@ -20,7 +20,7 @@ import json
 import math
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -279,8 +279,22 @@ class TeachingWindow:
             restart()
 
     # ------------------------------------------------------------------ episodes
-    def run_episode(self, wrapper: Any, log: Any, episode: int, *, seed: int) -> bool:
-        """One teaching episode in the window; False when quit before its first step."""
+    def run_episode(
+        self,
+        wrapper: Any,
+        log: Any,
+        episode: int,
+        *,
+        seed: int,
+        before: Callable[[], bool] | None = None,
+    ) -> bool:
+        """One teaching episode in the window; False when quit before its first step.
+
+        ``before()`` runs after the reset and the countdown, before the first step
+        (a teaching run hands the last episode's files to its writer there, so that the
+        learning after that episode overlaps the reset and the countdown); ``False``
+        from it stops the episode before its first step.
+        """
         self.open()
         obs, _ = wrapper.reset(seed=seed)
         self._position = (episode, 0)
@@ -289,6 +303,8 @@ class TeachingWindow:
         self.hud.update(step=0, episode_return=0.0, feedback_steps=0)
         if self.countdown_seconds:
             self.countdown(frame)
+        if before is not None and not before():
+            return False
         done, step = False, 0
         while not done:
             self.wait()
@@ -324,14 +340,20 @@ class TeachingWindow:
                 }
             )
 
-    def after_episode(self, wrapper: Any, row: dict[str, Any], normalise: Any) -> None:
-        """Show the finished episode's losses; run evaluation episodes while E is on."""
+    def after_episode(
+        self, wrapper: Any, row: dict[str, Any], normalise: Any, *, evaluate: bool = True
+    ) -> None:
+        """Show the finished episode's losses; run evaluation episodes while E is on.
+
+        ``evaluate=False``: only the losses (the next episode has reset the env; E also
+        ends that episode, and the evaluation runs after it).
+        """
         self.hud.update(
             fdm_loss=row.get("fdm_loss"),
             policy_loss=row.get("policy_loss"),
             last_return=row.get("return"),
         )
-        while self.evaluating and not self.quit:
+        while evaluate and self.evaluating and not self.quit:
             self._evaluate_once(wrapper, row["episode"], normalise)
 
     def _evaluate_once(self, wrapper: Any, after: int, normalise: Any) -> None:

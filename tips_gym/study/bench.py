@@ -30,7 +30,12 @@ from tips_gym.core.progress import bar as progress_bar
 from tips_gym.core.protocol import NoFeedback
 from tips_gym.core.spaces import FeedbackSpace
 from tips_gym.core.wrapper import TIPSWrapper
-from tips_gym.study.latency import cartpole_wrapper, teaching_latency, thread_comparison
+from tips_gym.study.latency import (
+    cartpole_wrapper,
+    key_wait,
+    teaching_latency,
+    thread_comparison,
+)
 
 __all__ = ["PointMassEnv", "format_table", "run_benchmark"]
 
@@ -68,6 +73,11 @@ NOTES = {
         "the first reset, episode ends included; overlap off is the paper's loop (learning "
         "inside step); both give the same numbers"
     ),
+    "key_wait": (
+        "a CartPole teaching run in the teaching window (headless, no countdown) while a "
+        "thread posts key presses: from a press's posting to the step whose feedback it "
+        "produced, episode ends (FDM update, files, reset) included"
+    ),
     "threads": (
         "the README's CartPole example with one torch thread per core (torch's default) and "
         "with the wrapper's default of one thread for its own torch work"
@@ -76,6 +86,15 @@ NOTES = {
 
 LATENCY_SAMPLES = (1000, 10000)
 """The point mass's ``N_a`` values whose teaching runs are timed whole."""
+
+SPREAD = 4
+"""``fdm_updates_per_step`` of the latency rows with the FDM update spread over steps."""
+
+KEY_EPISODES = 6
+"""Episodes of each key-wait run in the teaching window (CartPole, posted key events)."""
+
+KEY_SETTINGS = {"fdm_initial_updates": 300}
+"""The key-wait runs' CartPole preset overrides (a shorter model-learning phase)."""
 
 
 class PointMassEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -293,10 +312,21 @@ def _latency(steps: int, thread_steps: int, samples: Sequence[int]) -> dict[str,
         for overlap in (True, False):
             row = teaching_latency(functools.partial(_wrapper, n), steps, overlap=overlap)
             rows.append({"config": f"point mass N_a={n}", **row})
-    for overlap in (True, False):
-        row = teaching_latency(cartpole_wrapper, steps, overlap=overlap)
-        rows.append({"config": "CartPole README (N_a=10)", **row})
-    return {"runs": rows, "threads": thread_comparison(thread_steps) if thread_steps else []}
+    for spread in (0, SPREAD):
+        make = functools.partial(cartpole_wrapper, fdm_updates_per_step=spread)
+        label = "CartPole README" + (f" m={spread}" if spread else "")
+        for overlap in (True, False):
+            row = teaching_latency(make, steps, overlap=overlap)
+            rows.append({"config": label, "fdm_updates_per_step": spread, **row})
+    keys = [
+        {"schedule": name, **key_wait(KEY_EPISODES, overrides={**KEY_SETTINGS, **extra})}
+        for name, extra in (("paper", {}), (f"m={SPREAD}", {"fdm_updates_per_step": SPREAD}))
+    ]
+    return {
+        "runs": rows,
+        "threads": thread_comparison(thread_steps) if thread_steps else [],
+        "key_wait": keys,
+    }
 
 
 def run_benchmark(
@@ -468,10 +498,12 @@ def _latency_table(latency: dict[str, Any]) -> list[str]:
         label = str(row["config"])[:24]
         lines.append(f"{label:24} {mode:>3} " + " ".join(_fmt(c, 8) for c in cells))
     lines += [
-        "ovl off: the paper's loop, learning inside step (the reference rows). fb med: the",
+        "ovl off: the paper's loop, learning inside step (the reference rows). m=4: the FDM",
+        f"update spread over the next episode's steps, {SPREAD} gradient steps a step. fb med: the",
         "median step with feedback; end max: the slowest step ending an episode; loop:",
         "predict + step (+ reset), predict waiting for the policy's updates when overlapping.",
     ]
+    lines += _key_wait_lines(latency.get("key_wait") or [])
     threads = latency.get("threads") or []
     if threads:
         lines += ["", "Default threads vs one thread (the README's example, whole run):"]
@@ -485,4 +517,20 @@ def _latency_table(latency: dict[str, Any]) -> list[str]:
                 f"  {label:27} {row['steps']} steps {row['run_s']:7.2f} s, first reset "
                 f"{row['first_reset_s']:6.2f} s, loop median {_fmt(row['loop_ms']['median'], 6)} ms"
             )
+    return lines
+
+
+def _key_wait_lines(rows: list[dict[str, Any]]) -> list[str]:
+    """The key-to-action waits in the teaching window as table lines."""
+    if not rows:
+        return []
+    lines = ["", "Key press to executed action in the teaching window, ms (posted key events):"]
+    for row in rows:
+        wait = row["wait_ms"]
+        lines.append(
+            f"  FDM update {row['schedule']:6} {row['presses']:4} presses over {row['episodes']} "
+            f"episodes at {row['fps']:g} fps, countdown {row['countdown_s']:g} s: median "
+            f"{_fmt(wait['median'], 7)}, p99 {_fmt(wait['p99'], 7)}, max {_fmt(wait['max'], 7)} "
+            f"(target <= {row['period_ms'] + 5:g})"
+        )
     return lines

@@ -13,20 +13,27 @@ does: ``loop`` is the time of the whole iteration.
 from __future__ import annotations
 
 import os
+import tempfile
+import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
 
+from tips_gym import presets, runs
 from tips_gym.core.spaces import FeedbackSpace
 from tips_gym.core.wrapper import TIPSWrapper
 from tips_gym.feedback import StateTeacher
+from tips_gym.feedback.keyboard import KeyboardFeedback
+from tips_gym.runs.folder import METRICS_FILE, MetricsFile
+from tips_gym.runs.window import TeachingWindow
 from tips_gym.tasks.experts import CartPoleExpert
 
-__all__ = ["cartpole_wrapper", "teaching_latency", "thread_comparison", "timing_stats"]
+__all__ = ["cartpole_wrapper", "key_wait", "teaching_latency", "thread_comparison", "timing_stats"]
 
 
 def timing_stats(seconds: np.ndarray) -> dict[str, float | None]:
@@ -41,16 +48,20 @@ def timing_stats(seconds: np.ndarray) -> dict[str, float | None]:
     }
 
 
-def cartpole_wrapper(seed: int = 0) -> TIPSWrapper:
-    """The README's example: CartPole, a non-expert state teacher, ``N_a = 10``."""
+def cartpole_wrapper(seed: int = 0, **settings: Any) -> TIPSWrapper:
+    """The README's example: CartPole, a non-expert state teacher, ``N_a = 10``.
+
+    ``settings``: more TIPSWrapper settings (e.g. ``fdm_updates_per_step``).
+    """
     env = gym.make("CartPole-v1")
     space = FeedbackSpace.from_indices([3], names=["pole_angular_velocity"])
     teacher = StateTeacher(
         env, CartPoleExpert(env), space, threshold=0.01, noise="non_expert", seed=seed
     )
     return TIPSWrapper(
-        env, teacher, space, error_constant=0.1, n_action_samples=10, seed=seed, progress=False
-    )
+        env, teacher, space, error_constant=0.1, n_action_samples=10, seed=seed, progress=False,
+        **settings,
+    )  # fmt: skip
 
 
 def teaching_latency(
@@ -124,3 +135,77 @@ def thread_comparison(
     finally:
         torch.set_num_threads(before)
     return rows
+
+
+class _PostedKeys(KeyboardFeedback):
+    """Keyboard feedback that counts a press's wait from when its event was posted."""
+
+    def handle(self, event: Any) -> bool:
+        pending = self._pressed_at is not None
+        taken = super().handle(event)
+        posted = getattr(event, "posted", None)
+        if taken and not pending and self._pressed_at is not None and posted is not None:
+            self._pressed_at = posted  # the wait in pygame's queue counts too
+        return taken
+
+
+def key_wait(
+    episodes: int = 8,
+    *,
+    fps: float = 50.0,
+    countdown: float = 0.0,
+    overrides: dict[str, Any] | None = None,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """How long a key press waits in the teaching window until an executed action carries it.
+
+    A CartPole teaching run (``runs.teach`` with a :class:`TeachingWindow`, headless on
+    SDL's dummy video driver, episode ends, writes and resets included) while a thread
+    posts key presses (``pygame.event.post``) at random moments, 40 to 160 ms apart.
+    A press's wait runs from its posting (or from the end of a countdown) to the step
+    whose feedback it produced; the target is one control period plus 5 ms.
+    """
+    import pygame
+
+    before = os.environ.get("SDL_VIDEODRIVER")
+    os.environ["SDL_VIDEODRIVER"] = "dummy"
+    keys = _PostedKeys(presets.get("CartPole-v1").space().names)
+    window = TeachingWindow(keys, fps=fps, countdown=countdown)
+    stop = threading.Event()
+
+    def press() -> None:
+        rng = np.random.default_rng(seed)
+        while not stop.wait(rng.uniform(0.04, 0.16)):
+            if pygame.display.get_init():
+                for kind in (pygame.KEYDOWN, pygame.KEYUP):
+                    pygame.event.post(
+                        pygame.event.Event(kind, key=pygame.K_RIGHT, posted=time.perf_counter())
+                    )
+
+    poster = threading.Thread(target=press, name="tips-keys", daemon=True)
+    try:
+        with tempfile.TemporaryDirectory() as folder:
+            poster.start()
+            run = runs.teach(
+                "CartPole-v1", episodes=episodes, seed=seed, out=Path(folder) / "run",
+                feedback=keys, window=window, quiet=True, echo=lambda line: None,
+                overrides=overrides,
+            )  # fmt: skip
+            rows = MetricsFile.read(run / METRICS_FILE)
+    finally:
+        stop.set()
+        poster.join()
+        if before is None:
+            os.environ.pop("SDL_VIDEODRIVER", None)
+        else:
+            os.environ["SDL_VIDEODRIVER"] = before
+    waits = np.asarray(keys.latencies)
+    return {
+        "fps": fps,
+        "period_ms": 1000.0 / fps,
+        "countdown_s": countdown,
+        "overrides": overrides or {},
+        "episodes": len(rows),
+        "presses": len(waits),
+        "wait_ms": timing_stats(waits),
+    }
