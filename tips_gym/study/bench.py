@@ -74,9 +74,9 @@ NOTES = {
         "inside step); both give the same numbers"
     ),
     "key_wait": (
-        "a CartPole teaching run in the teaching window (headless, no countdown) while a "
-        "thread posts key presses: from a press's posting to the step whose feedback it "
-        "produced, episode ends (FDM update, files, reset) included"
+        "a CartPole teaching run in the teaching window (headless) while a thread posts key "
+        "presses: from a press's posting (or the end of a countdown) to the step whose "
+        "feedback it produced, episode ends (FDM update, files, reset) included"
     ),
     "threads": (
         "the README's CartPole example with one torch thread per core (torch's default) and "
@@ -318,9 +318,11 @@ def _latency(steps: int, thread_steps: int, samples: Sequence[int]) -> dict[str,
         for overlap in (True, False):
             row = teaching_latency(make, steps, overlap=overlap)
             rows.append({"config": label, "fdm_updates_per_step": spread, **row})
+    schedules: list[tuple[str, float, dict[str, Any]]] = [("paper", 0.0, {}), ("paper", 1.0, {})]
+    schedules.append((f"m={SPREAD}", 0.0, {"fdm_updates_per_step": SPREAD}))
     keys = [
-        {"schedule": name, **key_wait(KEY_EPISODES, overrides={**KEY_SETTINGS, **extra})}
-        for name, extra in (("paper", {}), (f"m={SPREAD}", {"fdm_updates_per_step": SPREAD}))
+        {"schedule": name, **key_wait(KEY_EPISODES, countdown=c, overrides={**KEY_SETTINGS, **x})}
+        for name, c, x in schedules
     ]
     return {
         "runs": rows,
