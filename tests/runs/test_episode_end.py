@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import threading
 from pathlib import Path
 from typing import Any
@@ -111,3 +112,14 @@ def test_ctrl_c_in_the_next_episode_keeps_the_last_finished_one(tmp_path: Path) 
     assert len(read_episodes(run)) == 1
     runs.resume(run, quiet=True)
     assert [r["episode"] for r in _rows(run)] == ["0", "1", "2"]
+
+
+def test_a_run_made_before_the_spread_setting_existed_still_replays(tmp_path: Path) -> None:
+    run = runs.teach(
+        "CartPole-v1", episodes=1, seed=4, out=tmp_path / "run", quiet=True, overrides=OVERRIDES
+    )
+    config = json.loads((run / "config.json").read_text())
+    del config["wrapper"]["fdm_updates_per_step"]  # as the run folders made before it
+    (run / "config.json").write_text(json.dumps(config))
+    _, differences = runs.replay(run, out=tmp_path / "replay", quiet=True)
+    assert differences == []

@@ -101,8 +101,6 @@ class EpisodeEnd:
         self._trajectory = recorder.episode() if recorder is not None and recorder.steps else None
         self._row, self._report = row, report
         self._result: bool | None = None
-        self._handed = False
-        self._row_done: dict[str, Any] = {}
 
     def finish(self, metrics: MetricsFile, log: Any, lane: Lane, written: Any) -> bool:
         """Take the row and the state, hand the files to ``lane``, report; once.
@@ -113,21 +111,15 @@ class EpisodeEnd:
         """
         if self._result is not None:
             return self._result
-        if not self._handed:
-            with interrupts_deferred():
-                wrapper = self.wrapper
-                row = self._row({**wrapper.last_episode, "seconds": self.seconds})
-                payload = frozen(checkpoint_payload(wrapper, self.config, self._feedback_state))
-                try:
-                    lane.join()  # the previous episode's files: an error in them is raised here
-                except BaseException:
-                    self._handed, self._result = True, False  # nothing written after a failure
-                    raise
-                lines = log.close_episode(self.episode, row["steps"])
-                self._handed = True
-                lane.submit(self._write, metrics, row, log, lines, payload, written)
-                self._row_done = row
-        self._result = bool(self._report(self._row_done))
+        with interrupts_deferred():
+            wrapper = self.wrapper
+            row = self._row({**wrapper.last_episode, "seconds": self.seconds})
+            payload = frozen(checkpoint_payload(wrapper, self.config, self._feedback_state))
+            self._result = False  # from here on, a failure writes nothing more
+            lane.join()  # the previous episode's files: an error in them is raised here
+            lines = log.close_episode(self.episode, row["steps"])
+            lane.submit(self._write, metrics, row, log, lines, payload, written)
+        self._result = bool(self._report(row))
         return self._result
 
     def _write(

@@ -418,7 +418,8 @@ def replay(
         replay_of=os.fspath(run.absolute()),
         preset=config.get("preset"),
     )
-    if read_config(replayed)["wrapper"] != config["wrapper"]:
+    now = read_config(replayed)["wrapper"]  # settings added since the run: at their defaults
+    if {key: now.get(key) for key in config["wrapper"]} != config["wrapper"]:
         raise ValueError(
             f"{run} was taught with other wrapper settings than its preset has now; "
             "its replay cannot match"
