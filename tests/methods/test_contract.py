@@ -289,7 +289,10 @@ def test_a_resumed_run_is_the_uninterrupted_run_of_the_previous_release(
         ENV_ID, method=name, episodes=2, seed=0, out=tmp_path / "run", quiet=True,
         overrides=config["overrides"],
     )  # fmt: skip
-    assert runs.read_config(run)["wrapper"] == config["wrapper"]
+    now = runs.read_config(run)["wrapper"]
+    assert {key: now[key] for key in config["wrapper"]} == config["wrapper"]
+    defaults = {f.name: f.default for f in dataclasses.fields(METHODS[name].config)}
+    assert all(now[key] == defaults[key] for key in set(now) - set(config["wrapper"]))
     runs.resume(run, episodes=3, quiet=True)
     assert metrics(run) == metrics(fixture)
     assert (run / runs.LOG).read_text() == (fixture / runs.LOG).read_text()
