@@ -234,6 +234,9 @@ def _parser() -> argparse.ArgumentParser:
     from tips_gym.cli.reproduce import add_parser as add_reproduce
 
     add_reproduce(sub)
+    from tips_gym.cli.options import add_parser as add_options
+
+    add_options(sub)
     return parser
 
 
@@ -263,6 +266,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from tips_gym.cli.reproduce import main as reproduce
 
             return reproduce(args, sys.argv[1:] if argv is None else list(argv))
+        if args.command == "options":
+            from tips_gym.cli.options import main as options
+
+            return options(args, sys.argv[1:] if argv is None else list(argv))
         return _bench(args)
     except KeyboardInterrupt:
         print("tips-gym: interrupted", file=sys.stderr)

@@ -38,6 +38,8 @@ from tips_gym.core.selection import SELECTORS
 __all__ = [
     "DEVICE",
     "IDLE",
+    "FLAG",
+    "NAMES",
     "NON_NEGATIVE_INT",
     "NON_NEGATIVE_NUMBER",
     "POSITIVE_INT",
@@ -51,7 +53,9 @@ __all__ = [
     "Config",
     "DCOACHConfig",
     "Device",
+    "Flag",
     "LearningRate",
+    "Names",
     "NonNegativeInt",
     "NonNegativeNumber",
     "PositiveInt",
@@ -135,6 +139,14 @@ def _sizes(value: Any) -> Any:
     return [int(v) for v in value]
 
 
+def _names(value: Any) -> Any:
+    if not isinstance(value, Sequence) or isinstance(value, str):
+        return REFUSED
+    if not all(isinstance(v, str) and v for v in value) or len(set(value)) != len(value):
+        return REFUSED
+    return [str(v) for v in value]
+
+
 def _number(*, strictly_positive: bool) -> Rule:
     def convert(value: Any) -> Any:
         if not _is_number(value) or not np.isfinite(value):
@@ -183,6 +195,10 @@ POSITIVE_NUMBER = _number(strictly_positive=True)
 DEVICE = Rule("a torch device such as 'cpu'", _device)
 #: A seed: an int >= 0, or ``None`` for a random one (drawn once, then stored).
 SEED = Rule("an int in [0, 2**63) (or None for a random one)", _seed)
+#: A sequence of distinct non-empty names (of feedback coordinates), stored as a list.
+NAMES = Rule("a sequence of distinct coordinate names", _names)
+#: True or False.
+FLAG = Rule("True or False", lambda v: v if isinstance(v, bool) else REFUSED)
 #: Checked against the env by the wrapper before the configuration is made; kept as given.
 RESOLVED = Rule("checked by the wrapper", lambda v: v)
 
@@ -199,6 +215,8 @@ LearningRate = Annotated[float, RATE]
 NonNegativeNumber = Annotated[float, NON_NEGATIVE_NUMBER]
 PositiveNumber = Annotated[float, POSITIVE_NUMBER]
 Device = Annotated[str, DEVICE]
+Names = Annotated[Sequence[str], NAMES]
+Flag = Annotated[bool, FLAG]
 Seed = Annotated[int, SEED]
 Resolved = Annotated[Any, RESOLVED]
 
@@ -342,6 +360,9 @@ class TIPSConfig(Config):
     gradient_starts: PositiveInt = 16
     gradient_steps: PositiveInt = 10
     gradient_step_size: PositiveNumber = 0.1
+    zero_targets: Names = ()
+    policy_init_scale: PositiveNumber = 1.0
+    full_batches: Flag = False
 
     def check(self) -> None:
         """Refuse settings that are valid alone but not together."""

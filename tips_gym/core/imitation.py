@@ -34,6 +34,9 @@ class Imitator:
         t_update: Steps between batch updates.
         rng: The generator batches are drawn with (shared with the wrapper).
         lane: Where the gradient steps run (default: a new overlapping ``Lane``).
+        full_batches: Batch updates only once D holds ``batch_size`` demonstrations
+            (before, a demonstration trains on itself alone and ``t_update`` trains on
+            nothing); default a batch of what D holds from the first demonstration.
 
     Example:
         >>> from gymnasium import spaces
@@ -62,8 +65,10 @@ class Imitator:
         t_update: int,
         rng: np.random.Generator,
         lane: Lane | None = None,
+        full_batches: bool = False,
     ) -> None:
         self._policy = policy
+        self._full = batch_size if full_batches else 1
         self.lane = Lane("policy") if lane is None else lane
         self.codec = codec
         self.demonstrations = DemonstrationBuffer(capacity, policy.config["obs_dim"], codec.raw_dim)
@@ -81,14 +86,18 @@ class Imitator:
     def demonstrate(self, flat: np.ndarray, raw: np.ndarray, stats: EpisodeStats) -> None:
         """Store ``(flat, raw)`` in D and train on it and on a batch of D."""
         self.demonstrations.add(flat, raw)
+        pair = DemonstrationBatch(flat[None].copy(), raw[None].copy())
+        if len(self.demonstrations) < self._full:
+            stats.policy_updates += 1
+            stats.pending.append(self.lane.submit(self._train, stats, pair))
+            return
         batch = self.demonstrations.sample(self.learner.batch_size, self._rng)
         stats.policy_updates += 2
-        pair = DemonstrationBatch(flat[None].copy(), raw[None].copy())
         stats.pending.append(self.lane.submit(self._train, stats, pair, batch))
 
     def every_t_update(self, total_steps: int, stats: EpisodeStats) -> None:
         """Train on a batch of D when ``total_steps`` is a multiple of ``t_update``."""
-        if total_steps % self._t_update == 0 and len(self.demonstrations):
+        if total_steps % self._t_update == 0 and len(self.demonstrations) >= self._full:
             batch = self.demonstrations.sample(self.learner.batch_size, self._rng)
             stats.policy_updates += 1
             stats.pending.append(self.lane.submit(self._train, stats, batch))

@@ -115,6 +115,13 @@ class Policy(nn.Module):
         self.net = mlp(obs_dim, action_dim, hidden)
         self.normaliser = Normaliser(obs_dim)
 
+    def scale_output(self, factor: float) -> None:
+        """Multiply the output layer's weights and bias by ``factor`` (``0.01``: near-zero output)."""
+        last = [m for m in self.net.modules() if isinstance(m, nn.Linear)][-1]
+        with torch.no_grad():
+            last.weight.mul_(factor)
+            last.bias.mul_(factor)
+
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Logits (Discrete) or scaled actions in ``[-1, 1]`` (Box)."""
         out = self.net(self.normaliser(obs))

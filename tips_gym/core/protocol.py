@@ -18,6 +18,9 @@ class Control(enum.Enum):
     """
 
     NONE = "none"
+    #: Keep the state where it is: TIPS realises ``g_des = g(s)`` on a step without
+    #: other feedback (methods without a forward model take it as no feedback).
+    HOLD = "hold"
     END_EPISODE = "end_episode"
     PAUSE = "pause"
     QUIT = "quit"

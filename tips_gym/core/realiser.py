@@ -30,11 +30,27 @@ from tips_gym.core.selection import Selection, make_selector, torch_coordinates,
 from tips_gym.core.spaces import FeedbackSpace, batch_unflatten
 from tips_gym.core.worker import Lane, torch_threads
 
-__all__ = ["Realiser", "check_fdm", "make_fdm"]
+__all__ = ["Realiser", "check_fdm", "make_fdm", "zero_mask"]
 
 #: How far up the stack the realiser's warnings point: at the caller of the wrapper's
 #: ``step`` or ``reset`` (step -> the method's hook -> the realiser's method -> its check).
 _STEP_STACKLEVEL = 5
+
+
+def zero_mask(space: FeedbackSpace, names: Any) -> np.ndarray | None:
+    """Which coordinates target 0 without feedback (``zero_targets``); ``None``: none.
+
+    Raises:
+        ValueError: A name that is not one of the feedback space's coordinates.
+
+    """
+    unknown = [name for name in names if name not in space.names]
+    if unknown:
+        raise ValueError(
+            f"zero_targets names {unknown}, which are not feedback coordinates; accepted "
+            f"are names from {list(space.names)}"
+        )
+    return np.array([name in names for name in space.names]) if names else None
 
 
 class Realiser:
@@ -154,6 +170,7 @@ class Realiser:
         self.generator = generator
         self._proximity = settings.proximity_weight > 0
         self._progress = progress
+        self._zero = zero_mask(space, settings.zero_targets)
 
     @property
     def fdm(self) -> DynamicsModel:
@@ -177,6 +194,8 @@ class Realiser:
         flat = self.flat
         obs = torch.as_tensor(flat, device=self.device)[None]
         desired = self.coordinates(flat[None])[0] + h * self.error
+        if self._zero is not None:
+            desired[self._zero & (h == 0)] = 0.0
         reference = None
         if self._proximity and action is not None:
             raw = torch.as_tensor(self.codec.to_raw(action), device=self.device)

@@ -23,7 +23,7 @@ from tips_gym.core.config import error_constant as resolve_error_constant
 from tips_gym.core.ensemble import DynamicsModel, build_dynamics_model
 from tips_gym.core.imitation import Imitator
 from tips_gym.core.models import Policy
-from tips_gym.core.protocol import FeedbackSource, TipsInfo
+from tips_gym.core.protocol import Control, FeedbackSource, TipsInfo
 from tips_gym.core.realiser import Realiser, make_fdm
 from tips_gym.core.spaces import FeedbackSpace, check_observation_space
 from tips_gym.core.teaching import TeachingWrapper, check_source
@@ -41,6 +41,9 @@ __all__ = [
     "resolved_bounds",
     "spaces_spec",
 ]
+
+
+_HOLD = Control.HOLD.value
 
 
 class TIPSWrapper(TeachingWrapper):
@@ -103,6 +106,22 @@ class TIPSWrapper(TeachingWrapper):
         gradient_starts: Gradient selection's starting actions.
         gradient_steps: Gradient steps from each start.
         gradient_step_size: Adam's initial step size, in the action box scaled to [-1, 1].
+        zero_targets: Feedback coordinates (by name) whose desired value is 0, not their
+            current value, on a step where the teacher gives them no feedback but gives
+            another coordinate some: the authors' rule for velocity coordinates ("no
+            feedback: stop moving"). Default none: the paper's ``g_des = g(s) + h * e``.
+        policy_init_scale: The policy's output layer (weights and bias) is multiplied by
+            this after initialisation; a small value (``0.01``) starts the policy near
+            zero output (the middle of the action box), as the authors' untrained policy.
+            Default ``1.0``: torch's initialisation, unchanged.
+        full_batches: Train on batches of D only once D holds ``batch_size``
+            demonstrations (until then a demonstration trains on itself alone). Default
+            ``False``: a batch of the few demonstrations there are, from the first one.
+
+    A source whose ``control()`` returns :attr:`~tips_gym.core.protocol.Control.HOLD`
+    on a step asks to keep the state where it is: without other feedback, the wrapper
+    realises ``g_des = g(s)`` (``h = 0``) and learns from that action as from any
+    feedback.
 
     Attributes:
         models: The FDM side and the policy side at work (:class:`TIPSModels`); also
@@ -164,6 +183,9 @@ class TIPSWrapper(TeachingWrapper):
         gradient_starts: int = 16,
         gradient_steps: int = 10,
         gradient_step_size: float = 0.1,
+        zero_targets: Sequence[str] = (),
+        policy_init_scale: float = 1.0,
+        full_batches: bool = False,
     ) -> None:
         codec, error = check_arguments(env, feedback, space, error_constant, candidate_bounds)
         check_device(device)
@@ -198,6 +220,9 @@ class TIPSWrapper(TeachingWrapper):
             gradient_starts=gradient_starts,
             gradient_steps=gradient_steps,
             gradient_step_size=gradient_step_size,
+            zero_targets=zero_targets,
+            policy_init_scale=policy_init_scale,
+            full_batches=full_batches,
         )
         super().__init__(
             env,
@@ -329,7 +354,7 @@ class TIPSWrapper(TeachingWrapper):
         """With feedback: the action realising ``g(s) + h * e``, demonstrated and learnt."""
         realiser = self._realiser
         self._skip = h is None
-        if h is not None and h.any() and realiser.finite:
+        if h is not None and (h.any() or tips["control"] == _HOLD) and realiser.finite:
             selection, desired = realiser.realise(h, tips["action"])
             if np.isfinite(desired).all():
                 raw = selection.action
@@ -518,6 +543,8 @@ class TIPSModels:
             model = make_fdm(obs_dim, codec, settings, fdm)
             out = codec.n if codec.discrete else codec.encoded_dim
             policy = Policy(obs_dim, out, settings.policy_hidden, discrete=codec.discrete)
+        if settings.policy_init_scale != 1.0:
+            policy.scale_output(settings.policy_init_scale)
         realiser = Realiser(
             observation_space, space, error, codec, model.to(device), settings,
             rng=rng, generator=generator, device=device, progress=progress,
@@ -530,6 +557,7 @@ class TIPSModels:
             capacity=settings.demonstration_capacity,
             t_update=settings.t_update,
             rng=rng,
+            full_batches=settings.full_batches,
         )
         models = cls(realiser, imitator, observation_space)
         if fdm is not None:

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from tips_gym.core.protocol import Control
 from tips_gym.core.spaces import FeedbackSpace, batch_of_one
 from tips_gym.feedback.lookahead import Lookahead
 from tips_gym.feedback.teachers import NoiseModel, _NoisyTeacher
@@ -135,6 +136,13 @@ class FairStateTeacher(_IntentionTeacher):
             the coordinates' units.
         seed: Seeds the noise RNG; :meth:`reset` does not reseed.
         k: The number of feedback coordinates, if known up front.
+        hold: The HOLD band (``None``: no HOLD key, the default). Where every
+            ``|c_i|`` is at most ``hold`` (the state is near where it should be) and the
+            perceived change grew since the last step (the agent moves away), the teacher
+            presses HOLD instead of direction keys: ``h = 0`` and :meth:`control` returns
+            :attr:`~tips_gym.core.protocol.Control.HOLD`, which TIPS reads as "keep the
+            state here". A HOLD press passes the noise model's answer probability (not
+            its delay).
 
     Example:
         >>> import numpy as np
@@ -154,12 +162,36 @@ class FairStateTeacher(_IntentionTeacher):
         perception: float = 0.0,
         seed: Any = None,
         k: int | None = None,
+        hold: float | None = None,
     ) -> None:
         super().__init__(intention, threshold, noise, perception, seed, k)
+        self.hold = None if hold is None else _check_scale("hold", hold)
+        self._request = Control.NONE
+        self._last = np.inf  # the size of the perceived change at the last step
+
+    def reset(self, obs: Any, info: dict[str, Any]) -> None:
+        """Start an episode (see the base); no HOLD is pending."""
+        super().reset(obs, info)
+        self._request, self._last = Control.NONE, np.inf
 
     def __call__(self, obs: Any, action: Any, info: dict[str, Any]) -> np.ndarray:
         """Feedback ``h`` (int8, shape ``(k,)``): the sign of the wanted change."""
-        return self._deliver(self._perceive(obs))
+        change = self._perceive(obs)
+        if self.hold is None:
+            return self._deliver(change)
+        size, last = float(np.linalg.norm(change)), self._last
+        self._last = size
+        if np.all(np.abs(change) <= self.hold) and size > last:
+            h = self._deliver(np.zeros_like(change))  # the pipeline's step, no direction key
+            if self._rng.random() < self.noise.probability(self.steps - 1):
+                self._request = Control.HOLD
+            return h
+        return self._deliver(change)
+
+    def control(self) -> Control:
+        """:attr:`~tips_gym.core.protocol.Control.HOLD` on a step the teacher pressed it, once."""
+        request, self._request = self._request, Control.NONE
+        return request
 
 
 class FairActionTeacher(_IntentionTeacher):

@@ -145,6 +145,19 @@ class KeyBindings:
         return [(n, m, p) for n, (m, p) in zip(self.names, self.keys, strict=True)]
 
 
+def _hold_code(key: str, bindings: KeyBindings) -> int:
+    """The HOLD key's code, refused when the window or a coordinate uses the key."""
+    if key in RESERVED_KEYS:
+        raise ValueError(
+            f"hold_key {key!r} is the window's '{RESERVED_KEYS[key]}'; the reserved keys are "
+            f"{sorted(RESERVED_KEYS)}"
+        )
+    bound = [name for name, pair in zip(bindings.names, bindings.keys, strict=True) if key in pair]
+    if bound:
+        raise ValueError(f"hold_key {key!r} is already bound to {bound[0]}")
+    return key_code(key)
+
+
 def _parse_remap(remap: str | Mapping[str, Sequence[str]] | None) -> dict[str, tuple[str, str]]:
     if not remap:
         return {}
@@ -214,6 +227,10 @@ class KeyboardFeedback(InteractiveSource):
     Args:
         names: The feedback coordinates' names (those of the wrapper's FeedbackSpace).
         bindings: A :class:`KeyBindings`, or remappings for :meth:`KeyBindings.default`.
+        hold_key: A key that says "keep the state here" (e.g. ``"return"``): while it is
+            held (or after a tap, at the next step) and no direction key gives feedback,
+            :meth:`control` returns :attr:`~tips_gym.core.protocol.Control.HOLD`, which
+            TIPS realises as ``g_des = g(s)``. Default ``None``: no HOLD key.
 
     Attributes:
         latencies: Seconds from the event that pressed a key (as handed to
@@ -233,12 +250,17 @@ class KeyboardFeedback(InteractiveSource):
         self,
         names: Sequence[str],
         bindings: KeyBindings | str | Mapping[str, Sequence[str]] | None = None,
+        hold_key: str | None = None,
     ) -> None:
         if not isinstance(bindings, KeyBindings):
             bindings = KeyBindings.default(names, bindings)
         if bindings.names != tuple(names):
             raise ValueError(f"bindings are for {bindings.names}, the coordinates are {names}")
         super().__init__(len(bindings.names))
+        self.hold_key = hold_key
+        self._hold = None if hold_key is None else _hold_code(hold_key, bindings)
+        self._holding = False  # the HOLD key is held, or was tapped since the last step
+        self._hold_down = False
         self.bindings = bindings
         self._codes = {
             key_code(key): (i, sign)
@@ -254,8 +276,15 @@ class KeyboardFeedback(InteractiveSource):
 
         if event.type == pygame.WINDOWFOCUSLOST:
             self._held.clear()
+            self._hold_down = False
             return False
         code = getattr(event, "key", None)
+        if code is not None and code == self._hold and event.type == pygame.KEYDOWN:
+            self._holding = self._hold_down = True
+            return True
+        if code is not None and code == self._hold and event.type == pygame.KEYUP:
+            self._hold_down = False
+            return True
         if code not in self._codes or event.type not in (pygame.KEYDOWN, pygame.KEYUP):
             return False
         if event.type == pygame.KEYDOWN:
@@ -283,6 +312,9 @@ class KeyboardFeedback(InteractiveSource):
             if not held[index]:
                 h[index] = sign
         self._tapped.clear()
+        if self._holding and not h.any() and self._request is Control.NONE:
+            self._request = Control.HOLD
+        self._holding = self._hold_down
         self._note_feedback(h)
         return h
 

@@ -26,12 +26,14 @@ _ENVS = [
     ("TIPS/IiwaLaserDrawing-v0", "tips_gym.tasks.laser_drawing:IiwaLaserDrawingEnv", 50),
     ("TIPS/IiwaReach-v0", "tips_gym.tasks.reach:IiwaReachEnv", 100),
     ("TIPS/ReacherFixedTarget-v0", "tips_gym.tasks.reacher:ReacherFixedTargetEnv", 50),
+    ("TIPS/ReacherFixedTargetVelocity-v0", "tips_gym.tasks.reacher:ReacherFixedTargetEnv", 50),
 ]
 
 #: (id, preset entry point): this package's envs and other packages' ids.
 _PRESETS = [
     ("CartPole-v1", "tips_gym.tasks.cartpole:preset"),
     ("TIPS/ReacherFixedTarget-v0", "tips_gym.tasks.reacher:preset"),
+    ("TIPS/ReacherFixedTargetVelocity-v0", "tips_gym.tasks.reacher:velocity_preset"),
     ("LunarLanderContinuous-v3", "tips_gym.tasks.lunar_lander:preset"),
     ("TIPS/IiwaFishing-v0", "tips_gym.tasks.fishing:preset"),
     ("TIPS/IiwaLaserDrawing-v0", "tips_gym.tasks.laser_drawing:preset"),

@@ -11,6 +11,10 @@ person has of what the keys do:
   state would make; in action space, the joint velocities that the arm's kinematic
   Jacobian says realise it, and a torque proportional to the change of joint velocity
   (kinematics without the arm's inertia or coupling).
+- TIPS/ReacherFixedTargetVelocity-v0 (feedback on the fingertip's velocity): the
+  change from the fingertip's velocity to the one that would reach the target in an
+  arrival time, ``(target - fingertip) / arrival - v``; in action space, a torque
+  proportional to the joint-velocity change the Jacobian says realises it.
 - LunarLanderContinuous-v3: the heuristic lander's own corrections of the vertical and
   angular velocity (Box2D cannot be copied for a look-ahead); in action space, "main
   engine to rise, side engines to turn", with three quarters of the heuristic's gains.
@@ -40,12 +44,35 @@ __all__ = [
     "fair_state_teacher",
     "lunar_lander_model",
     "reacher_model",
+    "reacher_velocity_model",
 ]
 
 
 def cartpole_model(obs: Any, change: np.ndarray) -> int:
     """Push right (1) when the tip's velocity should fall, else left (0)."""
     return 1 if change[0] < 0 else 0
+
+
+#: The fingertip-velocity variant of Reacher (:data:`tips_gym.tasks.reacher.VELOCITY_ID`).
+VELOCITY_ID = "TIPS/ReacherFixedTargetVelocity-v0"
+
+
+def _jacobian(obs: np.ndarray) -> np.ndarray:
+    """The arm's kinematic Jacobian (fingertip x-y by joint angle) at one observation."""
+    q = np.arctan2(obs[2:4], obs[0:2])
+    (l1, l2), q12 = ReacherExpert.links, q[0] + q[1]
+    return np.array(
+        [
+            [-l1 * np.sin(q[0]) - l2 * np.sin(q12), -l2 * np.sin(q12)],
+            [l1 * np.cos(q[0]) + l2 * np.cos(q12), l2 * np.cos(q12)],
+        ]
+    )
+
+
+def _inverse_jacobian(obs: np.ndarray) -> np.ndarray:
+    """The damped inverse of the arm's kinematic Jacobian at the observed joint angles."""
+    jacobian = _jacobian(obs)
+    return jacobian.T @ np.linalg.inv(jacobian @ jacobian.T + 1e-4 * np.eye(2))
 
 
 class _ReacherModel:
@@ -58,20 +85,23 @@ class _ReacherModel:
 
     def __call__(self, obs: Any, change: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64)
-        q, qdot = np.arctan2(obs[2:4], obs[0:2]), obs[6:8]
-        (l1, l2), q12 = self.links, q[0] + q[1]
-        jacobian = np.array(
-            [
-                [-l1 * np.sin(q[0]) - l2 * np.sin(q12), -l2 * np.sin(q12)],
-                [l1 * np.cos(q[0]) + l2 * np.cos(q12), l2 * np.cos(q12)],
-            ]
-        )
-        damped = jacobian.T @ np.linalg.inv(jacobian @ jacobian.T + 1e-4 * np.eye(2))
-        wanted = damped @ (np.asarray(change) / self.arrival)
-        return np.clip(self.gain * (wanted - qdot), -1.0, 1.0)
+        wanted = _inverse_jacobian(obs) @ (np.asarray(change) / self.arrival)
+        return np.clip(self.gain * (wanted - obs[6:8]), -1.0, 1.0)
+
+
+class _ReacherVelocityModel:
+    """A change of fingertip velocity: torque ``gain`` times the joint-velocity change."""
+
+    def __init__(self, gain: float = 0.05) -> None:
+        self.gain = float(gain)
+
+    def __call__(self, obs: Any, change: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float64)
+        return np.clip(self.gain * (_inverse_jacobian(obs) @ np.asarray(change)), -1.0, 1.0)
 
 
 reacher_model = _ReacherModel()
+reacher_velocity_model = _ReacherVelocityModel()
 
 
 def lunar_lander_model(obs: Any, change: np.ndarray) -> np.ndarray:
@@ -95,6 +125,21 @@ def _reacher_intention(env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
     return _to_target
 
 
+class _VelocityToTarget:
+    """``(target - fingertip) / arrival - v``: the fingertip velocity change wanted now."""
+
+    def __init__(self, arrival: float = 0.25) -> None:
+        self.arrival = float(arrival)
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float64)
+        return -obs[8:10] / self.arrival - _jacobian(obs) @ obs[6:8]
+
+
+def _reacher_velocity_intention(env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
+    return _VelocityToTarget()
+
+
 def _lunar_lander_intention(env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
     return LunarLanderExpert().corrections
 
@@ -103,6 +148,7 @@ def _lunar_lander_intention(env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
 FAIR_TASKS: dict[str, tuple[Callable[[gym.Env[Any, Any]], Callable[[Any], Any]], Any, float]] = {
     "CartPole-v1": (_cartpole_intention, cartpole_model, 0.0),
     "TIPS/ReacherFixedTarget-v0": (_reacher_intention, reacher_model, 0.0),
+    VELOCITY_ID: (_reacher_velocity_intention, reacher_velocity_model, 0.0),
     "LunarLanderContinuous-v3": (_lunar_lander_intention, lunar_lander_model, 0.0),
 }
 
@@ -119,8 +165,13 @@ def fair_state_teacher(
     noise: str | NoiseModel = "non_expert",
     seed: int | None = None,
     perception: float | None = None,
+    hold: float | None = None,
 ) -> FeedbackSource:
-    """The task's fair state-space teacher on ``env`` (see :mod:`tips_gym.feedback.fair`)."""
+    """The task's fair state-space teacher on ``env`` (see :mod:`tips_gym.feedback.fair`).
+
+    ``hold``: the HOLD band of :class:`~tips_gym.feedback.fair.FairStateTeacher` (in the
+    feedback coordinates' units); default none, no HOLD key.
+    """
     intention, _, default_perception = _task(env_id)
     return FairStateTeacher(
         intention(env),
@@ -129,6 +180,7 @@ def fair_state_teacher(
         perception=default_perception if perception is None else perception,
         seed=seed,
         k=get(env_id).space().k,
+        hold=hold,
     )
 
 
@@ -172,5 +224,6 @@ def _lunar_lander_goal(episode: Episode) -> bool:
 GOALS: dict[str, Callable[[Episode], bool]] = {
     "CartPole-v1": _cartpole_goal,
     "TIPS/ReacherFixedTarget-v0": _reacher_goal,
+    VELOCITY_ID: _reacher_goal,
     "LunarLanderContinuous-v3": _lunar_lander_goal,
 }

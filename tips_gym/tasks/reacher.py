@@ -24,7 +24,20 @@ from tips_gym.tasks.experts import ReacherExpert
 from tips_gym.tasks.registry import Preset
 from tips_gym.tasks.table1 import TABLE_1_CONTINUOUS
 
-__all__ = ["REACHER", "TARGET", "ReacherFixedTargetEnv", "fingertip", "preset"]
+__all__ = [
+    "REACHER",
+    "REACHER_VELOCITY",
+    "TARGET",
+    "VELOCITY_ID",
+    "ReacherFixedTargetEnv",
+    "fingertip",
+    "fingertip_velocity",
+    "preset",
+    "velocity_preset",
+]
+
+#: The same env under a second id, whose preset gives feedback on the fingertip's velocity.
+VELOCITY_ID = "TIPS/ReacherFixedTargetVelocity-v0"
 
 #: Where the target stands (metres, in the arm's plane): 0.14 m from the shoulder,
 #: well inside the reach of 0.21 m and away from the start pose (arm along +x).
@@ -87,6 +100,24 @@ def fingertip(obs: Any) -> np.ndarray:
     return obs[:, 4:6] + obs[:, 8:10]
 
 
+def fingertip_velocity(obs: Any) -> np.ndarray:
+    """Fingertip velocity (m/s) for a batch of Reacher observations: ``J(q) q'``.
+
+    The planar two-link kinematics of :class:`~tips_gym.tasks.experts.ReacherExpert`
+    (links 0.1 m and 0.11 m) applied to the observed joint angles and velocities.
+    """
+    obs = np.asarray(obs, dtype=np.float64)
+    c1, c2, s1, s2 = obs[:, 0], obs[:, 1], obs[:, 2], obs[:, 3]
+    w1, w12 = obs[:, 6], obs[:, 6] + obs[:, 7]
+    c12, s12 = c1 * c2 - s1 * s2, s1 * c2 + c1 * s2
+    l1, l2 = ReacherExpert.links
+    return np.stack([-l1 * s1 * w1 - l2 * s12 * w12, l1 * c1 * w1 + l2 * c12 * w12], axis=1)
+
+
+def _velocity_space() -> FeedbackSpace:
+    return FeedbackSpace(["fingertip_vx", "fingertip_vy"], fingertip_velocity)
+
+
 def _reacher_space() -> FeedbackSpace:
     return FeedbackSpace(["fingertip_x", "fingertip_y"], fingertip)
 
@@ -123,6 +154,31 @@ REACHER = Preset(
 )
 
 
+REACHER_VELOCITY = Preset(
+    env_id=VELOCITY_ID,
+    space=_velocity_space,
+    wrapper={**REACHER.wrapper, "error_constant": 0.1},
+    return_range=REACHER.return_range,
+    expert=_reacher_expert,
+    teacher_threshold=0.08,
+    fps=REACHER.fps,
+    action_threshold=REACHER.action_threshold,
+    dcoach_error_constant=REACHER.dcoach_error_constant,
+    notes=(
+        "A variant of TIPS/ReacherFixedTarget-v0 (the same env and settings) whose "
+        "feedback coordinates are the fingertip's velocity (m/s, the arm's kinematic "
+        "Jacobian times the joint velocities), which a torque changes within one step, "
+        "where the paper's fingertip position barely moves in one: e = 0.1 m/s, teacher "
+        "threshold 0.08 m/s (an independent audit's values)."
+    ),
+)
+
+
 def preset() -> Preset:
     """TIPS/ReacherFixedTarget-v0's preset (the registry's entry point)."""
     return REACHER
+
+
+def velocity_preset() -> Preset:
+    """The fingertip-velocity variant's preset (:data:`VELOCITY_ID`)."""
+    return REACHER_VELOCITY

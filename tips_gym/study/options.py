@@ -1,0 +1,539 @@
+"""TIPS's options measured against the paper's rule: paired arms over the same seeds.
+
+Each :class:`Option` is a change to TIPS that its defaults leave off (a wrapper setting,
+a preset variant, a teacher's HOLD key). :func:`measure` teaches the baseline arm (the
+preset as it is) and each option's arm on the same tasks with the same seeds, and
+:func:`paired_difference` compares them seed by seed: AUC20 (the mean policy-alone
+normalised return over the 20 teaching episodes) and the final normalised return.
+
+Folders: ``<out>/<teacher model>/<arm>/<env>/seed<k>/`` holds the run and a
+``result.json``; a job whose ``result.json`` says ``ok`` is not run again, so the same
+call continues after Ctrl-C. Arms with the same task and settings are run once and
+shared (every option on Reacher is paired with the same baseline runs).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import redirect_stderr, redirect_stdout
+from dataclasses import asdict, dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+from tips_gym import presets, runs
+from tips_gym.core import atomic
+from tips_gym.runs.folder import METRICS_FILE, read_metrics
+from tips_gym.study.paired import PairedDifference, paired_difference
+from tips_gym.study.reproduce import DEFAULT_EVAL_EPISODES, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED
+from tips_gym.tasks.fair import VELOCITY_ID, fair_state_teacher
+
+__all__ = [
+    "MEASURES",
+    "OPTIONS",
+    "TEACHER_MODELS",
+    "Arm",
+    "Option",
+    "arms",
+    "check",
+    "compare",
+    "finished_results",
+    "measure",
+    "run_arm",
+    "write_outputs",
+]
+
+CARTPOLE, REACHER, LUNAR = "CartPole-v1", "TIPS/ReacherFixedTarget-v0", "LunarLanderContinuous-v3"
+#: The simulated teachers an option is measured with (see :mod:`tips_gym.tasks.fair`).
+TEACHER_MODELS = ("fair", "oracle")
+#: The compared measures: result key -> label.
+MEASURES = {"auc_20": "AUC20", "final_normalised_return": "final"}
+#: Teaching episodes of every arm (the study's).
+EPISODES = 20
+#: The fair teacher's HOLD band on Reacher: 2 cm from the target in x and y.
+HOLD_BAND = 0.02
+
+
+@dataclass(frozen=True)
+class Arm:
+    """One way of teaching a task: what the runs of one arm share.
+
+    Attributes:
+        task: The task the arm is measured on (a study env id).
+        env_id: The preset taught (``task`` itself, or a preset variant of it).
+        overrides: Wrapper settings replacing the preset's.
+        hold: The fair state teacher's HOLD band (``None``: no HOLD key).
+
+    """
+
+    task: str
+    env_id: str
+    overrides: dict[str, Any] = field(default_factory=dict)
+    hold: float | None = None
+
+    @property
+    def name(self) -> str:
+        """A folder name that says what differs from the preset (``baseline``: nothing)."""
+        parts = [] if self.env_id == self.task else [self.env_id.split("/")[-1]]
+        parts += [f"{k}={_short(v)}" for k, v in sorted(self.overrides.items())]
+        parts += [] if self.hold is None else [f"hold={self.hold:g}"]
+        return "-".join(parts) or "baseline"
+
+
+def _short(value: Any) -> str:
+    if isinstance(value, list):
+        return "+".join(str(v) for v in value)
+    return str(value)
+
+
+@dataclass(frozen=True)
+class Option:
+    """One option: the tasks it is measured on and the arm that turns it on.
+
+    Attributes:
+        name: The command line's name for it.
+        title: What it is, in a line.
+        tasks: The tasks where it matters.
+        arm: ``task -> Arm`` with the option on.
+        teachers: The teacher models it can be measured with.
+        deviation: What it changes relative to the paper or the authors' code.
+
+    """
+
+    name: str
+    title: str
+    tasks: tuple[str, ...]
+    arm: Callable[[str], Arm]
+    teachers: tuple[str, ...] = TEACHER_MODELS
+    deviation: str = ""
+
+
+def _velocity(task: str) -> Arm:
+    return Arm(task, VELOCITY_ID)
+
+
+def _zero_targets(task: str) -> Arm:
+    return Arm(task, task, {"zero_targets": list(presets.get(task).space().names)})
+
+
+def _zero_init(task: str) -> Arm:
+    return Arm(task, task, {"policy_init_scale": 0.01})
+
+
+def _full_batches(task: str) -> Arm:
+    return Arm(task, task, {"full_batches": True})
+
+
+def _hold(task: str) -> Arm:
+    return Arm(task, task, hold=HOLD_BAND)
+
+
+#: The options, by name, in the order of issue 12's list.
+OPTIONS: dict[str, Option] = {
+    o.name: o
+    for o in (
+        Option(
+            "velocity",
+            "Reacher feedback on the fingertip velocity (e = 0.1 m/s, threshold 0.08 m/s)",
+            (REACHER,),
+            _velocity,
+            deviation="The paper gives Reacher feedback on the fingertip position; one "
+            "step barely moves it. The preset variant `TIPS/ReacherFixedTargetVelocity-v0` "
+            "gives feedback on the fingertip velocity, which a torque changes within a step.",
+        ),
+        Option(
+            "zero-targets",
+            "velocity coordinates without feedback target 0 (`zero_targets`)",
+            (LUNAR,),
+            _zero_targets,
+            deviation="The paper keeps a coordinate without feedback at its value "
+            "(`g(s) + h e`); the authors' code sets a velocity coordinate without "
+            "feedback to 0. `zero_targets=[...]` names the coordinates that follow it.",
+        ),
+        Option(
+            "zero-init",
+            "policy initialised near zero output (`policy_init_scale=0.01`)",
+            (REACHER, CARTPOLE),
+            _zero_init,
+            deviation="The authors' untrained policy outputs about 0; torch's "
+            "initialisation does not. `policy_init_scale=0.01` scales the output layer.",
+        ),
+        Option(
+            "full-batches",
+            "batch updates only once D holds a batch (`full_batches=True`)",
+            (REACHER, CARTPOLE),
+            _full_batches,
+            deviation="The authors update on batches only once D holds a full batch; "
+            "the default trains on a batch of what D holds from the first demonstration.",
+        ),
+        Option(
+            "hold",
+            f"a HOLD key: the fair teacher presses it within {100 * HOLD_BAND:g} cm of the "
+            "target when the arm moves away",
+            (REACHER,),
+            _hold,
+            teachers=("fair",),
+            deviation="The authors' Reacher interface has a HOLD key (keep the state "
+            "here), the paper none. `Control.HOLD` (KeyboardFeedback's `hold_key`, the "
+            "fair teacher's `hold`) makes TIPS realise `g_des = g(s)`.",
+        ),
+    )
+}
+
+
+def arms(options: Sequence[str], tasks: Sequence[str] | None = None) -> dict[str, list[Arm]]:
+    """The arms to run: per option name (and ``"baseline"``), its arms on its tasks.
+
+    Args:
+        options: Names from :data:`OPTIONS`.
+        tasks: Only these tasks (default: each option's own).
+
+    Raises:
+        ValueError: An unknown option or task, or an option with no task left.
+
+    """
+    unknown = [o for o in options if o not in OPTIONS]
+    if unknown or not options:
+        raise ValueError(f"unknown options {unknown or options}; choose from {list(OPTIONS)}")
+    out: dict[str, list[Arm]] = {"baseline": []}
+    for name in options:
+        chosen = [t for t in OPTIONS[name].tasks if tasks is None or t in tasks]
+        if not chosen:
+            raise ValueError(
+                f"option {name!r} is measured on {list(OPTIONS[name].tasks)}, none of the "
+                f"tasks {list(tasks or [])}"
+            )
+        out[name] = [OPTIONS[name].arm(task) for task in chosen]
+        out["baseline"] += [Arm(t, t) for t in chosen if Arm(t, t) not in out["baseline"]]
+    return out
+
+
+# ------------------------------------------------------------------------------ one run
+
+
+def job_folder(out: Path, teacher_model: str, arm: Arm, seed: int) -> Path:
+    """Where one run of ``arm`` writes."""
+    return out / teacher_model / arm.name / arm.task.replace("/", "_") / f"seed{seed}"
+
+
+def run_arm(
+    arm: Arm, seed: int, teacher_model: str, folder: str | os.PathLike[str], *, quick: bool = False
+) -> dict[str, Any]:
+    """Teach ``arm`` with ``seed`` into ``folder`` and evaluate it; its ``result.json``.
+
+    Never raises: an exception is recorded as ``status: failed`` with its traceback.
+    ``quick``: 2 episodes after 200 exploration steps (a smoke test, not a result).
+    """
+    folder = Path(folder)
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    start = time.perf_counter()
+    result: dict[str, Any] = {
+        "arm": asdict(arm), "seed": seed, "teacher_model": teacher_model, "status": "ok",
+        "auc_20": None, "final_normalised_return": None, "error": None,
+    }  # fmt: skip
+    try:
+        with (folder / "log.txt").open("w") as log, redirect_stdout(log), redirect_stderr(log):
+            result.update(_teach_and_evaluate(arm, seed, teacher_model, folder / "run", quick))
+    except Exception as exc:
+        result.update(
+            status="failed", error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc()
+        )
+    result["wall_seconds"] = time.perf_counter() - start
+    atomic.write_json(folder / "result.json", result, default=str)
+    return result
+
+
+def _teach_and_evaluate(
+    arm: Arm, seed: int, teacher_model: str, run: Path, quick: bool
+) -> dict[str, Any]:
+    overrides = dict(arm.overrides)
+    if quick:
+        overrides["n_exploration_steps"] = 200
+    kwargs: dict[str, Any] = {}
+    if arm.hold is not None:
+        kwargs["feedback"] = fair_state_teacher(
+            presets.get(arm.env_id).make_env(), arm.env_id, "non_expert", seed + 7919,
+            hold=arm.hold,
+        )  # fmt: skip
+    elif teacher_model != "oracle":
+        kwargs["teacher_model"] = teacher_model
+    episodes = 2 if quick else EPISODES
+    path = runs.teach(
+        arm.env_id, method="tips", teacher="non_expert", episodes=episodes, seed=seed, out=run,
+        eval_episodes=1 if quick else DEFAULT_EVAL_EPISODES.get(arm.task, 5), quiet=True,
+        overrides=overrides or None, **kwargs,
+    )  # fmt: skip
+    rows, _ = read_metrics(path / METRICS_FILE)
+    curve = [float(r["eval_normalised_return"]) for r in rows]
+    final = runs.evaluate(
+        path, episodes=2 if quick else FINAL_EVAL_EPISODES, seed=FINAL_EVAL_SEED
+    )
+    return {
+        "auc_20": sum(curve) / len(curve),
+        "final_normalised_return": final["normalised_return"],
+        "feedback_rate": sum(float(r["feedback_rate"]) for r in rows) / len(rows),
+    }
+
+
+def _worker(arm: dict[str, Any], seed: int, teacher_model: str, folder: str, quick: bool) -> Any:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import torch
+
+    torch.set_num_threads(1)
+    return run_arm(Arm(**arm), seed, teacher_model, folder, quick=quick)
+
+
+def _finished(folder: Path) -> dict[str, Any] | None:
+    path = folder / "result.json"
+    try:
+        result: dict[str, Any] = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return result if result.get("status") == "ok" else None
+
+
+# ------------------------------------------------------------------------------ the study
+
+
+def measure(
+    options: Sequence[str],
+    *,
+    teacher_models: Sequence[str] = ("fair",),
+    seeds: int = 10,
+    workers: int = 1,
+    out: str | os.PathLike[str] = "runs/options",
+    tasks: Sequence[str] | None = None,
+    quick: bool = False,
+    echo: Callable[[str], None] = print,
+) -> list[dict[str, Any]]:
+    """Run every arm of ``options`` (and the baselines) with seeds ``0 .. seeds - 1``.
+
+    Finished runs (``result.json`` with ``status: ok``) are reused. Returns every
+    result, failed ones included.
+
+    Raises:
+        ValueError: Unknown options, tasks or teacher models; counts below 1.
+
+    """
+    plan = check(options, teacher_models, seeds, workers, tasks)
+    todo = _todo(plan, teacher_models, seeds, Path(out).absolute())
+    results, pending = [], []
+    for job in todo:
+        done = _finished(job[3])
+        (results.append(done) if done is not None else pending.append(job))
+    echo(f"{len(todo)} runs: {len(results)} finished before, {len(pending)} to run")
+    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+        futures = [
+            pool.submit(_worker, asdict(a), s, m, str(f), quick) for a, s, m, f in pending
+        ]
+        for future in as_completed(futures):
+            result = future.result()
+            results.append(result)
+            echo(
+                f"{result['teacher_model']} {Arm(**result['arm']).name} {result['arm']['task']} "
+                f"seed {result['seed']}: {result['status']} AUC20 {result['auc_20']} "
+                f"({result['wall_seconds']:.0f} s)"
+            )
+    return results
+
+
+def check(
+    options: Sequence[str],
+    teacher_models: Sequence[str],
+    seeds: int,
+    workers: int,
+    tasks: Sequence[str] | None = None,
+) -> dict[str, list[Arm]]:
+    """Refuse bad arguments of :func:`measure` (before anything is written); the arms.
+
+    Raises:
+        ValueError: Naming the bad value and what is accepted.
+
+    """
+    for name, value in (("seeds", seeds), ("workers", workers)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+    bad = [t for t in teacher_models if t not in TEACHER_MODELS]
+    if bad or not teacher_models:
+        raise ValueError(
+            f"unknown teacher models {bad or list(teacher_models)}; choose from "
+            f"{list(TEACHER_MODELS)}"
+        )
+    return arms(options, tasks)
+
+
+def _todo(
+    plan: dict[str, list[Arm]], teacher_models: Sequence[str], seeds: int, root: Path
+) -> list[tuple[Arm, int, str, Path]]:
+    """The runs in the order they start: option by option as given, seed by seed, each
+    option's run right after the baseline's of that seed (so that, stopped early, the
+    finished runs make pairs), a baseline run once."""
+    todo: list[tuple[Arm, int, str, Path]] = []
+    queued: set[Path] = set()
+    for model in teacher_models:
+        for name, group in plan.items():
+            if name == "baseline" or model not in OPTIONS[name].teachers:
+                continue
+            for arm in group:
+                for seed in range(seeds):
+                    for each in (Arm(arm.task, arm.task), arm):
+                        folder = job_folder(root, model, each, seed)
+                        if folder not in queued:
+                            queued.add(folder)
+                            todo.append((each, seed, model, folder))
+    return todo
+
+
+def finished_results(out: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """Every finished run's ``result.json`` below ``out`` (for a report without running)."""
+    found = (_finished(path.parent) for path in sorted(Path(out).glob("**/seed*/result.json")))
+    return [r for r in found if r is not None]
+
+
+def compare(results: Sequence[dict[str, Any]], options: Sequence[str]) -> list[dict[str, Any]]:
+    """Per option, task, teacher model and measure: the paired difference option - baseline."""
+    by: dict[tuple[str, str, str], dict[int, float | None]] = {}
+    for r in results:
+        if r.get("status") != "ok":
+            continue
+        arm = Arm(**r["arm"])
+        for key in MEASURES:
+            by.setdefault((r["teacher_model"], arm.name + "|" + arm.task, key), {})[
+                int(r["seed"])
+            ] = r[key]
+    rows = []
+    for model in TEACHER_MODELS:
+        for name, group in arms(options).items():
+            if name == "baseline" or model not in OPTIONS[name].teachers:
+                continue
+            for arm in group:
+                for key, label in MEASURES.items():
+                    base = by.get((model, f"baseline|{arm.task}", key), {})
+                    on = by.get((model, f"{arm.name}|{arm.task}", key), {})
+                    diff = paired_difference(base, on)
+                    if diff is not None:
+                        rows.append(_row(name, model, arm, label, base, on, diff))
+    return rows
+
+
+def _row(
+    option: str,
+    model: str,
+    arm: Arm,
+    label: str,
+    base: dict[int, float | None],
+    on: dict[int, float | None],
+    diff: PairedDifference,
+) -> dict[str, Any]:
+    seeds = sorted(set(base) & set(on))
+    mean = lambda d: sum(float(d[s] or 0.0) for s in seeds) / len(seeds)  # noqa: E731
+    return {
+        "option": option, "teacher_model": model, "task": arm.task, "arm": arm.name,
+        "measure": label, "n": diff.n, "baseline": mean(base), "with_option": mean(on),
+        "difference": diff.mean, "low": diff.low, "high": diff.high,
+        "better": diff.better, "worse": diff.worse,
+    }  # fmt: skip
+
+
+def write_outputs(
+    results: Sequence[dict[str, Any]],
+    rows: Sequence[dict[str, Any]],
+    data: str | os.PathLike[str],
+    page: str | os.PathLike[str] | None,
+    command: str,
+) -> list[Path]:
+    """Write ``seeds.csv`` and ``differences.csv`` into ``data``, and the page; the paths."""
+    data = Path(data)
+    data.mkdir(parents=True, exist_ok=True)
+    seeds = sorted(
+        (
+            {
+                "teacher_model": r["teacher_model"], "task": r["arm"]["task"],
+                "arm": Arm(**r["arm"]).name, "seed": r["seed"], "auc_20": r["auc_20"],
+                "final_normalised_return": r["final_normalised_return"],
+                "feedback_rate": r.get("feedback_rate"),
+            }  # fmt: skip
+            for r in results
+            if r.get("status") == "ok"
+        ),
+        key=lambda r: (r["teacher_model"], r["task"], r["arm"], r["seed"]),
+    )
+    written = [_csv(data / "seeds.csv", seeds), _csv(data / "differences.csv", list(rows))]
+    if page is not None:
+        path = Path(page)
+        atomic.write_text(path, render_page(rows, command))
+        written.append(path)
+    return written
+
+
+def _csv(path: Path, rows: list[dict[str, Any]]) -> Path:
+    with atomic.atomic_file(path, "w", newline="") as handle:
+        if rows:
+            writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    return path
+
+
+def render_page(rows: Sequence[dict[str, Any]], command: str) -> str:
+    """The Markdown page of the measured options (``docs/options.md``)."""
+    lines = [
+        "# TIPS's options, measured",
+        "",
+        "<!-- Generated by `tips-gym options`; edit tips_gym/study/options.py instead. -->",
+        "",
+        "Each option below is off by default: the presets keep the paper's rule. Every",
+        "option was measured against the preset as it is (the *baseline*) with the same",
+        "seeds, so each seed's difference removes what the seed itself contributes",
+        "(`tips_gym.study.paired.paired_difference`: mean, 95 % Student-t interval, seeds",
+        "better / worse). **AUC20** is the mean policy-alone normalised return over the 20",
+        "teaching episodes, **final** the normalised return of the final policy over 10",
+        "evaluation episodes. The teachers are the simulated ones of",
+        "[Simulated teachers](teachers.md): *fair* (knows only where the state should go)",
+        "or *oracle*.",
+        "",
+        "Reproduce with:",
+        "",
+        "```bash",
+        command,
+        "```",
+        "",
+        "| option | teacher | task | measure | n | baseline | with option | difference [95 % CI]"
+        " | better / worse |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['option']} | {r['teacher_model']} | {r['task']} | {r['measure']} | {r['n']} "
+            f"| {r['baseline']:.3f} | {r['with_option']:.3f} | {r['difference']:+.3f} "
+            f"[{r['low']:+.3f}, {r['high']:+.3f}] | {r['better']} / {r['worse']} |"
+        )
+    lines += ["", "## The options", ""]
+    for option in OPTIONS.values():
+        lines.append(f"- **{option.name}**: {option.title}.")
+    lines += ["", "## Deviations from the paper and from the authors' code", ""]
+    for option in OPTIONS.values():
+        lines.append(f"- **{option.name}** (off by default). {option.deviation} "
+                     f"Measured: {_effect(rows, option.name)}")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def _effect(rows: Sequence[dict[str, Any]], option: str) -> str:
+    found = [r for r in rows if r["option"] == option]
+    if not found:
+        return "not measured."
+    parts = [
+        f"{r['measure']} {r['difference']:+.3f} [{r['low']:+.3f}, {r['high']:+.3f}] "
+        f"({r['teacher_model']}, {r['task']}, better on {r['better']} of {r['n']})"
+        for r in found
+    ]
+    return "; ".join(parts) + "."
