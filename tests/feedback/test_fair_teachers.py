@@ -123,3 +123,49 @@ def test_an_agent_obeying_a_teacher_that_points_the_wrong_way_fails():
 
 def _balance(obs):
     return int(obs[2] + 0.5 * obs[3] > 0)
+
+
+class _Approach:
+    """An intention that shrinks, then grows (the agent passes the goal and moves away)."""
+
+    def __init__(self, sizes):
+        self.sizes, self.t = list(sizes), 0
+
+    def __call__(self, obs):
+        size = self.sizes[min(self.t, len(self.sizes) - 1)]
+        self.t += 1
+        return np.array([size, -size])
+
+
+def test_hold_is_pressed_inside_the_band_when_the_wanted_change_grows():
+    from tips_gym.core.protocol import Control
+
+    sizes = [0.5, 0.01, 0.005, 0.008, 0.3]
+    teacher = FairStateTeacher(_Approach(sizes), threshold=0.001, noise="expert", hold=0.02)
+    teacher.reset(None, {})
+    answers = [(teacher(None, 0, {}).tolist(), teacher.control()) for _ in sizes]
+    assert answers == [
+        ([1, -1], Control.NONE),  # outside the band: direction keys
+        ([1, -1], Control.NONE),  # inside, coming closer: direction keys as without HOLD
+        ([1, -1], Control.NONE),
+        ([0, 0], Control.HOLD),  # inside, moving away: HOLD
+        ([1, -1], Control.NONE),  # outside again
+    ]
+
+
+def test_without_a_hold_band_the_teacher_never_holds_and_answers_as_before():
+    sizes = [0.5, 0.01, 0.005, 0.008, 0.3]
+    plain = FairStateTeacher(_Approach(sizes), threshold=0.001, noise="non_expert", seed=3)
+    banded = FairStateTeacher(
+        _Approach(sizes), threshold=0.001, noise="non_expert", seed=3, hold=1e-9
+    )
+    a = [(plain(None, 0, {}).tolist(), plain.control().value) for _ in sizes]
+    b = [banded(None, 0, {}).tolist() for _ in sizes]
+    assert all(control == "none" for _, control in a)
+    assert [h for h, _ in a] == b  # a band nothing falls in changes nothing
+
+
+@pytest.mark.parametrize("hold", [-0.1, float("inf"), "0.1"])
+def test_a_bad_hold_band_is_refused(hold):
+    with pytest.raises((TypeError, ValueError), match="hold"):
+        FairStateTeacher(lambda obs: np.zeros(2), threshold=0.0, hold=hold)

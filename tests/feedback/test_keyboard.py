@@ -223,3 +223,44 @@ def test_gamepad_teleop_is_proportional_past_the_dead_zone() -> None:
     discrete = GamepadTeleop(spaces.Discrete(2), joystick=Stick([-0.9]))
     assert discrete(None) == 0
     assert GamepadTeleop(spaces.Discrete(2), joystick=Stick([0.1]))(None) is None
+
+
+def test_the_hold_key_asks_for_hold_when_no_direction_key_gives_feedback() -> None:
+    keyboard = KeyboardFeedback(["x", "z"], hold_key="return")
+    assert keyboard(None, 0, {}).tolist() == [0, 0] and keyboard.control() is Control.NONE
+    keyboard.handle(down(pygame.K_RETURN))
+    for _ in range(2):  # held: every step
+        assert keyboard(None, 0, {}).tolist() == [0, 0]
+        assert keyboard.control() is Control.HOLD
+    keyboard.handle(down(pygame.K_RIGHT))  # a direction key wins over HOLD
+    assert keyboard(None, 0, {}).tolist() == [1, 0] and keyboard.control() is Control.NONE
+    keyboard.handle(up(pygame.K_RIGHT))
+    keyboard.handle(up(pygame.K_RETURN))
+    assert keyboard(None, 0, {}).tolist() == [0, 0]
+    assert keyboard.control() is Control.HOLD  # it was held since the last step
+    assert keyboard(None, 0, {}).tolist() == [0, 0] and keyboard.control() is Control.NONE
+
+
+def test_a_tap_of_the_hold_key_holds_one_step() -> None:
+    keyboard = KeyboardFeedback(["x"], hold_key="return")
+    keyboard.handle(down(pygame.K_RETURN))
+    keyboard.handle(up(pygame.K_RETURN))
+    keyboard(None, 0, {})
+    assert keyboard.control() is Control.HOLD
+    keyboard(None, 0, {})
+    assert keyboard.control() is Control.NONE
+
+
+def test_without_a_hold_key_the_return_key_is_not_the_sources() -> None:
+    keyboard = KeyboardFeedback(["x"])
+    assert not keyboard.handle(down(pygame.K_RETURN))
+    keyboard(None, 0, {})
+    assert keyboard.control() is Control.NONE
+
+
+@pytest.mark.parametrize(
+    ("key", "message"), [("space", "end the episode"), ("left", "already bound to x")]
+)
+def test_a_hold_key_the_window_or_a_coordinate_uses_is_refused(key: str, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        KeyboardFeedback(["x"], hold_key=key)

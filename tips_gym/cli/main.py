@@ -109,6 +109,13 @@ def _parser() -> argparse.ArgumentParser:
         help="remap keys: 'name=minus_key,plus_key;...' with pygame key names",
     )
     window.add_argument(
+        "--hold-key",
+        default=None,
+        metavar="KEY",
+        help="with --feedback keyboard (tips): a key that asks to keep the state where it is "
+        "(HOLD), e.g. return",
+    )
+    window.add_argument(
         "--window-size", default="960x560", metavar="WxH", help="window size (default 960x560)"
     )
 
@@ -404,6 +411,12 @@ def _person(args: argparse.Namespace, env_id: str, mode: str, method: str) -> tu
     For D-COACH the keys act on the action's dimensions instead of the feedback space;
     for action tele-operation the keys (or the stick) command the action itself.
     """
+    hold_key = getattr(args, "hold_key", None)
+    if hold_key is not None and (mode != "keyboard" or method != "tips"):
+        raise ValueError(
+            f"--hold-key is for --feedback keyboard with --method tips (HOLD keeps the state "
+            f"through the forward model), got --feedback {mode} --method {method}"
+        )
     if mode == "teacher":
         return None, None
     from tips_gym import presets
@@ -430,7 +443,7 @@ def _person(args: argparse.Namespace, env_id: str, mode: str, method: str) -> tu
     elif mode == "keyboard":
         from tips_gym.feedback.keyboard import KeyboardFeedback
 
-        source = KeyboardFeedback(names, args.keys)
+        source = KeyboardFeedback(names, args.keys, hold_key=args.hold_key)
     else:
         from tips_gym.feedback.gamepad import GamepadFeedback
 

@@ -51,8 +51,9 @@ def add_parser(sub: Any) -> Any:
     )
     parser.add_argument("--page", default=None, help="also write this Markdown page")
     parser.add_argument(
-        "--quick", action="store_true", help="2 episodes after 200 exploration steps: a smoke test"
-    )
+        "--quick", action="store_true",
+        help="2 episodes after 200 exploration steps: a smoke test, not a result",
+    )  # fmt: skip
     parser.add_argument(
         "--report", action="store_true",
         help="run nothing: compare the runs that finished in --out",
@@ -68,7 +69,8 @@ def main(args: Any, argv: Sequence[str] | None = None) -> int:
     if not str(args.out).strip():
         raise ValueError("--out must name a folder, got ''")
     out = Path(args.out)
-    command = shlex.join(["tips-gym", *(sys.argv[1:] if argv is None else argv)])
+    given = list(sys.argv[1:] if argv is None else argv)
+    command = shlex.join(["tips-gym", *(a for a in given if a != "--report")])  # what measured
     check(options, models, args.seeds, args.workers, tasks)
     if args.report:
         if not out.is_dir():

@@ -37,8 +37,8 @@ from tips_gym.core.selection import SELECTORS
 
 __all__ = [
     "DEVICE",
-    "IDLE",
     "FLAG",
+    "IDLE",
     "NAMES",
     "NON_NEGATIVE_INT",
     "NON_NEGATIVE_NUMBER",

@@ -116,7 +116,7 @@ class Policy(nn.Module):
         self.normaliser = Normaliser(obs_dim)
 
     def scale_output(self, factor: float) -> None:
-        """Multiply the output layer's weights and bias by ``factor`` (``0.01``: near-zero output)."""
+        """Multiply the output layer's weights and bias by ``factor`` (0.01: output near 0)."""
         last = [m for m in self.net.modules() if isinstance(m, nn.Linear)][-1]
         with torch.no_grad():
             last.weight.mul_(factor)

@@ -8,6 +8,7 @@ A teacher that fails is not fit for a study.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -24,7 +25,7 @@ TEACHERS = ("fair", "oracle")
 
 
 def _teacher(env: gym.Env[Any, Any], env_id: str, kind: str, teacher: str, noise: Any) -> Any:
-    builders = {
+    builders: dict[tuple[str, str], Callable[..., Any]] = {
         ("state", "fair"): fair_state_teacher,
         ("action", "fair"): fair_action_teacher,
         ("state", "oracle"): make_teacher,

@@ -229,7 +229,8 @@ def run_arm(
     """Teach ``arm`` with ``seed`` into ``folder`` and evaluate it; its ``result.json``.
 
     Never raises: an exception is recorded as ``status: failed`` with its traceback.
-    ``quick``: 2 episodes after 200 exploration steps (a smoke test, not a result).
+    ``quick``: 2 episodes after 200 exploration steps and 100 FDM updates (a smoke
+    test, not a result).
     """
     folder = Path(folder)
     if folder.exists():
@@ -257,7 +258,7 @@ def _teach_and_evaluate(
 ) -> dict[str, Any]:
     overrides = dict(arm.overrides)
     if quick:
-        overrides["n_exploration_steps"] = 200
+        overrides.update(n_exploration_steps=200, fdm_initial_updates=100)
     kwargs: dict[str, Any] = {}
     if arm.hold is not None:
         kwargs["feedback"] = fair_state_teacher(
@@ -274,9 +275,7 @@ def _teach_and_evaluate(
     )  # fmt: skip
     rows, _ = read_metrics(path / METRICS_FILE)
     curve = [float(r["eval_normalised_return"]) for r in rows]
-    final = runs.evaluate(
-        path, episodes=2 if quick else FINAL_EVAL_EPISODES, seed=FINAL_EVAL_SEED
-    )
+    final = runs.evaluate(path, episodes=2 if quick else FINAL_EVAL_EPISODES, seed=FINAL_EVAL_SEED)
     return {
         "auc_20": sum(curve) / len(curve),
         "final_normalised_return": final["normalised_return"],
@@ -332,9 +331,7 @@ def measure(
         (results.append(done) if done is not None else pending.append(job))
     echo(f"{len(todo)} runs: {len(results)} finished before, {len(pending)} to run")
     with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-        futures = [
-            pool.submit(_worker, asdict(a), s, m, str(f), quick) for a, s, m, f in pending
-        ]
+        futures = [pool.submit(_worker, asdict(a), s, m, str(f), quick) for a, s, m, f in pending]
         for future in as_completed(futures):
             result = future.result()
             results.append(result)
@@ -374,9 +371,11 @@ def check(
 def _todo(
     plan: dict[str, list[Arm]], teacher_models: Sequence[str], seeds: int, root: Path
 ) -> list[tuple[Arm, int, str, Path]]:
-    """The runs in the order they start: option by option as given, seed by seed, each
-    option's run right after the baseline's of that seed (so that, stopped early, the
-    finished runs make pairs), a baseline run once."""
+    """The runs in the order they start: option by option as given, seed by seed.
+
+    Each option's run comes right after the baseline's of that seed (so that, stopped
+    early, the finished runs make pairs); a baseline run is queued once.
+    """
     todo: list[tuple[Arm, int, str, Path]] = []
     queued: set[Path] = set()
     for model in teacher_models:
@@ -455,16 +454,7 @@ def write_outputs(
     data = Path(data)
     data.mkdir(parents=True, exist_ok=True)
     seeds = sorted(
-        (
-            {
-                "teacher_model": r["teacher_model"], "task": r["arm"]["task"],
-                "arm": Arm(**r["arm"]).name, "seed": r["seed"], "auc_20": r["auc_20"],
-                "final_normalised_return": r["final_normalised_return"],
-                "feedback_rate": r.get("feedback_rate"),
-            }  # fmt: skip
-            for r in results
-            if r.get("status") == "ok"
-        ),
+        (_seed_row(r) for r in results if r.get("status") == "ok"),
         key=lambda r: (r["teacher_model"], r["task"], r["arm"], r["seed"]),
     )
     written = [_csv(data / "seeds.csv", seeds), _csv(data / "differences.csv", list(rows))]
@@ -473,6 +463,15 @@ def write_outputs(
         atomic.write_text(path, render_page(rows, command))
         written.append(path)
     return written
+
+
+def _seed_row(r: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "teacher_model": r["teacher_model"], "task": r["arm"]["task"],
+        "arm": Arm(**r["arm"]).name, "seed": r["seed"], "auc_20": r["auc_20"],
+        "final_normalised_return": r["final_normalised_return"],
+        "feedback_rate": r.get("feedback_rate"),
+    }  # fmt: skip
 
 
 def _csv(path: Path, rows: list[dict[str, Any]]) -> Path:
@@ -503,6 +502,7 @@ def render_page(rows: Sequence[dict[str, Any]], command: str) -> str:
         "",
         "Reproduce with:",
         "",
+        "<!-- docs-test: parse-only the command that measured this page's options -->",
         "```bash",
         command,
         "```",

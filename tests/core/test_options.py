@@ -1,0 +1,154 @@
+"""TIPS's options that the defaults leave off: each changes what it should, and only that."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from testing_env import ScriptedFeedback, linear_env
+
+from tips_gym import FeedbackSpace, TIPSWrapper
+from tips_gym.core.config import TIPSConfig
+from tips_gym.core.models import ForwardDynamicsModel
+from tips_gym.feedback import Control
+from tips_gym.methods.dcoach import DCOACHWrapper
+
+B = np.array([[1.0, 0.5], [0.0, 1.0]])
+
+
+def perfect_fdm() -> ForwardDynamicsModel:
+    fdm = ForwardDynamicsModel(2, 2, hidden=())
+    with torch.no_grad():
+        fdm.net[0].weight.copy_(torch.as_tensor(np.concatenate([np.zeros((2, 2)), B], axis=1)))
+        fdm.net[0].bias.zero_()
+    return fdm
+
+
+class Holding(ScriptedFeedback):
+    """Scripted feedback that also asks for HOLD on the steps listed."""
+
+    def __init__(self, script, hold_steps) -> None:
+        super().__init__(script)
+        self.hold_steps = set(hold_steps)
+
+    def control(self) -> Control:
+        return Control.HOLD if self.calls - 1 in self.hold_steps else Control.NONE
+
+
+def wrapper(source, **options) -> TIPSWrapper:
+    space = FeedbackSpace.from_indices([0, 1], names=["x", "v"])
+    settings = {"progress": False, "seed": 0, "batch_size": 4, **options}
+    return TIPSWrapper(linear_env(B), source, space, 0.1, 200, fdm=perfect_fdm(), **settings)
+
+
+def steps(env: TIPSWrapper, n: int) -> list[dict]:
+    obs, _ = env.reset(seed=0)
+    out = []
+    for _ in range(n):
+        obs, *_, info = env.step(env.predict(obs)[0])
+        out.append(info["tips"])
+    return out
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("zero_targets", "v"),
+        ("zero_targets", ["v", "v"]),
+        ("zero_targets", [""]),
+        ("policy_init_scale", 0.0),
+        ("policy_init_scale", float("nan")),
+        ("full_batches", 1),
+    ],
+)
+def test_bad_option_values_are_refused_by_name(name, value) -> None:
+    with pytest.raises(ValueError, match=name):
+        TIPSConfig([0.1], None, **{name: value})
+
+
+def test_the_defaults_keep_the_paper_rule() -> None:
+    config = TIPSConfig([0.1], None)
+    assert (config.zero_targets, config.policy_init_scale, config.full_batches) == ([], 1.0, False)
+
+
+def test_zero_targets_must_name_feedback_coordinates() -> None:
+    with pytest.raises(ValueError, match=r"zero_targets names \['w'\].*\['x', 'v'\]"):
+        wrapper(ScriptedFeedback([[0, 0]]), zero_targets=["w"])
+
+
+def test_a_zero_target_without_feedback_is_zero_and_with_feedback_moves_from_g() -> None:
+    script = [[1, 0], [0, 1], [1, 1], [-1, 0]]
+    for names in ([], ["v"]):
+        env = wrapper(ScriptedFeedback(script), zero_targets=names)
+        obs, _ = env.reset(seed=0)
+        for h in script:
+            before = obs.astype(np.float64)
+            obs, *_, info = env.step(env.predict(obs)[0])
+            expected = before + 0.1 * np.asarray(h)
+            if names and h[1] == 0:
+                expected[1] = 0.0  # the authors' rule: no feedback on v, v should be 0
+            np.testing.assert_allclose(info["tips"]["desired"], expected, atol=1e-6)
+
+
+def test_policy_init_scale_scales_the_output_layer_only() -> None:
+    plain = wrapper(ScriptedFeedback([[0, 0]])).policy
+    small = wrapper(ScriptedFeedback([[0, 0]]), policy_init_scale=0.01).policy
+    layers = [(a, b) for a, b in zip(plain.net, small.net, strict=True) if hasattr(a, "weight")]
+    for a, b in layers[:-1]:
+        torch.testing.assert_close(a.weight, b.weight, rtol=0, atol=0)
+    torch.testing.assert_close(layers[-1][1].weight, 0.01 * layers[-1][0].weight)
+    torch.testing.assert_close(layers[-1][1].bias, 0.01 * layers[-1][0].bias)
+    out = small(torch.randn(16, 2)).abs().max()
+    assert out < 0.05 < plain(torch.randn(16, 2)).abs().max()
+
+
+def test_full_batches_trains_on_the_demonstration_alone_until_d_holds_a_batch() -> None:
+    def updates(**options) -> list[int]:
+        env = wrapper(ScriptedFeedback([[1, 0]]), t_update=3, **options)
+        obs, _ = env.reset(seed=0)
+        counts = []
+        for _ in range(6):
+            obs, *_ = env.step(env.predict(obs)[0])
+            counts.append(env._stats.policy_updates)
+        return counts
+
+    # default: 2 per demonstration, +1 at every 3rd step
+    assert updates() == [2, 4, 7, 9, 11, 14]
+    # batch_size 4: a demonstration alone until D holds 4, no T_update batch before
+    assert updates(full_batches=True) == [1, 2, 3, 5, 7, 10]
+
+
+def test_hold_realises_the_current_coordinates_and_is_learnt() -> None:
+    env = wrapper(Holding([[0, 0], [0, 0], [1, 0]], hold_steps=[1]))
+    obs, _ = env.reset(seed=0)
+    infos = []
+    for _ in range(3):
+        before = obs.copy()
+        obs, *_, info = env.step(np.array([0.5, 0.5], dtype=np.float32))
+        infos.append((before, info["tips"]))
+    assert [t["substituted"] for _, t in infos] == [False, True, True]
+    before, hold = infos[1]
+    assert hold["control"] == "hold"
+    np.testing.assert_allclose(hold["desired"], before, atol=1e-6)  # g(s): stay here
+    assert np.linalg.norm(hold["action"]) < 0.2  # s' = s + B a: the candidate nearest a = 0
+    assert len(env.demonstrations) == 2
+
+
+def test_hold_without_a_forward_model_is_no_feedback() -> None:
+    source = Holding([[0, 0]], hold_steps=[0, 1])
+    env = DCOACHWrapper(linear_env(B), source, n_normalisation_steps=5, seed=0)
+    obs, _ = env.reset(seed=0)
+    obs, *_, info = env.step(np.zeros(2, dtype=np.float32))
+    assert info["tips"]["control"] == "hold" and not info["tips"]["substituted"]
+
+
+def test_options_off_give_the_same_run_as_not_naming_them() -> None:
+    script = [[1, 0], [0, -1], [0, 0], [1, 1]]
+    a = wrapper(ScriptedFeedback(script))
+    b = wrapper(
+        ScriptedFeedback(script), zero_targets=[], policy_init_scale=1.0, full_batches=False
+    )
+    for x, y in zip(steps(a, 8), steps(b, 8), strict=True):
+        np.testing.assert_array_equal(x["action"], y["action"])
+    for p, q in zip(a.policy.parameters(), b.policy.parameters(), strict=True):
+        torch.testing.assert_close(p, q, rtol=0, atol=0)

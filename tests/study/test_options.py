@@ -1,0 +1,128 @@
+"""tips-gym options: the arms, their pairing, the comparison, the page and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tips_gym import presets
+from tips_gym.cli.main import main
+from tips_gym.study.options import (
+    OPTIONS,
+    Arm,
+    arms,
+    check,
+    compare,
+    job_folder,
+    render_page,
+)
+from tips_gym.study.options import _todo as todo
+from tips_gym.tasks.fair import fair_state_teacher
+
+REACHER, CARTPOLE = "TIPS/ReacherFixedTarget-v0", "CartPole-v1"
+
+
+def test_every_option_changes_something_and_the_baseline_is_shared() -> None:
+    plan = arms(list(OPTIONS))
+    assert plan["baseline"] == [Arm(t, t) for t in (REACHER, "LunarLanderContinuous-v3", CARTPOLE)]
+    for name, group in plan.items():
+        if name != "baseline":
+            assert all(arm.name != "baseline" and arm != Arm(arm.task, arm.task) for arm in group)
+    assert plan["velocity"] == [Arm(REACHER, "TIPS/ReacherFixedTargetVelocity-v0")]
+    assert plan["hold"][0].hold is not None and OPTIONS["hold"].teachers == ("fair",)
+
+
+def test_runs_start_in_pairs_and_a_shared_baseline_runs_once(tmp_path) -> None:
+    runs = todo(arms(["zero-init", "full-batches"], [REACHER]), ["fair"], 2, tmp_path)
+    names = [(arm.name, seed) for arm, seed, _, _ in runs]
+    assert names == [
+        ("baseline", 0), ("policy_init_scale=0.01", 0), ("baseline", 1),
+        ("policy_init_scale=0.01", 1), ("full_batches=True", 0), ("full_batches=True", 1),
+    ]  # fmt: skip
+    assert len({folder for *_, folder in runs}) == len(runs)
+
+
+def test_hold_is_measured_with_the_fair_teacher_only(tmp_path) -> None:
+    runs = todo(arms(["hold"]), ["oracle"], 3, tmp_path)
+    assert runs == []
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"options": ["faster"]}, r"unknown options \['faster'\]; choose from"),
+        ({"options": []}, "unknown options"),
+        ({"seeds": 0}, "seeds must be an int >= 1, got 0"),
+        ({"workers": True}, "workers must be an int >= 1"),
+        ({"teacher_models": ["human"]}, r"unknown teacher models \['human'\]"),
+        ({"tasks": ["Pendulum-v1"]}, "none of the tasks"),
+    ],
+)
+def test_bad_arguments_are_refused_naming_them(kwargs, message) -> None:
+    args = {"options": ["velocity"], "teacher_models": ["fair"], "seeds": 2, "workers": 1}
+    with pytest.raises(ValueError, match=message):
+        check(**{**args, **kwargs})
+
+
+def _result(arm: Arm, seed: int, auc: float, final: float, model: str = "fair") -> dict:
+    return {
+        "arm": {"task": arm.task, "env_id": arm.env_id, "overrides": arm.overrides,
+                "hold": arm.hold},
+        "seed": seed, "teacher_model": model, "status": "ok", "auc_20": auc,
+        "final_normalised_return": final,
+    }  # fmt: skip
+
+
+def test_the_comparison_is_the_paired_difference_over_seeds() -> None:
+    base, velocity = Arm(REACHER, REACHER), arms(["velocity"])["velocity"][0]
+    results = [_result(base, s, 0.5 + 0.1 * s, 0.6) for s in range(4)]
+    results += [_result(velocity, s, 0.6 + 0.11 * s, 0.6 - 0.1 * (s % 2)) for s in range(4)]
+    results.append({**_result(velocity, 4, 0.9, 0.9), "status": "failed"})  # not paired
+    rows = compare(results, ["velocity"])
+    auc, final = rows
+    assert (auc["measure"], auc["n"], auc["better"], auc["worse"]) == ("AUC20", 4, 4, 0)
+    assert auc["difference"] == pytest.approx(np.mean([0.1 + 0.01 * s for s in range(4)]))
+    assert auc["low"] < auc["difference"] < auc["high"]
+    assert (final["better"], final["worse"]) == (0, 2)
+    page = render_page(rows, "tips-gym options --options velocity")
+    assert "| velocity | fair | TIPS/ReacherFixedTarget-v0 | AUC20 | 4 |" in page
+    assert "Deviations from the paper and from the authors' code" in page
+    assert "tips-gym options --options velocity" in page
+
+
+def test_folders_differ_by_teacher_arm_task_and_seed(tmp_path) -> None:
+    arm = Arm(REACHER, REACHER, {"full_batches": True})
+    folders = {
+        job_folder(tmp_path, m, a, s)
+        for m in ("fair", "oracle") for a in (arm, Arm(REACHER, REACHER)) for s in (0, 1)
+    }  # fmt: skip
+    assert len(folders) == 8
+
+
+def test_the_hold_arms_teacher_without_hold_is_the_studys_fair_teacher() -> None:
+    """So the HOLD arm (its teacher built by the options study) pairs with the baseline."""
+    env = presets.get(REACHER).make_env()
+    ours = fair_state_teacher(env, REACHER, "non_expert", 7919)
+    study = presets.make_teacher(env, REACHER, "non_expert", seed=7919, model="fair")
+    obs, _ = env.reset(seed=0)
+    for _ in range(30):
+        assert np.array_equal(ours(obs, None, {}), study(obs, None, {}))
+        obs, *_ = env.step(env.action_space.sample())
+    env.close()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--options", "nope"], "unknown options ['nope']"),
+        (["--seeds", "0"], "seeds must be an int >= 1"),
+        (["--teacher-model", "human"], "unknown teacher models ['human']"),
+        (["--report"], "is not a folder"),
+    ],
+)
+def test_the_command_refuses_bad_input_in_one_line(tmp_path, capsys, argv, message) -> None:
+    out = tmp_path / "missing"
+    assert main(["options", "--out", str(out), *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("tips-gym: error:") and message in err and "\n" not in err
+    assert not out.exists()
