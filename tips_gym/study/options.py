@@ -530,7 +530,7 @@ def render_page(rows: Sequence[dict[str, Any]], command: str) -> str:
 def _effect(rows: Sequence[dict[str, Any]], option: str) -> str:
     found = [r for r in rows if r["option"] == option]
     if not found:
-        return "not measured."
+        return f"not yet (`tips-gym options --options {option}` measures it)."
     parts = [
         f"{r['measure']} {r['difference']:+.3f} [{r['low']:+.3f}, {r['high']:+.3f}] "
         f"({r['teacher_model']}, {r['task']}, better on {r['better']} of {r['n']})"
