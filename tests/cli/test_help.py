@@ -15,7 +15,9 @@ from tips_gym import cli
 from tips_gym.runs.window import WindowStats, summary_line
 
 ROOT = Path(__file__).resolve().parents[2]
-SUBCOMMANDS = ("teach", "replay", "evaluate", "export", "imitate", "bench", "reproduce")
+SUBCOMMANDS = (
+    "teach", "replay", "evaluate", "export", "imitate", "bench", "reproduce", "options",
+)  # fmt: skip
 
 
 def test_version_prints_the_package_version(capsys: pytest.CaptureFixture[str]) -> None:

@@ -23,6 +23,12 @@ from tips_gym.methods.registry import METHODS, Method
 
 ENV_ID = "CartPole-v1"
 FIXTURES = Path(__file__).resolve().parent.parent / "fixtures" / "runs-0.1.0"
+#: Settings added after 0.1.0, at their defaults (off: the runs of 0.1.0 are unchanged).
+AFTER_RELEASE: dict[str, Any] = {
+    "zero_targets": [],
+    "policy_init_scale": 1.0,
+    "full_batches": False,
+}
 
 #: Small settings per method; the same as the previous release's fixture runs used.
 SMALL: dict[str, dict[str, Any]] = {
@@ -289,7 +295,10 @@ def test_a_resumed_run_is_the_uninterrupted_run_of_the_previous_release(
         ENV_ID, method=name, episodes=2, seed=0, out=tmp_path / "run", quiet=True,
         overrides=config["overrides"],
     )  # fmt: skip
-    assert runs.read_config(run)["wrapper"] == config["wrapper"]
+    wrapper = runs.read_config(run)["wrapper"]
+    assert {key: wrapper[key] for key in config["wrapper"]} == config["wrapper"]
+    added = {key: value for key, value in wrapper.items() if key not in config["wrapper"]}
+    assert added == {key: AFTER_RELEASE[key] for key in added}  # new settings at their defaults
     runs.resume(run, episodes=3, quiet=True)
     assert metrics(run) == metrics(fixture)
     assert (run / runs.LOG).read_text() == (fixture / runs.LOG).read_text()

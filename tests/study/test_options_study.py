@@ -126,3 +126,19 @@ def test_the_command_refuses_bad_input_in_one_line(tmp_path, capsys, argv, messa
     err = capsys.readouterr().err.strip()
     assert err.startswith("tips-gym: error:") and message in err and "\n" not in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["teach", "CartPole-v1", "--hold-key", "return"],  # a simulated teacher
+        ["teach", "CartPole-v1", "--method", "dcoach", "--feedback", "keyboard",
+         "--hold-key", "return"],
+    ],  # fmt: skip
+)
+def test_a_hold_key_without_keyboard_feedback_for_tips_is_refused(tmp_path, capsys, argv):
+    out = tmp_path / "run"
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--hold-key is for --feedback keyboard with --method tips" in err
+    assert not out.exists()
