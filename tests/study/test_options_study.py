@@ -132,9 +132,8 @@ def test_the_command_refuses_bad_input_in_one_line(tmp_path, capsys, argv, messa
     "argv",
     [
         ["teach", "CartPole-v1", "--hold-key", "return"],  # a simulated teacher
-        ["teach", "CartPole-v1", "--method", "dcoach", "--feedback", "keyboard",
-         "--hold-key", "return"],
-    ],  # fmt: skip
+        ["teach", "CartPole-v1", "--method", "dcoach", "--feedback", "keyboard", "--hold-key", "x"],
+    ],
 )
 def test_a_hold_key_without_keyboard_feedback_for_tips_is_refused(tmp_path, capsys, argv):
     out = tmp_path / "run"
