@@ -8,15 +8,15 @@ A teacher that fails is not fit for a study.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
+from gymnasium import spaces
 
 from tips_gym.feedback.competence import obey
 from tips_gym.feedback.teachers import NoiseModel
 from tips_gym.presets import get, make_action_teacher, make_teacher
-from tips_gym.tasks.fair import GOALS, fair_action_teacher, fair_state_teacher
+from tips_gym.tasks.fair import GOALS
 
 __all__ = ["KINDS", "TEACHERS", "competent"]
 
@@ -25,13 +25,8 @@ TEACHERS = ("fair", "oracle")
 
 
 def _teacher(env: gym.Env[Any, Any], env_id: str, kind: str, teacher: str, noise: Any) -> Any:
-    builders: dict[tuple[str, str], Callable[..., Any]] = {
-        ("state", "fair"): fair_state_teacher,
-        ("action", "fair"): fair_action_teacher,
-        ("state", "oracle"): make_teacher,
-        ("action", "oracle"): make_action_teacher,
-    }
-    return builders[kind, teacher](env, env_id, noise, seed=0)
+    make = make_teacher if kind == "state" else make_action_teacher
+    return make(env, env_id, noise, seed=0, model=teacher)
 
 
 def competent(
@@ -47,8 +42,10 @@ def competent(
 
     Args:
         env_id: A task of :data:`~tips_gym.tasks.fair.GOALS`.
-        kind: ``"state"`` (realised through the simulator's look-ahead, with the preset's
-            ``e`` and candidate bounds) or ``"action"`` (``a + e·h`` with D-COACH's ``e``).
+        kind: ``"state"`` (realised through the preset's look-ahead, with the preset's
+            ``e`` and candidate bounds; without feedback the agent idles, or holds its
+            last action where the actions are Discrete) or ``"action"`` (``a + e·h`` with
+            D-COACH's ``e``; without feedback the agent holds its last action).
         teacher: ``"fair"`` (:mod:`tips_gym.tasks.fair`) or ``"oracle"`` (the presets'
             :func:`~tips_gym.presets.make_teacher` and
             :func:`~tips_gym.presets.make_action_teacher`).
@@ -73,7 +70,9 @@ def competent(
                 kind="state",
                 error_constant=preset.wrapper["error_constant"],
                 space=preset.space(),
+                lookahead=None if preset.lookahead is None else preset.lookahead(env),
                 candidate_bounds=preset.wrapper.get("candidate_bounds"),
+                silent="idle" if isinstance(env.action_space, spaces.Box) else "hold",
                 episodes=episodes,
                 seed=seed,
             )

@@ -16,7 +16,7 @@ person has of what the keys do:
   arrival time, ``(target - fingertip) / arrival - v``; in action space, a torque
   proportional to the joint-velocity change the Jacobian says realises it.
 - LunarLanderContinuous-v3: the heuristic lander's own corrections of the vertical and
-  angular velocity (Box2D cannot be copied for a look-ahead); in action space, "main
+  angular velocity (its corrections, not a look-ahead); in action space, "main
   engine to rise, side engines to turn", with three quarters of the heuristic's gains.
 """
 
