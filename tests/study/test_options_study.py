@@ -141,3 +141,39 @@ def test_a_hold_key_without_keyboard_feedback_for_tips_is_refused(tmp_path, caps
     err = capsys.readouterr().err.strip()
     assert "--hold-key is for --feedback keyboard with --method tips" in err
     assert not out.exists()
+
+
+class _HoldEveryThird:
+    """Pushes on even steps and asks for HOLD on every third: a source with HOLD."""
+
+    def __init__(self) -> None:
+        self.t = 0
+
+    def reset(self, obs, info) -> None:
+        pass
+
+    def __call__(self, obs, action, info):
+        self.t += 1
+        return np.array([1 if self.t % 2 == 0 else 0], dtype=np.int8)
+
+    def control(self):
+        from tips_gym.core.protocol import Control
+
+        return Control.HOLD if self.t % 3 == 0 else Control.NONE
+
+    def close(self) -> None:
+        pass
+
+
+@pytest.mark.filterwarnings("ignore:the feedback on")  # 60 random steps: a rough model
+def test_a_run_with_hold_replays_exactly_from_its_feedback_log(tmp_path) -> None:
+    from tips_gym import runs
+
+    small = {"n_exploration_steps": 60, "fdm_initial_updates": 20, "fdm_updates_per_episode": 5}
+    run = runs.teach(
+        CARTPOLE, episodes=2, seed=0, out=tmp_path / "run", quiet=True,
+        feedback=_HoldEveryThird(), overrides=small,
+    )  # fmt: skip
+    assert '"control": "hold"' in (run / runs.LOG).read_text()
+    _, differences = runs.replay(run, out=tmp_path / "replay", quiet=True)
+    assert differences == []

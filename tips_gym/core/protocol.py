@@ -19,7 +19,8 @@ class Control(enum.Enum):
 
     NONE = "none"
     #: Keep the state where it is: TIPS realises ``g_des = g(s)`` on a step without
-    #: other feedback (methods without a forward model take it as no feedback).
+    #: other feedback; the other methods take it as no feedback. Feedback logs record
+    #: it, so a replay repeats it.
     HOLD = "hold"
     END_EPISODE = "end_episode"
     PAUSE = "pause"
