@@ -8,6 +8,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from tips_gym.cli.robots import add_arguments as add_robot_arguments
+from tips_gym.cli.robots import check_paper_arguments
+from tips_gym.cli.robots import main as robots_main
 from tips_gym.core.folder_lock import folder_lock
 from tips_gym.study import report
 from tips_gym.study.reproduce import (
@@ -68,11 +71,15 @@ def add_parser(sub: Any) -> Any:
         help="also write the Markdown results page PATH (figures to images/results/ beside it)",
     )  # fmt: skip
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_robot_arguments(parser)
     return parser
 
 
 def main(args: Any, argv: Sequence[str] | None = None) -> int:
     """``tips-gym reproduce``: 0 when every job finished, 1 when one failed, 2 bad input."""
+    if args.suite == "robots":
+        return robots_main(args, argv)
+    check_paper_arguments(args)
     if args.report is not None:
         given = [
             "--" + name

@@ -489,6 +489,7 @@ def reproduce(
     address: str | None = None,
     command: str | None = None,
     check: bool = True,
+    worker: Callable[[dict[str, Any], str], dict[str, Any]] | None = None,
 ) -> list[dict[str, Any]]:
     """Run ``jobs`` into the study folder ``out``; returns every job's result, in order.
 
@@ -507,6 +508,9 @@ def reproduce(
         command: The command line to record in ``study.json`` (default: ``sys.argv``).
         check: Raise :class:`JobsFailed` at the end when a job failed (False: return
             the results, failed ones included).
+        worker: Runs one job in a worker: a module-level ``(job_dict, folder) -> result``
+            (default: :func:`run_job` on a :class:`Job`); another suite's jobs need only
+            ``name``, ``env_id``, ``method`` and ``to_dict`` (:mod:`tips_gym.study.robots`).
 
     Raises:
         JobsFailed: With ``check``, after every job ran, when one of them failed.
@@ -563,7 +567,7 @@ def reproduce(
     try:
         if pending:
             runner = _run_ray if backend == "ray" else _run_processes
-            runner(pending, out, workers, finished, address)
+            runner(pending, out, workers, finished, address, worker or _worker)
     except KeyboardInterrupt:
         bar.close()
         print(
@@ -685,6 +689,7 @@ def _run_processes(
     workers: int,
     finished: Callable[[dict[str, Any]], None],
     address: str | None,
+    worker: Callable[[dict[str, Any], str], dict[str, Any]] = _worker,
 ) -> None:
     """A spawn-context process pool; a pool whose worker died is replaced."""
     import multiprocessing
@@ -702,7 +707,7 @@ def _run_processes(
                 while queue and len(running) < workers and not broken:
                     job = queue.pop(0)
                     folder = str(job_folder(out, job))
-                    running[pool.submit(_worker, job.to_dict(), folder)] = job
+                    running[pool.submit(worker, job.to_dict(), folder)] = job
                 if not running:
                     break
                 done, _ = wait(running, return_when=FIRST_COMPLETED)
@@ -773,6 +778,7 @@ def _run_ray(
     workers: int,
     finished: Callable[[dict[str, Any]], None],
     address: str | None,
+    worker: Callable[[dict[str, Any], str], dict[str, Any]] = _worker,
 ) -> None:
     """One Ray task per job, at most ``workers`` at once; Ray is shut down at the end."""
     ray = _import_ray()
@@ -786,7 +792,7 @@ def _run_ray(
     else:
         ray.init(address=address, include_dashboard=False, log_to_driver=False)
     try:
-        task = ray.remote(num_cpus=1, max_retries=0)(_worker)
+        task = ray.remote(num_cpus=1, max_retries=0)(worker)
         queue = list(jobs)
         running: dict[Any, Job] = {}
         while queue or running:
