@@ -80,6 +80,7 @@ nav:
       - BC and GAIL: baselines.md
       - Running the study: study.md
       - Results: results.md
+      - Robot validations: robots.md
   - Command line: cli.md
   - Package layout: architecture.md
   - Migrating from 0.1: migration.md

@@ -53,6 +53,9 @@ __all__ = [
     "LASER",
     "RobotJob",
     "build",
+    "commit",
+    "fishing_verdict",
+    "interval",
     "is_full",
     "load_plan",
     "plan",
@@ -418,7 +421,7 @@ def run(
     address: str | None = None,
     command: str | None = None,
 ) -> list[dict[str, Any]]:
-    """Run the robot jobs into the study folder ``out`` (resumable, as :func:`rp.reproduce`).
+    """Run the robot jobs into the study folder ``out`` (resumable, as the paper's study).
 
     Returns every job's result, failed ones included.
     """
@@ -489,9 +492,10 @@ def build(out: str | os.PathLike[str]) -> dict[str, Any]:
                     character_height_cm=_scale(point.get("character_height_mean"), 100),
                     hausdorff_ratio=ratio,
                     meets_10_percent=None if ratio is None else bool(ratio <= RATIO_TARGET),
+                    final=point["after"] in (None, job.episodes),
                 )
                 laser.append(row)
-    built = {
+    built: dict[str, Any] = {
         "jobs": jobs,
         "results": results,
         "fishing": fishing,
@@ -552,8 +556,8 @@ def _fishing_summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 def _laser_summary(rows: list[dict[str, Any]], jobs: Sequence[RobotJob]) -> list[dict[str, Any]]:
     by_character: dict[str, list[float]] = defaultdict(list)
     after: dict[str, int] = {}
-    for row in rows:
-        if row["status"] == "ok" and row["hausdorff_ratio"] is not None:
+    for row in rows:  # the policy after the last teaching episode
+        if row["status"] == "ok" and row["final"] and row["hausdorff_ratio"] is not None:
             by_character[row["character"]].append(float(row["hausdorff_ratio"]))
             after[row["character"]] = row["after"]
     summary = []
@@ -724,7 +728,8 @@ def _page_head(built: dict[str, Any], study: dict[str, Any], command: str) -> li
         f"- seeds: {', '.join(map(str, sorted({j.seed for j in jobs})))}",
         f"- evaluation: the policy alone on reset seeds {EVAL_SEED} …, no feedback, no learning",
         f"- jobs: {len(jobs)} ({', '.join(f'{n} {s}' for s, n in sorted(counts.items()))})",
-        f"- commit: {', '.join(f'`{c}`' for c in commits) or '—'}",
+        f"- commit of the jobs: {', '.join(f'`{c}`' for c in commits) or '—'}; of the "
+        f"tables and this page: `{commit()}`",
         f"- wall time: {wall / 60:.1f} min over {len(sessions)} session(s); the jobs' own "
         f"times add up to {own / 60:.1f} min",
         f"- machine: {machine.get('cpu', '?')}, {machine.get('cores', '?')} cores, "
