@@ -567,7 +567,8 @@ def reproduce(
     try:
         if pending:
             runner = _run_ray if backend == "ray" else _run_processes
-            runner(pending, out, workers, finished, address, worker or _worker)
+            other = {} if worker is None else {"worker": worker}  # another suite's jobs
+            runner(pending, out, workers, finished, address, **other)
     except KeyboardInterrupt:
         bar.close()
         print(

@@ -623,7 +623,8 @@ def _plot_laser(summary: list[dict[str, Any]], rows: list[dict[str, Any]], path:
             err = None if math.isnan(low) else [[100 * (mean - low)], [100 * (high - mean)]]
             color = "tab:green" if row["meets_10_percent"] else "tab:red"
             axes.bar(x, 100 * mean, yerr=err, color=color, alpha=0.6, capsize=4)
-        seeds = [r for r in rows if r["character"] == row["character"] and r["hausdorff_ratio"]]
+        seeds = [r for r in rows if r["character"] == row["character"] and r["final"]]
+        seeds = [r for r in seeds if r["hausdorff_ratio"] is not None]
         axes.plot([x] * len(seeds), [100 * r["hausdorff_ratio"] for r in seeds], "k.", markersize=5)
     axes.axhline(100 * RATIO_TARGET, color="grey", linestyle="--", label="10 % target")
     axes.set_xticks(range(len(summary)), [r["character"] for r in summary])
