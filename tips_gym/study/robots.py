@@ -665,7 +665,9 @@ def write_page(
     rel = lambda p: os.path.relpath(p, page.parent).replace(os.sep, "/")  # noqa: E731
     lines = _page_head(built, study, command)
     lines += _fishing_section(built, rel(images / FIGURES[0]))
-    lines += _laser_section(built, rel(images / FIGURES[1]))
+    task_page = page.parent / "tasks" / "laser-drawing.md"
+    why = rel(task_page) + "#why-characters-miss-10" if task_page.is_file() else None
+    lines += _laser_section(built, rel(images / FIGURES[1]), why)
     lines += ["## Data", "", *(f"- [`{n}`]({rel(data / n)})" for n in DATA), ""]
     atomic.write_text(page, "\n".join(lines))
     return page
@@ -784,7 +786,7 @@ def _fishing_section(built: dict[str, Any], figure: str) -> list[str]:
     return lines
 
 
-def _laser_section(built: dict[str, Any], figure: str) -> list[str]:
+def _laser_section(built: dict[str, Any], figure: str, why: str | None = None) -> list[str]:
     summary = built["laser_summary"]
     if not summary:
         return []
@@ -816,6 +818,7 @@ def _laser_section(built: dict[str, Any], figure: str) -> list[str]:
         f"- not within 10 %: {', '.join(fail) or 'none'}",
         *([f"- no finished job: {', '.join(missing)}"] if missing else []),
         f"- characters offered by the task: {offered}",
+        *([f"- why characters miss 10 %: [the laser drawing page]({why})"] if why else []),
         "",
         f"![Laser drawing: Hausdorff distance over height per character]({figure})",
         "",
