@@ -81,6 +81,7 @@ nav:
       - Running the study: study.md
       - Results: results.md
       - TIPS's options: options.md
+      - Robot validations: robots.md
   - Command line: cli.md
   - Package layout: architecture.md
   - Migrating from 0.1: migration.md

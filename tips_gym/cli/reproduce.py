@@ -8,6 +8,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from tips_gym.cli.robots import add_arguments as add_robot_arguments
+from tips_gym.cli.robots import check_paper_arguments
+from tips_gym.cli.robots import main as robots_main
 from tips_gym.core.folder_lock import folder_lock
 from tips_gym.study import page as results_page
 from tips_gym.study import report, staleness
@@ -84,6 +87,7 @@ def add_parser(sub: Any) -> Any:
         help=f"with --verify: the jobs to rerun (default: {' '.join(staleness.CHECKED)})",
     )  # fmt: skip
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_robot_arguments(parser)
     return parser
 
 
@@ -94,7 +98,10 @@ def _verify(args: Any) -> int:
         for name in ("envs", "methods", "teacher", "teacher_models", "seeds", "workers", "out",
                      "backend", "address", "report", "page")
         if getattr(args, name) is not None
-    ] + (["--quick"] if args.quick else [])  # fmt: skip
+    ]  # fmt: skip
+    given += ["--quick"] if args.quick else []
+    given += ["--suite"] if args.suite != "paper" else []
+    given += ["--characters"] if getattr(args, "characters", None) is not None else []
     if given:
         raise ValueError(f"--verify DATA reruns the page's own jobs; drop {', '.join(given)}")
     result = staleness.check(args.verify, jobs=args.jobs or staleness.CHECKED)
@@ -108,6 +115,9 @@ def main(args: Any, argv: Sequence[str] | None = None) -> int:
         return _verify(args)
     if args.jobs is not None:
         raise ValueError("--jobs names the jobs --verify reruns; add --verify DATA")
+    if args.suite == "robots":
+        return robots_main(args, argv)
+    check_paper_arguments(args)
     if args.report is not None:
         given = [
             "--" + name.replace("_", "-")
