@@ -518,6 +518,11 @@ def format_status(summary: list[dict[str, Any]]) -> str:
     """One line per job that is not ``ok``."""
     return "\n".join(
         f"{row['status']}: {row['method']} on {row['env_id']} seed {row['seed']}"
+        + (
+            ""
+            if (row.get("teacher_model") or "oracle") == "oracle"
+            else f", {row['teacher_model']} teacher"
+        )
         + (f": {row['error']}" if row["error"] else "")
         for row in summary
         if row["status"] != "ok"

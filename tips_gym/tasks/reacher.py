@@ -169,7 +169,7 @@ REACHER_VELOCITY = Preset(
         "feedback coordinates are the fingertip's velocity (m/s, the arm's kinematic "
         "Jacobian times the joint velocities), which a torque changes within one step, "
         "where the paper's fingertip position barely moves in one: e = 0.1 m/s, teacher "
-        "threshold 0.08 m/s (an independent audit's values)."
+        "threshold 0.08 m/s."
     ),
 )
 
