@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from tips_gym.study.competence import competent
+from tips_gym.study.competence import FAILS, KINDS, TEACHERS, competent
+from tips_gym.tasks.fair import GOALS, VELOCITY_ID
 
 FAIR = [
     ("CartPole-v1", "state"),
@@ -36,8 +37,19 @@ def test_an_agent_obeying_the_oracle_teacher_reaches_the_goal(env_id, kind):
 
 
 @pytest.mark.simulator
-def test_the_reacher_state_oracle_fails_the_check_falling_silent_near_the_target():
-    assert not any(competent("TIPS/ReacherFixedTarget-v0", "state", "oracle", episodes=2))
+@pytest.mark.parametrize(("env_id", "kind", "teacher"), sorted(FAILS))
+def test_the_teachers_listed_as_failing_fail_the_check(env_id, kind, teacher):
+    assert not any(competent(env_id, kind, teacher, episodes=2))
+
+
+def test_every_teacher_is_either_checked_to_pass_or_listed_as_failing():
+    def key(p):
+        values = p.values if hasattr(p, "values") else p
+        return tuple(values)
+
+    passing = {(*key(p), "fair") for p in FAIR} | {(*key(p), "oracle") for p in ORACLES}
+    every = {(e, k, t) for e in GOALS for k in KINDS for t in TEACHERS if e != VELOCITY_ID}
+    assert passing | FAILS == every and not passing & FAILS
 
 
 def test_an_unknown_kind_teacher_or_task_is_refused():

@@ -13,8 +13,8 @@ from typing import Any
 import pytest
 
 from tips_gym import cli, runs
+from tips_gym.study import competence, provenance, report
 from tips_gym.study import page as results_page
-from tips_gym.study import provenance, report
 from tips_gym.study import reproduce as rp
 
 pytestmark = pytest.mark.simulator
@@ -303,7 +303,9 @@ def test_ctrl_c_keeps_finished_jobs_and_says_how_to_continue(
 
 def test_plan_defaults_are_the_full_study() -> None:
     jobs = rp.plan()
-    assert len(jobs) == 3 * 6 * 5
+    # the Reacher state-space oracle fails the competence check: no tips, no teleop-state
+    assert len(jobs) == 3 * 6 * 5 - 2 * 5
+    assert not [j for j in jobs if "Reacher" in j.env_id and j.method in ("tips", "teleop-state")]
     assert {j.method for j in jobs} == set(rp.METHODS)
     for job in jobs:
         assert job.episodes == 20 and job.final_eval_episodes == 10 and not job.overrides
@@ -313,9 +315,24 @@ def test_plan_defaults_are_the_full_study() -> None:
         assert job.gail_timesteps is None
         assert rp.Job.from_dict(json.loads(json.dumps(job.to_dict()))) == job
     quick = rp.plan(seeds=5, quick=True)
-    assert len(quick) == 18 and {j.seed for j in quick} == {0}
+    assert len(quick) == 16 and {j.seed for j in quick} == {0}
     assert next(j for j in quick if j.method == "tips").overrides == {"n_exploration_steps": 200}
     assert next(j for j in quick if j.method == "gail").gail_timesteps == rp.QUICK["gail_timesteps"]
+
+
+def test_a_teacher_that_fails_the_competence_check_is_left_out_of_the_plan(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    reacher = "TIPS/ReacherFixedTarget-v0"
+    both = rp.plan(envs=[reacher], methods=["tips", "dcoach"], seeds=1,
+                   teacher_models=["oracle", "fair"])  # fmt: skip
+    assert [(j.method, j.teacher_model) for j in both] == [
+        ("dcoach", "oracle"),
+        ("tips", "fair"),
+        ("dcoach", "fair"),
+    ]
+    monkeypatch.setattr(competence, "FAILS", frozenset())
+    assert len(rp.plan(envs=[reacher], methods=["tips", "dcoach"], seeds=1)) == 2
 
 
 def test_parse_list_takes_commas_and_spaces() -> None:

@@ -18,10 +18,29 @@ from tips_gym.feedback.teachers import NoiseModel
 from tips_gym.presets import get, make_action_teacher, make_teacher
 from tips_gym.tasks.fair import GOALS
 
-__all__ = ["KINDS", "TEACHERS", "competent"]
+__all__ = ["FAILS", "KINDS", "STATE_METHODS", "TEACHERS", "competent", "fails", "kind_of"]
 
 KINDS = ("state", "action")
 TEACHERS = ("fair", "oracle")
+#: The study's methods taught by the state-space teacher; the others use the action one.
+STATE_METHODS = ("tips", "teleop-state")
+#: The teachers, as ``(task, kind, teacher)``, that fail the check with the ``expert``
+#: noise (``tests/study/test_competence.py`` asserts both this and that every other
+#: teacher passes). A study does not use them.
+FAILS = frozenset({("TIPS/ReacherFixedTarget-v0", "state", "oracle")})
+
+
+def kind_of(method: str) -> str:
+    """The kind of teacher a study method learns from: ``"state"`` or ``"action"``.
+
+    BC and GAIL imitate the demonstrations of tele-operation in action space.
+    """
+    return "state" if method in STATE_METHODS else "action"
+
+
+def fails(env_id: str, method: str, teacher: str) -> bool:
+    """Whether ``method`` on ``env_id`` would learn from a teacher of :data:`FAILS`."""
+    return (env_id, kind_of(method), teacher) in FAILS
 
 
 def _teacher(env: gym.Env[Any, Any], env_id: str, kind: str, teacher: str, noise: Any) -> Any:

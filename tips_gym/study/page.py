@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from tips_gym.core import atomic
+from tips_gym.study import competence, report
 from tips_gym.study import effort as teacher_effort
-from tips_gym.study import report
 from tips_gym.study import reproduce as rp
 
 __all__ = ["DATA", "IMAGES", "render", "write_page"]
@@ -153,6 +153,7 @@ def _how_it_was_run(
         f"- methods: {', '.join(f'`{m}`' for m in methods)}",
         f"- teachers: {', '.join(f'`{m}`' for m in models)} (a fair teacher teaches "
         f"{', '.join(f'`{m}`' for m in rp.FAIR_METHODS)}); noise: `{jobs[0].teacher}`",
+        *_left_out(envs, methods, models),
         f"- seeds: {len(seeds)} ({', '.join(map(str, seeds))})",
         f"- teaching / demonstration episodes E = {episodes}",
         "- policy-alone evaluation episodes after every teaching episode V: "
@@ -166,6 +167,22 @@ def _how_it_was_run(
         *_provenance(study),
         "",
     ]
+
+
+def _left_out(envs: Sequence[str], methods: Sequence[str], models: Sequence[str]) -> list[str]:
+    """The plan's combinations whose teacher fails the competence check, as page lines."""
+    lines = []
+    for env_id, kind, model in sorted(competence.FAILS):
+        taught = [m for m in methods if model == "oracle" or m in rp.FAIR_METHODS]
+        skipped = [m for m in taught if competence.kind_of(m) == kind]
+        if env_id in envs and model in models and skipped:
+            lines.append(
+                f"- not run: {', '.join(f'`{m}`' for m in skipped)} on {_short(env_id)} with "
+                f"the {model} teacher, whose {kind}-space teacher fails the competence check "
+                "([Simulated teachers](teachers.md#the-competence-check)); a teacher that "
+                "fails it is not used in the study"
+            )
+    return lines
 
 
 def _provenance(study: dict[str, Any]) -> list[str]:

@@ -44,8 +44,8 @@ from tips_gym.core.folder_lock import LOCK
 from tips_gym.core.progress import bar as progress_bar
 from tips_gym.methods import registry as methods
 from tips_gym.runs import export_minari
+from tips_gym.study import competence, provenance
 from tips_gym.study import effort as teacher_effort
-from tips_gym.study import provenance
 
 __all__ = [
     "BACKENDS",
@@ -227,6 +227,8 @@ def plan(
             GAIL budget: checks the pipeline end to end in minutes.
         teacher_models: The simulated teachers (:data:`TEACHER_MODELS`); a fair teacher
             teaches the methods of :data:`FAIR_METHODS` among ``methods``, the oracle all.
+            A method whose teacher fails the competence check
+            (:data:`tips_gym.study.competence.FAILS`) is left out on that task.
 
     """
     envs, methods = list(envs), list(methods)
@@ -259,7 +261,7 @@ def plan(
     for model in models:
         taught = [m for m in methods if model == "oracle" or m in FAIR_METHODS]
         for env_id in envs:
-            for method in taught:
+            for method in (m for m in taught if not competence.fails(env_id, m, model)):
                 for seed in range(1 if quick else seeds):
                     jobs.append(_job(method, env_id, seed, teacher, quick, model))
     return jobs
