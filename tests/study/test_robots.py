@@ -270,3 +270,24 @@ def test_the_laser_summary_scores_the_policy_after_the_last_episode(tmp_path: Pa
     assert [r["hausdorff_ratio"] for r in built["laser"]] == [0.3, 0.07]  # both in laser.csv
     (row,) = built["laser_summary"]
     assert row["after"] == 80 and row["ratio_mean"] == 0.07 and row["meets_10_percent"]
+
+
+def test_jobs_start_seed_by_seed_the_longest_of_a_seed_first(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    order: list[str] = []
+
+    class Stop(Exception):
+        pass
+
+    def capture(pending: list[Any], *_: Any, **__: Any) -> None:
+        order.extend(job.name for job in pending)
+        raise Stop
+
+    jobs = robots.plan(seeds=2, characters=["L", "S"])
+    monkeypatch.setattr(rp, "_run_processes", capture)
+    with pytest.raises(Stop):
+        rp.reproduce(list(reversed(jobs)), tmp_path / "suite", progress=False)
+    # Fishing's projected cost (robots.COST) is above a character's
+    assert order[0] == "fishing/tips-seed0" and order[3] == "fishing/tips-seed1"
+    assert [name[-1] for name in order] == ["0", "0", "0", "1", "1", "1"]

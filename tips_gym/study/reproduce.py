@@ -598,7 +598,7 @@ def reproduce(
             pending.append(job)
     # seed by seed, the long jobs of each seed first: a study stopped early has the same
     # seeds of every method, task and teacher, and the last jobs to finish are short
-    pending.sort(key=lambda j: (j.seed, -_COST.get((j.env_id, j.method), 10)))
+    pending.sort(key=lambda j: (j.seed, -_cost(j)))
     from tqdm.auto import tqdm
 
     bar = progress_bar(
@@ -640,6 +640,12 @@ def reproduce(
     if check and any(r["status"] == "failed" for r in ordered):
         raise JobsFailed(ordered, out)
     return ordered
+
+
+def _cost(job: Any) -> float:
+    """A job's expected time, for the order: its own ``cost()`` where it has one."""
+    own = getattr(job, "cost", None)
+    return float(own()) if callable(own) else _COST.get((job.env_id, job.method), 10)
 
 
 def _refuse_in_spawned_import() -> None:
