@@ -159,6 +159,47 @@ def test_mujoco_lookahead_restores_the_state_and_matches_a_real_step() -> None:
         assert reward == twin_reward
 
 
+def test_a_rollout_restores_the_state_and_matches_real_steps() -> None:
+    env = gym.make("Reacher-v5")
+    twin = gym.make("Reacher-v5")
+    obs, _ = env.reset(seed=3)
+    twin.reset(seed=3)
+    lookahead = SimulatorLookahead(env)
+    policy = lambda o: np.clip(-o[8:10] * 5.0, -1.0, 1.0)  # noqa: E731
+    before = mjdata_arrays(env.unwrapped.data)
+    ahead = lookahead.rollout(policy, obs, 7)
+    after = mjdata_arrays(env.unwrapped.data)
+    for name in before:
+        np.testing.assert_array_equal(before[name], after[name], err_msg=name)
+    real = obs
+    for _ in range(7):
+        real = twin.step(policy(real))[0]
+    np.testing.assert_array_equal(ahead, real)
+    with pytest.raises(ValueError, match="steps must be an int >= 1"):
+        lookahead.rollout(policy, obs, 0)
+
+
+def test_a_teacher_with_a_horizon_points_from_the_state_to_the_experts_future() -> None:
+    from tips_gym.tasks.experts import ReacherExpert
+    from tips_gym.tasks.reacher import fingertip
+
+    env = gym.make("TIPS/ReacherFixedTarget-v0")
+    obs, info = env.reset(seed=0)
+    space = FeedbackSpace(["x", "y"], fingertip)
+    teacher = StateTeacher(env, ReacherExpert(), space, threshold=0.0, noise="expert", horizon=25)
+    teacher.reset(obs, info)
+    future = SimulatorLookahead(env).rollout(ReacherExpert(), obs, 25)
+    want = np.sign(fingertip(future[None])[0] - fingertip(obs[None])[0])
+    # the same answer whatever the agent proposes: it depends on the state only
+    for action in (np.zeros(2), np.ones(2), -np.ones(2)):
+        assert teacher(obs, action, info).tolist() == want.tolist()
+    with pytest.raises(ValueError, match="horizon must be None or an int >= 1"):
+        StateTeacher(env, ReacherExpert(), space, threshold=0.0, horizon=0)
+    with pytest.raises(TypeError, match="needs a look-ahead with rollout"):
+        StateTeacher(None, ReacherExpert(), space, threshold=0.0, horizon=5,
+                     lookahead=lambda a: obs)  # fmt: skip
+
+
 def test_lookahead_after_termination_is_quiet_and_restores() -> None:
     env, _, _ = cartpole()
     terminated = False

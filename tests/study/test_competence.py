@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from tips_gym.study.competence import FAILS, KINDS, TEACHERS, competent
+from tips_gym.tasks import reacher
 from tips_gym.tasks.fair import GOALS, VELOCITY_ID
 
 FAIR = [
@@ -25,6 +26,7 @@ def test_an_agent_obeying_the_fair_teacher_reaches_the_goal(env_id, kind):
 ORACLES = [
     ("CartPole-v1", "state"),
     ("CartPole-v1", "action"),
+    pytest.param("TIPS/ReacherFixedTarget-v0", "state", marks=pytest.mark.simulator),
     pytest.param("TIPS/ReacherFixedTarget-v0", "action", marks=pytest.mark.simulator),
     pytest.param("LunarLanderContinuous-v3", "state", marks=pytest.mark.simulator),
     pytest.param("LunarLanderContinuous-v3", "action", marks=pytest.mark.simulator),
@@ -37,9 +39,13 @@ def test_an_agent_obeying_the_oracle_teacher_reaches_the_goal(env_id, kind):
 
 
 @pytest.mark.simulator
-@pytest.mark.parametrize(("env_id", "kind", "teacher"), sorted(FAILS))
-def test_the_teachers_listed_as_failing_fail_the_check(env_id, kind, teacher):
-    assert not any(competent(env_id, kind, teacher, episodes=2))
+def test_the_one_step_reacher_state_oracle_fails_the_check_that_its_rollout_passes(
+    monkeypatch,
+):
+    # the earlier oracle, sign(g(s* after a*) - g(s' after a)): one step's difference of
+    # the fingertip's position is mostly its velocity's, and the obeying arm never settles
+    monkeypatch.setattr(reacher, "ORACLE_HORIZON", None)
+    assert not any(competent("TIPS/ReacherFixedTarget-v0", "state", "oracle", episodes=2))
 
 
 def test_every_teacher_is_either_checked_to_pass_or_listed_as_failing():

@@ -303,9 +303,7 @@ def test_ctrl_c_keeps_finished_jobs_and_says_how_to_continue(
 
 def test_plan_defaults_are_the_full_study() -> None:
     jobs = rp.plan()
-    # the Reacher state-space oracle fails the competence check: no tips, no teleop-state
-    assert len(jobs) == 3 * 6 * 5 - 2 * 5
-    assert not [j for j in jobs if "Reacher" in j.env_id and j.method in ("tips", "teleop-state")]
+    assert len(jobs) == 3 * 6 * 5
     assert {j.method for j in jobs} == set(rp.METHODS)
     for job in jobs:
         assert job.episodes == 20 and job.final_eval_episodes == 10 and not job.overrides
@@ -315,7 +313,7 @@ def test_plan_defaults_are_the_full_study() -> None:
         assert job.gail_timesteps is None
         assert rp.Job.from_dict(json.loads(json.dumps(job.to_dict()))) == job
     quick = rp.plan(seeds=5, quick=True)
-    assert len(quick) == 16 and {j.seed for j in quick} == {0}
+    assert len(quick) == 18 and {j.seed for j in quick} == {0}
     assert next(j for j in quick if j.method == "tips").overrides == {"n_exploration_steps": 200}
     assert next(j for j in quick if j.method == "gail").gail_timesteps == rp.QUICK["gail_timesteps"]
 
@@ -324,15 +322,20 @@ def test_a_teacher_that_fails_the_competence_check_is_left_out_of_the_plan(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     reacher = "TIPS/ReacherFixedTarget-v0"
-    both = rp.plan(envs=[reacher], methods=["tips", "dcoach"], seeds=1,
-                   teacher_models=["oracle", "fair"])  # fmt: skip
+    monkeypatch.setattr(competence, "FAILS", frozenset({(reacher, "state", "oracle")}))
+    both = rp.plan(
+        envs=[reacher], methods=["tips", "dcoach"], seeds=1, teacher_models=["oracle", "fair"]
+    )
     assert [(j.method, j.teacher_model) for j in both] == [
         ("dcoach", "oracle"),
         ("tips", "fair"),
         ("dcoach", "fair"),
     ]
+    lines = results_page._left_out([reacher], ["tips", "dcoach"], ["oracle", "fair"])
+    assert len(lines) == 1 and "`tips` on Reacher with the oracle teacher" in lines[0]
     monkeypatch.setattr(competence, "FAILS", frozenset())
     assert len(rp.plan(envs=[reacher], methods=["tips", "dcoach"], seeds=1)) == 2
+    assert not results_page._left_out([reacher], ["tips"], ["oracle"])
 
 
 def test_parse_list_takes_commas_and_spaces() -> None:
@@ -369,6 +372,30 @@ def test_unknown_teacher_and_backend_are_refused_by_the_parser() -> None:
         rp.plan(teacher="lazy")
     with pytest.raises(ValueError, match="unknown backend"):
         rp.reproduce([tiny_job()], "unused", backend="dask")
+
+
+def test_a_study_grows_with_more_jobs_and_keeps_the_finished_ones(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ran: list[str] = []
+
+    def inline(pending: list[rp.Job], out: Path, workers: int, finished: Any, _: Any) -> None:
+        for job in pending:
+            ran.append(job.name)
+            finished(rp.run_job(job, rp.job_folder(out, job)))
+
+    monkeypatch.setattr(rp, "_run_processes", inline)
+    out = tmp_path / "study"
+    first = tiny_job("teleop-action")
+    second = rp.Job.from_dict({**first.to_dict(), "seed": 1})
+    rp.reproduce([first], out, progress=False)
+    rp.reproduce([first, second], out, progress=False)
+    assert ran == [first.name, second.name]
+    assert "the study grows from 1 to 2 jobs" in capsys.readouterr().err
+    plan = json.loads((out / "plan.json").read_text())["jobs"]
+    assert plan == [first.to_dict(), second.to_dict()]
+    with pytest.raises(ValueError, match="holds a different study"):
+        rp.reproduce([first], out, progress=False)  # a smaller plan is another study
 
 
 def test_an_out_folder_of_another_study_is_refused(

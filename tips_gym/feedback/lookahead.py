@@ -250,6 +250,31 @@ class SimulatorLookahead:
                 obs = self._env.step(action)[0]
         finally:
             self._snapshot.restore(saved)
+        return copy.deepcopy(self._observe(obs))
+
+    def rollout(self, policy: Callable[[Any], Any], obs: Any, steps: int) -> Any:
+        """The observation after ``steps`` steps of ``policy`` from ``obs``; ``env`` is unchanged.
+
+        ``obs`` is the env's current observation (the form the agent sees); ``policy``
+        maps such an observation to an action. The rollout stops early where the env
+        terminates.
+        """
+        if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 1:
+            raise ValueError(f"steps must be an int >= 1, got {steps!r}")
+        saved = self._snapshot.save()
+        try:
+            with _quiet(self._env):
+                for _ in range(int(steps)):
+                    raw, _, terminated, _, _ = self._env.step(policy(obs))
+                    obs = self._observe(raw)
+                    if terminated:
+                        break
+        finally:
+            self._snapshot.restore(saved)
+        return copy.deepcopy(obs)
+
+    def _observe(self, obs: Any) -> Any:
+        """The unwrapped env's observation in the form the agent sees."""
         for transform in self._transforms:
             obs = transform(obs)
-        return copy.deepcopy(obs)
+        return obs

@@ -238,6 +238,13 @@ class StateTeacher(_NoisyTeacher):
     applies the noise model. When the agent proposes the expert's action it skips the
     look-ahead (no feedback, before noise).
 
+    With ``horizon=k`` it instead rolls the expert ``k`` steps from the current state
+    ``s`` (the look-ahead's ``rollout``) and gives ``h_i = sign(g_i(s*_k) - g_i(s))``
+    where ``|g_i(s*_k) - g_i(s)| > threshold_i``: the way from the current state to where
+    the expert would take it, the question the wrapper asks (``g_des = g(s) + h e``). For
+    coordinates that one step barely moves (a position driven by torques), one step's
+    difference is mostly the velocity's; ``k`` steps show where the state should go.
+
     Args:
         env: The env being taught; its simulator is copied for the look-ahead. May be
             ``None`` when ``lookahead`` is given.
@@ -249,6 +256,10 @@ class StateTeacher(_NoisyTeacher):
             was; defaults to :class:`SimulatorLookahead` on ``env``.
         seed: Seeds the noise RNG (``np.random.default_rng``); :meth:`reset` does not
             reseed, so a run is reproducible from its seed.
+        horizon: ``None`` (the next states after ``a*`` and after the agent's action) or
+            ``k >= 1``: the expert's state ``k`` steps ahead against the current one (the
+            look-ahead must have ``rollout(policy, obs, steps)``, as
+            :class:`SimulatorLookahead` has).
 
     Attributes:
         steps: Steps judged so far, across episodes.
@@ -280,9 +291,14 @@ class StateTeacher(_NoisyTeacher):
         noise: str | NoiseModel = "non_expert",
         lookahead: Lookahead | None = None,
         seed: Any = None,
+        horizon: int | None = None,
     ) -> None:
         if not isinstance(space, FeedbackSpace):
             raise TypeError(f"space must be a tips_gym.FeedbackSpace, got {space!r}")
+        if horizon is not None and (
+            isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1
+        ):
+            raise ValueError(f"horizon must be None or an int >= 1, got {horizon!r}")
         super().__init__(expert, threshold, noise, seed, k=space.k)
         if lookahead is None:
             if env is None:
@@ -290,12 +306,21 @@ class StateTeacher(_NoisyTeacher):
             lookahead = SimulatorLookahead(env)
         elif not callable(lookahead):
             raise TypeError(f"lookahead must be a callable action -> next obs, got {lookahead!r}")
+        if horizon is not None and not callable(getattr(lookahead, "rollout", None)):
+            raise TypeError(
+                f"horizon={horizon} needs a look-ahead with rollout(policy, obs, steps), "
+                f"as SimulatorLookahead has; got {lookahead!r}"
+            )
         self.env = env
         self.space = space
         self.lookahead = lookahead
+        self.horizon = None if horizon is None else int(horizon)
 
     def __call__(self, obs: Any, action: Any, info: dict[str, Any]) -> np.ndarray:
         """Feedback ``h`` (int8, shape ``(k,)``) on the agent's proposed ``action``."""
+        if self.horizon is not None:
+            ahead = self.lookahead.rollout(self.expert, obs, self.horizon)  # type: ignore[attr-defined]
+            return self._deliver(self._coordinates(ahead) - self._coordinates(obs))
         expert_action = self.expert(obs)
         if np.array_equal(np.asarray(action), np.asarray(expert_action)):
             diff = np.zeros(self.space.k)

@@ -25,9 +25,10 @@ TEACHERS = ("fair", "oracle")
 #: The study's methods taught by the state-space teacher; the others use the action one.
 STATE_METHODS = ("tips", "teleop-state")
 #: The teachers, as ``(task, kind, teacher)``, that fail the check with the ``expert``
-#: noise (``tests/study/test_competence.py`` asserts both this and that every other
-#: teacher passes). A study does not use them.
-FAILS = frozenset({("TIPS/ReacherFixedTarget-v0", "state", "oracle")})
+#: noise (``tests/study/test_competence.py`` asserts that every other teacher passes). A
+#: study does not use them. None today: the Reacher state-space oracle, which compared
+#: one step's next states and failed, now rolls the expert 25 steps ahead and passes.
+FAILS: frozenset[tuple[str, str, str]] = frozenset()
 
 
 def kind_of(method: str) -> str:

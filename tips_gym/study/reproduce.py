@@ -669,11 +669,19 @@ def _claim(out: Path, jobs: list[Job]) -> None:
         except (json.JSONDecodeError, AttributeError) as exc:
             raise ValueError(f"{path} is not a study plan: {exc}") from exc
         key = lambda j: json.dumps(j, sort_keys=True)  # noqa: E731
-        if sorted(map(key, existing or [])) != sorted(map(key, wanted)):
+        before, after = set(map(key, existing or [])), set(map(key, wanted))
+        if not before <= after:
             raise ValueError(
                 f"{out} holds a different study (its {PLAN} has other jobs or settings); "
                 "choose another --out, or rerun it with the arguments that made it"
             )
+        if before != after:  # the same study with more jobs: more seeds, tasks, methods
+            print(
+                f"{out}: the study grows from {len(before)} to {len(after)} jobs; the "
+                f"{len(before)} of its plan are kept",
+                file=sys.stderr,
+            )
+            atomic.write_json(path, {"study": "tips-gym reproduce", "jobs": wanted}, default=str)
         return
     if out.exists() and any(p.name != LOCK for p in out.iterdir()):
         raise ValueError(f"{out} is not empty and holds no study {PLAN}; choose another --out")

@@ -33,7 +33,7 @@ __all__ = ["CHECKED", "Check", "check"]
 #: The jobs rerun by default: short ones, each teacher model, both learning methods,
 #: and one chaotic task.
 CHECKED = (
-    "TIPS_ReacherFixedTarget-v0/dcoach-seed0",
+    "TIPS_ReacherFixedTarget-v0/tips-seed0",
     "TIPS_ReacherFixedTarget-v0/dcoach-fair-seed0",
     "TIPS_ReacherFixedTarget-v0/tips-fair-seed0",
     "LunarLanderContinuous-v3/dcoach-seed0",

@@ -18,13 +18,16 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.envs.mujoco.reacher_v5 import ReacherEnv
 
+from tips_gym.core.protocol import FeedbackSource
 from tips_gym.core.spaces import FeedbackSpace
+from tips_gym.feedback.teachers import StateTeacher
 from tips_gym.tasks import rendering
 from tips_gym.tasks.experts import ReacherExpert
 from tips_gym.tasks.registry import Preset
 from tips_gym.tasks.table1 import TABLE_1_CONTINUOUS
 
 __all__ = [
+    "ORACLE_HORIZON",
     "REACHER",
     "REACHER_VELOCITY",
     "TARGET",
@@ -126,6 +129,22 @@ def _reacher_expert(env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
     return ReacherExpert()
 
 
+#: The state-space teachers' threshold (m): a tenth of TIPS's e.
+REACHER_THRESHOLD = 0.0008
+
+#: Steps the Reacher state-space oracle rolls the expert ahead (0.5 s at 50 Hz): where the
+#: expert would take the fingertip, from the current state (see :class:`StateTeacher`).
+ORACLE_HORIZON = 25
+
+
+def _reacher_oracle(env: gym.Env[Any, Any], noise: Any, seed: Any) -> FeedbackSource:
+    """The oracle: ``sign(g(s*_25) - g(s))``, the expert's fingertip half a second ahead."""
+    return StateTeacher(
+        env, ReacherExpert(), _reacher_space(), threshold=REACHER_THRESHOLD, noise=noise,
+        seed=seed, horizon=ORACLE_HORIZON,
+    )  # fmt: skip
+
+
 REACHER = Preset(
     env_id="TIPS/ReacherFixedTarget-v0",
     space=_reacher_space,
@@ -138,7 +157,8 @@ REACHER = Preset(
     },
     return_range=(-7.4, -2.5),
     expert=_reacher_expert,
-    teacher_threshold=0.0008,
+    teacher_threshold=REACHER_THRESHOLD,
+    teacher=_reacher_oracle,
     fps=50.0,
     action_threshold=0.05,
     dcoach_error_constant=0.15,
@@ -149,7 +169,9 @@ REACHER = Preset(
         "[-0.4, 0.4]^2, and D-COACH's error constant is 0.15. "
         "Return range: -7.4 is the mean return of leaving the arm alone (zero torque, "
         "50 seeds), -2.5 that of the expert (ReacherExpert, 50 seeds: -2.45). The "
-        "teacher's threshold is a tenth of e: one step moves the fingertip by a few mm."
+        "teacher's threshold is a tenth of e: one step moves the fingertip by a few mm. "
+        "The state-space oracle compares the expert's fingertip 25 steps ahead with the "
+        "current one: a one-step comparison fails the competence check."
     ),
 )
 
