@@ -459,11 +459,17 @@ def test_ctrl_c_while_an_episode_is_written_waits_for_the_writes() -> None:
 # ----------------------------------------------------------------------------- teacher models
 
 
-@pytest.mark.parametrize("method", ["tips", "dcoach"])
-def test_a_fair_teacher_is_recorded_and_a_resumed_run_keeps_it(tmp_path: Path, method: str) -> None:
+# On Reacher the fair state teacher and the oracle (the expert 25 steps ahead) mostly
+# agree, both pointing at the target, and on CartPole the fair action teacher gives the
+# oracle's feedback: each method is checked where its two teachers differ.
+@pytest.mark.parametrize(
+    ("method", "env"), [("tips", "CartPole-v1"), ("dcoach", "TIPS/ReacherFixedTarget-v0")]
+)
+def test_a_fair_teacher_is_recorded_and_a_resumed_run_keeps_it(
+    tmp_path: Path, method: str, env: str
+) -> None:
     kwargs: dict[str, Any] = {"method": method, "seed": 4, "quiet": True}
     kwargs["overrides"] = {"n_exploration_steps": 200} if method == "tips" else None
-    env = "TIPS/ReacherFixedTarget-v0"
     straight = runs.teach(env, episodes=3, out=tmp_path / "a", teacher_model="fair", **kwargs)
     split = runs.teach(env, episodes=2, out=tmp_path / "b", teacher_model="fair", **kwargs)
     oracle = runs.teach(env, episodes=3, out=tmp_path / "c", **kwargs)
