@@ -291,3 +291,9 @@ def test_jobs_start_seed_by_seed_the_longest_of_a_seed_first(
     # Fishing's projected cost (robots.COST) is above a character's
     assert order[0] == "fishing/tips-seed0" and order[3] == "fishing/tips-seed1"
     assert [name[-1] for name in order] == ["0", "0", "0", "1", "1", "1"]
+
+
+def test_the_pages_intervals_are_cut_at_the_measures_bounds() -> None:
+    assert robots._range(-0.768, 2.101, 0, most=1.0) == "0 % – 100 %"
+    assert robots._range(-0.068, 0.221, 1) == "0.0 % – 22.1 %"
+    assert robots._range(None, 0.2, 1) == "—"

@@ -679,10 +679,15 @@ def _pct(value: Any, digits: int = 0) -> str:
     return f"{100 * float(value):.{digits}f} %"
 
 
-def _range(low: Any, high: Any, digits: int) -> str:
-    """``low – high`` in percent; ``—`` without an interval (one seed)."""
+def _range(low: Any, high: Any, digits: int, most: float = math.inf) -> str:
+    """``low – high`` in percent, within ``[0, most]``; ``—`` without an interval (one seed).
+
+    Both measures are non-negative (and a success rate at most 1), so the t interval of
+    a few seeds is cut at those bounds.
+    """
     if _pct(low) == "—" or _pct(high) == "—":
         return "—"
+    low, high = max(float(low), 0.0), min(float(high), most)
     return f"{_pct(low, digits)} – {_pct(high, digits)}"
 
 
@@ -754,7 +759,7 @@ def _fishing_section(built: dict[str, Any], figure: str) -> list[str]:
         "## Fishing",
         "",
         f"Success of the policy alone over evaluation episodes after every {FISHING_EVERY} "
-        "teaching episodes; mean over seeds with the 95 % t interval.",
+        "teaching episodes; mean over seeds with the 95 % t interval (cut at 0 and 100 %).",
         "",
         "| teaching episodes | seeds | success (mean) | 95 % interval | seeds at ≥ 80 % |",
         "|---|---|---|---|---|",
@@ -762,7 +767,7 @@ def _fishing_section(built: dict[str, Any], figure: str) -> list[str]:
     for row in summary:
         lines.append(
             f"| {row['after']} | {row['seeds']} | {_pct(row['success_mean'])} | "
-            f"{_range(row['success_low'], row['success_high'], 0)} | "
+            f"{_range(row['success_low'], row['success_high'], 0, most=1.0)} | "
             f"{row['seeds_at_80_percent']} |"
         )
     lines += ["", "| seed | success after " + ", ".join(str(r["after"]) for r in summary) + " |"]
@@ -795,7 +800,7 @@ def _laser_section(built: dict[str, Any], figure: str, why: str | None = None) -
         "",
         "Hausdorff distance between the drawn trail and the reference over the character's "
         "height, of the policy alone after the last teaching episode (mean over the "
-        "evaluation episodes, then over seeds with the 95 % t interval).",
+        "evaluation episodes, then over seeds with the 95 % t interval, cut at 0).",
         "",
         "| character | teaching episodes | seeds | Hausdorff / height | 95 % interval | "
         "seeds within 10 % | meets 10 % |",
