@@ -90,6 +90,7 @@ def make_teacher(
         noise=noise,
         lookahead=None if preset.lookahead is None else preset.lookahead(env),
         seed=seed,
+        horizon=preset.teacher_horizon,
     )
 
 

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from tips_gym.study.competence import FAILS, KINDS, TEACHERS, competent
-from tips_gym.tasks import reacher
+from tips_gym.tasks import registry
 from tips_gym.tasks.fair import GOALS, VELOCITY_ID
 
 FAIR = [
@@ -44,8 +46,10 @@ def test_the_one_step_reacher_state_oracle_fails_the_check_that_its_rollout_pass
 ):
     # the earlier oracle, sign(g(s* after a*) - g(s' after a)): one step's difference of
     # the fingertip's position is mostly its velocity's, and the obeying arm never settles
-    monkeypatch.setattr(reacher, "ORACLE_HORIZON", None)
-    assert not any(competent("TIPS/ReacherFixedTarget-v0", "state", "oracle", episodes=2))
+    env_id = "TIPS/ReacherFixedTarget-v0"
+    one_step = dataclasses.replace(registry.get(env_id), teacher_horizon=None)
+    monkeypatch.setitem(registry._PRESETS, env_id, one_step)
+    assert not any(competent(env_id, "state", "oracle", episodes=2))
 
 
 def test_every_teacher_is_either_checked_to_pass_or_listed_as_failing():

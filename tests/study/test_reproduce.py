@@ -208,6 +208,17 @@ def tiny_job(method: str = "dcoach", **kwargs: Any) -> rp.Job:
     return rp.Job(method, "TIPS/ReacherFixedTarget-v0", 0, **{**settings, **kwargs})
 
 
+def inline_runner(ran: list[str]) -> Any:
+    """A stand-in for the process pool: runs the pending jobs here, noting their names."""
+
+    def run(pending: list[rp.Job], out: Path, workers: int, finished: Any, _: Any) -> None:
+        for job in pending:
+            ran.append(job.name)
+            finished(rp.run_job(job, rp.job_folder(out, job)))
+
+    return run
+
+
 def numbers(res: dict[str, Any]) -> dict[str, Any]:
     keys = ("status", "final_return", "final_returns", "final_normalised_return", "auc_20")
     return {key: res.get(key) for key in keys}
@@ -287,13 +298,7 @@ def test_ctrl_c_keeps_finished_jobs_and_says_how_to_continue(
     assert "interrupted: 1 of 2 jobs are finished" in capsys.readouterr().err
     assert json.loads((out / "study.json").read_text())["sessions"][0]["interrupted"] is True
     ran: list[str] = []
-
-    def remaining(pending: list[rp.Job], out: Path, workers: int, finished: Any, _: Any) -> None:
-        for job in pending:
-            ran.append(job.name)
-            finished(rp.run_job(job, rp.job_folder(out, job)))
-
-    monkeypatch.setattr(rp, "_run_processes", remaining)
+    monkeypatch.setattr(rp, "_run_processes", inline_runner(ran))
     results = rp.reproduce(jobs, out, progress=False)
     assert len(ran) == 1 and [r["status"] for r in results] == ["ok", "ok"]
 
@@ -378,13 +383,7 @@ def test_a_study_grows_with_more_jobs_and_keeps_the_finished_ones(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     ran: list[str] = []
-
-    def inline(pending: list[rp.Job], out: Path, workers: int, finished: Any, _: Any) -> None:
-        for job in pending:
-            ran.append(job.name)
-            finished(rp.run_job(job, rp.job_folder(out, job)))
-
-    monkeypatch.setattr(rp, "_run_processes", inline)
+    monkeypatch.setattr(rp, "_run_processes", inline_runner(ran))
     out = tmp_path / "study"
     first = tiny_job("teleop-action")
     second = rp.Job.from_dict({**first.to_dict(), "seed": 1})

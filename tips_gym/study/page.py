@@ -173,8 +173,7 @@ def _left_out(envs: Sequence[str], methods: Sequence[str], models: Sequence[str]
     """The plan's combinations whose teacher fails the competence check, as page lines."""
     lines = []
     for env_id, kind, model in sorted(competence.FAILS):
-        taught = [m for m in methods if model == "oracle" or m in rp.FAIR_METHODS]
-        skipped = [m for m in taught if competence.kind_of(m) == kind]
+        skipped = [m for m in rp.taught_by(model, methods) if competence.kind_of(m) == kind]
         if env_id in envs and model in models and skipped:
             lines.append(
                 f"- not run: {', '.join(f'`{m}`' for m in skipped)} on {_short(env_id)} with "

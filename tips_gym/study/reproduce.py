@@ -61,6 +61,7 @@ __all__ = [
     "plan",
     "reproduce",
     "run_job",
+    "taught_by",
 ]
 
 #: Methods that learn a policy from feedback while teaching (they have a learning curve).
@@ -259,12 +260,17 @@ def plan(
         )
     jobs = []
     for model in models:
-        taught = [m for m in methods if model == "oracle" or m in FAIR_METHODS]
+        taught = taught_by(model, methods)
         for env_id in envs:
             for method in (m for m in taught if not competence.fails(env_id, m, model)):
                 for seed in range(1 if quick else seeds):
                     jobs.append(_job(method, env_id, seed, teacher, quick, model))
     return jobs
+
+
+def taught_by(model: str, methods: Sequence[str]) -> list[str]:
+    """The ``methods`` a teacher model teaches: the oracle all, a fair one :data:`FAIR_METHODS`."""
+    return [m for m in methods if model == "oracle" or m in FAIR_METHODS]
 
 
 def _job(

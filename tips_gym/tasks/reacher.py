@@ -18,9 +18,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.envs.mujoco.reacher_v5 import ReacherEnv
 
-from tips_gym.core.protocol import FeedbackSource
 from tips_gym.core.spaces import FeedbackSpace
-from tips_gym.feedback.teachers import StateTeacher
 from tips_gym.tasks import rendering
 from tips_gym.tasks.experts import ReacherExpert
 from tips_gym.tasks.registry import Preset
@@ -129,20 +127,9 @@ def _reacher_expert(env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
     return ReacherExpert()
 
 
-#: The state-space teachers' threshold (m): a tenth of TIPS's e.
-REACHER_THRESHOLD = 0.0008
-
 #: Steps the Reacher state-space oracle rolls the expert ahead (0.5 s at 50 Hz): where the
-#: expert would take the fingertip, from the current state (see :class:`StateTeacher`).
+#: expert would take the fingertip, from the current state (``StateTeacher(horizon=)``).
 ORACLE_HORIZON = 25
-
-
-def _reacher_oracle(env: gym.Env[Any, Any], noise: Any, seed: Any) -> FeedbackSource:
-    """The oracle: ``sign(g(s*_25) - g(s))``, the expert's fingertip half a second ahead."""
-    return StateTeacher(
-        env, ReacherExpert(), _reacher_space(), threshold=REACHER_THRESHOLD, noise=noise,
-        seed=seed, horizon=ORACLE_HORIZON,
-    )  # fmt: skip
 
 
 REACHER = Preset(
@@ -157,8 +144,8 @@ REACHER = Preset(
     },
     return_range=(-7.4, -2.5),
     expert=_reacher_expert,
-    teacher_threshold=REACHER_THRESHOLD,
-    teacher=_reacher_oracle,
+    teacher_threshold=0.0008,
+    teacher_horizon=ORACLE_HORIZON,
     fps=50.0,
     action_threshold=0.05,
     dcoach_error_constant=0.15,

@@ -29,6 +29,9 @@ class Preset:
             taught only with the user's own feedback source (a person, a teacher of
             one's own): then no simulated teacher or demonstrator can be made for it.
         teacher_threshold: Differences below this give no simulated feedback.
+        teacher_horizon: ``None``: the oracle compares the next states after the expert's
+            and the agent's actions; ``k``: the expert's state ``k`` steps ahead with the
+            current one (``StateTeacher(horizon=k)``).
         notes: How the settings were chosen.
         make_kwargs: Keyword arguments of ``gym.make``.
         fps: The task's control rate in steps per second (a teaching window paces at it).
@@ -56,6 +59,7 @@ class Preset:
     teacher: Callable[[gym.Env[Any, Any], Any, Any], FeedbackSource] | None = None
     action_threshold: float = 0.05
     dcoach_error_constant: float = 0.5
+    teacher_horizon: int | None = None
 
     def make_env(self, render_mode: str | None = None, **env_kwargs: Any) -> gym.Env[Any, Any]:
         """``gym.make`` of the task with the preset's keyword arguments (and ``env_kwargs``)."""
