@@ -59,6 +59,10 @@ def steps(env: TIPSWrapper, n: int) -> list[dict]:
         ("policy_init_scale", 0.0),
         ("policy_init_scale", float("nan")),
         ("full_batches", 1),
+        ("exploration_period", 0),
+        ("exploration_between", "zero"),
+        ("selection_norm", "l3"),
+        ("normalise", "no"),
     ],
 )
 def test_bad_option_values_are_refused_by_name(name, value) -> None:
@@ -69,6 +73,26 @@ def test_bad_option_values_are_refused_by_name(name, value) -> None:
 def test_the_defaults_keep_the_paper_rule() -> None:
     config = TIPSConfig([0.1], None)
     assert (config.zero_targets, config.policy_init_scale, config.full_batches) == ([], 1.0, False)
+    assert (config.exploration_period, config.exploration_between) == (1, "hold")
+    assert (config.selection_norm, config.normalise) == ("l2", True)
+
+
+def test_exploration_period_needs_random_exploration() -> None:
+    with pytest.raises(ValueError, match=r"exploration_period.*exploration='random'"):
+        TIPSConfig([0.1], None, exploration="disagreement", fdm_members=2, exploration_period=3)
+
+
+def test_a_neutral_action_between_needs_box_actions() -> None:
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match=r"Discrete.*exploration_between='hold'"):
+        TIPSWrapper(
+            gym.make("CartPole-v1"),
+            ScriptedFeedback([[0]]),
+            FeedbackSpace.from_indices([3]),
+            exploration_between="neutral",
+            progress=False,
+        )
 
 
 def test_zero_targets_must_name_feedback_coordinates() -> None:
@@ -146,9 +170,82 @@ def test_options_off_give_the_same_run_as_not_naming_them() -> None:
     script = [[1, 0], [0, -1], [0, 0], [1, 1]]
     a = wrapper(ScriptedFeedback(script))
     b = wrapper(
-        ScriptedFeedback(script), zero_targets=[], policy_init_scale=1.0, full_batches=False
+        ScriptedFeedback(script),
+        zero_targets=[],
+        policy_init_scale=1.0,
+        full_batches=False,
+        selection_norm="l2",
     )
     for x, y in zip(steps(a, 8), steps(b, 8), strict=True):
         np.testing.assert_array_equal(x["action"], y["action"])
     for p, q in zip(a.policy.parameters(), b.policy.parameters(), strict=True):
         torch.testing.assert_close(p, q, rtol=0, atol=0)
+
+
+def explored(period: int, steps: int = 12, horizon: int = 20, **options) -> TIPSWrapper:
+    env = TIPSWrapper(
+        linear_env(B, horizon),
+        ScriptedFeedback([[0, 0]]),
+        FeedbackSpace.from_indices([0, 1]),
+        0.1,
+        n_exploration_steps=steps,
+        fdm_initial_updates=1,
+        exploration_period=period,
+        seed=0,
+        progress=False,
+        **options,
+    )
+    env.learn_model()
+    return env
+
+
+def explored_actions(period: int, steps: int = 12, horizon: int = 20, **options) -> np.ndarray:
+    return explored(period, steps, horizon, **options).experience.state_dict()["actions"][:steps]
+
+
+def test_an_exploration_period_holds_each_random_action_for_that_many_steps() -> None:
+    every, held = explored_actions(1), explored_actions(3)
+    assert len({tuple(a) for a in every}) == len(every)  # a new one at every step
+    for start in range(0, 12, 3):
+        assert (held[start : start + 3] == held[start]).all()
+    assert len({tuple(a) for a in held}) == 4
+    np.testing.assert_array_equal(held[::3], every[:4])  # the same draws, held
+
+
+def test_a_reset_draws_a_new_exploration_action() -> None:
+    held = explored_actions(3, steps=8, horizon=4)  # episodes of 4 steps: held 3, then 1
+    new = [i for i in range(1, 8) if (held[i] != held[i - 1]).any()]
+    assert new == [3, 4, 7]
+
+
+def test_a_neutral_action_between_takes_the_middle_of_the_box() -> None:
+    every = explored_actions(1)
+    neutral = explored_actions(3, exploration_between="neutral")
+    np.testing.assert_array_equal(neutral[::3], every[:4])
+    for k in (1, 2):
+        assert (neutral[k::3] == 0).all()
+
+
+def test_normalise_off_leaves_the_fdm_and_policy_inputs_raw() -> None:
+    on, off = explored(1, steps=50), explored(1, steps=50, normalise=False)
+    assert not torch.equal(on.fdm.state_normaliser.std, torch.ones(2))
+    for env in (off,):
+        for norm in (env.fdm.state_normaliser, env.fdm.delta_normaliser, env.policy.normaliser):
+            assert torch.equal(norm.mean, torch.zeros(2)) and torch.equal(norm.std, torch.ones(2))
+
+
+def test_the_l1_norm_sums_absolute_differences() -> None:
+    from tips_gym.core.selection import Objective
+
+    g = np.array([[[0.0, 0.3], [0.2, 0.2]]])  # one member, two candidates
+    desired = np.zeros(2)
+    l2 = Objective(lambda s: s).score(g, desired)[1]
+    l1 = Objective(lambda s: s, norm="l1").score(g, desired)[1]
+    np.testing.assert_allclose(l2, [0.3, np.hypot(0.2, 0.2)])
+    np.testing.assert_allclose(l1, [0.3, 0.4])
+    # L2 prefers the second candidate, L1 the first
+    assert (l2.argmin(), l1.argmin()) == (1, 0)
+
+
+def test_selection_norm_reaches_the_selector() -> None:
+    assert wrapper(ScriptedFeedback([[0, 0]]), selection_norm="l1").selector.objective.norm == "l1"

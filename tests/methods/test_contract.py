@@ -29,6 +29,10 @@ AFTER_RELEASE: dict[str, Any] = {
     "policy_init_scale": 1.0,
     "full_batches": False,
     "fdm_updates_per_step": 0,
+    "exploration_period": 1,
+    "exploration_between": "hold",
+    "selection_norm": "l2",
+    "normalise": True,
 }
 
 #: Small settings per method; the same as the previous release's fixture runs used.

@@ -96,6 +96,17 @@ class ActionCodec:
             return int(self.start + rng.integers(self.n))
         return self.to_env(rng.uniform(self.low, self.high).astype(np.float32))
 
+    def neutral(self) -> Any:
+        """The middle of the ``Box`` bounds as an env action.
+
+        Raises:
+            ValueError: For a ``Discrete`` space, which has no middle action.
+
+        """
+        if self.discrete:
+            raise ValueError("a Discrete action space has no neutral (middle) action")
+        return self.to_env(((self.low + self.high) / 2).astype(np.float32))
+
     def spec(self) -> dict[str, Any]:
         """A JSON-able description, to check a checkpoint against an env."""
         if self.discrete:

@@ -32,8 +32,8 @@ from typing import Annotated, Any
 import numpy as np
 import torch
 
-from tips_gym.core.exploration import EXPLORATIONS
-from tips_gym.core.selection import SELECTORS
+from tips_gym.core.exploration import BETWEEN, EXPLORATIONS
+from tips_gym.core.selection import NORMS, SELECTORS
 
 __all__ = [
     "DEVICE",
@@ -364,9 +364,19 @@ class TIPSConfig(Config):
     zero_targets: Names = ()
     policy_init_scale: PositiveNumber = 1.0
     full_batches: Flag = False
+    exploration_period: PositiveInt = 1
+    exploration_between: Annotated[str, choice(*BETWEEN)] = "hold"
+    selection_norm: Annotated[str, choice(*NORMS)] = "l2"
+    normalise: Flag = True
 
     def check(self) -> None:
         """Refuse settings that are valid alone but not together."""
+        if self.exploration_period > 1 and self.exploration != "random":
+            raise ValueError(
+                "exploration_period spaces out random exploration actions: it needs "
+                f"exploration='random' (got exploration={self.exploration!r}, "
+                f"exploration_period={self.exploration_period})"
+            )
         if self.exploration == "disagreement" and self.fdm_members < 2:
             raise ValueError(
                 "exploration='disagreement' needs an FDM ensemble: set fdm_members >= 2 "

@@ -22,6 +22,9 @@ __all__ = ["EXPLORATIONS", "DisagreementExplorer", "state_disagreement"]
 
 EXPLORATIONS = ("random", "disagreement")
 """The names ``TIPSWrapper(exploration=...)`` accepts."""
+BETWEEN = ("hold", "neutral")
+"""What ``exploration_between`` accepts: between two random actions the last one is
+held, or the neutral action (the middle of the candidate box) is taken."""
 
 
 @torch.inference_mode()

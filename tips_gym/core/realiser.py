@@ -125,6 +125,11 @@ class Realiser:
         progress: bool = True,
         lane: Lane | None = None,
     ) -> None:
+        if codec.discrete and settings.exploration_between == "neutral":
+            raise ValueError(
+                "exploration_between='neutral' takes the middle of a Box action space; "
+                "this env's actions are Discrete: use exploration_between='hold'"
+            )
         obs_dim = spaces.flatdim(observation_space)
         self.lane = Lane("fdm") if lane is None else lane
         self.space = space
@@ -148,6 +153,7 @@ class Realiser:
             horizon=settings.horizon,
             uncertainty_weight=settings.uncertainty_weight,
             proximity_weight=settings.proximity_weight,
+            norm=settings.selection_norm,
             differentiable=torch_coordinates(observation_space, space)
             if settings.selector == "gradient"
             else None,
@@ -249,7 +255,8 @@ class Realiser:
         cfg = self.settings
         obs, _ = env.reset(seed=cfg.seed + 1_000_003)
         flat = self.flatten(obs)
-        explore = self._explorer()
+        explore, period, age = self._explorer(), cfg.exploration_period, 0
+        neutral = cfg.exploration_between == "neutral"
         for step in progress_bar(
             range(cfg.n_exploration_steps),
             desc="model learning: exploring",
@@ -257,7 +264,11 @@ class Realiser:
             enabled=self._progress,
             leave=False,
         ):
-            action = explore(step, flat)
+            if age % period == 0:  # a new action (every step unless exploration_period > 1)
+                action = explore(step, flat)
+            elif neutral:
+                action = self.codec.neutral()
+            age += 1
             obs, _, terminated, truncated, _ = env.step(action)
             nxt = self.flatten(obs)
             if np.isfinite(flat).all() and np.isfinite(nxt).all():
@@ -266,11 +277,12 @@ class Realiser:
                 self.skipped += 1
             if terminated or truncated:
                 obs, _ = env.reset()
-                nxt = self.flatten(obs)
+                nxt, age = self.flatten(obs), 0
             flat = nxt
         if not len(self.experience):
             raise RuntimeError("the exploration phase produced no finite transition to learn from")
-        self.learner.fit_normalisers(self.experience)
+        if cfg.normalise:
+            self.learner.fit_normalisers(self.experience)
         return self.learner.train(
             self.experience,
             cfg.fdm_initial_updates,
@@ -350,7 +362,8 @@ class Realiser:
             if step < interval or not len(self.experience):
                 return codec.random(rng)
             if step % interval == 0:
-                self.learner.fit_normalisers(self.experience)
+                if cfg.normalise:
+                    self.learner.fit_normalisers(self.experience)
                 self.learner.train(self.experience, cfg.fdm_updates_per_episode, rng)
             assert isinstance(self.fdm, EnsembleDynamicsModel)
             return chooser(self.fdm, torch.as_tensor(flat, device=self.device)[None])

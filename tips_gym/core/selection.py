@@ -7,7 +7,8 @@ member ``k`` predicts at the last step,
 
 * the prediction is ``ḡ = mean_k g_k`` and the **selection error**
   ``‖ḡ − g_des‖`` (Euclidean, in the feedback coordinates' own units, not divided by
-  the error constant: the paper's objective);
+  the error constant: the paper's objective; ``norm="l1"`` sums the absolute
+  differences instead, as the authors' code);
 * the **disagreement** is ``‖std_k g_k‖`` (population std per coordinate, then the
   Euclidean norm: the same units as the error); it is ``NaN`` for a single model;
 * the **proximity** is ``‖a − a_ref‖``, the distance (in the action box scaled to
@@ -44,6 +45,7 @@ from tips_gym.core.ensemble import DynamicsModel, EnsembleDynamicsModel
 from tips_gym.core.spaces import FeedbackSpace, batch_unflatten
 
 __all__ = [
+    "NORMS",
     "SELECTORS",
     "CEMSelector",
     "GradientSelector",
@@ -58,6 +60,9 @@ __all__ = [
 
 SELECTORS = ("uniform", "cem", "gradient")
 """The names ``TIPSWrapper(selector=...)`` accepts."""
+
+NORMS = ("l2", "l1")
+"""The selection error's norms ``TIPSWrapper(selection_norm=...)`` accepts."""
 
 NumpyCoordinates = Callable[[np.ndarray], np.ndarray]
 TorchCoordinates = Callable[[torch.Tensor], torch.Tensor]
@@ -131,6 +136,10 @@ class Objective:
         uncertainty_weight: ``λ``, the weight of the disagreement.
         torch_coordinates: ``g`` on torch tensors (differentiable), when available.
         proximity_weight: ``μ``, the weight of the distance to the reference action.
+        norm: The selection error's norm, one of :data:`NORMS`.
+
+    Raises:
+        ValueError: An unknown ``norm``.
 
     """
 
@@ -141,7 +150,11 @@ class Objective:
         uncertainty_weight: float = 0.0,
         torch_coordinates: TorchCoordinates | None = None,
         proximity_weight: float = 0.0,
+        norm: str = "l2",
     ) -> None:
+        if norm not in NORMS:
+            raise ValueError(f"norm must be one of {NORMS}, got {norm!r}")
+        self.norm = norm
         self.coordinates = coordinates
         self.horizon = horizon
         self.uncertainty_weight = uncertainty_weight
@@ -175,7 +188,8 @@ class Objective:
 
         ``encoded`` (the candidates) and ``reference`` add the proximity term.
         """
-        error = np.linalg.norm(g.mean(axis=0) - desired, axis=1)
+        diff = g.mean(axis=0) - desired
+        error = np.abs(diff).sum(axis=1) if self.norm == "l1" else np.linalg.norm(diff, axis=1)
         if len(g) == 1:
             objective, disagreement = error, np.zeros(len(error))
         else:
@@ -201,7 +215,10 @@ class Objective:
         k_members, n, dim = states.shape
         g = self.torch_coordinates(states.reshape(k_members * n, dim)).reshape(k_members, n, -1)
         diff = g.mean(dim=0) - desired
-        error = torch.sqrt((diff * diff).sum(dim=1) + 1e-12)
+        if self.norm == "l1":
+            error = diff.abs().sum(dim=1)
+        else:
+            error = torch.sqrt((diff * diff).sum(dim=1) + 1e-12)
         objective = error
         if k_members > 1 and self.uncertainty_weight != 0:
             std = g.std(dim=0, unbiased=False)
@@ -232,6 +249,7 @@ class UniformSelector:
         horizon: FDM steps rolled with the candidate held.
         uncertainty_weight: ``λ``, the weight of the ensemble's disagreement.
         proximity_weight: ``μ``, the weight of the distance to the reference action.
+        norm: The selection error's norm, one of :data:`NORMS`.
 
     Example:
         >>> import numpy as np, torch
@@ -257,13 +275,14 @@ class UniformSelector:
         horizon: int = 1,
         uncertainty_weight: float = 0.0,
         proximity_weight: float = 0.0,
+        norm: str = "l2",
     ) -> None:
         self.codec = codec
         self.n_samples = n_samples
         self.coordinates = coordinates
         self.generator = generator
         self.objective = Objective(
-            coordinates, horizon, uncertainty_weight, proximity_weight=proximity_weight
+            coordinates, horizon, uncertainty_weight, proximity_weight=proximity_weight, norm=norm
         )
         self._fixed = codec.candidates(0, generator) if codec.discrete else None
 
@@ -314,6 +333,7 @@ class CEMSelector:
         horizon: FDM steps rolled with the candidate held.
         uncertainty_weight: ``λ``, the weight of the ensemble's disagreement.
         proximity_weight: ``μ``, the weight of the distance to the reference action.
+        norm: The selection error's norm, one of :data:`NORMS`.
 
     """
 
@@ -329,6 +349,7 @@ class CEMSelector:
         horizon: int = 1,
         uncertainty_weight: float = 0.0,
         proximity_weight: float = 0.0,
+        norm: str = "l2",
     ) -> None:
         if elites > population:
             raise ValueError(f"cem_elites ({elites}) must not exceed cem_population ({population})")
@@ -336,7 +357,7 @@ class CEMSelector:
         self.generator = generator
         self.population, self.iterations, self.elites = population, iterations, elites
         self.objective = Objective(
-            coordinates, horizon, uncertainty_weight, proximity_weight=proximity_weight
+            coordinates, horizon, uncertainty_weight, proximity_weight=proximity_weight, norm=norm
         )
 
     @torch.inference_mode()
@@ -391,6 +412,7 @@ class GradientSelector:
         horizon: FDM steps rolled with the candidate held.
         uncertainty_weight: ``λ``, the weight of the ensemble's disagreement.
         proximity_weight: ``μ``, the weight of the distance to the reference action.
+        norm: The selection error's norm, one of :data:`NORMS`.
 
     """
 
@@ -410,12 +432,13 @@ class GradientSelector:
         horizon: int = 1,
         uncertainty_weight: float = 0.0,
         proximity_weight: float = 0.0,
+        norm: str = "l2",
     ) -> None:
         self.codec = codec
         self.generator = generator
         self.starts, self.steps, self.step_size = starts, steps, step_size
         self.objective = Objective(
-            coordinates, horizon, uncertainty_weight, torch_coordinates, proximity_weight
+            coordinates, horizon, uncertainty_weight, torch_coordinates, proximity_weight, norm
         )
 
     def __call__(
@@ -525,8 +548,9 @@ def make_selector(
     horizon: int = 1,
     uncertainty_weight: float = 0.0,
     proximity_weight: float = 0.0,
+    norm: str = "l2",
     differentiable: TorchCoordinates | None = None,
-    cem: dict[str, int] | None = None,
+    cem: dict[str, Any] | None = None,
     gradient: dict[str, Any] | None = None,
 ) -> Selector:
     """Build the selector called ``name`` (one of :data:`SELECTORS`).
@@ -546,6 +570,7 @@ def make_selector(
         "horizon": horizon,
         "uncertainty_weight": uncertainty_weight,
         "proximity_weight": proximity_weight,
+        "norm": norm,
     }
     if name == "uniform" or codec.discrete:
         return UniformSelector(codec, n_samples, coordinates, generator, **common)

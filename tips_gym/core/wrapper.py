@@ -125,6 +125,18 @@ class TIPSWrapper(TeachingWrapper):
         full_batches: Train on batches of D only once D holds ``batch_size``
             demonstrations (until then a demonstration trains on itself alone). Default
             ``False``: a batch of the few demonstrations there are, from the first one.
+        exploration_period: With ``"random"`` exploration, a new random action every
+            this many steps (and at every reset). Default ``1``: at every step.
+        exploration_between: What the steps between two random actions take:
+            ``"hold"`` (the last random action, as the authors' LunarLander: period 5)
+            or ``"neutral"`` (the middle of the candidate box, as the authors' Reacher:
+            period 3, zero torque between; ``Box`` actions only).
+        selection_norm: The norm of the selection error ``‖ḡ − g_des‖``: ``"l2"``
+            (Euclidean, the default) or ``"l1"`` (sum of absolute differences, the
+            authors' code). It is also the norm of the reported ``selection_error``.
+        normalise: Standardise the FDM's input states and target state changes (and so
+            the policy's input) with statistics of the exploration (default). ``False``:
+            raw states and changes, as the authors' code.
 
     A source whose ``control()`` returns :attr:`~tips_gym.core.protocol.Control.HOLD`
     on a step asks to keep the state where it is: without other feedback, the wrapper
@@ -195,6 +207,10 @@ class TIPSWrapper(TeachingWrapper):
         zero_targets: Sequence[str] = (),
         policy_init_scale: float = 1.0,
         full_batches: bool = False,
+        exploration_period: int = 1,
+        exploration_between: str = "hold",
+        selection_norm: str = "l2",
+        normalise: bool = True,
     ) -> None:
         codec, error = check_arguments(env, feedback, space, error_constant, candidate_bounds)
         check_device(device)
@@ -233,6 +249,10 @@ class TIPSWrapper(TeachingWrapper):
             zero_targets=zero_targets,
             policy_init_scale=policy_init_scale,
             full_batches=full_batches,
+            exploration_period=exploration_period,
+            exploration_between=exploration_between,
+            selection_norm=selection_norm,
+            normalise=normalise,
         )
         super().__init__(
             env,

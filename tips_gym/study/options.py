@@ -135,7 +135,34 @@ def _hold(task: str) -> Arm:
     return Arm(task, task, hold=HOLD_BAND)
 
 
-#: The options, by name, in the order of issue 12's list.
+#: The authors' exploration schedule: a new random action every ``period`` steps and,
+#: between, the neutral action (Reacher: zero torque) or the last one held (LunarLander).
+AUTHORS_EXPLORATION = {
+    REACHER: {"exploration_period": 3, "exploration_between": "neutral"},
+    LUNAR: {"exploration_period": 5, "exploration_between": "hold"},
+}
+#: The authors' learning rate, one for the policy and the FDM on every task.
+AUTHORS_LEARNING_RATE = 1e-3
+
+
+def _exploration(task: str) -> Arm:
+    return Arm(task, task, dict(AUTHORS_EXPLORATION[task]))
+
+
+def _l1(task: str) -> Arm:
+    return Arm(task, task, {"selection_norm": "l1"})
+
+
+def _rates(task: str) -> Arm:
+    rate = AUTHORS_LEARNING_RATE
+    return Arm(task, task, {"learning_rate": rate, "fdm_learning_rate": rate})
+
+
+def _raw(task: str) -> Arm:
+    return Arm(task, task, {"normalise": False})
+
+
+#: The options, by name: the measured gains first, then the authors' code's differences.
 OPTIONS: dict[str, Option] = {
     o.name: o
     for o in (
@@ -183,6 +210,43 @@ OPTIONS: dict[str, Option] = {
             deviation="The authors' Reacher interface has a HOLD key (keep the state "
             "here), the paper none. `Control.HOLD` (KeyboardFeedback's `hold_key`, the "
             "fair teacher's `hold`) makes TIPS realise `g_des = g(s)`.",
+        ),
+        Option(
+            "exploration",
+            "the authors' exploration schedule (Reacher: a random action every 3rd step, "
+            "zero torque between; LunarLander: each held 5 steps)",
+            (REACHER, LUNAR),
+            _exploration,
+            deviation="The presets explore with a new random action at every step; the "
+            "authors' Reacher draws one every 3rd step with zero torque between, their "
+            "LunarLander holds each for 5 steps (`exploration_period`, "
+            "`exploration_between`).",
+        ),
+        Option(
+            "l1",
+            "the L1 selection norm (`selection_norm='l1'`)",
+            (REACHER, LUNAR),
+            _l1,
+            deviation="The presets choose the candidate nearest `g_des` in the Euclidean "
+            "norm; the authors' code uses the sum of absolute differences.",
+        ),
+        Option(
+            "rates",
+            f"the authors' learning rate, {AUTHORS_LEARNING_RATE:g} for the policy and the FDM",
+            (REACHER, LUNAR, CARTPOLE),
+            _rates,
+            deviation="The presets' Adam learning rates are Table 1's 0.005 for the policy "
+            "and 0.001 for the FDM; the authors' code uses 0.001 for both.",
+        ),
+        Option(
+            "raw-inputs",
+            "no input normalisation (`normalise=False`)",
+            (REACHER, LUNAR),
+            _raw,
+            deviation="The presets standardise the FDM's and the policy's input states "
+            "(and the FDM's target state changes) with the exploration's statistics; the "
+            "authors' networks see raw states (and their FDM predicts the next state, "
+            "not its change).",
         ),
     )
 }
