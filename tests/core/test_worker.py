@@ -19,17 +19,17 @@ from tips_gym.study.bench import PointMassEnv
 
 
 class RandomFeedback:
-    """Non-zero feedback on a seeded half of the steps."""
+    """Non-zero feedback on a seeded ``rate`` of the steps (default half)."""
 
-    def __init__(self, k: int, seed: int) -> None:
-        self.k = k
+    def __init__(self, k: int, seed: int, rate: float = 0.5) -> None:
+        self.k, self.rate = k, rate
         self.rng = np.random.default_rng(seed)
 
     def reset(self, obs: Any, info: dict[str, Any]) -> None:
         pass
 
     def __call__(self, obs: Any, action: Any, info: dict[str, Any]) -> np.ndarray:
-        if self.rng.random() < 0.5:
+        if self.rng.random() >= self.rate:
             return np.zeros(self.k, dtype=np.int8)
         h = self.rng.integers(-1, 2, size=self.k).astype(np.int8)
         h[self.rng.integers(self.k)] = 1
@@ -188,6 +188,22 @@ def test_a_spread_update_gives_a_few_gradient_steps_a_step(
     wrapper.close()
     assert sizes == expected and np.isnan(rows[0]["fdm_loss"])
     assert np.isfinite(rows[1]["fdm_loss"])
+
+
+def test_a_spread_update_never_queues_more_than_one_steps_worth() -> None:
+    wrapper = _wrapper("point-mass", True, source=RandomFeedback(2, seed=7, rate=0.1),
+                       fdm_updates_per_step=2)  # fmt: skip
+    lane = wrapper.models.realiser.lane
+    obs, _ = wrapper.reset(seed=0)
+    queued = []
+    for _ in range(150):  # two and a half 60-step episodes: mostly steps without feedback
+        obs, _, terminated, truncated, _ = wrapper.step(wrapper.predict(obs)[0])
+        queued.append(lane.queued)
+        if terminated or truncated:
+            obs, _ = wrapper.reset()
+    wrapper.close()
+    assert max(queued) <= 2  # this step's gradient steps (and an episode's loss): not a pile
+    assert max(queued) >= 1  # the lane was used
 
 
 def test_a_spread_run_resumed_from_an_episode_end_goes_on_as_it_would_have(

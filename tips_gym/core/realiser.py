@@ -330,9 +330,16 @@ class Realiser:
             self._spread = _Spread(updates)
 
     def _give(self, n: int) -> None:
-        """Draw the batches of ``n`` owed gradient steps now and run them on :attr:`lane`."""
+        """Draw the batches of ``n`` owed gradient steps now and run them on :attr:`lane`.
+
+        The lane is joined first: the steps given at the previous env step finish before
+        these are queued, so at most ``n`` are ever waiting and a step that needs the
+        FDM waits for no more than them (queued without bound, fast steps without
+        feedback would pile up updates for the next feedback step to wait for).
+        """
         spread = self._spread
         assert spread is not None
+        self.lane.join()
         n = min(n, spread.owed)
         batches = self.learner.draw(self.experience, n, self.rng)
         self.lane.submit(self.learner.steps, batches, spread.losses)

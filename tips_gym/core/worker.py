@@ -108,6 +108,11 @@ class Lane:
         return future
 
     @property
+    def queued(self) -> int:
+        """Jobs given since the last :meth:`join` (done or not)."""
+        return len(self._pending)
+
+    @property
     def busy(self) -> bool:
         """Whether a job is still queued or running."""
         return any(not f.done() for f in self._pending)
