@@ -20,6 +20,7 @@ from tips_gym.feedback.teachers import (
     StateTeacher,
     resolve_noise,
 )
+from tips_gym.study.robot_bench import EveryStepTeacher
 from tips_gym.tasks.experts import CartPoleExpert
 
 pytestmark = pytest.mark.simulator
@@ -360,8 +361,9 @@ def test_dict_observations_are_batched_per_key() -> None:
 def test_space_with_wrong_output_shape_raises() -> None:
     space = FeedbackSpace(["a"], lambda obs: np.zeros((1, 2)))
     teacher = StateTeacher(
-        None, lambda obs: 1, space, threshold=0.0, lookahead=ConstantLookahead(np.ones(1))
-    )
+        None, lambda obs: 1, space, threshold=0.0, lookahead=ConstantLookahead(np.ones(1)),
+        noise="expert",  # answers at every step: the first one looks ahead
+    )  # fmt: skip
     with pytest.raises(ValueError, match="shape"):
         teacher(None, 0, {})
 
@@ -656,3 +658,50 @@ def test_reacher_action_teacher_shares_the_expert() -> None:
     expert = ReacherExpert()(obs)
     h = teacher(obs, expert - 0.5, {})
     assert h.tolist() == [1, 1]
+
+
+@pytest.mark.parametrize(
+    "noise",
+    [
+        "non_expert",
+        NoiseModel(feedback_probability=0.3, decay=0.001, wrong_sign_probability=0.2, delay=2),
+    ],
+)
+def test_a_dropped_answer_skips_the_lookahead_and_changes_no_feedback(noise: Any) -> None:
+    env, obs, info = cartpole(3)
+    looks = [ConstantLookahead([1.0, -1.0]), ConstantLookahead([1.0, -1.0])]
+    space = FeedbackSpace.from_indices([0, 1])
+    teachers = [
+        cls(env, lambda o: 0, space, threshold=0.0, noise=noise, seed=5, lookahead=look)
+        for cls, look in zip((StateTeacher, EveryStepTeacher), looks, strict=True)
+    ]
+    answers = [[t(obs, 1, info).tolist() for _ in range(300)] for t in teachers]
+    assert answers[0] == answers[1]
+    assert any(any(h) for h in answers[0]) and any(not any(h) for h in answers[0])
+    assert looks[1].calls == 600
+    assert 0 < looks[0].calls < 0.75 * 600 and looks[0].calls % 2 == 0  # dropped: none
+
+
+def test_a_dropped_answer_skips_the_rollout_and_changes_no_feedback() -> None:
+    env, obs, info = cartpole(4)
+    rollouts = []
+
+    class Counting(SimulatorLookahead):
+        def rollout(self, policy: Any, obs: Any, steps: int) -> Any:
+            rollouts.append(steps)
+            return super().rollout(policy, obs, steps)
+
+    teachers = [
+        cls(env, CartPoleExpert(env), pole_velocity_space(), threshold=0.0, seed=2,
+            lookahead=Counting(env), horizon=3)
+        for cls in (StateTeacher, EveryStepTeacher)
+    ]  # fmt: skip
+    answers: list[list[list[int]]] = [[], []]
+    for _ in range(60):
+        for teacher, out in zip(teachers, answers, strict=True):
+            out.append(teacher(obs, PUSH_LEFT, info).tolist())
+        obs, _, terminated, truncated, info = env.step(env.action_space.sample())
+        if terminated or truncated:
+            obs, info = env.reset()
+    assert answers[0] == answers[1] and any(any(h) for h in answers[0])
+    assert 60 < len(rollouts) < 120  # every step for the old one, about half for the new

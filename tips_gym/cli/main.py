@@ -220,7 +220,8 @@ def _parser() -> argparse.ArgumentParser:
         description="Measure the time TIPSWrapper.step spends beyond the inner environment's "
         "step, with and without feedback, for several numbers of action candidates; with "
         "--selection the action selectors on a known model, with --envs the environments' "
-        "own step time. Prints a table and writes JSON.",
+        "own step time, with --robot a robot teaching step against the reference "
+        "look-ahead. Prints a table and writes JSON.",
     )
     bench.add_argument("--out", default="bench.json", help="JSON file (default bench.json)")
     bench.add_argument(
@@ -238,6 +239,13 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="benchmark the action selectors on a known model instead "
         "(default out: bench-selection.json)",
+    )
+    bench.add_argument(
+        "--robot",
+        action="store_true",
+        help="time a Fishing teaching step with the simulated teacher, the look-ahead as it "
+        "is against copying all of MjData at every step (default out: bench-robot.json; "
+        "--steps default 300)",
     )
     bench.add_argument(
         "--problems",
@@ -527,6 +535,8 @@ def _bench(args: argparse.Namespace) -> int:
         return _bench_envs(args)
     if args.selection:
         return _bench_selection(args)
+    if args.robot:
+        return _bench_robot(args)
     from tips_gym.study import bench
 
     result = bench.run_benchmark(steps=2000 if args.steps is None else args.steps, out=args.out)
@@ -543,6 +553,16 @@ def _bench_selection(args: argparse.Namespace) -> int:
     out = "bench-selection.json" if args.out == "bench.json" else args.out
     result = selection_bench.run_benchmark(problems=args.problems, out=out)
     print(selection_bench.format_table(result))
+    print(f"written to {out}")
+    return 0
+
+
+def _bench_robot(args: argparse.Namespace) -> int:
+    from tips_gym.study import robot_bench
+
+    out = "bench-robot.json" if args.out == "bench.json" else args.out
+    result = robot_bench.run_benchmark(steps=300 if args.steps is None else args.steps, out=out)
+    print(robot_bench.format_table(result))
     print(f"written to {out}")
     return 0
 

@@ -210,15 +210,29 @@ class _NoisyTeacher:
                 f"this teacher gives {self._k} coordinates, but got a difference of {k}"
             )
 
-    def _deliver(self, diff: np.ndarray) -> np.ndarray:
-        """Feedback for this step from the raw difference ``diff`` (shape ``(k,)``)."""
+    def _draw(self, k: int) -> tuple[float, np.ndarray]:
+        """The step's random numbers: the probability gate and ``k`` sign flips."""
+        return self._rng.random(), self._rng.random((k,))
+
+    def _answers(self, gate: float) -> bool:
+        """Whether the gate drawn for this step lets an answer through."""
+        return bool(gate < self.noise.probability(self.steps))
+
+    def _deliver(
+        self, diff: np.ndarray, drawn: tuple[float, np.ndarray] | None = None
+    ) -> np.ndarray:
+        """Feedback for this step from the raw difference ``diff`` (shape ``(k,)``).
+
+        ``drawn``: this step's :meth:`_draw`, when the caller drew it first (to skip
+        working out a difference the gate drops); the random numbers are the same.
+        """
         self._resolve_k(diff.size)
         h = _signs(diff, self._threshold)
         if self.noise.one_key:
             h = _keep_largest(h, diff, self._threshold)
-        gate, flips = self._rng.random(), self._rng.random(h.shape)
+        gate, flips = self._draw(h.size) if drawn is None else drawn
         h = np.where(flips < self.noise.wrong_sign_probability, -h, h).astype(np.int8)
-        if gate >= self.noise.probability(self.steps):
+        if not self._answers(gate):
             h = np.zeros_like(h)
         self.steps += 1
         self._pending.append(h)
@@ -236,7 +250,9 @@ class StateTeacher(_NoisyTeacher):
     ``ŝ`` (after the agent's proposed action) and gives
     ``h_i = sign(g_i(s*) - g_i(ŝ))`` where ``|g_i(s*) - g_i(ŝ)| > threshold_i``, then
     applies the noise model. When the agent proposes the expert's action it skips the
-    look-ahead (no feedback, before noise).
+    look-ahead (no feedback, before noise), and so it does on a step whose answer the
+    noise model's probability drops (the random numbers are drawn first, in the same
+    order, so the feedback is the same as with the look-ahead).
 
     With ``horizon=k`` it instead rolls the expert ``k`` steps from the current state
     ``s`` (the look-ahead's ``rollout``) and gives ``h_i = sign(g_i(s*_k) - g_i(s))``
@@ -318,17 +334,22 @@ class StateTeacher(_NoisyTeacher):
 
     def __call__(self, obs: Any, action: Any, info: dict[str, Any]) -> np.ndarray:
         """Feedback ``h`` (int8, shape ``(k,)``) on the agent's proposed ``action``."""
+        drawn = self._draw(self.space.k)
         if self.horizon is not None:
+            if not self._answers(drawn[0]):
+                return self._deliver(np.zeros(self.space.k), drawn)
             ahead = self.lookahead.rollout(self.expert, obs, self.horizon)  # type: ignore[attr-defined]
-            return self._deliver(self._coordinates(ahead) - self._coordinates(obs))
+            return self._deliver(self._coordinates(ahead) - self._coordinates(obs), drawn)
         expert_action = self.expert(obs)
-        if np.array_equal(np.asarray(action), np.asarray(expert_action)):
+        if not self._answers(drawn[0]) or np.array_equal(
+            np.asarray(action), np.asarray(expert_action)
+        ):
             diff = np.zeros(self.space.k)
         else:
             diff = self._coordinates(self.lookahead(expert_action)) - self._coordinates(
                 self.lookahead(action)
             )
-        return self._deliver(diff)
+        return self._deliver(diff, drawn)
 
     def _coordinates(self, obs: Any) -> np.ndarray:
         out = self.space(batch_of_one(obs))

@@ -1,0 +1,203 @@
+"""A robot teaching step, timed: the look-ahead as it is against copying all of ``MjData``.
+
+A simulated teacher on a robosuite task looks one step ahead (twice a step for the
+state teacher: after the expert's action and after the agent's). The adapter's
+look-ahead (:meth:`~tips_gym.tasks.adapter.RobosuiteEnv.lookahead`) saves and restores
+MuJoCo's integration state (``mj_getState``/``mj_setState``), the task's Python state
+and the RNG, and keeps the state it reached so that the executed step, when it is the
+agent's looked-at action, is not simulated again; and the teacher looks ahead only on
+the steps whose answer its noise model lets through. The *reference* does without
+these three savings: it also copies every array of ``MjData`` and writes each back,
+it simulates every executed step, and its teacher (:class:`EveryStepTeacher`) looks
+ahead at every step. Both teach the same run (same seed, same teacher, same
+feedback), so the two trajectories must be equal, and the benchmark checks that they
+are.
+
+``tips-gym bench --robot`` runs :func:`run_benchmark` and prints :func:`format_table`.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tips_gym import presets
+from tips_gym.core.atomic import write_json
+from tips_gym.core.wrapper import TIPSWrapper
+from tips_gym.feedback.teachers import StateTeacher
+from tips_gym.study.latency import timing_stats
+
+__all__ = [
+    "ENV_ID",
+    "EveryStepTeacher",
+    "copy_all_of_mjdata",
+    "format_table",
+    "run_benchmark",
+    "teaching_steps",
+]
+
+#: The robot task timed: the iiwa Fishing task with its preset's simulated teacher.
+ENV_ID = "TIPS/IiwaFishing-v0"
+#: A short model-learning phase: the step's cost does not depend on how good the FDM is.
+SMALL = {"n_exploration_steps": 200, "fdm_initial_updates": 50, "progress": False}
+
+
+class EveryStepTeacher(StateTeacher):
+    """A :class:`StateTeacher` that looks ahead at every step.
+
+    Also where the noise model then drops the answer: the same feedback, from the same
+    random numbers, at the cost of the look-aheads the state teacher skips.
+    """
+
+    def __call__(self, obs: Any, action: Any, info: dict[str, Any]) -> np.ndarray:
+        """Feedback on ``action``, both look-aheads (or the rollout) first."""
+        if self.horizon is not None:
+            ahead = self.lookahead.rollout(self.expert, obs, self.horizon)  # type: ignore[attr-defined]
+            return self._deliver(self._coordinates(ahead) - self._coordinates(obs))
+        expert_action = self.expert(obs)
+        if np.array_equal(np.asarray(action), np.asarray(expert_action)):
+            diff = np.zeros(self.space.k)
+        else:
+            diff = self._coordinates(self.lookahead(expert_action)) - self._coordinates(
+                self.lookahead(action)
+            )
+        return self._deliver(diff)
+
+    @classmethod
+    def of(cls, teacher: StateTeacher) -> EveryStepTeacher:
+        """The same teacher (expert, look-ahead, noise, RNG), looking at every step."""
+        if not isinstance(teacher, StateTeacher):
+            raise TypeError(f"expected a StateTeacher, got {teacher!r}")
+        clone = cls.__new__(cls)
+        clone.__dict__.update(teacher.__dict__)
+        return clone
+
+
+def _array_fields(data: Any) -> list[str]:
+    """The writable numpy arrays of an ``MjData`` (its fields), by name."""
+    names = []
+    for name in dir(data):
+        if name.startswith("_"):
+            continue
+        try:
+            value = getattr(data, name)
+        except Exception:  # a property of a feature the model lacks
+            continue
+        if isinstance(value, np.ndarray) and value.flags.writeable:
+            names.append(name)
+    return names
+
+
+def copy_all_of_mjdata(env: Any) -> None:
+    """Turn ``env``'s look-ahead into the reference: all of ``MjData`` copied, no reuse.
+
+    ``save_state`` also copies every array of ``MjData`` and ``restore_state`` writes
+    each back (arrays whose size changed are the next step's to recompute); the state a
+    look-ahead reached is not kept, so every executed step is simulated. Patch the env
+    before its teacher is built: the teacher holds the bound ``lookahead``.
+    """
+    inner = env.unwrapped
+    save, restore, look = inner.save_state, inner.restore_state, inner.lookahead
+    fields: list[str] = []
+
+    def save_state() -> tuple[Any, ...]:
+        if not fields:
+            fields.extend(_array_fields(inner.data))
+        arrays = {name: getattr(inner.data, name).copy() for name in fields}
+        return save(), arrays
+
+    def restore_state(state: tuple[Any, ...]) -> None:
+        saved, arrays = state
+        restore(saved)
+        for name, value in arrays.items():
+            target = getattr(inner.data, name)
+            if target.shape == value.shape:
+                target[...] = value
+
+    def lookahead(action: np.ndarray) -> np.ndarray:
+        out = look(action)
+        inner._ahead = {}
+        return out
+
+    inner.save_state, inner.restore_state, inner.lookahead = save_state, restore_state, lookahead
+
+
+def teaching_steps(steps: int, reference: bool, seed: int = 0) -> dict[str, Any]:
+    """Teach ``steps`` steps of Fishing with the preset's ``non_expert`` teacher; time each.
+
+    The first reset (model learning, :data:`SMALL`) is not timed. Returns the seconds
+    of every ``step`` (the teacher's look-aheads, the selection and the env's own step)
+    and every observation, to compare two runs.
+    """
+    if steps < 1:
+        raise ValueError(f"steps must be at least 1, got {steps}")
+    preset = presets.get(ENV_ID)
+    env = preset.make_env()
+    if reference:
+        copy_all_of_mjdata(env)
+    teacher: Any = presets.make_teacher(env, ENV_ID, "non_expert", seed=seed + 7919)
+    if reference:
+        teacher = EveryStepTeacher.of(teacher)
+    wrapper = TIPSWrapper(env, teacher, preset.space(), seed=seed, **{**preset.wrapper, **SMALL})
+    seconds, observations, feedback = np.zeros(steps), [], 0
+    try:
+        obs, _ = wrapper.reset(seed=seed)
+        for i in range(steps):
+            action, _ = wrapper.predict(obs)
+            t0 = time.perf_counter()
+            obs, _, terminated, truncated, info = wrapper.step(action)
+            seconds[i] = time.perf_counter() - t0
+            observations.append(np.asarray(obs).copy())
+            feedback += bool(info["tips"]["substituted"])
+            if terminated or truncated:
+                obs, _ = wrapper.reset()
+    finally:
+        wrapper.close()
+    return {"seconds": seconds, "observations": np.stack(observations), "feedback": feedback}
+
+
+def run_benchmark(steps: int = 300, out: str | Path | None = None) -> dict[str, Any]:
+    """Both look-aheads on the same run, one after the other; their step times and ratio."""
+    rows = {}
+    runs = {}
+    for name, reference in (("copy all of MjData", True), ("mj_getState, reuse", False)):
+        runs[name] = run = teaching_steps(steps, reference)
+        rows[name] = {**timing_stats(run["seconds"]), "feedback_steps": run["feedback"]}
+    reference_run, current = runs["copy all of MjData"], runs["mj_getState, reuse"]
+    result = {
+        "env_id": ENV_ID,
+        "steps": steps,
+        "rows": rows,
+        "ratio_median": rows["mj_getState, reuse"]["median"] / rows["copy all of MjData"]["median"],
+        "ratio_mean": float(current["seconds"].mean() / reference_run["seconds"].mean()),
+        "same_trajectory": bool(
+            np.array_equal(reference_run["observations"], current["observations"])
+        ),
+    }
+    if out is not None:
+        write_json(Path(out), result)
+    return result
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """The result of :func:`run_benchmark` as an aligned table (milliseconds)."""
+    lines = [
+        f"A teaching step on {result['env_id']} with the simulated non_expert teacher, "
+        f"{result['steps']} steps after model learning (ms)",
+        f"{'look-ahead':<22}{'median':>9}{'p99':>9}{'max':>9}{'feedback':>10}",
+        "-" * 59,
+    ]
+    for name, row in result["rows"].items():
+        lines.append(
+            f"{name:<22}{row['median']:>9.2f}{row['p99']:>9.2f}{row['max']:>9.2f}"
+            f"{row['feedback_steps']:>10d}"
+        )
+    lines += [
+        f"ratio (mj_getState / copy all): median {result['ratio_median']:.2f}, "
+        f"mean {result['ratio_mean']:.2f}",
+        f"same trajectory: {result['same_trajectory']}",
+    ]
+    return "\n".join(lines)
