@@ -6,7 +6,8 @@ import torch
 from gymnasium import spaces
 
 from tips_gym.core.actions import make_codec
-from tips_gym.core.models import ForwardDynamicsModel, Normaliser, Policy, mlp
+from tips_gym.core.models import ForwardDynamicsModel, Normaliser, Policy, mlp, run_mlp
+from tips_gym.core.selection import member_mean
 
 
 def test_mlp_shapes():
@@ -14,6 +15,27 @@ def test_mlp_shapes():
     assert net(torch.zeros(5, 3)).shape == (5, 2)
     assert len([m for m in net if isinstance(m, torch.nn.Linear)]) == 3
     assert isinstance(mlp(3, 2, ())[0], torch.nn.Linear)
+
+
+@pytest.mark.parametrize("hidden", [(), (8,), (64, 64)])
+def test_the_selections_forward_pass_is_the_modules_bit_for_bit(hidden):
+    rng = np.random.default_rng(1)
+    fdm = ForwardDynamicsModel(4, 2, hidden=hidden)
+    obs = rng.normal(size=(300, 4)).astype(np.float32)
+    fdm.fit_normalisers(obs, obs + rng.normal(size=(300, 4)).astype(np.float32))
+    state, action = torch.as_tensor(obs[:1]).expand(1000, -1), torch.rand(1000, 2) * 2 - 1
+    with_grad = fdm.predict(state, action)  # the modules' own forward
+    with torch.inference_mode():
+        fast = fdm.predict(state, action)  # run_mlp
+        assert torch.equal(run_mlp(fdm.net, torch.zeros(3, 6)), fdm.net(torch.zeros(3, 6)))
+    assert torch.equal(fast, with_grad.detach())
+
+
+def test_the_mean_of_one_member_is_its_own_prediction():
+    g = np.random.default_rng(2).normal(size=(1, 5, 3))
+    assert np.array_equal(member_mean(g), g.mean(axis=0))
+    many = np.random.default_rng(3).normal(size=(4, 5, 3))
+    assert np.array_equal(member_mean(many), many.mean(axis=0))
 
 
 def test_normaliser_standardises_and_keeps_constant_columns():

@@ -13,6 +13,21 @@ from torch import nn
 __all__ = ["ForwardDynamicsModel", "Normaliser", "Policy", "mlp"]
 
 
+def run_mlp(net: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """``net(x)`` for a :func:`mlp`, its layers' functions called directly.
+
+    The same operations as ``net(x)`` (so the same numbers) without each module's call
+    machinery: for the selection's forward passes, whose networks are small enough
+    for that machinery to cost as much as the arithmetic.
+    """
+    for layer in net:
+        if isinstance(layer, nn.Linear):
+            x = nn.functional.linear(x, layer.weight, layer.bias)
+        else:
+            x = nn.functional.relu(x)
+    return x
+
+
 def mlp(in_dim: int, out_dim: int, hidden: Sequence[int]) -> nn.Sequential:
     """A fully connected network with ReLU between its layers."""
     layers: list[nn.Module] = []
@@ -85,8 +100,16 @@ class ForwardDynamicsModel(nn.Module):
         return self.net(torch.cat([self.state_normaliser(obs), action], dim=-1))
 
     def predict(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        """The predicted next observation (flat), for raw ``obs`` and encoded ``action``."""
-        return obs + self.delta_normaliser.inverse(self(obs, action))
+        """The predicted next observation (flat), for raw ``obs`` and encoded ``action``.
+
+        Without autograd (selection) the layers are run by :func:`run_mlp`: the same
+        numbers, with less overhead per call.
+        """
+        if torch.is_grad_enabled():
+            return obs + self.delta_normaliser.inverse(self(obs, action))
+        states, deltas = self.state_normaliser, self.delta_normaliser
+        x = torch.cat([(obs - states.mean) / states.std, action], dim=-1)
+        return obs + (run_mlp(self.net, x) * deltas.std + deltas.mean)
 
     def loss(self, obs: torch.Tensor, action: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
         """Mean squared error on the normalised state change."""

@@ -53,6 +53,7 @@ __all__ = [
     "Selection",
     "UniformSelector",
     "make_selector",
+    "member_mean",
     "rollout",
     "torch_coordinates",
     "unrealisable",
@@ -127,6 +128,11 @@ def _rollout(fdm: DynamicsModel, obs: torch.Tensor, encoded: torch.Tensor, horiz
     return states
 
 
+def member_mean(g: np.ndarray) -> np.ndarray:
+    """The mean over members (axis 0) of ``(K, n, k)`` predictions; a single model's own."""
+    return g[0] if len(g) == 1 else g.mean(axis=0)
+
+
 class Objective:
     """The selection objective shared by all selectors (see the module docstring).
 
@@ -188,7 +194,7 @@ class Objective:
 
         ``encoded`` (the candidates) and ``reference`` add the proximity term.
         """
-        diff = g.mean(axis=0) - desired
+        diff = member_mean(g) - desired
         error = np.abs(diff).sum(axis=1) if self.norm == "l1" else np.linalg.norm(diff, axis=1)
         if len(g) == 1:
             objective, disagreement = error, np.zeros(len(error))
@@ -310,7 +316,7 @@ class UniformSelector:
         """
         encoded = self._draw()
         g = self.objective.predict(fdm, obs, encoded)
-        spread = np.ptp(g.mean(axis=0), axis=0)
+        spread = np.ptp(member_mean(g), axis=0)
         scores = self.objective.score(g, desired, encoded, reference)
         return _chosen(self.codec, encoded, scores, spread)
 
@@ -380,7 +386,7 @@ class CEMSelector:
                 pop = (mean + std * noise.to(mean.device)).clamp(-1.0, 1.0)
             g = self.objective.predict(fdm, obs, pop)
             if not it:
-                spread = np.ptp(g.mean(axis=0), axis=0)
+                spread = np.ptp(member_mean(g), axis=0)
             objective, error, disagreement = self.objective.score(g, desired, pop, reference)
             order = np.argsort(objective, kind="stable")
             i = int(order[0])
@@ -489,7 +495,7 @@ class GradientSelector:
         objective, _, _ = self.objective.score(g, desired, pool, reference)
         order = np.argsort(objective, kind="stable")[: self.starts]
         chosen = pool[torch.as_tensor(order.copy(), device=pool.device)].clone()
-        return chosen, np.ptp(g.mean(axis=0), axis=0)
+        return chosen, np.ptp(member_mean(g), axis=0)
 
 
 Selector = UniformSelector | CEMSelector | GradientSelector
