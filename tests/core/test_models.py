@@ -100,3 +100,23 @@ def test_codec_discrete_with_start():
 def test_codec_refuses_other_spaces():
     with pytest.raises(TypeError, match="not supported"):
         make_codec(spaces.MultiDiscrete([2, 2]))
+
+
+def test_the_learners_adam_gives_torchs_default_numbers():
+    from tips_gym.core.learners import adam
+
+    def train(make):
+        torch.manual_seed(0)
+        net = mlp(6, 4, (16, 16))
+        optimizer = make(net.parameters())
+        g = torch.Generator().manual_seed(1)
+        for _ in range(50):
+            x, y = torch.randn(8, 6, generator=g), torch.randn(8, 4, generator=g)
+            optimizer.zero_grad()
+            torch.nn.functional.mse_loss(net(x), y).backward()
+            optimizer.step()
+        return list(net.parameters())
+
+    ours = train(lambda p: adam(p, 5e-3))
+    default = train(lambda p: torch.optim.Adam(p, lr=5e-3))
+    assert all(torch.equal(a, b) for a, b in zip(ours, default, strict=True))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 import torch
@@ -13,7 +14,17 @@ from tips_gym.core.ensemble import DynamicsModel, EnsembleDynamicsModel, members
 from tips_gym.core.models import Policy
 from tips_gym.core.progress import bar as progress_bar
 
-__all__ = ["DynamicsLearner", "PolicyLearner", "tail_loss"]
+__all__ = ["DynamicsLearner", "PolicyLearner", "adam", "tail_loss"]
+
+
+def adam(parameters: Any, learning_rate: float) -> torch.optim.Adam:
+    """Adam with its multi-tensor (``foreach``) implementation.
+
+    The same elementwise arithmetic as the one-tensor-at-a-time loop torch picks by
+    default on the CPU, so the same numbers (tested), with less Python per step on
+    these small networks.
+    """
+    return torch.optim.Adam(parameters, lr=learning_rate, foreach=True)
 
 
 class PolicyLearner:
@@ -26,7 +37,7 @@ class PolicyLearner:
         self.codec = codec
         self.batch_size = batch_size
         self.device = next(policy.parameters()).device
-        self.optimizer = torch.optim.Adam(policy.parameters(), lr=learning_rate)
+        self.optimizer = adam(policy.parameters(), learning_rate)
 
     def targets(self, raw_actions: np.ndarray) -> torch.Tensor:
         """Training targets: action indices (Discrete) or actions scaled to [-1, 1] (Box)."""
@@ -63,7 +74,7 @@ class DynamicsLearner:
         self.codec = codec
         self.batch_size = batch_size
         self.device = next(fdm.parameters()).device
-        self.optimizer = torch.optim.Adam(fdm.parameters(), lr=learning_rate)
+        self.optimizer = adam(fdm.parameters(), learning_rate)
 
     def fit_normalisers(self, buffer: ExperienceBuffer) -> None:
         """Set the FDM's input and target statistics from every transition in E."""
