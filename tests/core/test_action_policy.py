@@ -16,14 +16,16 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")  # torch.j
 
 def test_dcoach_action_policy_scripted_matches_predict() -> None:
     wrapper = DCOACHWrapper(
-        gym.make("Pendulum-v1"), NoFeedback(1), error_constant=0.5, n_normalisation_steps=50
-    )
+        gym.make("Pendulum-v1"), NoFeedback(1), error_constant=0.5, n_normalisation_steps=50,
+        seed=0,
+    )  # fmt: skip
     wrapper.learn_model()  # fits the input statistics the module must carry
     module = torch.jit.script(wrapper.action_policy())
     obs = np.random.default_rng(1).uniform(-8, 8, size=(32, 3)).astype(np.float32)
     want = np.stack([wrapper.predict(o)[0] for o in obs])
     got = module(torch.as_tensor(obs)).numpy()
-    np.testing.assert_allclose(got, want, atol=1e-6, rtol=0)
+    # one batch of 32 against 32 single rows: float32 sums in another order, a few ulp
+    np.testing.assert_allclose(got, want, atol=1e-6, rtol=1e-5)
     assert got.shape == (32, 1) and np.abs(got).max() <= 2.0
     with torch.no_grad():
         wrapper.policy.net[0].bias.add_(1.0)  # teaching on does not change the exported copy
