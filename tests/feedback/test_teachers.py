@@ -20,7 +20,6 @@ from tips_gym.feedback.teachers import (
     StateTeacher,
     resolve_noise,
 )
-from tips_gym.study.robot_bench import EveryStepTeacher
 from tips_gym.tasks.experts import CartPoleExpert
 
 pytestmark = pytest.mark.simulator
@@ -672,9 +671,10 @@ def test_a_dropped_answer_skips_the_lookahead_and_changes_no_feedback(noise: Any
     looks = [ConstantLookahead([1.0, -1.0]), ConstantLookahead([1.0, -1.0])]
     space = FeedbackSpace.from_indices([0, 1])
     teachers = [
-        cls(env, lambda o: 0, space, threshold=0.0, noise=noise, seed=5, lookahead=look)
-        for cls, look in zip((StateTeacher, EveryStepTeacher), looks, strict=True)
-    ]
+        StateTeacher(env, lambda o: 0, space, threshold=0.0, noise=noise, seed=5,
+                     lookahead=look, skip_dropped=skip)
+        for skip, look in zip((True, False), looks, strict=True)
+    ]  # fmt: skip
     answers = [[t(obs, 1, info).tolist() for _ in range(300)] for t in teachers]
     assert answers[0] == answers[1]
     assert any(any(h) for h in answers[0]) and any(not any(h) for h in answers[0])
@@ -692,9 +692,9 @@ def test_a_dropped_answer_skips_the_rollout_and_changes_no_feedback() -> None:
             return super().rollout(policy, obs, steps)
 
     teachers = [
-        cls(env, CartPoleExpert(env), pole_velocity_space(), threshold=0.0, seed=2,
-            lookahead=Counting(env), horizon=3)
-        for cls in (StateTeacher, EveryStepTeacher)
+        StateTeacher(env, CartPoleExpert(env), pole_velocity_space(), threshold=0.0, seed=2,
+                     lookahead=Counting(env), horizon=3, skip_dropped=skip)
+        for skip in (True, False)
     ]  # fmt: skip
     answers: list[list[list[int]]] = [[], []]
     for _ in range(60):

@@ -47,11 +47,6 @@ def test_the_reference_really_copies_and_simulates_every_step() -> None:
         env.close()
 
 
-def test_every_step_teacher_needs_a_state_teacher() -> None:
-    with pytest.raises(TypeError, match="StateTeacher"):
-        robot_bench.EveryStepTeacher.of(object())  # type: ignore[arg-type]
-
-
 def test_too_few_steps_are_refused() -> None:
     with pytest.raises(ValueError, match="steps must be at least 1"):
         robot_bench.teaching_steps(0, reference=False)

@@ -23,7 +23,7 @@ from gymnasium.envs.classic_control import (
     PendulumEnv,
 )
 
-__all__ = ["Lookahead", "SimulatorLookahead"]
+__all__ = ["Lookahead", "SimulatorLookahead", "array_fields"]
 
 #: Classic-control envs whose stepping changes only these attributes (and the RNG).
 _CLASSIC_CONTROL = (AcrobotEnv, CartPoleEnv, Continuous_MountainCarEnv, MountainCarEnv, PendulumEnv)
@@ -99,7 +99,7 @@ class _MujocoSnapshot:
         data = env.data  # type: ignore[attr-defined]
         self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self._state = np.empty(mujoco.mj_stateSize(env.model, self._spec))  # type: ignore[attr-defined]
-        self._fields = [name for name in dir(data) if _is_array_field(data, name)]
+        self._fields = array_fields(data)
 
     def save(self) -> Any:
         env = self._env
@@ -118,6 +118,11 @@ class _MujocoSnapshot:
             if target.shape == value.shape:
                 target[...] = value
         _set_rng_state(env, rng)
+
+
+def array_fields(data: Any) -> list[str]:
+    """The names of ``data``'s writable numpy arrays (the fields of an ``MjData``)."""
+    return [name for name in dir(data) if _is_array_field(data, name)]
 
 
 def _is_array_field(data: Any, name: str) -> bool:

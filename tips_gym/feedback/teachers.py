@@ -252,7 +252,8 @@ class StateTeacher(_NoisyTeacher):
     applies the noise model. When the agent proposes the expert's action it skips the
     look-ahead (no feedback, before noise), and so it does on a step whose answer the
     noise model's probability drops (the random numbers are drawn first, in the same
-    order, so the feedback is the same as with the look-ahead).
+    order, so the feedback is the same as with the look-ahead; ``skip_dropped=False``
+    looks ahead at every step all the same, a benchmark's reference).
 
     With ``horizon=k`` it instead rolls the expert ``k`` steps from the current state
     ``s`` (the look-ahead's ``rollout``) and gives ``h_i = sign(g_i(s*_k) - g_i(s))``
@@ -276,6 +277,8 @@ class StateTeacher(_NoisyTeacher):
             ``k >= 1``: the expert's state ``k`` steps ahead against the current one (the
             look-ahead must have ``rollout(policy, obs, steps)``, as
             :class:`SimulatorLookahead` has).
+        skip_dropped: Skip the look-ahead (or rollout) on a step whose answer the noise
+            model drops (default); the feedback is the same either way.
 
     Attributes:
         steps: Steps judged so far, across episodes.
@@ -308,6 +311,7 @@ class StateTeacher(_NoisyTeacher):
         lookahead: Lookahead | None = None,
         seed: Any = None,
         horizon: int | None = None,
+        skip_dropped: bool = True,
     ) -> None:
         if not isinstance(space, FeedbackSpace):
             raise TypeError(f"space must be a tips_gym.FeedbackSpace, got {space!r}")
@@ -331,19 +335,19 @@ class StateTeacher(_NoisyTeacher):
         self.space = space
         self.lookahead = lookahead
         self.horizon = None if horizon is None else int(horizon)
+        self.skip_dropped = bool(skip_dropped)
 
     def __call__(self, obs: Any, action: Any, info: dict[str, Any]) -> np.ndarray:
         """Feedback ``h`` (int8, shape ``(k,)``) on the agent's proposed ``action``."""
         drawn = self._draw(self.space.k)
+        dropped = self.skip_dropped and not self._answers(drawn[0])
         if self.horizon is not None:
-            if not self._answers(drawn[0]):
+            if dropped:
                 return self._deliver(np.zeros(self.space.k), drawn)
             ahead = self.lookahead.rollout(self.expert, obs, self.horizon)  # type: ignore[attr-defined]
             return self._deliver(self._coordinates(ahead) - self._coordinates(obs), drawn)
         expert_action = self.expert(obs)
-        if not self._answers(drawn[0]) or np.array_equal(
-            np.asarray(action), np.asarray(expert_action)
-        ):
+        if dropped or np.array_equal(np.asarray(action), np.asarray(expert_action)):
             diff = np.zeros(self.space.k)
         else:
             diff = self._coordinates(self.lookahead(expert_action)) - self._coordinates(

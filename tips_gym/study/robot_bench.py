@@ -8,8 +8,8 @@ and the RNG, and keeps the state it reached so that the executed step, when it i
 agent's looked-at action, is not simulated again; and the teacher looks ahead only on
 the steps whose answer its noise model lets through. The *reference* does without
 these three savings: it also copies every array of ``MjData`` and writes each back,
-it simulates every executed step, and its teacher (:class:`EveryStepTeacher`) looks
-ahead at every step. Both teach the same run (same seed, same teacher, same
+it simulates every executed step, and its teacher looks ahead at every step
+(``StateTeacher(skip_dropped=False)``). Both teach the same run (same seed, same teacher, same
 feedback), so the two trajectories must be equal, and the benchmark checks that they
 are.
 
@@ -27,12 +27,12 @@ import numpy as np
 from tips_gym import presets
 from tips_gym.core.atomic import write_json
 from tips_gym.core.wrapper import TIPSWrapper
+from tips_gym.feedback.lookahead import array_fields
 from tips_gym.feedback.teachers import StateTeacher
 from tips_gym.study.latency import timing_stats
 
 __all__ = [
     "ENV_ID",
-    "EveryStepTeacher",
     "copy_all_of_mjdata",
     "format_table",
     "run_benchmark",
@@ -43,52 +43,6 @@ __all__ = [
 ENV_ID = "TIPS/IiwaFishing-v0"
 #: A short model-learning phase: the step's cost does not depend on how good the FDM is.
 SMALL = {"n_exploration_steps": 200, "fdm_initial_updates": 50, "progress": False}
-
-
-class EveryStepTeacher(StateTeacher):
-    """A :class:`StateTeacher` that looks ahead at every step.
-
-    Also where the noise model then drops the answer: the same feedback, from the same
-    random numbers, at the cost of the look-aheads the state teacher skips.
-    """
-
-    def __call__(self, obs: Any, action: Any, info: dict[str, Any]) -> np.ndarray:
-        """Feedback on ``action``, both look-aheads (or the rollout) first."""
-        if self.horizon is not None:
-            ahead = self.lookahead.rollout(self.expert, obs, self.horizon)  # type: ignore[attr-defined]
-            return self._deliver(self._coordinates(ahead) - self._coordinates(obs))
-        expert_action = self.expert(obs)
-        if np.array_equal(np.asarray(action), np.asarray(expert_action)):
-            diff = np.zeros(self.space.k)
-        else:
-            diff = self._coordinates(self.lookahead(expert_action)) - self._coordinates(
-                self.lookahead(action)
-            )
-        return self._deliver(diff)
-
-    @classmethod
-    def of(cls, teacher: StateTeacher) -> EveryStepTeacher:
-        """The same teacher (expert, look-ahead, noise, RNG), looking at every step."""
-        if not isinstance(teacher, StateTeacher):
-            raise TypeError(f"expected a StateTeacher, got {teacher!r}")
-        clone = cls.__new__(cls)
-        clone.__dict__.update(teacher.__dict__)
-        return clone
-
-
-def _array_fields(data: Any) -> list[str]:
-    """The writable numpy arrays of an ``MjData`` (its fields), by name."""
-    names = []
-    for name in dir(data):
-        if name.startswith("_"):
-            continue
-        try:
-            value = getattr(data, name)
-        except Exception:  # a property of a feature the model lacks
-            continue
-        if isinstance(value, np.ndarray) and value.flags.writeable:
-            names.append(name)
-    return names
 
 
 def copy_all_of_mjdata(env: Any) -> None:
@@ -105,7 +59,7 @@ def copy_all_of_mjdata(env: Any) -> None:
 
     def save_state() -> tuple[Any, ...]:
         if not fields:
-            fields.extend(_array_fields(inner.data))
+            fields.extend(array_fields(inner.data))
         arrays = {name: getattr(inner.data, name).copy() for name in fields}
         return save(), arrays
 
@@ -138,9 +92,11 @@ def teaching_steps(steps: int, reference: bool, seed: int = 0) -> dict[str, Any]
     env = preset.make_env()
     if reference:
         copy_all_of_mjdata(env)
-    teacher: Any = presets.make_teacher(env, ENV_ID, "non_expert", seed=seed + 7919)
+    teacher = presets.make_teacher(env, ENV_ID, "non_expert", seed=seed + 7919)
     if reference:
-        teacher = EveryStepTeacher.of(teacher)
+        if not isinstance(teacher, StateTeacher):
+            raise TypeError(f"the reference needs {ENV_ID}'s StateTeacher, got {teacher!r}")
+        teacher.skip_dropped = False
     wrapper = TIPSWrapper(env, teacher, preset.space(), seed=seed, **{**preset.wrapper, **SMALL})
     seconds, observations, feedback = np.zeros(steps), [], 0
     try:
