@@ -492,3 +492,26 @@ def test_an_unknown_teacher_model_and_a_fair_action_demonstrator_are_refused(
             quiet=True,
         )  # fmt: skip
     assert not (tmp_path / "b" / "config.json").exists()
+
+
+def test_a_teacher_with_noise_of_its_own_is_recorded_and_resumed(tmp_path: Path) -> None:
+    from tips_gym.feedback.teachers import NoiseModel
+
+    noise = NoiseModel(feedback_probability=0.4, wrong_sign_probability=0.05, one_key=True)
+    common: dict[str, Any] = {"seed": 2, "quiet": True, "overrides": {"n_exploration_steps": 200}}
+    straight = runs.teach("CartPole-v1", teacher=noise, episodes=3, out=tmp_path / "a", **common)
+    config = json.loads((straight / "config.json").read_text())
+    assert config["teacher"] == "custom"
+    assert config["noise"] == {
+        "feedback_probability": 0.4, "decay": 0.0, "wrong_sign_probability": 0.05,
+        "delay": 0, "one_key": True,
+    }  # fmt: skip
+    split = runs.teach("CartPole-v1", teacher=noise, episodes=2, out=tmp_path / "b", **common)
+    runs.resume(split, episodes=3, quiet=True)
+    assert without_seconds(metrics(split)) == without_seconds(metrics(straight))
+    expert = runs.teach("CartPole-v1", teacher="expert", episodes=1, out=tmp_path / "c", **common)
+    assert metrics(expert)[0]["feedback_steps"] != metrics(straight)[0]["feedback_steps"]
+    config["noise"]["delay"] = -1
+    (split / "config.json").write_text(json.dumps(config))
+    with pytest.raises(ValueError, match="noise is not a NoiseModel"):
+        runs.resume(split, episodes=4, quiet=True)

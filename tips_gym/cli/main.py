@@ -259,6 +259,9 @@ def _parser() -> argparse.ArgumentParser:
     from tips_gym.cli.options import add_parser as add_options
 
     add_options(sub)
+    from tips_gym.cli.user_study import add_parser as add_study
+
+    add_study(sub)
     return parser
 
 
@@ -292,6 +295,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from tips_gym.cli.options import main as options
 
             return options(args, sys.argv[1:] if argv is None else list(argv))
+        if args.command == "study":
+            from tips_gym.cli.user_study import main as user_study
+
+            return user_study(args)
         return _bench(args)
     except KeyboardInterrupt:
         print("tips-gym: interrupted", file=sys.stderr)
@@ -427,38 +434,13 @@ def _person(args: argparse.Namespace, env_id: str, mode: str, method: str) -> tu
         )
     if mode == "teacher":
         return None, None
-    from tips_gym import presets
-    from tips_gym.methods import registry as methods
-    from tips_gym.runs.window import TeachingWindow
+    from tips_gym.runs.person import input_source, teaching_window
 
-    preset = presets.get(env_id)
-    names = preset.space().names
-    kind = methods.get(method).feedback
-    if kind == "action":
-        from tips_gym.feedback.teleop import action_names
-
-        env = preset.make_env()
-        names = tuple(action_names(env.action_space))
-        env.close()
-    if kind == "demonstrator":
-        from tips_gym.feedback.teleop import GamepadTeleop, KeyboardTeleop
-
-        env = preset.make_env()
-        space = env.action_space
-        env.close()
-        keys = args.keys
-        source: Any = KeyboardTeleop(space, keys) if mode == "keyboard" else GamepadTeleop(space)
-    elif mode == "keyboard":
-        from tips_gym.feedback.keyboard import KeyboardFeedback
-
-        source = KeyboardFeedback(names, args.keys, hold_key=args.hold_key)
-    else:
-        from tips_gym.feedback.gamepad import GamepadFeedback
-
-        source = GamepadFeedback(names)
-    window = TeachingWindow(
+    source = input_source(env_id, method, mode, keys=args.keys, hold_key=hold_key)
+    window = teaching_window(
         source,
-        fps=args.fps if args.fps is not None else preset.fps,
+        env_id,
+        fps=args.fps,
         countdown=0.0 if args.no_countdown else args.countdown,
         size=_size(args.window_size),
         title=f"tips_gym: teaching {env_id} ({mode})",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
 import shutil
@@ -28,7 +29,7 @@ from tips_gym.data.demonstrations import FOLDER as DEMONSTRATIONS
 from tips_gym.data.demonstrations import TrajectoryRecorder, find_recorder, truncate_episodes
 from tips_gym.feedback.demonstrators import ReplayDemonstrator
 from tips_gym.feedback.replay import FeedbackLog, ReplayFeedback, read_log
-from tips_gym.feedback.teachers import NOISE_PRESETS
+from tips_gym.feedback.teachers import NOISE_PRESETS, NoiseModel
 from tips_gym.methods import registry as methods
 from tips_gym.runs.callbacks import Callbacks, TensorBoardCallback
 from tips_gym.runs.episode_end import EpisodeEnd, writer
@@ -56,7 +57,7 @@ from tips_gym.runs.folder import (
 if TYPE_CHECKING:
     from tips_gym.runs.window import TeachingWindow
 
-__all__ = ["compare_metrics", "episode_seed", "replay", "resume", "teach"]
+__all__ = ["compare_metrics", "config_noise", "episode_seed", "replay", "resume", "teach"]
 
 
 def episode_seed(seed: int, episode: int) -> int:
@@ -67,7 +68,7 @@ def episode_seed(seed: int, episode: int) -> int:
 def teach(
     env_id: str,
     *,
-    teacher: str = "non_expert",
+    teacher: str | NoiseModel = "non_expert",
     episodes: int = 10,
     seed: int = 0,
     out: str | os.PathLike[str] | None = None,
@@ -87,7 +88,10 @@ def teach(
 
     Args:
         env_id: An id with a preset (:func:`tips_gym.presets.names`).
-        teacher: The simulated teacher's noise preset (``expert``, ``non_expert``).
+        teacher: The simulated teacher's noise preset (``expert``, ``non_expert``), or a
+            :class:`~tips_gym.feedback.teachers.NoiseModel` of its own (recorded in
+            ``config.json`` as ``"teacher": "custom"`` with its ``"noise"`` fields, and
+            used again by :func:`resume`).
         episodes: Teaching episodes.
         seed: Seeds the env, the wrapper and the teacher.
         out: The run folder; default ``runs/<env>-<teacher>-seed<seed>``. It must be new
@@ -143,7 +147,7 @@ def teach(
 def _teach(
     env_id: str,
     *,
-    teacher: str,
+    teacher: str | NoiseModel,
     episodes: int,
     seed: int,
     out: str | os.PathLike[str] | None,
@@ -179,7 +183,10 @@ def _teach(
     hooks = _callbacks(callbacks, tensorboard)
     task = presets.get(env_id)
     model = "" if teacher_model == "oracle" else teacher_model + "-"
-    name = f"{slug(env_id)}-{'' if method == 'tips' else method + '-'}{model}{teacher}-seed{seed}"
+    noise = teacher if isinstance(teacher, NoiseModel) else None
+    teacher_name = "custom" if noise is not None else str(teacher)
+    label = f"{'' if method == 'tips' else method + '-'}{model}{teacher_name}"
+    name = f"{slug(env_id)}-{label}-seed{seed}"
     run = check_out(out) if out is not None else Path("runs") / name
     with writing(run, "replay" if replay_of else "teach"):  # first: a writer is named
         _claim(run, replay_of)
@@ -190,7 +197,7 @@ def _teach(
         config = {
             "env_id": env_id,
             "method": method,
-            "teacher": teacher if feedback is None else type(feedback).__name__,
+            "teacher": teacher_name if feedback is None else type(feedback).__name__,
             "teacher_model": teacher_model,
             "episodes": episodes,
             "seed": seed,
@@ -203,6 +210,8 @@ def _teach(
             "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         }
         config.update(_preset_origin(env_id))
+        if noise is not None and feedback is None:
+            config["noise"] = dataclasses.asdict(noise)
         if replay_of is not None:
             config["replay_of"] = replay_of
         write_json(run / CONFIG, config)
@@ -302,6 +311,21 @@ def resume(
         )  # fmt: skip
 
 
+def config_noise(config: dict[str, Any]) -> str | NoiseModel:
+    """The simulated teacher's noise of a run: its preset's name or its own NoiseModel.
+
+    Raises:
+        ValueError: A ``"noise"`` entry that is not a NoiseModel's fields.
+
+    """
+    if "noise" not in config:
+        return str(config["teacher"])
+    try:
+        return NoiseModel(**config["noise"])
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"config.json's noise is not a NoiseModel's fields: {exc}") from exc
+
+
 def _check_resume(
     run: Path, config: dict[str, Any], episodes: int | None, feedback: FeedbackSource | None
 ) -> tuple[dict[str, Any] | None, int, list[str]]:
@@ -324,7 +348,7 @@ def _check_resume(
                 f"{run} already has {done} finished episodes; the new total of episodes must "
                 f"be at least {done}, got {episodes}"
             )
-    if feedback is None and config["teacher"] not in NOISE_PRESETS:
+    if feedback is None and config["teacher"] not in NOISE_PRESETS and "noise" not in config:
         spec = methods.get(str(config.get("method", "tips")))
         replayer = "ReplayDemonstrator" if spec.replays_actions else "ReplayFeedback"
         raise ValueError(
@@ -349,7 +373,8 @@ def _resumed_wrapper(
     spec = methods.get(method)
     overrides = _check_overrides(method, config.get("overrides"))
     render_mode = "rgb_array" if window is not None else None
-    make = (method, env_id, config["teacher"], config["seed"], feedback, render_mode, quiet)
+    teacher = config_noise(config)
+    make = (method, env_id, teacher, config["seed"], feedback, render_mode, quiet)
     model = str(config.get("teacher_model", "oracle"))  # 0.1.0 runs: the oracle
     if saved is None:
         return _make_wrapper(*make, overrides, model)
@@ -363,7 +388,7 @@ def _resumed_wrapper(
     env = presets.get(env_id).make_env(render_mode)
     if feedback is None:
         feedback = presets.make_teacher(
-            env, env_id, config["teacher"], seed=config["seed"] + 7919, model=model
+            env, env_id, teacher, seed=config["seed"] + 7919, model=model
         )
         if feedback_state is not None:
             feedback.load_state_dict(feedback_state)  # type: ignore[attr-defined]
@@ -417,7 +442,7 @@ def replay(
         source = ReplayDemonstrator(run)
     replayed = _teach(
         config["env_id"],
-        teacher=str(config["teacher"]),
+        teacher=config_noise(config),
         episodes=len(original),
         seed=int(config["seed"]),
         out=out,
@@ -662,7 +687,7 @@ def _episode_line(row: dict[str, Any], total: int) -> str:
 def _make_wrapper(
     method: str,
     env_id: str,
-    teacher: str,
+    teacher: str | NoiseModel,
     seed: int,
     feedback: FeedbackSource | None,
     render_mode: str | None,

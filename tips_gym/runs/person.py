@@ -1,0 +1,84 @@
+"""A person's input for a method: the keyboard or gamepad source, and its teaching window.
+
+What a person presses depends on the method's interface (:mod:`tips_gym.methods.registry`):
+keys per feedback coordinate for TIPS and state tele-operation, keys per action
+dimension for D-COACH, and the action itself for action tele-operation.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from tips_gym import presets
+from tips_gym.feedback.gamepad import GamepadFeedback
+from tips_gym.feedback.keyboard import KeyboardFeedback
+from tips_gym.feedback.teleop import GamepadTeleop, KeyboardTeleop, action_names
+from tips_gym.methods import registry as methods
+from tips_gym.runs.window import TeachingWindow
+
+__all__ = ["MODES", "input_source", "teaching_window"]
+
+#: The input devices a person teaches with.
+MODES = ("keyboard", "gamepad")
+
+
+def input_source(
+    env_id: str,
+    method: str,
+    mode: str = "keyboard",
+    *,
+    keys: str | None = None,
+    hold_key: str | None = None,
+) -> Any:
+    """The keyboard or gamepad source that ``method`` takes on ``env_id``.
+
+    Args:
+        env_id: An id with a preset.
+        method: A registered method.
+        mode: ``"keyboard"`` or ``"gamepad"``.
+        keys: A key map for the keyboard (``'name=minus_key,plus_key;...'``).
+        hold_key: A keyboard key that asks to keep the state (HOLD); ``tips`` only.
+
+    Raises:
+        ValueError: An unknown mode, or a hold key for another method or the gamepad.
+
+    """
+    if mode not in MODES:
+        raise ValueError(f"a person's input is one of {list(MODES)}, got {mode!r}")
+    if hold_key is not None and (mode != "keyboard" or method != "tips"):
+        raise ValueError(
+            f"--hold-key is for --feedback keyboard with --method tips (HOLD keeps the state "
+            f"through the forward model), got --feedback {mode} --method {method}"
+        )
+    preset = presets.get(env_id)
+    kind = methods.get(method).feedback
+    names: tuple[str, ...] = tuple(preset.space().names)
+    if kind in ("action", "demonstrator"):
+        env = preset.make_env()
+        space = env.action_space
+        env.close()
+        if kind == "demonstrator":
+            return KeyboardTeleop(space, keys) if mode == "keyboard" else GamepadTeleop(space)
+        names = tuple(action_names(space))
+    if mode == "keyboard":
+        return KeyboardFeedback(names, keys, hold_key=hold_key)
+    return GamepadFeedback(names)
+
+
+def teaching_window(
+    source: Any,
+    env_id: str,
+    *,
+    fps: float | None = None,
+    countdown: float = 3.0,
+    size: tuple[int, int] = (960, 560),
+    title: str | None = None,
+) -> TeachingWindow:
+    """A teaching window for ``source`` at the task's control rate (or ``fps``)."""
+    return TeachingWindow(
+        source,
+        fps=fps if fps is not None else presets.get(env_id).fps,
+        countdown=countdown,
+        size=size,
+        title=title or f"tips_gym: teaching {env_id}",
+    )

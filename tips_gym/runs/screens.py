@@ -1,0 +1,135 @@
+"""Text screens between teaching episodes: consent, instructions, results, thanks.
+
+:func:`show` draws a title, wrapped paragraphs and the keys that go on, in the teaching
+window's colours, and waits for one of those keys. Esc or closing the window answers
+``None``, so the caller can stop and keep what was done.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+__all__ = ["keys_text", "show", "wrap"]
+
+_BACKGROUND, _TEXT, _DIM, _ACCENT = (24, 26, 31), (235, 235, 235), (150, 155, 165), (90, 200, 120)
+_MARGIN = 40
+
+
+def wrap(text: str, fits: Callable[[str], bool]) -> list[str]:
+    """``text``'s paragraphs broken into lines that ``fits``; blank lines kept."""
+    lines: list[str] = []
+    for paragraph in text.split("\n"):
+        line = ""
+        for word in paragraph.split():
+            candidate = f"{line} {word}".strip()
+            if line and not fits(candidate):
+                lines.append(line)
+                line = word
+            else:
+                line = candidate
+        lines.append(line)
+    return lines
+
+
+def show(
+    title: str,
+    body: str,
+    keys: Mapping[str, str],
+    *,
+    size: tuple[int, int] = (960, 560),
+    caption: str = "tips_gym",
+    trace: Callable[[dict[str, Any]], None] | None = None,
+    name: str = "screen",
+    timeout: float | None = None,
+) -> str | None:
+    """Show a screen until one of ``keys`` is pressed; the answer is that key's name.
+
+    Args:
+        title: The heading.
+        body: Paragraphs, separated by newlines.
+        keys: pygame key names (``"return"``, ``"y"``) and what each does; shown at the
+            bottom.
+        size: The window size.
+        caption: The window title.
+        trace: Called with ``{"event": "window", ...}`` when the window opens and
+            ``{"event": "screen", "screen": name}`` when the screen is shown.
+        name: The screen's name in the trace.
+        timeout: Seconds after which the first key is the answer (``None``: wait).
+
+    Returns:
+        The key's name, or ``None`` after Esc or closing the window.
+
+    """
+    import pygame
+
+    screen = _open(size, caption, trace)
+    if trace is not None:
+        trace({"event": "screen", "screen": name})
+    _draw(screen, title, body, keys)
+    end = None if timeout is None else time.monotonic() + timeout
+    while end is None or time.monotonic() < end:
+        for event in pygame.event.get():
+            if event.type == pygame.QUIT:
+                return None
+            if event.type == pygame.KEYDOWN:
+                key = pygame.key.name(event.key)
+                if key == "escape":
+                    return None
+                if key in keys:
+                    return key
+        time.sleep(1 / 60)
+    return next(iter(keys))
+
+
+def _open(
+    size: tuple[int, int], caption: str, trace: Callable[[dict[str, Any]], None] | None
+) -> Any:
+    import pygame
+
+    os.environ.setdefault("SDL_FRAMEBUFFER_ACCELERATION", "0")  # see runs.window.open
+    pygame.display.init()
+    pygame.font.init()
+    current = pygame.display.get_surface()
+    if current is not None and current.get_size() == tuple(size):
+        return current
+    screen = pygame.display.set_mode(size)
+    pygame.display.set_caption(caption)
+    if trace is not None:
+        window = pygame.display.get_wm_info().get("window")
+        trace({"event": "window", "id": window, "size": list(size)})
+    return screen
+
+
+def _draw(screen: Any, title: str, body: str, keys: Mapping[str, str]) -> None:
+    import pygame
+
+    width, height = screen.get_size()
+    screen.fill(_BACKGROUND)
+    heading, text, small = (pygame.font.Font(None, n) for n in (44, 28, 24))
+    screen.blit(heading.render(title, True, _ACCENT), (_MARGIN, _MARGIN))
+    y = _MARGIN + 60
+    fits = _fits(text, width - 2 * _MARGIN)
+    for line in wrap(body, fits):
+        if y > height - 90:
+            break
+        screen.blit(text.render(line, True, _TEXT), (_MARGIN, y))
+        y += 32
+    footer = "    ".join(f"{_label(k)}: {what}" for k, what in keys.items()) + "    Esc: stop"
+    screen.blit(small.render(footer, True, _DIM), (_MARGIN, height - _MARGIN - 10))
+    pygame.display.flip()
+
+
+def _fits(font: Any, width: int) -> Callable[[str], bool]:
+    return lambda line: bool(font.size(line)[0] <= width)
+
+
+def _label(key: str) -> str:
+    return {"return": "Enter", "space": "Space"}.get(key, key.upper())
+
+
+def keys_text(legend: Sequence[tuple[str, str, str]]) -> str:
+    """A source's key legend (``(name, minus, plus)`` rows) as lines for a screen."""
+    return "\n".join(f"{name}: {minus} / {plus}".rstrip(" /") for name, minus, plus in legend)
