@@ -82,6 +82,7 @@ nav:
       - Results: results.md
       - TIPS's options: options.md
       - Robot validations: robots.md
+      - Running a user study: user-study.md
   - Command line: cli.md
   - Package layout: architecture.md
   - Migrating from 0.1: migration.md

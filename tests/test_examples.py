@@ -49,10 +49,23 @@ def check_window_screenshot(capsys: pytest.CaptureFixture[str], tmp_path: Path) 
     assert f"screenshot: {out}" in capsys.readouterr().out
 
 
+def check_questionnaire_screenshot(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    import pygame
+
+    module = load("questionnaire_screenshot.py")
+    module["main"](["--out", str(tmp_path)])
+    rating = pygame.image.load(tmp_path / "questionnaire-rating.png")
+    pair = pygame.image.load(tmp_path / "questionnaire-pair.png")
+    assert rating.get_size() == pair.get_size() == (960, 560)
+    assert pygame.image.tobytes(rating, "RGB") != pygame.image.tobytes(pair, "RGB")
+    assert "wrote" in capsys.readouterr().out
+
+
 CHECKS: dict[str, Callable[..., None]] = {
     "teach_cartpole.py": check_teach_cartpole,
     "custom_feedback.py": check_custom_feedback,
     "window_screenshot.py": check_window_screenshot,
+    "questionnaire_screenshot.py": check_questionnaire_screenshot,
 }
 
 

@@ -387,3 +387,18 @@ def test_damaged_block_files_are_named(tmp_path: Path, name: str, text: str, mes
     with pytest.raises(ValueError, match=message) as info:
         user_report.build(study)
     assert str(study / "P02" / "tips" / name) in str(info.value)
+
+
+def test_the_copied_inputs_build_the_same_report(tmp_path: Path) -> None:
+    study = make_study(tmp_path)
+    (study / "P01" / "tips" / "checkpoint.pt").write_bytes(b"not copied")
+    first = user_report.build(study, tmp_path / "first")
+    copied = user_report.copy_inputs(study, tmp_path / "copy", command="tips-gym study report")
+    assert not (tmp_path / "copy" / "P01" / "tips" / "checkpoint.pt").exists()
+    assert (tmp_path / "copy" / "P01" / "participant.json") in copied
+    record = json.loads((tmp_path / "copy" / user_report.STUDY_JSON).read_text())
+    assert record["command"] == "tips-gym study report" and len(record["source_digest"]) == 64
+    again = user_report.build(tmp_path / "copy", tmp_path / "again")
+    for name in ("blocks.csv", "summary.csv", "comparisons.csv", "order.csv", "report.md"):
+        assert (tmp_path / "again" / name).read_text() == (tmp_path / "first" / name).read_text()
+    assert again["participants"] == first["participants"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shlex
 import sys
 from typing import Any
 
@@ -41,6 +42,13 @@ def add_parser(sub: Any) -> Any:
     report.add_argument("dir", help="the study folder (studies/<name>)")
     report.add_argument("--out", default=None, help="where the report goes (default DIR/report)")
     report.add_argument(
+        "--copy-inputs",
+        metavar="DEST",
+        default=None,
+        help="also copy the files the report reads (no checkpoints) into DEST, with the "
+        "commit and machine, so that the report can be built again from DEST",
+    )
+    report.add_argument(
         "--include-keys",
         action="store_true",
         help="also write the participants' raw key events (keys.csv); left out by default",
@@ -54,6 +62,10 @@ def main(args: Any) -> int:
         from tips_gym.study import user_report
 
         built = user_report.build(args.dir, args.out, include_keys=args.include_keys)
+        if args.copy_inputs is not None:
+            command = shlex.join(["tips-gym", *sys.argv[1:]])
+            copied = user_report.copy_inputs(args.dir, args.copy_inputs, command)
+            print(f"copied {len(copied)} input files into {args.copy_inputs}")
         print(
             f"{built['participants']} participants, {built['incomplete']} incomplete blocks; "
             f"report: {built['page']}"

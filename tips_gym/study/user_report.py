@@ -40,6 +40,7 @@ from tips_gym.core import atomic
 from tips_gym.runs import tlx
 from tips_gym.runs.folder import LOG, METRICS_FILE, read_metrics
 from tips_gym.runs.window import TRACE
+from tips_gym.study import provenance
 from tips_gym.study.effort import episode_effort
 from tips_gym.study.report import as_float, cell, format_table
 
@@ -47,11 +48,14 @@ __all__ = [
     "BLOCK_COLUMNS",
     "COMPARISON_COLUMNS",
     "FAMILIES",
+    "INPUTS",
     "KEY_COLUMNS",
     "ORDER_COLUMNS",
+    "STUDY_JSON",
     "SUBSCALES",
     "SUMMARY_COLUMNS",
     "build",
+    "copy_inputs",
     "holm",
     "rank_biserial",
     "read_blocks",
@@ -153,6 +157,50 @@ def build(
     files = [target / n for n in tables] + [target / f for f in FIGURES] + [page]
     incomplete = len(rows) - len(done)
     return {"page": page, "files": files, "participants": len(people), "incomplete": incomplete}
+
+
+#: What the report reads from a block's run folder (:func:`copy_inputs` keeps these).
+INPUTS = ("config.json", METRICS_FILE, LOG, EVALUATION, QUESTIONNAIRE)
+#: The study's record of a copy: commit, source digest, machine, the command.
+STUDY_JSON = "study.json"
+
+
+def copy_inputs(
+    study_dir: str | os.PathLike[str], dest: str | os.PathLike[str], command: str | None = None
+) -> list[Path]:
+    """Copy the files :func:`build` reads from ``study_dir`` into ``dest``; a report's data.
+
+    The copy holds ``protocol.toml``, ``assignments.json``, every ``participant.json`` and
+    each block's :data:`INPUTS` (no checkpoints, demonstrations or practice runs), so a
+    report can be built again from it; ``study.json`` records the commit, the source
+    digest and the machine that produced it, and ``command``.
+
+    Returns:
+        The files written.
+
+    """
+    study, dest = Path(study_dir), Path(dest)
+    people = read_participants(study)
+    names = [study / "protocol.toml", study / "assignments.json"]
+    for folder, data in people:
+        names.append(folder / PARTICIPANT)
+        for block in data["blocks"]:
+            names += [folder / block["path"] / name for name in INPUTS]
+    written = []
+    for path in names:
+        if path.is_file():
+            target = dest / path.relative_to(study)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            atomic.write_bytes(target, path.read_bytes())
+            written.append(target)
+    record = {
+        "command": command,
+        **provenance.commit(),
+        "source_digest": provenance.source_digest(),
+        "fingerprint": provenance.fingerprint(),
+    }
+    atomic.write_json(dest / STUDY_JSON, record)
+    return [*written, dest / STUDY_JSON]
 
 
 # ------------------------------------------------------------------------------ reading
@@ -691,9 +739,10 @@ def render(
         *_participants(people, rows),
         *_orders(rows),
         *_blocks(rows),
-        *_summary(tables["summary.csv"][1]),
-        *_comparisons(tables["comparisons.csv"][1]),
-        *_order(tables["order.csv"][1]),
+        *_unmeasured(tables["summary.csv"][1]),
+        *_summary(_measured(tables["summary.csv"][1], tables["summary.csv"][1])),
+        *_comparisons(_measured(tables["comparisons.csv"][1], tables["summary.csv"][1])),
+        *_order(_measured(tables["order.csv"][1], tables["summary.csv"][1])),
         "## Figures",
         "",
         *(f"![{f[:-4]}]({f})\n" for f in FIGURES),
@@ -705,6 +754,28 @@ def render(
     if include_keys:
         lines[-2] += " `keys.csv` holds every key event of the blocks' `session.jsonl`."
     return "\n".join(lines)
+
+
+def _measured(
+    table: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]]
+) -> list[dict[str, Any]]:
+    """The rows of ``table`` whose measure has a value in some complete block."""
+    measured = {r["measure"] for r in summary if r["n"]}
+    return [r for r in table if r["measure"] in measured]
+
+
+def _unmeasured(summary: Sequence[dict[str, Any]]) -> list[str]:
+    """A paragraph naming the measures without any value (left out of the tables)."""
+    measured = {r["measure"] for r in summary if r["n"]}
+    empty = [m for m in dict.fromkeys(r["measure"] for r in summary) if m not in measured]
+    if not empty:
+        return []
+    names = ", ".join(_label(m) for m in empty)
+    text = (
+        f"No block has a value of {names} (simulated participants answer no "
+        "questionnaire, and a protocol may ask none); the tables below leave them out."
+    )
+    return [text, ""]
 
 
 def _num(value: Any, digits: int = 2) -> str:
