@@ -402,3 +402,15 @@ def test_the_copied_inputs_build_the_same_report(tmp_path: Path) -> None:
     for name in ("blocks.csv", "summary.csv", "comparisons.csv", "order.csv", "report.md"):
         assert (tmp_path / "again" / name).read_text() == (tmp_path / "first" / name).read_text()
     assert again["participants"] == first["participants"]
+
+
+def test_conditions_follow_the_protocol_when_the_study_has_one(tmp_path: Path) -> None:
+    study = make_study(tmp_path)
+    first = read(user_report.build(study, tmp_path / "a")["page"].with_name("summary.csv"))
+    assert first[0]["condition"] == "tips"  # the first participant's order
+    (study / "protocol.toml").write_text(
+        'name = "demo"\n[[conditions]]\nname = "dcoach"\n[[conditions]]\nname = "tips"\n'
+    )
+    again = read(user_report.build(study, tmp_path / "b")["page"].with_name("summary.csv"))
+    assert again[0]["condition"] == "dcoach"
+    assert sorted(map(str, again)) == sorted(map(str, first))  # the same rows, reordered

@@ -27,6 +27,7 @@ import json
 import math
 import os
 import re
+import sys
 import warnings
 from collections import defaultdict
 from collections.abc import Callable, Sequence
@@ -35,6 +36,11 @@ from typing import Any
 
 import numpy as np
 from scipy import stats
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
 
 from tips_gym.core import atomic
 from tips_gym.runs import tlx
@@ -130,7 +136,9 @@ def build(
     """
     study = Path(study_dir)
     people = read_participants(study)
-    rows = [row for folder, data in people for row in read_blocks(folder, data)]
+    rows = _in_protocol_order(
+        study, [row for folder, data in people for row in read_blocks(folder, data)]
+    )
     likert = sorted({k for row in rows for k in row if k.startswith("likert_")})
     measures = [*PERFORMANCE, *EFFORT, *TLX, *likert]
     done = [row for row in rows if row["phase"] == "done"]
@@ -409,6 +417,24 @@ def _event(line: str) -> dict[str, Any]:
 # ------------------------------------------------------------------------------ statistics
 
 
+def _in_protocol_order(study: Path, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """``rows`` by participant and task, conditions in the order the protocol lists them.
+
+    Without a readable ``protocol.toml``, conditions keep the participants' order.
+    """
+    try:
+        names = [
+            c["name"] for c in tomllib.loads((study / "protocol.toml").read_text())["conditions"]
+        ]
+    except (OSError, ValueError, KeyError, TypeError):
+        return rows
+    people = list(dict.fromkeys(r["participant"] for r in rows))
+    tasks = list(dict.fromkeys(r["task"] for r in rows))
+    rank = {name: i for i, name in enumerate(names)}
+    return sorted(rows, key=lambda r: (people.index(r["participant"]), tasks.index(r["task"]),
+                                       rank.get(r["condition"], len(rank))))  # fmt: skip
+
+
 def _conditions(rows: Sequence[dict[str, Any]], task: str) -> list[str]:
     """The task's conditions in the order they first appear in the participants' files."""
     return list(dict.fromkeys(r["condition"] for r in rows if r["task"] == task))
@@ -625,7 +651,7 @@ def _boxes(ax: Any, groups: Sequence[Sequence[float]], labels: Sequence[str], yl
             continue
         x = i + rng.uniform(-0.12, 0.12, len(values))
         ax.scatter(x, values, s=14, color=f"C{i}", alpha=0.8, zorder=3)
-    ax.set_xticks(range(len(labels)), labels)
+    ax.set_xticks(range(len(labels)), labels, rotation=20, ha="right")
     ax.set_xlim(-0.6, len(labels) - 0.4)
     ax.set_ylabel(ylabel)
     ax.grid(axis="y", alpha=0.3)
