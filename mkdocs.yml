@@ -83,6 +83,7 @@ nav:
       - TIPS's options: options.md
       - Robot validations: robots.md
       - Running a user study: user-study.md
+      - "Simulated user study: report": data/user-study-simulated/report/report.md
   - Command line: cli.md
   - Package layout: architecture.md
   - Migrating from 0.1: migration.md

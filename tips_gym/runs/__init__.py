@@ -2,7 +2,9 @@
 
 A run folder holds ``config.json``, ``metrics.csv``, the feedback log, a checkpoint
 after every finished episode, the recorded demonstrations and a learning-curve figure
-(:mod:`tips_gym.runs.folder`). The teaching window is :mod:`tips_gym.runs.window`.
+(:mod:`tips_gym.runs.folder`). The teaching window is :mod:`tips_gym.runs.window`; a
+person's input for a method :mod:`tips_gym.runs.person`; the screens between episodes
+:mod:`tips_gym.runs.screens`; the NASA-TLX questionnaire :mod:`tips_gym.runs.questionnaire`.
 """
 
 from __future__ import annotations

@@ -1,1 +1,1 @@
-"""Layer 6, studies: the paper's reproduction, its report, benchmarks, selection studies."""
+"""Layer 6, studies: the reproduction and its report, benchmarks, selection and user studies."""
