@@ -127,8 +127,30 @@ class Participant:
         self.keys("space")
 
     def screen(self, name: str, **match: Any) -> None:
+        """Wait for the screen, then for a visible window, and move the pointer into it."""
         self.wait(event="screen", screen=name, **match)
+        env = {**os.environ, "DISPLAY": self.display}
+        found = subprocess.run(
+            ["xdotool", "search", "--sync", "--onlyvisible", "--class", "."],
+            env=env, timeout=60, capture_output=True, text=True, check=True,
+        )  # fmt: skip
+        newest = found.stdout.split()[-1]
+        move = ["xdotool", "mousemove", "--window", newest, "100", "100"]
+        subprocess.run(move, env=env, timeout=30, capture_output=True, check=False)
         time.sleep(0.2)
+
+    def go_on(self, key: str) -> None:
+        """Press ``key`` on a screen until the session moves on (a press can land before
+        the window takes the keyboard on a loaded machine); at most three times."""
+        for _ in range(3):
+            before = len(self.entries(self.folder / session.TRACE))
+            self.keys(key)
+            end = time.monotonic() + 10
+            while time.monotonic() < end:
+                if len(self.entries(self.folder / session.TRACE)) > before:
+                    return
+                time.sleep(0.05)
+        raise TimeoutError(f"{key} did not move the session on")
 
 
 def ratings_keys(value_steps: int) -> list[str]:
@@ -151,12 +173,12 @@ def answer_questionnaire(p: Participant, block: str, start: int = 0) -> None:
 
 def run_block(p: Participant, block: str, practice: bool) -> None:
     p.screen("instructions", block=block)
-    p.keys("Return")
+    p.go_on("Return")
     if practice:
         p.episode(p.folder / "practice" / block)
     p.episode(p.folder / block)
     p.screen("result", block=block)
-    p.keys("Return")
+    p.go_on("Return")
 
 
 def test_a_user_study_runs_is_killed_resumes_and_is_reported(tmp_path: Path) -> None:
@@ -166,7 +188,7 @@ def test_a_user_study_runs_is_killed_resumes_and_is_reported(tmp_path: Path) -> 
     with x11.xvfb() as display:
         first = Participant(protocol, root, "P01", display)
         first.screen("consent")
-        first.keys("y")
+        first.go_on("y")
         block = orders[0][0]
         run_block(first, block, practice=block == "teleop")
         for index, key in enumerate(tlx.KEYS[:3]):  # three answers, then the power goes
@@ -190,7 +212,7 @@ def test_a_user_study_runs_is_killed_resumes_and_is_reported(tmp_path: Path) -> 
 
         other = Participant(protocol, root, "P02", display)
         other.screen("consent")
-        other.keys("y")
+        other.go_on("y")
         for block in orders[1]:
             run_block(other, block, practice=block == "teleop")
             answer_questionnaire(other, block)
