@@ -67,6 +67,7 @@ markdown_extensions:
 nav:
   - Home: index.md
   - Getting started: getting-started.md
+  - Your own environment: anyenv.md
   - Concepts: concepts.md
   - Simulated teachers: teachers.md
   - Teaching with the keyboard: keyboard.md

@@ -248,6 +248,32 @@ def _parser() -> argparse.ArgumentParser:
         "--steps default 300)",
     )
     bench.add_argument(
+        "--suite",
+        choices=("anyenv",),
+        default=None,
+        help="anyenv: teach the environments without a preset with TIPS's defaults and "
+        "each one's feedback rule, and score the policy against the rule as a controller "
+        "(writes runs.csv and summary.csv into --data; with --page, the table)",
+    )
+    bench.add_argument(
+        "--seeds", type=int, default=5, help="with --suite: seeds per environment (default 5)"
+    )
+    bench.add_argument(
+        "--episodes", type=int, default=20, help="with --suite: teaching episodes (default 20)"
+    )
+    bench.add_argument(
+        "--workers", type=int, default=1, help="with --suite: runs at once (default 1)"
+    )
+    bench.add_argument(
+        "--data", default="docs/data/anyenv", help="with --suite: where the tables go"
+    )
+    bench.add_argument(
+        "--page", default=None, help="with --suite: also write the table into this page"
+    )
+    bench.add_argument(
+        "--figure", default=None, help="with --suite: also draw the scores into this PNG"
+    )
+    bench.add_argument(
         "--problems",
         type=int,
         default=50,
@@ -513,6 +539,8 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
+    if args.suite:
+        return _bench_suite(args)
     if args.envs:
         return _bench_envs(args)
     if args.selection:
@@ -524,6 +552,27 @@ def _bench(args: argparse.Namespace) -> int:
     result = bench.run_benchmark(steps=2000 if args.steps is None else args.steps, out=args.out)
     print(bench.format_table(result))
     print(f"written to {args.out}")
+    return 0
+
+
+def _bench_suite(args: argparse.Namespace) -> int:
+    from tips_gym.study import anyenv
+
+    for name in ("seeds", "episodes", "workers"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name} must be at least 1, got {getattr(args, name)}")
+    rows = anyenv.run_suite(
+        args.envs, seeds=args.seeds, episodes=args.episodes, workers=args.workers
+    )
+    import shlex
+
+    command = shlex.join(["tips-gym", *sys.argv[1:]])
+    written = anyenv.write_outputs(
+        rows, args.data, page=args.page, figure=args.figure, command=command
+    )
+    for path in written:
+        print(f"wrote {path}")
+    print(anyenv.render_table(anyenv.summarise(rows)))
     return 0
 
 

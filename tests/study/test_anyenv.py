@@ -1,0 +1,103 @@
+"""The any-env suite: its rules, its score, its outputs, and that the docs' table is its data's."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tips_gym.core.change import one_step_change
+from tips_gym.study import anyenv, provenance
+from tips_gym.study.anyenv_rules import SUITE, make
+
+ROOT = Path(__file__).resolve().parents[2]
+DATA, PAGE = ROOT / "docs" / "data" / "anyenv", ROOT / "docs" / "anyenv.md"
+
+
+def test_the_suite_covers_what_it_should() -> None:
+    kinds = " ".join(s.kind for s in SUITE.values())
+    assert len(SUITE) >= 8
+    for covered in ("classic control", "MuJoCo", "Fetch", "Dict", "Discrete"):
+        assert covered in kinds
+    from tips_gym import presets
+
+    assert not set(SUITE) & set(presets.names())  # environments without a preset
+
+
+@pytest.mark.parametrize("env_id", sorted(SUITE))
+def test_each_rule_gives_feedback_and_its_controller_an_action(env_id: str) -> None:
+    spec = SUITE[env_id]
+    env = make(spec)
+    try:
+        obs, _ = env.reset(seed=0)
+        for _ in range(5):
+            h = spec.rule(obs)
+            assert h.shape == (len(spec.names),) and set(np.unique(h)) <= {-1, 0, 1}
+            action = spec.controller(obs, h)
+            assert env.action_space.contains(np.asarray(action, dtype=env.action_space.dtype))
+            obs, *_ = env.step(action)
+    finally:
+        env.close()
+
+
+def test_the_score_is_the_share_of_the_rule_over_random() -> None:
+    assert anyenv.score(-120.0, rule=-120.0, random=-200.0, success=False) == 1.0
+    assert anyenv.score(-160.0, rule=-120.0, random=-200.0, success=False) == 0.5
+    assert anyenv.score(0.3, rule=0.6, random=0.1, success=True) == 0.5
+    assert np.isnan(anyenv.score(1.0, rule=-5.0, random=-5.0, success=False))
+
+
+def test_the_error_constant_is_its_scale_times_one_step_change() -> None:
+    spec = SUITE["MountainCar-v0"]
+    change = one_step_change(make(spec), spec.space(), steps=2000, seed=0)
+    assert anyenv.error_constant(spec) == pytest.approx([3.0 * change["rms"][0]])
+    assert 0.0005 < change["rms"][0] < 0.002 and change["p90"][0] >= change["rms"][0] * 0.5
+
+
+def test_a_run_and_its_outputs(tmp_path: Path) -> None:
+    row = anyenv.run_one("MountainCar-v0", 0, episodes=1, eval_episodes=1)
+    assert row["episodes"] == 1 and row["feedback_steps"] > 0
+    rows = [
+        {**row, "seed": seed, "rule": -120.0, "random": -200.0, "score": s}
+        for seed, s in enumerate([0.9, 1.0, 0.8])
+    ]
+    page = tmp_path / "page.md"
+    page.write_text(f"intro\n{anyenv.TABLE_START}\nold\n{anyenv.TABLE_END}\nrest\n")
+    written = anyenv.write_outputs(rows, tmp_path / "data", page=page, figure=tmp_path / "s.png")
+    assert (tmp_path / "s.png").stat().st_size > 0 and len(written) == 5
+    text = page.read_text()
+    assert "old" not in text and text.startswith("intro") and text.endswith("rest\n")
+    assert "| `MountainCar-v0` |" in text and "0.90 [" in text
+    again = anyenv.read_rows(tmp_path / "data" / "runs.csv")
+    assert [r["score"] for r in again] == [0.9, 1.0, 0.8]
+    with pytest.raises(ValueError, match="no <!-- anyenv-table:start -->"):
+        anyenv.insert_table(_empty(tmp_path), "x")
+
+
+def _empty(tmp_path: Path) -> Path:
+    path = tmp_path / "empty.md"
+    path.write_text("no markers\n")
+    return path
+
+
+def test_the_docs_table_is_the_committed_data() -> None:
+    rows = anyenv.read_rows(DATA / "runs.csv")
+    table = anyenv.render_table(anyenv.summarise(rows))
+    text = PAGE.read_text()
+    start = text.index(anyenv.TABLE_START) + len(anyenv.TABLE_START)
+    assert text[start : text.index(anyenv.TABLE_END)].strip() == table.strip()
+
+
+def test_a_committed_run_is_what_the_code_gives() -> None:
+    record = json.loads((DATA / "suite.json").read_text())
+    if not provenance.same_fingerprint(record["fingerprint"], provenance.fingerprint()):
+        pytest.skip("the suite's data came from another CPU or library build")
+    committed = next(
+        r for r in anyenv.read_rows(DATA / "runs.csv")
+        if r["env_id"] == "MountainCar-v0" and r["seed"] == 0.0
+    )  # fmt: skip
+    row = anyenv.run_one("MountainCar-v0", 0, episodes=int(committed["episodes"]))
+    assert row["policy"] == committed["policy"]
+    assert row["feedback_steps"] == committed["feedback_steps"]
