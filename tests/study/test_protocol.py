@@ -65,6 +65,9 @@ def test_a_full_protocol_is_read_into_its_settings(tmp_path: Path) -> None:
     assert [i.id for i in p.questionnaire.likert] == ["confidence"]
     assert p.simulated.teacher_model == "oracle" and p.simulated.noise["delay"] == [0, 2]
     assert p.text == GOOD
+    assert p.device == "keyboard" and p.countdown == 3.0
+    pad = protocol.parse(GOOD + '[window]\ninput = "gamepad"\ncountdown = 0\n')
+    assert (pad.device, pad.countdown) == ("gamepad", 0.0)
 
 
 def _with(old: str, new: str) -> str:
@@ -93,6 +96,7 @@ def _with(old: str, new: str) -> str:
         (_with("delay = [0, 2]", "lag = 1"), "unknown field 'lag'"),
         (_with("[0.2, 0.9]", "[0.2, 1.5]"), "probability"),
         (_with("weighting = false", "weighting = 1"), "true or false"),
+        (GOOD + '[window]\ninput = "mouse"\n', "window.input must be one of"),
     ],
 )
 def test_bad_protocols_are_refused_naming_the_entry(text: str, message: str) -> None:

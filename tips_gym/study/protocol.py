@@ -38,6 +38,7 @@ from typing import Any
 from tips_gym import presets
 from tips_gym.feedback.teachers import NoiseModel
 from tips_gym.methods import registry as methods
+from tips_gym.runs.person import MODES
 from tips_gym.runs.tlx import LikertItem
 from tips_gym.study.counterbalance import SCHEMES
 
@@ -160,6 +161,7 @@ class Protocol:
     consent: str = ""
     seed: int = 0
     countdown: float = 3.0
+    device: str = "keyboard"
     simulated: Simulated = Simulated()
     text: str = ""
 
@@ -198,7 +200,7 @@ def parse(text: str) -> Protocol:
     _keys(data, "the protocol", {"name", "tasks", "conditions", "order", "evaluation",
                                  "questionnaire", "consent", "seed", "window", "simulated"},
           required={"name", "tasks", "conditions"})  # fmt: skip
-    window = _table(data, "window", {"countdown"})
+    window = _table(data, "window", {"countdown", "input"})
     return Protocol(
         name=_name(data["name"], "name"),
         tasks=_tasks(data["tasks"]),
@@ -211,6 +213,7 @@ def parse(text: str) -> Protocol:
         consent=_text(data.get("consent", ""), "consent"),
         seed=_int(data.get("seed", 0), "seed", 0),
         countdown=_number(window.get("countdown", 3.0), "window.countdown", 0.0, 30.0),
+        device=_device(window.get("input", "keyboard")),
         simulated=_simulated(_table(data, "simulated", {"teacher_model", "noise"})),
         text=text,
     )
@@ -261,6 +264,12 @@ def _number(value: Any, where: str, low: float, high: float) -> float:
     if not (math.isfinite(value) and low <= value <= high):
         raise ProtocolError(f"{where} must be a number in [{low:g}, {high:g}], got {value!r}")
     return float(value)
+
+
+def _device(value: Any) -> str:
+    if value not in MODES:
+        raise ProtocolError(f"window.input must be one of {list(MODES)}, got {value!r}")
+    return str(value)
 
 
 def _tasks(value: Any) -> tuple[str, ...]:

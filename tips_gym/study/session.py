@@ -361,7 +361,7 @@ def _run_block(session: _Session, block: dict[str, Any]) -> None:
 def _instructions(session: _Session, block: dict[str, Any]) -> str:
     condition = session.protocol.condition(block["condition"])
     if session.person:
-        source = input_source(block["task"], condition.method)
+        source = input_source(block["task"], condition.method, session.protocol.device)
         body = "\n".join(
             [
                 INSTRUCTIONS[condition.method],
@@ -410,7 +410,7 @@ def _run(
         return  # finished before the session stopped
     source = window = None
     if session.person:
-        source = input_source(block["task"], condition.method)
+        source = input_source(block["task"], condition.method, session.protocol.device)
         window = teaching_window(
             source,
             block["task"],
@@ -552,7 +552,11 @@ def simulate(
     say = echo or print
     jobs = [(os.fspath(protocol), p, os.fspath(root), resume, quiet) for p in ids]
     if workers <= 1:
-        return [_simulated_one(*job) for job in jobs]
+        folders = []
+        for job in jobs:
+            folders.append(_simulated_one(*job))
+            say(f"finished {folders[-1]}")
+        return folders
     with ProcessPoolExecutor(
         workers, mp_context=get_context("spawn"), initializer=_one_thread
     ) as pool:
