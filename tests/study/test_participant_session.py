@@ -122,6 +122,9 @@ def test_refusals_name_the_problem(protocol_file: Path, tmp_path: Path) -> None:
     changed.write_text(PROTOCOL.replace("episodes = 2\npractice", "episodes = 3\npractice"))
     with pytest.raises(ValueError, match="started with another protocol"):
         session.assign(protocol.load(changed), root, "S02")
+    (root / "sim" / session.ASSIGNMENTS).write_text("{")
+    with pytest.raises(ValueError, match=r"assignments\.json cannot be read as JSON"):
+        session.assign(protocol.load(protocol_file), root, "S02")
 
 
 def test_the_stop_rule_stops_after_patience_episodes_without_a_new_best() -> None:

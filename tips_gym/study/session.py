@@ -124,7 +124,7 @@ def assign(protocol: Protocol, root: str | os.PathLike[str], participant: str) -
     with folder_lock(folder, operation="assign"):
         _check_protocol(protocol, folder)
         path = folder / ASSIGNMENTS
-        data = json.loads(path.read_text()) if path.exists() else {"participants": {}}
+        data = _read(path, "participants") if path.exists() else {"participants": {}}
         known = data["participants"]
         if participant not in known:
             index = len(known)
@@ -133,6 +133,19 @@ def assign(protocol: Protocol, root: str | os.PathLike[str], participant: str) -
             known[participant] = {"index": index, "order": order}
             atomic.write_json(path, data)
         return dict(known[participant])
+
+
+def _read(path: Path, key: str) -> dict[str, Any]:
+    """A study file's JSON object, which must hold ``key``; a clear error otherwise."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(
+            f"{path} cannot be read as JSON ({exc}); restore it from a backup"
+        ) from exc
+    if not isinstance(data, dict) or key not in data:
+        raise ValueError(f"{path} is not a tips_gym study file: it has no {key!r}")
+    return data
 
 
 def _check_protocol(protocol: Protocol, folder: Path) -> None:
@@ -302,7 +315,7 @@ def _state(
 ) -> dict[str, Any]:
     path = folder / PARTICIPANT
     if path.exists():
-        state: dict[str, Any] = json.loads(path.read_text())
+        state = _read(path, "blocks")
         if not resume:
             raise ValueError(
                 f"{participant} already has a session in {folder}; continue it with --resume"
