@@ -101,3 +101,12 @@ def test_a_committed_run_is_what_the_code_gives() -> None:
     row = anyenv.run_one("MountainCar-v0", 0, episodes=int(committed["episodes"]))
     assert row["policy"] == committed["policy"]
     assert row["feedback_steps"] == committed["feedback_steps"]
+
+
+def test_the_suite_passes_its_error_scale_to_every_run() -> None:
+    spec = SUITE["MountainCar-v0"]
+    rows = anyenv.run_suite(["MountainCar-v0"], seeds=1, episodes=1, eval_episodes=1,
+                            error_scale=1.0, echo=lambda line: None)  # fmt: skip
+    assert rows[0]["error_constant"] == pytest.approx(anyenv.error_constant(spec, 1.0))
+    assert rows[0]["error_constant"] != pytest.approx(anyenv.error_constant(spec))
+    assert {"rule", "random", "score"} <= set(rows[0])

@@ -173,6 +173,7 @@ def run_suite(
         "episodes": episodes,
         "eval_episodes": eval_episodes,
         "settings": settings,
+        "error_scale": error_scale,
     }
     refs = {n: reference(SUITE[n], eval_episodes) for n in names}
     rows = []
