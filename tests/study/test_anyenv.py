@@ -110,3 +110,14 @@ def test_the_suite_passes_its_error_scale_to_every_run() -> None:
     assert rows[0]["error_constant"] == pytest.approx(anyenv.error_constant(spec, 1.0))
     assert rows[0]["error_constant"] != pytest.approx(anyenv.error_constant(spec))
     assert {"rule", "random", "score"} <= set(rows[0])
+
+
+def test_the_docs_comparisons_are_the_committed_measurements() -> None:
+    table = anyenv.render_comparisons(DATA)
+    text = PAGE.read_text()
+    start = text.index(anyenv.COMPARE_START) + len(anyenv.COMPARE_START)
+    assert text[start : text.index(anyenv.COMPARE_END)].strip() == table.strip()
+    for _, before, after in anyenv.MEASUREMENTS:
+        assert (DATA / before).is_file() and (DATA / after).is_file()
+        record = json.loads(((DATA / after).parent / "suite.json").read_text())
+        assert record["command"].startswith("tips-gym bench --suite anyenv")

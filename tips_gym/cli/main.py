@@ -274,6 +274,19 @@ def _parser() -> argparse.ArgumentParser:
         "--figure", default=None, help="with --suite: also draw the scores into this PNG"
     )
     bench.add_argument(
+        "--error-scale",
+        type=float,
+        default=None,
+        help="with --suite: e as this multiple of one step's rms change (default: 3)",
+    )
+    bench.add_argument(
+        "--settings",
+        default=None,
+        metavar="JSON",
+        help="with --suite: wrapper settings replacing the defaults, e.g. "
+        "'{\"policy_hidden\": [64, 64]}'",
+    )
+    bench.add_argument(
         "--problems",
         type=int,
         default=50,
@@ -561,9 +574,20 @@ def _bench_suite(args: argparse.Namespace) -> int:
     for name in ("seeds", "episodes", "workers"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name} must be at least 1, got {getattr(args, name)}")
+    import json
+
+    try:
+        settings = json.loads(args.settings) if args.settings else None
+    except ValueError as exc:
+        raise ValueError(f"--settings must be a JSON object of wrapper settings: {exc}") from None
+    if settings is not None and not isinstance(settings, dict):
+        raise ValueError(f"--settings must be a JSON object, got {args.settings!r}")
+    if args.error_scale is not None and not args.error_scale > 0:
+        raise ValueError(f"--error-scale must be a number > 0, got {args.error_scale}")
     rows = anyenv.run_suite(
-        args.envs, seeds=args.seeds, episodes=args.episodes, workers=args.workers
-    )
+        args.envs, seeds=args.seeds, episodes=args.episodes, workers=args.workers,
+        settings=settings, error_scale=args.error_scale,
+    )  # fmt: skip
     import shlex
 
     command = shlex.join(["tips-gym", *sys.argv[1:]])

@@ -41,6 +41,7 @@ __all__ = [
     "plot",
     "read_rows",
     "reference",
+    "render_comparisons",
     "render_table",
     "run_one",
     "run_suite",
@@ -316,13 +317,16 @@ def write_outputs(
     return written
 
 
-def insert_table(page: Path, table: str) -> Path:
+def insert_table(
+    page: Path, table: str, markers: tuple[str, str] = (TABLE_START, TABLE_END)
+) -> Path:
     """Replace what stands between the table markers of ``page`` with ``table``."""
     text = page.read_text()
-    start, end = text.find(TABLE_START), text.find(TABLE_END)
+    first, last = markers
+    start, end = text.find(first), text.find(last)
     if start < 0 or end < start:
-        raise ValueError(f"{page} has no {TABLE_START} ... {TABLE_END} lines for the table")
-    new = text[: start + len(TABLE_START)] + "\n" + table + "\n" + text[end:]
+        raise ValueError(f"{page} has no {first} ... {last} lines for the table")
+    new = text[: start + len(first)] + "\n" + table + "\n" + text[end:]
     atomic.write_text(page, new)
     return page
 
@@ -338,3 +342,45 @@ def read_rows(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
             except (TypeError, ValueError):
                 pass
     return rows
+
+
+# ------------------------------------------------------------------------------ measurements
+
+#: The page's second table sits between these lines.
+COMPARE_START, COMPARE_END = "<!-- anyenv-comparisons:start -->", "<!-- anyenv-comparisons:end -->"
+#: The measured changes: (change, baseline rows, rows with the change), files relative to
+#: the suite's data folder; every environment both files hold is compared, seed by seed.
+MEASUREMENTS = (
+    ("e = 1× one step's change (not 3×)", "measurements/e3x/runs.csv", "measurements/e1x/runs.csv"),
+    ("e = 0.3× one step's change (not 3×)", "runs.csv", "measurements/ip-e0.3x/runs.csv"),
+    ("e = 1× one step's change (not 3×)", "runs.csv", "measurements/ip-e1x/runs.csv"),
+    ("policy_hidden (64, 64)", "runs.csv", "measurements/policy64/runs.csv"),
+    ("learning_rate 1e-3", "runs.csv", "measurements/lr1e-3/runs.csv"),
+    ("t_update 2", "runs.csv", "measurements/t_update2/runs.csv"),
+    ("n_exploration_steps 2000", "runs.csv", "measurements/explore2000/runs.csv"),
+    ("policy_hidden (64, 64) and n_exploration_steps 2000", "runs.csv",
+     "measurements/policy64-explore2000/runs.csv"),
+)  # fmt: skip
+
+
+def render_comparisons(data: str | os.PathLike[str]) -> str:
+    """The Markdown table of :data:`MEASUREMENTS`: arm − baseline of the score, by seed."""
+    data = Path(data)
+    lines = [
+        "| change | environment | seeds | without | with | difference [95 % CI] | better |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for change, before, after in MEASUREMENTS:
+        base, arm = read_rows(data / before), read_rows(data / after)
+        for env_id in dict.fromkeys(r["env_id"] for r in arm):
+            a = {int(r["seed"]): float(r["score"]) for r in base if r["env_id"] == env_id}
+            b = {int(r["seed"]): float(r["score"]) for r in arm if r["env_id"] == env_id}
+            d = paired_difference(a, b)
+            if d is None:
+                continue
+            mean_a, mean_b = np.mean([a[s] for s in b if s in a]), np.mean(list(b.values()))
+            lines.append(
+                f"| {change} | `{env_id}` | {d.n} | {mean_a:.2f} | {mean_b:.2f} | "
+                f"{d.mean:+.2f} [{d.low:+.2f}, {d.high:+.2f}] | {d.better}/{d.n} |"
+            )
+    return "\n".join(lines)
