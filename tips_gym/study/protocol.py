@@ -55,6 +55,7 @@ __all__ = [
     "Questionnaire",
     "Simulated",
     "StopRule",
+    "condition_names",
     "load",
     "parse",
 ]
@@ -171,6 +172,19 @@ class Protocol:
             if condition.name == name:
                 return condition
         raise ValueError(f"{name!r} is not a condition of {self.name}")
+
+
+def condition_names(text: str) -> list[str]:
+    """The condition names of a protocol's TOML text, in its order, without checking it.
+
+    Raises:
+        ValueError: Not TOML, or no ``[[conditions]]`` with names.
+
+    """
+    try:
+        return [str(c["name"]) for c in tomllib.loads(text)["conditions"]]
+    except (tomllib.TOMLDecodeError, KeyError, TypeError) as exc:
+        raise ValueError(f"no condition names in the protocol: {exc!r}") from None
 
 
 def load(path: str | os.PathLike[str]) -> Protocol:

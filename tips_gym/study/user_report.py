@@ -27,7 +27,6 @@ import json
 import math
 import os
 import re
-import sys
 import warnings
 from collections import defaultdict
 from collections.abc import Callable, Sequence
@@ -37,17 +36,13 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
-
 from tips_gym.core import atomic
 from tips_gym.runs import tlx
 from tips_gym.runs.folder import LOG, METRICS_FILE, read_metrics
 from tips_gym.runs.window import TRACE
 from tips_gym.study import provenance
 from tips_gym.study.effort import episode_effort
+from tips_gym.study.protocol import condition_names
 from tips_gym.study.report import as_float, cell, format_table
 
 __all__ = [
@@ -423,10 +418,8 @@ def _in_protocol_order(study: Path, rows: list[dict[str, Any]]) -> list[dict[str
     Without a readable ``protocol.toml``, conditions keep the participants' order.
     """
     try:
-        names = [
-            c["name"] for c in tomllib.loads((study / "protocol.toml").read_text())["conditions"]
-        ]
-    except (OSError, ValueError, KeyError, TypeError):
+        names = condition_names((study / "protocol.toml").read_text())
+    except (OSError, ValueError):
         return rows
     people = list(dict.fromkeys(r["participant"] for r in rows))
     tasks = list(dict.fromkeys(r["task"] for r in rows))
