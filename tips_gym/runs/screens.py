@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-__all__ = ["keys_text", "show", "wrap"]
+__all__ = ["close_display", "keys_text", "open_display", "show", "wrap"]
 
 _BACKGROUND, _TEXT, _DIM, _ACCENT = (24, 26, 31), (235, 235, 235), (150, 155, 165), (90, 200, 120)
 _MARGIN = 40
@@ -65,7 +65,7 @@ def show(
     """
     import pygame
 
-    screen = _open(size, caption, trace)
+    screen = open_display(size, caption, trace)
     if trace is not None:
         trace({"event": "screen", "screen": name})
     _draw(screen, title, body, keys)
@@ -84,9 +84,16 @@ def show(
     return next(iter(keys))
 
 
-def _open(
-    size: tuple[int, int], caption: str, trace: Callable[[dict[str, Any]], None] | None
+def open_display(
+    size: tuple[int, int],
+    caption: str = "tips_gym",
+    trace: Callable[[dict[str, Any]], None] | None = None,
 ) -> Any:
+    """The open display of ``size``, or a new one (traced as ``{"event": "window"}``).
+
+    A session opens it once: the screens, the questionnaire and the teaching window
+    then all draw into the same window instead of closing and opening their own.
+    """
     import pygame
 
     os.environ.setdefault("SDL_FRAMEBUFFER_ACCELERATION", "0")  # see runs.window.open
@@ -101,6 +108,13 @@ def _open(
         window = pygame.display.get_wm_info().get("window")
         trace({"event": "window", "id": window, "size": list(size)})
     return screen
+
+
+def close_display() -> None:
+    """Close the display :func:`open_display` opened."""
+    import pygame
+
+    pygame.display.quit()
 
 
 def _draw(screen: Any, title: str, body: str, keys: Mapping[str, str]) -> None:

@@ -146,6 +146,7 @@ class TeachingWindow:
         self._deadline = 0.0
         self._last_flip: float | None = None
         self._screen: Any = None
+        self._owns_display = True
         self._fonts: dict[int, Any] = {}
         self._trace: Any = None
         self._position = (0, 0)
@@ -172,7 +173,9 @@ class TeachingWindow:
 
         pygame.display.init()
         pygame.font.init()
-        self._screen = pygame.display.set_mode(self.size)
+        current = pygame.display.get_surface()  # a session's screens may have one open
+        self._owns_display = current is None or current.get_size() != self.size
+        self._screen = pygame.display.set_mode(self.size) if self._owns_display else current
         pygame.display.set_caption(self.title)
         if self.run is not None:
             self._trace = (self.run / TRACE).open("a", buffering=1)
@@ -188,7 +191,8 @@ class TeachingWindow:
         if self._screen is not None:
             import pygame
 
-            pygame.display.quit()
+            if self._owns_display:  # a display it found open stays open for its owner
+                pygame.display.quit()
             self._screen = None
 
     def summary(self) -> dict[str, Any]:

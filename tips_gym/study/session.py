@@ -43,7 +43,7 @@ from tips_gym.runs.evaluation import evaluate
 from tips_gym.runs.folder import CONFIG, METRICS_FILE, MetricsFile, slug
 from tips_gym.runs.person import input_source, teaching_window
 from tips_gym.runs.questionnaire import Questionnaire
-from tips_gym.runs.screens import keys_text, show
+from tips_gym.runs.screens import close_display, keys_text, open_display, show
 from tips_gym.runs.teaching import resume as resume_run
 from tips_gym.runs.teaching import teach
 from tips_gym.study import counterbalance
@@ -294,14 +294,25 @@ def run_participant(
         state = _state(protocol, folder, participant, record, resume=resume, simulated=simulated)
         session = _Session(protocol, folder, state, not simulated, quiet, echo or print)
         session.save()
-        if session.person and protocol.consent and state.get("consent") is None:
-            _consent(session)
-        for block in state["blocks"]:
-            _run_block(session, block)
-        session.block = None
-        if session.person:
-            session.screen("end", "Thank you", "The session is complete.", {"return": "close"})
+        if session.person:  # one window for the whole session
+            open_display(session.size, f"tips_gym: {protocol.name}", session.trace)
+        try:
+            _walk(session)
+        finally:
+            if session.person:
+                close_display()
     return folder
+
+
+def _walk(session: _Session) -> None:
+    """Consent, every block, thanks."""
+    if session.person and session.protocol.consent and session.state.get("consent") is None:
+        _consent(session)
+    for block in session.state["blocks"]:
+        _run_block(session, block)
+    session.block = None
+    if session.person:
+        session.screen("end", "Thank you", "The session is complete.", {"return": "close"})
 
 
 def _state(
