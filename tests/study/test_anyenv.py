@@ -121,3 +121,23 @@ def test_the_docs_comparisons_are_the_committed_measurements() -> None:
         assert (DATA / before).is_file() and (DATA / after).is_file()
         record = json.loads(((DATA / after).parent / "suite.json").read_text())
         assert record["command"].startswith("tips-gym bench --suite anyenv")
+
+
+def test_the_teaching_returns_pick_the_better_error_scale_as_the_page_says() -> None:
+    one = anyenv.read_rows(DATA / "measurements" / "e1x" / "runs.csv")
+    three = anyenv.read_rows(DATA / "measurements" / "e3x" / "runs.csv")
+    text = PAGE.read_text()
+
+    def mean(rows: list[dict], env_id: str, key: str) -> float:
+        return float(np.mean([r[key] for r in rows if r["env_id"] == env_id]))
+
+    for env_id in dict.fromkeys(r["env_id"] for r in one):
+        teaching = [mean(rows, env_id, "teaching_return") for rows in (one, three)]
+        scores = [mean(rows, env_id, "score") for rows in (one, three)]
+        assert np.argmax(teaching) == np.argmax(scores), env_id
+        name = env_id.split("-")[0].removesuffix("_Open")
+        quoted = (
+            f"| {name} | {teaching[0]:.1f} / {teaching[1]:.1f} | "
+            f"{scores[0]:.2f} / {scores[1]:.2f} |"
+        ).replace("-", "−")
+        assert quoted in text, quoted
