@@ -446,11 +446,9 @@ def _feedback_mode(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
 
 
 def _has_display() -> bool:
-    if os.environ.get("SDL_VIDEODRIVER") in ("dummy", "offscreen"):
-        return False
-    if sys.platform in ("darwin", "win32"):
-        return True
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    from tips_gym.runs.person import has_display
+
+    return has_display()
 
 
 def _run_config(run: str) -> dict[str, Any]:

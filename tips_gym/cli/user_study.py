@@ -99,11 +99,9 @@ def main(args: Any) -> int:
 
 
 def _check_display() -> None:
-    if os.environ.get("SDL_VIDEODRIVER") in ("dummy", "offscreen"):
-        return
-    if sys.platform in ("darwin", "win32") or os.environ.get("DISPLAY"):
-        return
-    if os.environ.get("WAYLAND_DISPLAY"):
+    from tips_gym.runs.person import has_display
+
+    if has_display() or os.environ.get("SDL_VIDEODRIVER") in ("dummy", "offscreen"):
         return
     raise ValueError(
         "a participant's session needs a display, and none is set (DISPLAY or "

@@ -7,6 +7,8 @@ dimension for D-COACH, and the action itself for action tele-operation.
 
 from __future__ import annotations
 
+import os
+import sys
 from typing import Any
 
 from tips_gym import presets
@@ -16,10 +18,22 @@ from tips_gym.feedback.teleop import GamepadTeleop, KeyboardTeleop, action_names
 from tips_gym.methods import registry as methods
 from tips_gym.runs.window import TeachingWindow
 
-__all__ = ["MODES", "input_source", "teaching_window"]
+__all__ = ["MODES", "has_display", "input_source", "teaching_window"]
 
 #: The input devices a person teaches with.
 MODES = ("keyboard", "gamepad")
+
+
+def has_display() -> bool:
+    """Whether a window can be shown: a desktop, or ``DISPLAY``/``WAYLAND_DISPLAY`` set.
+
+    SDL's ``dummy`` and ``offscreen`` drivers show nothing, so they count as no display.
+    """
+    if os.environ.get("SDL_VIDEODRIVER") in ("dummy", "offscreen"):
+        return False
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def input_source(

@@ -37,6 +37,7 @@ from tips_gym.runs.tlx import (
     pairs,
     score,
 )
+from tips_gym.runs.window import PALETTE
 
 if TYPE_CHECKING:
     import pygame
@@ -47,13 +48,7 @@ __all__ = ["SCREEN", "Layout", "Page", "Questionnaire", "save_screenshot"]
 SCREEN = "questionnaire"
 Rect = tuple[int, int, int, int]
 
-_BACKGROUND, _TEXT, _DIM, _ACCENT, _WARN = (  # the teaching window's colours
-    (24, 26, 31),
-    (235, 235, 235),
-    (150, 155, 165),
-    (90, 200, 120),
-    (240, 180, 60),
-)
+_BACKGROUND, _TEXT, _DIM, _ACCENT, _WARN = PALETTE  # the teaching window's colours
 _BAR, _BOX = (70, 74, 84), (36, 39, 46)
 _MARGIN = 70
 _SUBSCALES = {s.key: s for s in SUBSCALES}

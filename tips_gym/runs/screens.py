@@ -12,9 +12,11 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from tips_gym.runs.window import PALETTE
+
 __all__ = ["close_display", "keys_text", "open_display", "show", "wrap"]
 
-_BACKGROUND, _TEXT, _DIM, _ACCENT = (24, 26, 31), (235, 235, 235), (150, 155, 165), (90, 200, 120)
+_BACKGROUND, _TEXT, _DIM, _ACCENT, _ = PALETTE
 _MARGIN = 40
 
 

@@ -34,13 +34,15 @@ __all__ = ["TRACE", "TeachingWindow", "WindowStats", "summary_line"]
 TRACE = "session.jsonl"
 EVALUATIONS = "evaluations.csv"
 _HUD_WIDTH = 340
-_BACKGROUND, _TEXT, _DIM, _ACCENT, _WARN = (
+#: The colours of the window and of the screens around it (RGB).
+PALETTE = (
     (24, 26, 31),
     (235, 235, 235),
     (150, 155, 165),
     (90, 200, 120),
     (240, 180, 60),
 )
+_BACKGROUND, _TEXT, _DIM, _ACCENT, _WARN = PALETTE
 
 
 @dataclass

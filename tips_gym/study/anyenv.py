@@ -32,6 +32,7 @@ from tips_gym.core.wrapper import TIPSWrapper
 from tips_gym.study import provenance
 from tips_gym.study.anyenv_rules import SUITE, SuiteEnv, make
 from tips_gym.study.paired import paired_difference
+from tips_gym.study.reproduce import one_thread
 from tips_gym.tasks.evaluation import evaluate_policy
 
 __all__ = [
@@ -179,7 +180,7 @@ def run_suite(
     refs = {n: reference(SUITE[n], eval_episodes) for n in names}
     rows = []
     with ProcessPoolExecutor(
-        workers, mp_context=get_context("spawn"), initializer=_one_thread
+        workers, mp_context=get_context("spawn"), initializer=one_thread
     ) as pool:
         futures = [pool.submit(run_one, n, s, **kwargs) for n, s in jobs]
         for future in futures:
@@ -226,13 +227,6 @@ def write_rows(path: str | os.PathLike[str], rows: Sequence[dict[str, Any]]) -> 
         writer = csv.DictWriter(handle, columns)
         writer.writeheader()
         writer.writerows(rows)
-
-
-def _one_thread() -> None:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    import torch
-
-    torch.set_num_threads(1)
 
 
 # ------------------------------------------------------------------------------ outputs

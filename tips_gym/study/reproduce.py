@@ -57,6 +57,7 @@ __all__ = [
     "JobsFailed",
     "load_plan",
     "machine",
+    "one_thread",
     "parse_list",
     "plan",
     "reproduce",
@@ -492,11 +493,12 @@ _RUNNERS: dict[str, Callable[[Job, Path], dict[str, Any]]] = {
 
 def _worker(job: dict[str, Any], folder: str) -> dict[str, Any]:
     """A pool or Ray task: one torch thread, then :func:`run_job`."""
-    _one_thread()
+    one_thread()
     return run_job(Job.from_dict(job), folder)
 
 
-def _one_thread() -> None:
+def one_thread() -> None:
+    """A worker process's start: one torch (and OpenMP) thread, matplotlib's Agg backend."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("MPLBACKEND", "Agg")
     import torch
@@ -779,7 +781,7 @@ def _run_processes(
     queue = list(jobs)
     context = multiprocessing.get_context("spawn")
     while queue:
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_one_thread)
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=one_thread)
         running: dict[Future[dict[str, Any]], Job] = {}
         broken = False
         try:

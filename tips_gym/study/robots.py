@@ -387,7 +387,7 @@ def _cell(value: Any) -> Any:
 
 def _worker(job: dict[str, Any], folder: str) -> dict[str, Any]:
     """A pool or Ray task: one torch thread, then :func:`run_job`."""
-    rp._one_thread()
+    rp.one_thread()
     return run_job(RobotJob.from_dict(job), folder)
 
 

@@ -48,6 +48,7 @@ from tips_gym.runs.teaching import resume as resume_run
 from tips_gym.runs.teaching import teach
 from tips_gym.study import counterbalance
 from tips_gym.study.protocol import Condition, Protocol, StopRule, load
+from tips_gym.study.reproduce import one_thread
 
 __all__ = [
     "ASSIGNMENTS",
@@ -582,7 +583,7 @@ def simulate(
             say(f"finished {folders[-1]}")
         return folders
     with ProcessPoolExecutor(
-        workers, mp_context=get_context("spawn"), initializer=_one_thread
+        workers, mp_context=get_context("spawn"), initializer=one_thread
     ) as pool:
         folders = []
         for folder in pool.map(_simulated_one, *zip(*jobs, strict=True)):
@@ -605,11 +606,3 @@ def _simulated_one(protocol: str, participant: str, root: str, again: bool, quie
         quiet=quiet,
         echo=lambda line: None,
     )
-
-
-def _one_thread() -> None:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    os.environ.setdefault("MPLBACKEND", "Agg")
-    import torch
-
-    torch.set_num_threads(1)
