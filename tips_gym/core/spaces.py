@@ -304,12 +304,12 @@ def check_observation_space(observation_space: spaces.Space[Any]) -> None:
     """Raise a clear error for observation spaces the wrapper cannot model.
 
     Accepted are ``Box`` and ``Dict`` (of ``Box``) spaces of a low-dimensional state: at
-    most :data:`MAX_OBSERVATION_SIZE` entries, and no images (``uint8`` arrays of 2 or 3
+    most ``MAX_OBSERVATION_SIZE`` entries, and no images (``uint8`` arrays of 2 or 3
     dimensions, e.g. from ``AddRenderObservation``).
 
     Raises:
         TypeError: Another kind of space.
-        ValueError: An image, or more entries than :data:`MAX_OBSERVATION_SIZE`.
+        ValueError: An image, or more entries than ``MAX_OBSERVATION_SIZE``.
 
     """
     if isinstance(observation_space, spaces.Box):

@@ -143,9 +143,10 @@ class TrajectoryRecorder(gym.Wrapper[Any, Any, Any, Any]):
         out["truncations"] = np.asarray(self._truncations, dtype=bool)
         if not (out["terminations"][-1] or out["truncations"][-1]):
             out["truncations"][-1] = True  # ended by a control request above the env
-        if all(t is not None for t in tips):
-            out["feedback"] = np.stack([np.asarray(t["feedback"], dtype=np.int8) for t in tips])
-            out["substituted"] = np.asarray([bool(t["substituted"]) for t in tips])
+        known = [t for t in tips if t is not None]
+        if len(known) == len(tips):
+            out["feedback"] = np.stack([np.asarray(t["feedback"], dtype=np.int8) for t in known])
+            out["substituted"] = np.asarray([bool(t["substituted"]) for t in known])
         out["seed"] = np.asarray(-1 if self._seed is None else self._seed, dtype=np.int64)
         return out
 

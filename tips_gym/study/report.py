@@ -7,14 +7,14 @@ Everything here is computed from the job folders (``<out>/jobs/*/*/``): their
   demonstration) episode; ``summary.csv``: one row per job; ``claims.csv``: the paper's
   claims, checked per teacher model and task; ``paired.csv``: TIPS minus D-COACH, seed
   by seed, with 95 % intervals (:mod:`tips_gym.study.paired`); ``effort.csv``: the
-  teacher's effort per method (:mod:`tips_gym.study.effort`).
+  teacher's effort per method (``tips_gym.study.effort``).
 * ``figures/final-normalised-return.png``: normalised final return per method and
   task (mean ± standard error over seeds); ``figures/learning-curves.png``: TIPS's and
   D-COACH's policy-alone normalised return per teaching episode, and their feedback
   rates below. A study with the fair teachers adds the same two figures with ``-fair``
   in their names.
 
-:mod:`tips_gym.study.page` writes the results page from these files.
+``tips_gym.study.page`` writes the results page from these files.
 """
 
 from __future__ import annotations
@@ -168,7 +168,7 @@ def _to_threshold(rows: list[dict[str, Any]], learner: bool) -> dict[str, Any]:
     """Episodes, signals and presses until the curve reaches the effort threshold.
 
     The curve is the policy-alone evaluation of a learner, the demonstrator's own
-    normalised return for tele-operation (:func:`tips_gym.study.effort.until`).
+    normalised return for tele-operation (``tips_gym.study.effort.until``).
     """
     if any(row["key_presses"] is None for row in rows):
         return {}
@@ -357,7 +357,7 @@ def effort(summary: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
     Means over the finished jobs of the feedback signals and key presses of the whole
     run, how many jobs reached the effort threshold
-    (:data:`tips_gym.study.effort.THRESHOLD`), and for those the mean episodes, signals
+    (``tips_gym.study.effort.THRESHOLD``), and for those the mean episodes, signals
     and presses it took.
     """
     rows = []
