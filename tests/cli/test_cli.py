@@ -27,6 +27,7 @@ def test_teach_prints_episode_lines_and_the_run_folder(
     out = capsys.readouterr().out
     assert status == 0
     assert re.search(r"episode   1/1  return +\d+\.\d  feedback +\d+\.\d%", out), out
+    assert re.search(r"model error \d+\.\d\d e", out), out  # the FDM's held-out miss
     assert f"run folder: {run}" in out
     assert len(rows(run)) == 1
 

@@ -167,7 +167,8 @@ def test_disagreement_exploration_fills_the_experience_buffer():
         **SMALL,
     )
     wrapper.learn_model()
-    assert len(wrapper.experience) == SMALL["n_exploration_steps"]
+    assert len(wrapper.experience) == wrapper.model_report.explored
+    assert wrapper.model_report.explored >= SMALL["n_exploration_steps"]
     assert wrapper.model_ready
 
 

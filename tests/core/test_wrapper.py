@@ -164,7 +164,8 @@ def test_no_transition_crosses_a_reset():
         seed=0,
     )
     obs, _ = wrapper.reset(seed=0)
-    assert len(wrapper.experience) == 30  # the model-learning phase ran at the first reset
+    explored = wrapper.model_report.explored  # the phase ran at the first reset, in rounds
+    assert len(wrapper.experience) == explored >= 30
     for _ in range(3):
         done = False
         while not done:
@@ -172,7 +173,7 @@ def test_no_transition_crosses_a_reset():
             done = terminated or truncated
         obs, _ = wrapper.reset()
     data = wrapper.experience.all()
-    assert len(data.observations) == 30 + 3 * 7
+    assert len(data.observations) == explored + 3 * 7
     np.testing.assert_array_equal(data.next_observations[:, 0], data.observations[:, 0])
     np.testing.assert_array_equal(data.next_observations[:, 1], data.observations[:, 1] + 1)
     assert wrapper.episodes == 3

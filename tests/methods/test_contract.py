@@ -33,6 +33,7 @@ AFTER_RELEASE: dict[str, Any] = {
     "exploration_between": "hold",
     "selection_norm": "l2",
     "normalise": True,
+    "max_exploration_steps": 0,  # the presets keep the fixed phase the release had
 }
 
 #: Small settings per method; the same as the previous release's fixture runs used.
@@ -58,6 +59,7 @@ SUMMARY = {
     "fdm_loss",
     "demonstrations",
     "skipped_nonfinite",
+    "model_error",
 }
 
 every_method = pytest.mark.parametrize("name", list(METHODS))

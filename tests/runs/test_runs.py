@@ -57,7 +57,11 @@ def test_teach_writes_a_complete_run_folder(taught_run: Path) -> None:
         "checkpoint.pt",
         "learning_curve.png",
         "demonstrations",
+        "model.json",
     }
+    model = json.loads((taught_run / runs.MODEL).read_text())
+    assert [e["episode"] for e in model["episodes"]] == list(range(TAUGHT_EPISODES))
+    assert model["explored"] == 500 and model["rounds"] == []  # the preset's fixed phase
 
     config = json.loads((taught_run / "config.json").read_text())
     assert config["env_id"] == "CartPole-v1"

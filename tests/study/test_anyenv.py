@@ -57,8 +57,9 @@ def test_the_error_constant_is_its_scale_times_one_step_change() -> None:
 
 
 def test_a_run_and_its_outputs(tmp_path: Path) -> None:
-    row = anyenv.run_one("MountainCar-v0", 0, episodes=1, eval_episodes=1)
-    assert row["episodes"] == 1 and row["feedback_steps"] > 0
+    row = anyenv.run_one("MountainCar-v0", 0, episodes=1, eval_episodes=1, error_scale=3.0,
+                         settings={"max_exploration_steps": 0})  # fmt: skip
+    assert row["episodes"] == 1 and row["feedback_steps"] > 0 and row["calibrated_scale"] is None
     rows = [
         {**row, "seed": seed, "rule": -120.0, "random": -200.0, "score": s}
         for seed, s in enumerate([0.9, 1.0, 0.8])
@@ -99,6 +100,7 @@ def test_a_committed_run_is_what_the_code_gives() -> None:
         if r["env_id"] == "MountainCar-v0" and r["seed"] == 0.0
     )  # fmt: skip
     row = anyenv.run_one("MountainCar-v0", 0, episodes=int(committed["episodes"]))
+    assert row["calibrated_scale"] == committed["calibrated_scale"]  # e chosen as then
     assert row["policy"] == committed["policy"]
     assert row["feedback_steps"] == committed["feedback_steps"]
 
@@ -118,9 +120,10 @@ def test_the_docs_comparisons_are_the_committed_measurements() -> None:
     start = text.index(anyenv.COMPARE_START) + len(anyenv.COMPARE_START)
     assert text[start : text.index(anyenv.COMPARE_END)].strip() == table.strip()
     for _, before, after in anyenv.MEASUREMENTS:
-        assert (DATA / before).is_file() and (DATA / after).is_file()
-        record = json.loads(((DATA / after).parent / "suite.json").read_text())
-        assert record["command"].startswith("tips-gym bench --suite anyenv")
+        for rows in (before, after):
+            assert (DATA / rows).is_file()
+            record = json.loads(((DATA / rows).parent / "suite.json").read_text())
+            assert record["command"].startswith("tips-gym bench --suite anyenv")
 
 
 def test_the_teaching_returns_pick_the_better_error_scale_as_the_page_says() -> None:

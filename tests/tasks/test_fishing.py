@@ -184,6 +184,7 @@ def test_preset_matches_table_1_and_feeds_back_the_end_effector(env: IiwaFishing
         "error_constant": 0.05,
         "n_action_samples": 1000,
         "n_exploration_steps": 4000,
+        "max_exploration_steps": 0,  # the paper's fixed model-learning phase
         "t_update": 10,
         "fdm_hidden": (32, 32),
         "policy_hidden": (32, 32),

@@ -35,6 +35,7 @@ def test_cartpole_settings_are_table_1() -> None:
         "error_constant": 0.1,
         "n_action_samples": 10,
         "n_exploration_steps": 500,
+        "max_exploration_steps": 0,  # the paper's fixed model-learning phase
         "t_update": 10,
         "fdm_hidden": (16, 16),
         "policy_hidden": (16, 16),
@@ -181,6 +182,7 @@ def test_continuous_tasks_have_table_1_settings(
         "error_constant": e,
         "n_action_samples": n_a,
         "n_exploration_steps": n_e,
+        "max_exploration_steps": 0,  # the paper's fixed model-learning phase
         "t_update": 10,
         "fdm_hidden": (64, 64),
         "policy_hidden": (32, 32),

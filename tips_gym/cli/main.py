@@ -277,7 +277,8 @@ def _parser() -> argparse.ArgumentParser:
         "--error-scale",
         type=float,
         default=None,
-        help="with --suite: e as this multiple of one step's rms change (default: 3)",
+        help="with --suite: e as this multiple of one step's rms change (default: chosen "
+        "per seed between 1x and 3x by the teaching episodes' returns)",
     )
     bench.add_argument(
         "--settings",

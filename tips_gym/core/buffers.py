@@ -124,6 +124,15 @@ class ExperienceBuffer(_RingBuffer):
         """Every stored transition, oldest first."""
         return ExperienceBatch(*(self._ordered(name) for name in self._data))
 
+    def latest(self, n: int) -> ExperienceBatch:
+        """The ``n`` newest transitions (fewer when fewer are stored), oldest first."""
+        n = min(int(n), len(self))
+        idx = (self.pos - n + np.arange(n)) % self.capacity
+        d = self._data
+        return ExperienceBatch(
+            d["observations"][idx], d["actions"][idx], d["next_observations"][idx]
+        )
+
 
 class DemonstrationBuffer(_RingBuffer):
     """The demonstration buffer D of pairs ``(s, a_des)``.

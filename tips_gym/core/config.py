@@ -334,6 +334,7 @@ class TIPSConfig(Config):
     candidate_bounds: Resolved
     n_action_samples: PositiveInt = 10
     n_exploration_steps: NonNegativeInt = 500
+    max_exploration_steps: NonNegativeInt = 4000  # the wrapper: 8 x n_exploration_steps
     batch_size: PositiveInt = 32
     fdm_batch_size: PositiveInt = 64
     t_update: PositiveInt = 10

@@ -14,7 +14,7 @@ import torch
 from gymnasium import spaces
 
 from tips_gym.core.actions import ActionCodec
-from tips_gym.core.buffers import ExperienceBuffer
+from tips_gym.core.buffers import ExperienceBatch, ExperienceBuffer
 from tips_gym.core.config import TIPSConfig
 from tips_gym.core.ensemble import (
     DynamicsModel,
@@ -24,6 +24,13 @@ from tips_gym.core.ensemble import (
 )
 from tips_gym.core.exploration import DisagreementExplorer
 from tips_gym.core.learners import DynamicsLearner, tail_loss
+from tips_gym.core.model_check import (
+    AUTO_ERROR_SCALE,
+    TOO_LARGE,
+    ModelReport,
+    coordinate_change,
+    coordinate_error,
+)
 from tips_gym.core.models import ForwardDynamicsModel
 from tips_gym.core.progress import bar as progress_bar
 from tips_gym.core.selection import Selection, make_selector, torch_coordinates, unrealisable
@@ -178,6 +185,9 @@ class Realiser:
         self._progress = progress
         self._spread: _Spread | None = None
         self._zero = zero_mask(space, settings.zero_targets)
+        self.report = ModelReport(space.names)
+        self.episode_transitions = 0
+        self.episode_error: Future[list[float]] | list[float] | None = None
 
     @property
     def fdm(self) -> DynamicsModel:
@@ -190,6 +200,7 @@ class Realiser:
         """An episode starts at ``obs``."""
         self.flat = self.flatten(obs)
         self.finite = bool(np.isfinite(self.flat).all())
+        self.episode_transitions = 0
 
     def realise(self, h: np.ndarray, action: Any = None) -> tuple[Selection, np.ndarray]:
         """The selection that best realises ``g(s) + h * e`` from :attr:`flat`, and that goal.
@@ -232,6 +243,7 @@ class Realiser:
         finite = bool(np.isfinite(flat).all())
         if finite and self.finite and np.isfinite(raw).all():
             self.experience.add(self.flat, raw, flat)
+            self.episode_transitions += 1
         else:
             skipped = True
         self.skipped += skipped
@@ -249,38 +261,67 @@ class Realiser:
         """
         self.lane.join()
         with torch_threads(self.lane.threads):
-            return self._learn_model(env)
+            loss = self._learn_model(env)
+        if np.isnan(self.error).any():
+            self._size_error()
+        self._warn_model()
+        return loss
+
+    def _size_error(self) -> None:
+        """``error_constant="auto"``: :data:`AUTO_ERROR_SCALE` times one step's change."""
+        change = np.asarray(self.report.change, dtype=np.float64)
+        still = [n for n, c in zip(self.space.names, change, strict=True) if not c > 0]
+        if still:
+            raise RuntimeError(
+                f"error_constant='auto' cannot be sized: the feedback coordinates {still} did "
+                f"not change in {self.report.explored} exploration steps; give error_constant "
+                "as a number per coordinate, or feedback coordinates that the actions move"
+            )
+        self.error[:] = AUTO_ERROR_SCALE * change
+
+    def _warn_model(self) -> None:
+        """Warn once when the held-out error is too large for ``e`` to be realised."""
+        large = self.report.too_large(self.error, last=2)
+        if not large or "model_error" in self.warned:
+            return
+        self.warned.add("model_error")
+        warnings.warn(
+            f"the forward dynamics model's held-out error on {large} exceeded "
+            f"{TOO_LARGE:g} x the error constant twice in a row ({self.report.line(self.error)}): "
+            "an action chosen to move a coordinate by e moves it by chance as much as by "
+            "design. Raise error_constant for these coordinates, or explore longer "
+            "(max_exploration_steps).",
+            RuntimeWarning,
+            stacklevel=_STEP_STACKLEVEL + 1,  # called from end_episode or learn_model
+        )
 
     def _learn_model(self, env: gym.Env[Any, Any]) -> float:
         cfg = self.settings
-        obs, _ = env.reset(seed=cfg.seed + 1_000_003)
-        flat = self.flatten(obs)
-        explore, period, age = self._explorer(), cfg.exploration_period, 0
-        neutral = cfg.exploration_between == "neutral"
-        for step in progress_bar(
-            range(cfg.n_exploration_steps),
-            desc="model learning: exploring",
-            unit="step",
-            enabled=self._progress,
+        cap = max(cfg.max_exploration_steps, cfg.n_exploration_steps)
+        walk = _Walk(self, env, env.reset(seed=cfg.seed + 1_000_003)[0])
+        with progress_bar(
+            total=cap, desc="model learning: exploring", unit="step", enabled=self._progress,
             leave=False,
-        ):
-            if age % period == 0:  # a new action (every step unless exploration_period > 1)
-                action = explore(step, flat)
-            elif neutral:
-                action = self.codec.neutral()
-            age += 1
-            obs, _, terminated, truncated, _ = env.step(action)
-            nxt = self.flatten(obs)
-            if np.isfinite(flat).all() and np.isfinite(nxt).all():
-                self.experience.add(flat, self.codec.to_raw(action), nxt)
-            else:
-                self.skipped += 1
-            if terminated or truncated:
-                obs, _ = env.reset()
-                nxt, age = self.flatten(obs), 0
-            flat = nxt
-        if not len(self.experience):
-            raise RuntimeError("the exploration phase produced no finite transition to learn from")
+        ) as bar:  # fmt: skip
+            walk.run(cfg.n_exploration_steps, bar)
+            if not len(self.experience):
+                raise RuntimeError(
+                    "the exploration phase produced no finite transition to learn from"
+                )
+            loss = self._fit_initial()
+            while walk.steps < cap and self.report.improving():
+                added = walk.run(min(cfg.n_exploration_steps, cap - walk.steps), bar)
+                if added:  # measured before the FDM trains on them
+                    self._measure_round(walk.steps, self.experience.latest(added))
+                    bar.set_postfix_str(self.report.line(self.error), refresh=False)
+                loss = self._fit_initial()
+        self.report.explored = walk.steps
+        self.report.change = coordinate_change(self.coordinates, self.experience.all()).tolist()
+        return loss
+
+    def _fit_initial(self) -> float:
+        """Fit the normalisers to E and train the FDM ``fdm_initial_updates`` steps."""
+        cfg = self.settings
         if cfg.normalise:
             self.learner.fit_normalisers(self.experience)
         return self.learner.train(
@@ -291,10 +332,21 @@ class Realiser:
             description="model learning: training the forward dynamics model",
         )
 
-    def end_episode(self) -> float | Future[float]:
+    def _measure_round(self, steps: int, fresh: ExperienceBatch) -> None:
+        error = coordinate_error(self._fdm, self.codec, self.coordinates, fresh, self.device)
+        self.report.add_round(steps, error, coordinate_change(self.coordinates, fresh))
+
+    def _measure_episode(self, episode: int, batch: ExperienceBatch) -> list[float]:
+        error = coordinate_error(self._fdm, self.codec, self.coordinates, batch, self.device)
+        return self.report.add_episode(episode, error)
+
+    def end_episode(self, episode: int = 0) -> float | Future[float]:
         """Update the FDM on E after an episode; its loss (NaN without updates) or its job.
 
-        The batches are drawn now; the update runs on :attr:`lane`. With
+        First the FDM's error on the episode's transitions, which it has not trained on
+        yet, is measured into :attr:`report` as episode ``episode`` (on :attr:`lane`;
+        :attr:`episode_error` is its job, or ``None`` without transitions). The batches
+        are drawn now; the update runs on :attr:`lane`. With
         ``fdm_updates_per_step = m > 0`` the update is owed instead: :meth:`record` gives
         ``m`` of its gradient steps at each step of the next episode (drawing their
         batches then), so no step waits for more than ``m`` of them; an episode shorter
@@ -304,6 +356,15 @@ class Realiser:
         a warning says so.
         """
         loss: float | Future[float] = float("nan")
+        measured = self.episode_error
+        if not isinstance(measured, Future) or measured.done():
+            self._warn_model()  # the previous episode's measurement, when it is in
+        n = min(self.episode_transitions, len(self.experience))
+        self.episode_error = (
+            self.lane.submit(self._measure_episode, episode, self.experience.latest(n))
+            if n
+            else None
+        )
         updates = self.settings.fdm_updates_per_episode
         if self.settings.fdm_updates_per_step:
             loss = self._finish_spread()
@@ -496,6 +557,47 @@ class _Spread:
 
     def __getstate__(self) -> dict[str, Any]:
         return {**self.__dict__, "loss": resolve(self.loss)}
+
+
+class _Walk:
+    """The exploration walk of the model-learning phase, continued round after round.
+
+    Keeps the observation, the steps taken and the age of the held random action, so
+    that rounds of :meth:`run` make one walk: the same steps as one run of their total.
+    """
+
+    def __init__(self, realiser: Realiser, env: gym.Env[Any, Any], obs: Any) -> None:
+        self.realiser, self.env = realiser, env
+        self.flat = realiser.flatten(obs)
+        self.explore = realiser._explorer()
+        self.steps = self.age = 0
+        self.action: Any = None
+
+    def run(self, n: int, bar: Any) -> int:
+        """Take ``n`` exploration steps into E (counted on ``bar``); how many were stored."""
+        r, env, added = self.realiser, self.env, 0
+        period = r.settings.exploration_period
+        neutral = r.settings.exploration_between == "neutral"
+        for _ in range(n):
+            if self.age % period == 0:  # a new action (every step unless the period > 1)
+                self.action = self.explore(self.steps, self.flat)
+            elif neutral:
+                self.action = r.codec.neutral()
+            self.age += 1
+            obs, _, terminated, truncated, _ = env.step(self.action)
+            nxt = r.flatten(obs)
+            if np.isfinite(self.flat).all() and np.isfinite(nxt).all():
+                r.experience.add(self.flat, r.codec.to_raw(self.action), nxt)
+                added += 1
+            else:
+                r.skipped += 1
+            if terminated or truncated:
+                obs, _ = env.reset()
+                nxt, self.age = r.flatten(obs), 0
+            self.flat = nxt
+            self.steps += 1
+            bar.update()
+        return min(added, r.experience.capacity)
 
 
 # The maps below are small classes, not closures, so that a wrapper pickles.

@@ -102,7 +102,9 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         last_episode: The summary of the last finished episode: ``episode``, ``return``,
             ``steps``, ``feedback_steps``, ``feedback_rate``, ``policy_loss`` (mean; NaN
             without updates), ``fdm_loss`` (NaN without an FDM), ``demonstrations``
-            (state–action pairs recorded so far), ``skipped_nonfinite``.
+            (state–action pairs recorded so far), ``skipped_nonfinite``, ``model_error``
+            (the FDM's error per feedback coordinate on the episode's transitions, measured
+            before it trains on them; ``None`` without an FDM).
         quit_requested: Whether the source asked to quit (``Control.QUIT``).
         model_ready: Whether the preparation before teaching (:meth:`learn_model`) is done.
 
@@ -363,6 +365,13 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         """Learn at an episode's end; returns the FDM's loss (NaN: none), or its job."""
         return _NAN
 
+    def _model_error(self) -> Any:
+        """The FDM's held-out error per feedback coordinate on the episode just ended.
+
+        A list, its job, or ``None`` (by default: no FDM).
+        """
+        return None
+
     def _recorded(self) -> int:
         """State–action pairs recorded so far (by default every step)."""
         return self.total_steps
@@ -389,7 +398,10 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
     def _end_episode(self) -> None:
         self._episode_open = False
         fdm_loss = self._learn_after_episode()
-        self._closing = (self.episodes, self._stats, fdm_loss, self._recorded(), self._skipped())
+        self._closing = (
+            self.episodes, self._stats, fdm_loss, self._recorded(), self._skipped(),
+            self._model_error(),
+        )  # fmt: skip
         self.episodes += 1
 
     def __getstate__(self) -> dict[str, Any]:
@@ -398,7 +410,12 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
 
 
 def _summary(
-    episode: int, stats: EpisodeStats, fdm_loss: float | Future[float], recorded: int, skipped: int
+    episode: int,
+    stats: EpisodeStats,
+    fdm_loss: float | Future[float],
+    recorded: int,
+    skipped: int,
+    model_error: Any = None,
 ) -> dict[str, Any]:
     """``last_episode`` of a finished episode, once its learning is done."""
     stats.settle()
@@ -412,6 +429,7 @@ def _summary(
         "fdm_loss": resolve(fdm_loss),
         "demonstrations": recorded,
         "skipped_nonfinite": skipped,
+        "model_error": model_error.result() if isinstance(model_error, Future) else model_error,
     }
 
 

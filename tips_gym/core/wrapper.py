@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import warnings
 from collections.abc import Callable, Mapping, Sequence
@@ -22,6 +23,7 @@ from tips_gym.core.config import TIPSConfig
 from tips_gym.core.config import error_constant as resolve_error_constant
 from tips_gym.core.ensemble import DynamicsModel, build_dynamics_model
 from tips_gym.core.imitation import Imitator
+from tips_gym.core.model_check import AUTO, ModelReport, exploration_cap
 from tips_gym.core.models import Policy
 from tips_gym.core.protocol import Control, FeedbackSource, TipsInfo
 from tips_gym.core.realiser import Realiser, make_fdm
@@ -63,11 +65,20 @@ class TIPSWrapper(TeachingWrapper):
         feedback: The :class:`~tips_gym.feedback.FeedbackSource`.
         space: The :class:`FeedbackSpace` the feedback refers to.
         error_constant: ``e``, how far one unit of feedback moves a coordinate (scalar or
-            one per coordinate).
+            one per coordinate), or ``"auto"``: three times one step's root mean square
+            change of each coordinate under exploration, sized at the end of the
+            model-learning phase (:data:`~tips_gym.core.model_check.AUTO_ERROR_SCALE`).
         n_action_samples: ``N_a``, candidates scored per selection (``Discrete``: all).
         candidate_bounds: Where ``Box`` candidates and exploration actions are drawn: a
             number ``b`` for ``[-b, b]`` or ``(low, high)``; default the action space.
         n_exploration_steps: ``N_e``, random steps of the model-learning phase.
+        max_exploration_steps: The model-learning phase sizes itself: after
+            ``n_exploration_steps``, it explores further rounds of as many steps, each
+            measured by the FDM before it trains on them, while the held-out error on
+            the feedback coordinates still falls by 10 % a round, up to this many steps
+            in all (:attr:`model_report`). ``None`` (default): 8 × ``n_exploration_steps``
+            (4000 for the default 500). ``0`` (or at most ``n_exploration_steps``):
+            exactly ``n_exploration_steps``, the paper's phase, which the presets keep.
         fdm_hidden: Hidden layer sizes of the FDM.
         policy_hidden: Hidden layer sizes of the policy.
         learning_rate: Adam's learning rate for the policy.
@@ -144,7 +155,7 @@ class TIPSWrapper(TeachingWrapper):
     feedback.
 
     Attributes:
-        models: The FDM side and the policy side at work (:class:`TIPSModels`); also
+        models: The FDM side and the policy side at work (``TIPSModels``); also
             :attr:`realiser`, :attr:`fdm`, :attr:`policy`, :attr:`experience`,
             :attr:`demonstrations`, :attr:`selector`.
         config: The settings as JSON values (:class:`~tips_gym.core.config.TIPSConfig`).
@@ -175,6 +186,7 @@ class TIPSWrapper(TeachingWrapper):
         *,
         candidate_bounds: Bounds = None,
         n_exploration_steps: int = 500,
+        max_exploration_steps: int | None = None,
         fdm_hidden: Sequence[int] = (64, 64),
         policy_hidden: Sequence[int] = (32, 32),
         learning_rate: float = 5e-3,
@@ -214,11 +226,13 @@ class TIPSWrapper(TeachingWrapper):
     ) -> None:
         codec, error = check_arguments(env, feedback, space, error_constant, candidate_bounds)
         check_device(device)
+        check_auto_error(error, fdm)
         settings = TIPSConfig(
-            error_constant=error.tolist(),
+            error_constant=config_error(error),
             candidate_bounds=resolved_bounds(codec),
             n_action_samples=n_action_samples,
             n_exploration_steps=n_exploration_steps,
+            max_exploration_steps=exploration_cap(n_exploration_steps, max_exploration_steps),
             batch_size=batch_size,
             fdm_batch_size=fdm_batch_size,
             t_update=t_update,
@@ -370,7 +384,19 @@ class TIPSWrapper(TeachingWrapper):
                 "learn_model() resets the env; call it before reset(), not mid-episode"
             )
         self.initial_fdm_loss = self.models.learn_model(self.env)
+        settle_error(self)
         self.model_ready = True
+
+    @property
+    def model_report(self) -> ModelReport:
+        """The FDM's held-out error on the feedback coordinates (the model-learning report).
+
+        Its rounds are the model-learning phase's, its episodes one per teaching
+        episode; :meth:`ModelReport.to_dict` gives it with ``e`` (the run folder's
+        ``model.json``).
+        """
+        self._realiser.lane.join()
+        return self._realiser.report
 
     def close(self) -> None:
         """Finish the pending learning and stop its threads; close the source and the env."""
@@ -407,7 +433,10 @@ class TIPSWrapper(TeachingWrapper):
         self._realiser.start(obs)
 
     def _learn_after_episode(self) -> float | Future[float]:
-        return self._realiser.end_episode()
+        return self._realiser.end_episode(self.episodes)
+
+    def _model_error(self) -> Any:
+        return self._realiser.episode_error
 
     def _recorded(self) -> int:
         return len(self._imitator.demonstrations)
@@ -435,6 +464,8 @@ class TIPSWrapper(TeachingWrapper):
                 f"the state lacks the entry {exc.args[0]!r}; pass what state_dict() returned"
             ) from exc
         self._restore_counters(counters)
+        if self.model_ready:
+            settle_error(self)
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write a checkpoint atomically (see :func:`tips_gym.core.checkpoint.save_checkpoint`)."""
@@ -620,6 +651,7 @@ class TIPSModels:
             "policy_optimizer": policy["policy_optimizer"],
             "experience": model["experience"],
             "demonstrations": policy["demonstrations"],
+            "model_report": realiser.report.state_dict(),
             "counters": {
                 **counters,
                 "skipped_nonfinite": realiser.skipped,
@@ -649,6 +681,11 @@ class TIPSModels:
         realiser.warned = set(counters.get("warned", []))
         realiser.rng.bit_generator.state = state["rng"]["numpy"]
         realiser.generator.set_state(state["rng"]["torch"])
+        if "model_report" in state:  # checkpoints from before 0.2.0 have none
+            realiser.report.load_state_dict(state["model_report"])
+        sized = state["config"].get("error_constant")
+        if np.isnan(realiser.error).any() and isinstance(sized, list):  # "auto", sized then
+            realiser.error[:] = sized
         if int(counters["episodes"]):  # saved at an episode's end: its FDM update is owed
             realiser.owe_update()
         return counters
@@ -673,7 +710,37 @@ def check_arguments(
     check_observation_space(env.observation_space)
     space.validate(env.observation_space, env.observation_space.sample())
     codec = make_codec(env.action_space, candidate_bounds)
+    if isinstance(error_constant, str) and error_constant == AUTO:
+        return codec, np.full(len(space.names), np.nan)
     return codec, resolve_error_constant(error_constant, space.names)
+
+
+def check_auto_error(error: np.ndarray, fdm: Any) -> None:
+    """Refuse ``error_constant="auto"`` with a given FDM: there is no exploration to size it.
+
+    Raises:
+        ValueError: Saying what to give instead.
+
+    """
+    if fdm is not None and np.isnan(error).any():
+        raise ValueError(
+            "error_constant='auto' is sized from one step's change in the model-learning "
+            "phase, which a wrapper given a trained fdm skips: give error_constant as a number "
+            "or one per feedback coordinate"
+        )
+
+
+def config_error(error: np.ndarray) -> Any:
+    """The configuration's ``error_constant``: the numbers, or ``"auto"`` until sized."""
+    return AUTO if np.isnan(error).any() else error.tolist()
+
+
+def settle_error(wrapper: Any) -> None:
+    """After the model-learning phase: record a sized ``"auto"`` error constant."""
+    if wrapper.config["error_constant"] == AUTO:
+        sized = wrapper.models.realiser.error.tolist()
+        wrapper._settings = dataclasses.replace(wrapper._settings, error_constant=sized)
+        wrapper.config["error_constant"] = sized
 
 
 def _remake(feedback: Any, space: FeedbackSpace, bounds: Bounds, progress: bool) -> dict[str, Any]:

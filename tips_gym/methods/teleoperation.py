@@ -36,12 +36,21 @@ from tips_gym.core.buffers import DemonstrationBuffer, ExperienceBuffer
 from tips_gym.core.checkpoint import plain, save_checkpoint
 from tips_gym.core.config import IDLE, ActionTeleopConfig, StateTeleopConfig
 from tips_gym.core.ensemble import DynamicsModel
+from tips_gym.core.model_check import exploration_cap
 from tips_gym.core.models import Policy
 from tips_gym.core.protocol import FeedbackSource, TipsInfo
 from tips_gym.core.realiser import Realiser
 from tips_gym.core.spaces import FeedbackSpace
 from tips_gym.core.teaching import TeachingWrapper
-from tips_gym.core.wrapper import TIPSModels, check_arguments, rebuild, resolved_bounds
+from tips_gym.core.wrapper import (
+    TIPSModels,
+    check_arguments,
+    check_auto_error,
+    config_error,
+    rebuild,
+    resolved_bounds,
+    settle_error,
+)
 from tips_gym.feedback.demonstrators import (
     Demonstrator,
     ReplayDemonstrator,
@@ -241,7 +250,7 @@ class StateTeleopWrapper(TeachingWrapper):
     step).
 
     TIPS's model and selection are composed, not inherited: :attr:`models` (a
-    :class:`~tips_gym.core.wrapper.TIPSModels`, as TIPS's) holds the realiser and an
+    ``TIPSModels``, as TIPS's) holds the realiser and an
     untrained policy, which keeps the checkpoint in TIPS's format.
 
     Example:
@@ -277,10 +286,15 @@ class StateTeleopWrapper(TeachingWrapper):
         fdm = kwargs.pop("fdm", None)
         progress = kwargs.pop("progress", True)
         candidate_bounds = kwargs.pop("candidate_bounds", None)
+        kwargs["max_exploration_steps"] = exploration_cap(
+            kwargs.get("n_exploration_steps", StateTeleopConfig.n_exploration_steps),
+            kwargs.get("max_exploration_steps"),
+        )
         codec, error = check_arguments(env, feedback, space, error_constant, candidate_bounds)
+        check_auto_error(error, fdm)
         neutral = _neutral_action(env.action_space, neutral_action)
         settings = StateTeleopConfig(
-            error_constant=error.tolist(),
+            error_constant=config_error(error),
             candidate_bounds=resolved_bounds(codec),
             n_action_samples=n_action_samples,
             **kwargs,
@@ -364,6 +378,7 @@ class StateTeleopWrapper(TeachingWrapper):
                 "learn_model() resets the env; call it before reset(), not mid-episode"
             )
         self.initial_fdm_loss = self.models.learn_model(self.env)
+        settle_error(self)
         self.model_ready = True
 
     # ------------------------------------------------------------------ the step
@@ -400,7 +415,10 @@ class StateTeleopWrapper(TeachingWrapper):
         self._realiser.start(obs)
 
     def _learn_after_episode(self) -> float | Future[float]:
-        return self._realiser.end_episode()
+        return self._realiser.end_episode(self.episodes)
+
+    def _model_error(self) -> Any:
+        return self._realiser.episode_error
 
     def _skipped(self) -> int:
         return self._realiser.skipped

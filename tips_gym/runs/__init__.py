@@ -21,6 +21,7 @@ from tips_gym.runs.folder import (
     LOG,
     METRICS,
     METRICS_FILE,
+    MODEL,
     read_config,
 )
 from tips_gym.runs.teaching import compare_metrics, episode_seed, replay, resume, teach
@@ -33,6 +34,7 @@ __all__ = [
     "METHODS",
     "METRICS",
     "METRICS_FILE",
+    "MODEL",
     "POLICY_FORMATS",
     "TeachingCallback",
     "TensorBoardCallback",

@@ -25,11 +25,19 @@ from typing import Any
 import numpy as np
 import torch
 
+from tips_gym.core.atomic import write_json
 from tips_gym.core.checkpoint import save_checkpoint
 from tips_gym.core.worker import Lane
 from tips_gym.data.demonstrations import FOLDER as DEMONSTRATIONS
 from tips_gym.data.demonstrations import write_episode
-from tips_gym.runs.folder import CHECKPOINT, MetricsFile, checkpoint_payload, source_state
+from tips_gym.runs.folder import (
+    CHECKPOINT,
+    MODEL,
+    MetricsFile,
+    checkpoint_payload,
+    model_payload,
+    source_state,
+)
 
 __all__ = ["EpisodeEnd", "frozen", "interrupts_deferred", "writer"]
 
@@ -115,21 +123,24 @@ class EpisodeEnd:
             wrapper = self.wrapper
             row = self._row({**wrapper.last_episode, "seconds": self.seconds})
             payload = frozen(checkpoint_payload(wrapper, self.config, self._feedback_state))
+            model = model_payload(wrapper)
             self._result = False  # from here on, a failure writes nothing more
             lane.join()  # the previous episode's files: an error in them is raised here
             lines = log.close_episode(self.episode, row["steps"])
-            lane.submit(self._write, metrics, row, log, lines, payload, written)
+            lane.submit(self._write, metrics, row, log, lines, payload, model, written)
         self._result = bool(self._report(row))
         return self._result
 
     def _write(
         self, metrics: MetricsFile, row: dict[str, Any], log: Any, lines: list[str],
-        payload: dict[str, Any], written: Any,
+        payload: dict[str, Any], model: dict[str, Any] | None, written: Any,
     ) -> None:  # fmt: skip
-        """The episode's files, in order: row, log lines, trajectory, checkpoint."""
+        """The episode's files, in order: row, log lines, trajectory, model report, checkpoint."""
         with written(self.run, self.episode):
             metrics.append(row)  # a finished episode is written whole
             log.write(lines)
             if self._trajectory is not None:
                 write_episode(self.run / DEMONSTRATIONS, self.episode, self._trajectory)
+            if model is not None:
+                write_json(self.run / MODEL, model)
             save_checkpoint(self.run / CHECKPOINT, payload)

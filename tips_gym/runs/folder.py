@@ -26,12 +26,14 @@ __all__ = [
     "LOG",
     "METRICS",
     "METRICS_FILE",
+    "MODEL",
     "MetricsFile",
     "check_history",
     "check_out",
     "check_positive",
     "checkpoint_payload",
     "feedback_names",
+    "model_payload",
     "read_config",
     "read_metrics",
     "slug",
@@ -40,12 +42,13 @@ __all__ = [
     "writing",
 ]
 
-CONFIG, METRICS_FILE, LOG, CHECKPOINT, FIGURE = (
+CONFIG, METRICS_FILE, LOG, CHECKPOINT, FIGURE, MODEL = (
     "config.json",
     "metrics.csv",
     "feedback.jsonl",
     "checkpoint.pt",
     "learning_curve.png",
+    "model.json",
 )
 
 #: The columns of ``metrics.csv``, one row per finished episode.
@@ -66,7 +69,7 @@ class MetricsFile:
 
     @staticmethod
     def read(path: Path) -> list[dict[str, str]]:
-        """The checked rows of ``path`` (:func:`read_metrics`; none when it is missing)."""
+        """The checked rows of ``path`` (``read_metrics``; none when it is missing)."""
         if not path.exists():
             return []
         return read_metrics(path, torn_last=True)[0]
@@ -137,6 +140,14 @@ def feedback_names(wrapper: Any) -> tuple[str, ...]:
     """The names of a teaching wrapper's feedback coordinates."""
     names = getattr(wrapper, "feedback_names", None)
     return tuple(names) if names is not None else tuple(wrapper.space.names)
+
+
+def model_payload(wrapper: Any) -> dict[str, Any] | None:
+    """``model.json``: the wrapper's model-learning report with ``e`` (``None``: no FDM)."""
+    report = getattr(wrapper, "model_report", None)
+    if report is None:
+        return None
+    return dict(report.to_dict(wrapper.error_constant))
 
 
 def checkpoint_payload(

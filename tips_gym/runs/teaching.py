@@ -280,7 +280,7 @@ def resume(
 
     Everything is checked before anything is written: the configuration, the
     checkpoint, and that ``metrics.csv`` and the feedback log hold the checkpoint's
-    episodes (:func:`~tips_gym.runs.folder.check_history`). The rows and log lines of an
+    episodes (``tips_gym.runs.folder.check_history``). The rows and log lines of an
     episode interrupted while it was saved, and a torn last line, are dropped, and each
     such repair is said.
 
@@ -333,7 +333,7 @@ def _check_resume(
 
     Returns:
         The checkpoint (``None`` when no episode finished yet), its episode count, and
-        what resuming will repair (see :func:`~tips_gym.runs.folder.check_history`).
+        what resuming will repair (see ``tips_gym.runs.folder.check_history``).
 
     """
     saved = load_checkpoint(run / CHECKPOINT) if (run / CHECKPOINT).exists() else None
@@ -523,6 +523,8 @@ def _loop(
 
     def completed(row: dict[str, Any]) -> dict[str, Any]:
         row["normalised_return"] = preset.normalise(row["return"])
+        if row.get("model_error") is not None:  # the FDM's miss, in units of e
+            row["model_error_e"] = float(np.max(row["model_error"] / wrapper.error_constant))
         if config.get("eval_episodes"):
             row.update(_eval_columns(wrapper, config, preset))
         return row
@@ -550,6 +552,10 @@ def _loop(
     try:
         if not wrapper.model_ready:
             wrapper.learn_model()
+            model = getattr(wrapper, "model_report", None)
+            if model is not None and model.rounds and not quiet:
+                say(f"model learning: {model.explored} steps explored, "
+                    f"{model.line(wrapper.error_constant)}")  # fmt: skip
         if recorder is not None:
             recorder.recording = True  # after model learning: its steps are no demonstrations
         for episode in bar:
@@ -681,6 +687,8 @@ def _episode_line(row: dict[str, Any], total: int) -> str:
     )
     if "eval_return_mean" in row:
         line += f"  eval {row['eval_return_mean']:.1f} ± {row['eval_return_std']:.1f}"
+    if row.get("model_error_e") is not None:
+        line += f"  model error {row['model_error_e']:.2f} e"
     return line
 
 

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from tips_gym.core.model_check import TOO_LARGE
 from tips_gym.core.protocol import Control
 
 __all__ = ["TRACE", "TeachingWindow", "WindowStats", "summary_line"]
@@ -356,6 +357,7 @@ class TeachingWindow:
         """
         self.hud.update(
             fdm_loss=row.get("fdm_loss"),
+            model_error_e=row.get("model_error_e"),
             policy_loss=row.get("policy_loss"),
             last_return=row.get("return"),
         )
@@ -445,6 +447,7 @@ class TeachingWindow:
             (f"feedback rate {100 * hud.get('feedback_steps', 0) / steps:.0f}%", _TEXT, 22),
             (f"last return {_number(hud.get('last_return'))}", _DIM, 20),
             (f"FDM loss {_number(hud.get('fdm_loss'))}", _DIM, 20),
+            (_model_line(hud), _model_colour(hud), 20),
             (f"policy loss {_number(hud.get('policy_loss'))}", _DIM, 20),
             (f"{self._held_fps():.0f} / {self.fps:g} fps", _DIM, 20),
             ("", _TEXT, 12),
@@ -477,6 +480,18 @@ class TeachingWindow:
 
             self._fonts[size] = pygame.font.Font(None, size)
         return self._fonts[size]
+
+
+def _model_line(hud: dict[str, Any]) -> str:
+    """The FDM's held-out miss on the last episode, in units of ``e`` (``-``: none)."""
+    value = hud.get("model_error_e")
+    return "model error -" if value is None else f"model error {value:.2f} e"
+
+
+def _model_colour(hud: dict[str, Any]) -> tuple[int, int, int]:
+    """The model-error line: the warning colour when the FDM misses by more than e / 2."""
+    value = hud.get("model_error_e")
+    return _WARN if value is not None and value > TOO_LARGE else _DIM
 
 
 def _number(value: Any) -> str:

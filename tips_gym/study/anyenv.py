@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from tips_gym.core import atomic
-from tips_gym.core.change import one_step_change
+from tips_gym.core.change import calibrate_error_constant, one_step_change
 from tips_gym.core.wrapper import TIPSWrapper
 from tips_gym.study import provenance
 from tips_gym.study.anyenv_rules import SUITE, SuiteEnv, make
@@ -53,6 +53,12 @@ __all__ = [
 
 #: Seeds of the evaluation episodes: the same for the policy, the rule and random actions.
 EVAL_SEED = 10_000
+#: ``settings={"error_constant": CALIBRATE}``: ``e`` chosen per seed by
+#: :func:`~tips_gym.core.change.calibrate_error_constant` among these multiples of one
+#: step's change, on this many teaching episodes each (the page's procedure).
+CALIBRATE = "calibrate"
+CALIBRATION_SCALES = (1.0, 3.0)
+CALIBRATION_EPISODES = 5
 #: What a run writes, one row per environment and seed.
 COLUMNS = ["env_id", "seed", "episodes", "feedback_steps", "teaching_return", "policy", "rule",
            "random", "score"]  # fmt: skip
@@ -125,13 +131,29 @@ def run_one(
 ) -> dict[str, Any]:
     """Teach one seed of ``env_id`` with its rule and the defaults; evaluate the policy.
 
-    ``error_scale`` replaces the entry's (``e`` as a multiple of one step's change).
+    ``e`` is chosen as the page says (:data:`CALIBRATE`: the multiple of one step's change
+    whose teaching episodes return more), unless ``error_scale`` fixes the multiple or
+    ``settings`` gives ``error_constant`` (a number, a list, ``"auto"``).
     """
     spec = SUITE[env_id]
-    error = error_constant(spec, error_scale)
+    settings = dict(settings or {})
+    chosen = None
+    if error_scale is None and "error_constant" not in settings:
+        settings["error_constant"] = CALIBRATE  # the page's procedure
+    if settings.get("error_constant") == CALIBRATE:
+        found = calibrate_error_constant(
+            lambda: make(spec), RuleSource(spec.rule), spec.space(), scales=CALIBRATION_SCALES,
+            episodes=CALIBRATION_EPISODES, seed=seed,
+            **{k: v for k, v in settings.items() if k != "error_constant"},
+        )  # fmt: skip
+        settings["error_constant"], chosen = found["error_constant"], found["scale"]
+    elif "error_constant" not in settings:
+        settings["error_constant"] = error_constant(spec, error_scale)
+    elif error_scale is not None:
+        raise ValueError("give error_scale or settings['error_constant'], not both")
     env = make(spec)
-    wrapper = TIPSWrapper(env, RuleSource(spec.rule), spec.space(), error_constant=error,
-                          seed=seed, progress=False, **(settings or {}))  # fmt: skip
+    wrapper = TIPSWrapper(env, RuleSource(spec.rule), spec.space(), seed=seed, progress=False,
+                          **settings)  # fmt: skip
     feedback, returns = 0, []
     try:
         for episode in range(episodes):
@@ -147,10 +169,12 @@ def run_one(
         result = evaluate_policy(wrapper, env_id, episodes=eval_episodes, seed=EVAL_SEED,
                                  env=evaluation)  # fmt: skip
         evaluation.close()
+        error = wrapper.error_constant.tolist()  # as sized, for error_constant="auto"
     finally:
         wrapper.close()
     return {"env_id": env_id, "seed": seed, "episodes": episodes, "feedback_steps": feedback,
-            "error_constant": error, "teaching_return": float(np.mean(returns[-5:])),
+            "error_constant": error, "calibrated_scale": chosen,
+            "teaching_return": float(np.mean(returns[-5:])),
             "policy": _measure(result, spec.success)}  # fmt: skip
 
 
@@ -270,7 +294,7 @@ def plot(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]], path
     ax.set_yticks(range(len(summary)), [r["env_id"] for r in summary])
     ax.invert_yaxis()
     ax.set_xlabel("score: share of the rule's own performance (1 = the rule, 0 = random)")
-    ax.set_title("The policy alone after 20 teaching episodes, TIPS's defaults")
+    ax.set_title("Policy alone after 20 teaching episodes (defaults, calibrated e)")
     figure.tight_layout()
     atomic.save_figure(figure, path, dpi=110)
     plt.close(figure)
@@ -344,15 +368,17 @@ def read_rows(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
 COMPARE_START, COMPARE_END = "<!-- anyenv-comparisons:start -->", "<!-- anyenv-comparisons:end -->"
 #: The measured changes: (change, baseline rows, rows with the change), files relative to
 #: the suite's data folder; every environment both files hold is compared, seed by seed.
+_PREVIOUS = "measurements/previous-defaults/runs.csv"  # e = 3x, the fixed 500-step phase
 MEASUREMENTS = (
+    ("self-sizing phase and calibrated e (not 3×, 500 steps)", _PREVIOUS, "runs.csv"),
     ("e = 1× one step's change (not 3×)", "measurements/e3x/runs.csv", "measurements/e1x/runs.csv"),
-    ("e = 0.3× one step's change (not 3×)", "runs.csv", "measurements/ip-e0.3x/runs.csv"),
-    ("e = 1× one step's change (not 3×)", "runs.csv", "measurements/ip-e1x/runs.csv"),
-    ("policy_hidden (64, 64)", "runs.csv", "measurements/policy64/runs.csv"),
-    ("learning_rate 1e-3", "runs.csv", "measurements/lr1e-3/runs.csv"),
-    ("t_update 2", "runs.csv", "measurements/t_update2/runs.csv"),
-    ("n_exploration_steps 2000", "runs.csv", "measurements/explore2000/runs.csv"),
-    ("policy_hidden (64, 64) and n_exploration_steps 2000", "runs.csv",
+    ("e = 0.3× one step's change (not 3×)", _PREVIOUS, "measurements/ip-e0.3x/runs.csv"),
+    ("e = 1× one step's change (not 3×)", _PREVIOUS, "measurements/ip-e1x/runs.csv"),
+    ("policy_hidden (64, 64)", _PREVIOUS, "measurements/policy64/runs.csv"),
+    ("learning_rate 1e-3", _PREVIOUS, "measurements/lr1e-3/runs.csv"),
+    ("t_update 2", _PREVIOUS, "measurements/t_update2/runs.csv"),
+    ("n_exploration_steps 2000", _PREVIOUS, "measurements/explore2000/runs.csv"),
+    ("policy_hidden (64, 64) and n_exploration_steps 2000", _PREVIOUS,
      "measurements/policy64-explore2000/runs.csv"),
 )  # fmt: skip
 

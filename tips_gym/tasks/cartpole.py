@@ -36,6 +36,7 @@ CARTPOLE = Preset(
         "error_constant": 0.1,
         "n_action_samples": 10,
         "n_exploration_steps": 500,
+        "max_exploration_steps": 0,  # the paper's fixed model-learning phase
         "t_update": 10,
         "fdm_hidden": (16, 16),
         "policy_hidden": (16, 16),

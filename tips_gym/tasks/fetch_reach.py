@@ -157,6 +157,7 @@ def preset() -> Preset:
             "error_constant": 0.02,
             "n_action_samples": 1000,
             "n_exploration_steps": 2000,
+            "max_exploration_steps": 0,  # the paper's fixed model-learning phase
             "t_update": 10,
             "fdm_hidden": (64, 64),
             "policy_hidden": (64, 64),

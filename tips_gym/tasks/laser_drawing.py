@@ -444,6 +444,7 @@ def preset() -> Preset:
             "error_constant": 0.02,
             "n_action_samples": 1000,
             "n_exploration_steps": 4000,
+            "max_exploration_steps": 0,  # the paper's fixed model-learning phase
             "t_update": 10,
             "fdm_hidden": (32, 32),
             "policy_hidden": (32, 32),

@@ -181,6 +181,7 @@ LUNAR_LANDER = Preset(
         "error_constant": 0.15,
         "n_action_samples": 500,
         "n_exploration_steps": 20_000,
+        "max_exploration_steps": 0,  # the paper's fixed model-learning phase
         **TABLE_1_CONTINUOUS,
     },
     return_range=(-240.0, 285.0),

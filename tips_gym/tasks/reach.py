@@ -223,6 +223,7 @@ def preset() -> Preset:
             "error_constant": 0.03,
             "n_action_samples": 1000,
             "n_exploration_steps": 4000,
+            "max_exploration_steps": 0,  # the paper's fixed model-learning phase
             "t_update": 2,
             "fdm_hidden": (64, 64),
             "policy_hidden": (64, 64),

@@ -139,6 +139,7 @@ REACHER = Preset(
         "error_constant": 0.008,
         "n_action_samples": 500,
         "n_exploration_steps": 10_000,
+        "max_exploration_steps": 0,  # the paper's fixed model-learning phase
         "candidate_bounds": 0.4,
         **TABLE_1_CONTINUOUS,
     },
