@@ -28,6 +28,9 @@ __all__ = ["SUITE", "SuiteEnv", "make"]
 #: The Reacher arm's link lengths (metres), as in Gymnasium's ``reacher.xml``.
 REACHER_LINKS = (0.1, 0.11)
 
+#: The Swimmer rule's joint amplitude (radians).
+SWIMMER_AMPLITUDE = 0.8
+
 
 def _sign(x: Any, dead: float) -> np.ndarray:
     """``sign(x)`` where ``|x| > dead``, else 0, as int8."""
@@ -143,6 +146,21 @@ def fetch_push(obs: Any) -> np.ndarray:
     return _sign(target - grip, 0.005)
 
 
+def swimmer(obs: Any) -> np.ndarray:
+    """Swimmer: a travelling wave from the tail (feedback on both joints' velocities).
+
+    The second joint swings between ±0.8 rad (it keeps turning the way it turns until
+    it passes the bound); the first turns against the second's side, a quarter period
+    behind, which drives the body forward.
+    """
+    q2, w2 = obs[2], obs[7]
+    second = 1 if q2 < -SWIMMER_AMPLITUDE else -1 if q2 > SWIMMER_AMPLITUDE else (
+        1 if w2 >= 0 else -1
+    )  # fmt: skip
+    first = -1 if q2 >= 0 else 1
+    return np.array([first, second], dtype=np.int8)
+
+
 def point_maze(obs: Any) -> np.ndarray:
     """Point maze: a velocity toward the goal (feedback on the ball's velocity)."""
     state, goal = obs["observation"], obs["desired_goal"]
@@ -178,6 +196,8 @@ SUITE: dict[str, SuiteEnv] = {
                  inverted_pendulum, _scaled(-3.0)),
         SuiteEnv("Reacher-v5", "MuJoCo manipulation", (8, 9), ("to_target_x", "to_target_y"),
                  reacher, reacher_controller),
+        SuiteEnv("Swimmer-v5", "MuJoCo locomotion", (6, 7),
+                 ("joint1_velocity", "joint2_velocity"), swimmer, _scaled(1.0)),
         SuiteEnv("FetchPush-v4", "Gymnasium-Robotics Fetch, Dict observation", (6, 7, 8),
                  ("gripper_x", "gripper_y", "gripper_z"), fetch_push,
                  _gripper, success=True),
