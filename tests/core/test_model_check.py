@@ -188,6 +188,8 @@ def test_auto_sizes_e_from_the_exploration_and_records_it_in_the_config() -> Non
 
 
 def test_auto_is_refused_where_it_cannot_be_sized() -> None:
+    with pytest.raises(ValueError, match=r"or 'auto' \(sized from the exploration\), got 'Auto'"):
+        _wrapper(error_constant="Auto")
     with pytest.raises(ValueError, match=r"auto.*trained fdm"):
         _wrapper(error_constant="auto", fdm=linear_fdm())
     frozen = np.zeros((2, 2))  # actions move nothing

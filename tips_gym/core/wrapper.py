@@ -710,8 +710,13 @@ def check_arguments(
     check_observation_space(env.observation_space)
     space.validate(env.observation_space, env.observation_space.sample())
     codec = make_codec(env.action_space, candidate_bounds)
-    if isinstance(error_constant, str) and error_constant == AUTO:
-        return codec, np.full(len(space.names), np.nan)
+    if isinstance(error_constant, str):
+        if error_constant == AUTO:
+            return codec, np.full(len(space.names), np.nan)
+        raise ValueError(
+            f"error_constant must be a positive number, one per feedback coordinate "
+            f"{space.names}, or {AUTO!r} (sized from the exploration), got {error_constant!r}"
+        )
     return codec, resolve_error_constant(error_constant, space.names)
 
 
