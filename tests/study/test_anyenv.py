@@ -144,3 +144,8 @@ def test_the_teaching_returns_pick_the_better_error_scale_as_the_page_says() -> 
             f"{scores[0]:.2f} / {scores[1]:.2f} |"
         ).replace("-", "−")
         assert quoted in text, quoted
+
+
+def test_a_run_takes_one_way_of_setting_e() -> None:
+    with pytest.raises(ValueError, match="error_scale or settings\\['error_constant'\\], not both"):
+        anyenv.run_one("MountainCar-v0", 0, error_scale=3.0, settings={"error_constant": 0.01})

@@ -147,7 +147,7 @@ def model_payload(wrapper: Any) -> dict[str, Any] | None:
     report = getattr(wrapper, "model_report", None)
     if report is None:
         return None
-    return dict(report.to_dict(wrapper.error_constant))
+    return report.to_dict(wrapper.error_constant)
 
 
 def checkpoint_payload(
