@@ -213,6 +213,80 @@ def test_a_model_too_poor_for_e_is_warned_about_once() -> None:
     assert len(said) == 1 and "twice in a row" in said[0] and "max_exploration_steps" in said[0]
 
 
+def _poor(**options) -> TIPSWrapper:
+    """A model far too poor for its e: untrained (the phase stops after two rounds)."""
+    settings = {"error_constant": 1e-4, "n_exploration_steps": 20, "fdm_initial_updates": 0,
+                "fdm_updates_per_episode": 0, "max_exploration_steps": 100, **options}  # fmt: skip
+    return _wrapper(**settings)
+
+
+def test_a_model_still_too_poor_explores_between_episodes_within_the_cap() -> None:
+    wrapper = _poor(max_exploration_steps=140)
+    wrapper.learn_model()
+    phase = wrapper.model_report.explored
+    assert phase <= 100  # an untrained model stops improving within a few rounds
+    rows = _teach(wrapper, 8)
+    report = wrapper.model_report
+    between = [(r["episode"], r["steps"]) for r in report.rounds if "episode" in r]
+    # after episode 0 the phase's last round and episode 0 are both too large; each round
+    # explores N_e = 20 steps, until the cap
+    assert between == [(i, phase + 20 * (i + 1)) for i in range((140 - phase) // 20)]
+    assert report.explored == 140
+    assert len(wrapper.experience) == 140 + sum(row["steps"] for row in rows)
+
+
+def test_a_good_model_or_the_papers_phase_does_not_explore_between_episodes() -> None:
+    for wrapper in (_poor(error_constant=100.0), _poor(max_exploration_steps=0)):
+        rows = _teach(wrapper, 3)
+        report = wrapper.model_report
+        assert not [r for r in report.rounds if "episode" in r]
+        assert len(wrapper.experience) == report.explored + sum(row["steps"] for row in rows)
+
+
+def test_a_reset_without_a_new_episode_does_not_explore_again() -> None:
+    wrapper = _poor()
+    wrapper.learn_model()
+    phase = wrapper.model_report.explored
+    _teach(wrapper, 1)
+    wrapper.reset(seed=5)
+    explored = wrapper.model_report.explored
+    assert explored == phase + 20
+    wrapper.reset(seed=6)  # no step since: no new measurement
+    assert wrapper.model_report.explored == explored
+
+
+def test_between_episodes_half_the_steps_take_the_policys_action() -> None:
+    wrapper = _poor(n_exploration_steps=200, max_exploration_steps=1000)
+    _teach(wrapper, 1)
+    marker = np.array([0.25, -0.5], dtype=np.float32)
+    explored = wrapper.model_report.explored
+    n = wrapper.realiser.explore_more(wrapper.env, lambda flat: marker)
+    assert n == 200 and wrapper.model_report.explored == explored + 200
+    actions = wrapper.experience.latest(n).actions
+    share = np.mean(np.all(np.isclose(actions, marker), axis=1))
+    assert 0.35 < share < 0.65  # POLICY_SHARE = 0.5 of 200 steps
+
+
+def test_a_resumed_run_explores_between_episodes_as_the_uninterrupted_one() -> None:
+    whole = _poor()
+    _teach(whole, 3)
+    first = _poor()
+    _teach(first, 1)
+    resumed = _poor()
+    resumed.load_state_dict(first.state_dict())
+    for episode in (1, 2):
+        obs, _ = resumed.reset(seed=episode)
+        done = False
+        while not done:
+            obs, _, terminated, truncated, _ = resumed.step(resumed.predict(obs)[0])
+            done = terminated or truncated
+    assert resumed.model_report.rounds == whole.model_report.rounds
+    for name in ("observations", "actions", "next_observations"):
+        np.testing.assert_array_equal(
+            getattr(resumed.experience.all(), name), getattr(whole.experience.all(), name)
+        )
+
+
 def test_a_run_folder_keeps_the_model_report(tmp_path: Path) -> None:
     overrides = {"n_exploration_steps": 50, "max_exploration_steps": 150,
                  "fdm_initial_updates": 50, "fdm_updates_per_episode": 20}  # fmt: skip

@@ -119,10 +119,12 @@ class ModelReport:
     Attributes:
         rounds: ``{"steps", "error", "change"}`` per round of exploration: the steps
             explored when the round's transitions were measured, the error on them of
-            the FDM trained on the earlier ones, and their one-step change.
+            the FDM trained on the earlier ones, and their one-step change; a round
+            explored between teaching episodes also has ``"episode"``, the episode after
+            which it ran.
         episodes: ``{"episode", "error"}`` per teaching episode.
         change: One step's change under exploration (every explored transition).
-        explored: Exploration steps taken.
+        explored: Exploration steps taken (in the phase and between episodes).
 
     """
 
@@ -133,11 +135,18 @@ class ModelReport:
         self.change: list[float] | None = None
         self.explored = 0
 
-    def add_round(self, steps: int, error: np.ndarray, change: np.ndarray) -> None:
-        """Record one round's held-out error (and its transitions' one-step change)."""
-        self.rounds.append(
-            {"steps": int(steps), "error": _floats(error), "change": _floats(change)}
-        )
+    def add_round(
+        self, steps: int, error: np.ndarray, change: np.ndarray, episode: int | None = None
+    ) -> None:
+        """Record one round's held-out error (and its transitions' one-step change).
+
+        ``episode``: the teaching episode after which the round explored (none in the
+        model-learning phase).
+        """
+        round_ = {"steps": int(steps), "error": _floats(error), "change": _floats(change)}
+        if episode is not None:
+            round_["episode"] = int(episode)
+        self.rounds.append(round_)
 
     def add_episode(self, episode: int, error: np.ndarray) -> list[float]:
         """Record one teaching episode's held-out error; returns it as a list."""

@@ -37,7 +37,12 @@ from tips_gym.core.selection import Selection, make_selector, torch_coordinates,
 from tips_gym.core.spaces import FeedbackSpace, batch_unflatten
 from tips_gym.core.worker import Lane, resolve, torch_threads
 
-__all__ = ["Realiser", "check_fdm", "make_fdm", "zero_mask"]
+__all__ = ["POLICY_SHARE", "Realiser", "check_fdm", "make_fdm", "zero_mask"]
+
+#: Between episodes, the share of exploration steps that take the policy's action (the
+#: others the exploration action): the policy goes where teaching went, the exploration
+#: actions try the other actions there.
+POLICY_SHARE = 0.5
 
 #: How far up the stack the realiser's warnings point: at the caller of the wrapper's
 #: ``step`` or ``reset`` (step -> the method's hook -> the realiser's method -> its check).
@@ -318,6 +323,70 @@ class Realiser:
         self.report.explored = walk.steps
         self.report.change = coordinate_change(self.coordinates, self.experience.all()).tolist()
         return loss
+
+    def explore_more(
+        self, env: gym.Env[Any, Any], policy: Callable[[np.ndarray], Any] | None = None
+    ) -> int:
+        """Between episodes: a round of exploration when the model needs it; its steps.
+
+        Needed when the held-out error on a feedback coordinate exceeded
+        :data:`~tips_gym.core.model_check.TOO_LARGE` × ``e`` in the two latest
+        measurements, the latest a teaching episode no round has answered yet, and fewer
+        than ``max_exploration_steps`` steps were explored. The round (``N_e`` steps, fewer
+        at the cap) resets ``env`` (seeded from the run's seed and the episode, so that a
+        resumed run explores the same) and explores from its start, taking ``policy``'s action
+        (flat observation to env action) at a :data:`POLICY_SHARE` of the steps, so that
+        it reaches the states teaching reached; it is measured into :attr:`report` before
+        the FDM trains ``fdm_initial_updates`` steps on E (normalisers kept).
+        """
+        self.lane.join()
+        n = self._more_needed()
+        if n:
+            with torch_threads(self.lane.threads):
+                self._explore_round(env, n, policy)
+        return n
+
+    def _more_needed(self) -> int:
+        """The steps of the round :meth:`explore_more` takes now (0: none needed)."""
+        report, cfg = self.report, self.settings
+        if not report.episodes:
+            return 0
+        answered = report.rounds[-1].get("episode") if report.rounds else None
+        if answered == report.episodes[-1]["episode"]:
+            return 0
+        if not report.too_large(self.error, last=2):
+            return 0
+        return max(0, min(cfg.n_exploration_steps, cfg.max_exploration_steps - report.explored))
+
+    def _explore_round(
+        self, env: gym.Env[Any, Any], n: int, policy: Callable[[np.ndarray], Any] | None
+    ) -> None:
+        report, rng = self.report, self.rng
+        episode = report.episodes[-1]["episode"]
+        walk = _Walk(self, env, env.reset(seed=self.settings.seed + 2_000_003 + episode)[0])
+        if policy is not None:
+            explore = walk.explore
+            walk.explore = lambda step, flat: (
+                policy(flat) if rng.random() < POLICY_SHARE else explore(step, flat)
+            )
+        with progress_bar(
+            total=n, desc="model learning: exploring between episodes", unit="step",
+            enabled=self._progress, leave=False,
+        ) as bar:  # fmt: skip
+            added = walk.run(n, bar)
+        report.explored += n
+        if added:
+            fresh = self.experience.latest(added)
+            error = coordinate_error(self._fdm, self.codec, self.coordinates, fresh, self.device)
+            report.add_round(report.explored, error, coordinate_change(self.coordinates, fresh),
+                             episode=episode)  # fmt: skip
+        self.learner.train(
+            self.experience,
+            self.settings.fdm_initial_updates,
+            rng,
+            progress=self._progress,
+            description="model learning: training the forward dynamics model",
+        )
 
     def _fit_initial(self) -> float:
         """Fit the normalisers to E and train the FDM ``fdm_initial_updates`` steps."""

@@ -72,7 +72,8 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
     episode (``QUIT`` also sets :attr:`quit_requested`); report ``info["tips"]``
     (:class:`~tips_gym.core.protocol.TipsInfo`); close an ended episode. A reset closes
     the open episode (when it had a step), runs :meth:`learn_model` until
-    :attr:`model_ready`, and starts the next one (:meth:`_begin`, the source's ``reset``).
+    :attr:`model_ready` (afterwards :meth:`_between_episodes`), and starts the next one
+    (:meth:`_begin`, the source's ``reset``).
 
     :meth:`predict` has Stable-Baselines3's signature and returns ``(action, state)``;
     it checks the observation against the observation space first.
@@ -80,7 +81,8 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
     A subclass checks its arguments, calls ``super().__init__`` and implements
     :meth:`_action`, :meth:`state_dict` and :meth:`load_state_dict`, and those hooks it
     needs: :meth:`_ask`, :meth:`_act`, :meth:`_observe`, :meth:`_begin`,
-    :meth:`_learn_after_episode`, :meth:`learn_model`, :meth:`_recorded`,
+    :meth:`_learn_after_episode`, :meth:`_between_episodes`, :meth:`learn_model`,
+    :meth:`_recorded`,
     :meth:`_skipped`.
 
     Args:
@@ -284,6 +286,8 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         self._episode_open = False
         if not self.model_ready:
             self.learn_model()
+        else:
+            self._between_episodes()
         obs, info = self.env.reset(seed=seed, options=options)
         self._obs, self._info = obs, info
         self._stats = EpisodeStats()
@@ -360,6 +364,9 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
 
     def _begin(self, obs: Any) -> None:
         """An episode starts with ``obs`` (before the source's ``reset``)."""
+
+    def _between_episodes(self) -> None:
+        """What a method does between episodes, before the next reset (nothing here)."""
 
     def _learn_after_episode(self) -> float | Future[float]:
         """Learn at an episode's end; returns the FDM's loss (NaN: none), or its job."""

@@ -79,6 +79,11 @@ class TIPSWrapper(TeachingWrapper):
             in all (:attr:`model_report`). ``None`` (default): 8 × ``n_exploration_steps``
             (4000 for the default 500). ``0`` (or at most ``n_exploration_steps``):
             exactly ``n_exploration_steps``, the paper's phase, which the presets keep.
+            The same cap bounds the exploration between episodes: while the held-out
+            error on a teaching episode's transitions stays above half of ``e``, the
+            next :meth:`reset` first explores another ``n_exploration_steps`` (half of
+            them with the policy's action, to reach where teaching went) and trains the
+            FDM on them (:meth:`~tips_gym.core.realiser.Realiser.explore_more`).
         fdm_hidden: Hidden layer sizes of the FDM.
         policy_hidden: Hidden layer sizes of the policy.
         learning_rate: Adam's learning rate for the policy.
@@ -434,6 +439,9 @@ class TIPSWrapper(TeachingWrapper):
 
     def _learn_after_episode(self) -> float | Future[float]:
         return self._realiser.end_episode(self.episodes)
+
+    def _between_episodes(self) -> None:
+        self._realiser.explore_more(self.env, self._imitator.predict)
 
     def _model_error(self) -> Any:
         return self._realiser.episode_error

@@ -417,6 +417,9 @@ class StateTeleopWrapper(TeachingWrapper):
     def _learn_after_episode(self) -> float | Future[float]:
         return self._realiser.end_episode(self.episodes)
 
+    def _between_episodes(self) -> None:
+        self._realiser.explore_more(self.env)  # no policy: exploration actions only
+
     def _model_error(self) -> Any:
         return self._realiser.episode_error
 
