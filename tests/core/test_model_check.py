@@ -216,7 +216,8 @@ def test_a_model_too_poor_for_e_is_warned_about_once() -> None:
 def _poor(**options) -> TIPSWrapper:
     """A model far too poor for its e: untrained (the phase stops after two rounds)."""
     settings = {"error_constant": 1e-4, "n_exploration_steps": 20, "fdm_initial_updates": 0,
-                "fdm_updates_per_episode": 0, "max_exploration_steps": 100, **options}  # fmt: skip
+                "fdm_updates_per_episode": 0, "max_exploration_steps": 100,
+                "keep_exploring": True, **options}  # fmt: skip
     return _wrapper(**settings)
 
 
@@ -235,8 +236,11 @@ def test_a_model_still_too_poor_explores_between_episodes_within_the_cap() -> No
     assert len(wrapper.experience) == 140 + sum(row["steps"] for row in rows)
 
 
-def test_a_good_model_or_the_papers_phase_does_not_explore_between_episodes() -> None:
-    for wrapper in (_poor(error_constant=100.0), _poor(max_exploration_steps=0)):
+def test_by_default_a_good_model_or_the_papers_phase_does_not_explore_between_episodes() -> None:
+    assert _wrapper().config["keep_exploring"] is False
+    cases = (_poor(keep_exploring=False), _poor(error_constant=100.0),
+             _poor(max_exploration_steps=0))  # fmt: skip
+    for wrapper in cases:
         rows = _teach(wrapper, 3)
         report = wrapper.model_report
         assert not [r for r in report.rounds if "episode" in r]

@@ -34,6 +34,7 @@ AFTER_RELEASE: dict[str, Any] = {
     "selection_norm": "l2",
     "normalise": True,
     "max_exploration_steps": 0,  # the presets keep the fixed phase the release had
+    "keep_exploring": False,
 }
 
 #: Small settings per method; the same as the previous release's fixture runs used.

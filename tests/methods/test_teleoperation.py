@@ -251,8 +251,9 @@ def test_the_action_teleop_state_round_trips_and_checks_its_method() -> None:
 def state_teleop(feedback: Any, cls: Any = StateTeleopWrapper, **kwargs: Any) -> Any:
     env = linear_env(np.eye(2), horizon=10)
     space = FeedbackSpace.from_indices([0, 1])
-    settings = {"n_exploration_steps": 200, "fdm_initial_updates": 100, "seed": 0}
-    return cls(env, feedback, space, error_constant=0.1, progress=False, **{**settings, **kwargs})
+    settings = {"n_exploration_steps": 200, "fdm_initial_updates": 100, "seed": 0,
+                "error_constant": 0.1}  # fmt: skip
+    return cls(env, feedback, space, progress=False, **{**settings, **kwargs})
 
 
 def test_state_teleop_selects_like_tips_and_holds_without_feedback() -> None:
@@ -329,6 +330,23 @@ def test_state_teleop_episodes_report_feedback_and_fdm_loss_but_no_policy_loss()
     assert teleop.state_dict()["method"] == "teleop-state"
     with pytest.raises(ValueError, match="not a state tele-operation"):
         teleop.load_state_dict({**teleop.state_dict(), "method": "tips"})
+
+
+def test_state_teleop_explores_between_episodes_with_exploration_actions_only() -> None:
+    teleop = state_teleop(ScriptedFeedback([[1, 0]]), error_constant=1e-4,
+                          n_exploration_steps=20, max_exploration_steps=200, keep_exploring=True,
+                          fdm_initial_updates=0, fdm_updates_per_episode=0)  # fmt: skip
+    for episode in range(3):
+        obs, _ = teleop.reset(seed=episode)
+        done = False
+        while not done:
+            obs, _, terminated, truncated, _ = teleop.step(teleop.predict(obs)[0])
+            done = terminated or truncated
+    teleop.reset(seed=3)
+    rounds = [r for r in teleop.realiser.report.rounds if "episode" in r]
+    assert [r["episode"] for r in rounds] == [0, 1, 2]
+    actions = teleop.experience.latest(20).actions  # the last round: uniform in [-1, 1]
+    assert np.abs(actions).max() <= 1.0 and len(np.unique(actions.round(6))) == 40
 
 
 def test_make_teleop_builds_both_modes_with_the_task_settings() -> None:

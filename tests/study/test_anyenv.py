@@ -105,6 +105,23 @@ def test_a_committed_run_is_what_the_code_gives() -> None:
     assert row["feedback_steps"] == committed["feedback_steps"]
 
 
+def test_the_keep_exploring_measurement_is_what_the_setting_gives() -> None:
+    folder = DATA / "measurements" / "keep-exploring"
+    record = json.loads((folder / "suite.json").read_text())
+    if not provenance.same_fingerprint(record["fingerprint"], provenance.fingerprint()):
+        pytest.skip("the measurement came from another CPU or library build")
+    assert '{"keep_exploring": true}' in record["command"]
+    rows = {(r["env_id"], r["seed"]): r for r in anyenv.read_rows(DATA / "runs.csv")}
+    explored = next(
+        r for r in anyenv.read_rows(folder / "runs.csv")
+        if r["env_id"] == "MountainCar-v0" and r["seed"] == 5.0
+    )  # fmt: skip
+    assert explored["policy"] != rows[("MountainCar-v0", 5.0)]["policy"]  # a run it changes
+    row = anyenv.run_one("MountainCar-v0", 5, settings={"keep_exploring": True})
+    assert row["policy"] == explored["policy"]
+    assert row["feedback_steps"] == explored["feedback_steps"]
+
+
 def test_the_suite_passes_its_error_scale_to_every_run() -> None:
     spec = SUITE["MountainCar-v0"]
     rows = anyenv.run_suite(["MountainCar-v0"], seeds=1, episodes=1, eval_episodes=1,

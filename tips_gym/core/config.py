@@ -335,6 +335,7 @@ class TIPSConfig(Config):
     n_action_samples: PositiveInt = 10
     n_exploration_steps: NonNegativeInt = 500
     max_exploration_steps: NonNegativeInt = 4000  # the wrapper: 8 x n_exploration_steps
+    keep_exploring: Flag = False
     batch_size: PositiveInt = 32
     fdm_batch_size: PositiveInt = 64
     t_update: PositiveInt = 10

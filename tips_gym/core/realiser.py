@@ -295,7 +295,8 @@ class Realiser:
             f"{TOO_LARGE:g} x the error constant twice in a row ({self.report.line(self.error)}): "
             "an action chosen to move a coordinate by e moves it by chance as much as by "
             "design. Raise error_constant for these coordinates, or explore longer "
-            "(max_exploration_steps).",
+            "(max_exploration_steps; keep_exploring=True explores between episodes "
+            "while the error stays so).",
             RuntimeWarning,
             stacklevel=_STEP_STACKLEVEL + 1,  # called from end_episode or learn_model
         )
@@ -329,8 +330,8 @@ class Realiser:
     ) -> int:
         """Between episodes: a round of exploration when the model needs it; its steps.
 
-        Needed when the held-out error on a feedback coordinate exceeded
-        :data:`~tips_gym.core.model_check.TOO_LARGE` × ``e`` in the two latest
+        Only with ``keep_exploring``. Needed when the held-out error on a feedback
+        coordinate exceeded :data:`~tips_gym.core.model_check.TOO_LARGE` × ``e`` in the two latest
         measurements, the latest a teaching episode no round has answered yet, and fewer
         than ``max_exploration_steps`` steps were explored. The round (``N_e`` steps, fewer
         at the cap) resets ``env`` (seeded from the run's seed and the episode, so that a
@@ -349,7 +350,7 @@ class Realiser:
     def _more_needed(self) -> int:
         """The steps of the round :meth:`explore_more` takes now (0: none needed)."""
         report, cfg = self.report, self.settings
-        if not report.episodes:
+        if not cfg.keep_exploring or not report.episodes:
             return 0
         answered = report.rounds[-1].get("episode") if report.rounds else None
         if answered == report.episodes[-1]["episode"]:

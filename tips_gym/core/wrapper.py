@@ -79,11 +79,15 @@ class TIPSWrapper(TeachingWrapper):
             in all (:attr:`model_report`). ``None`` (default): 8 × ``n_exploration_steps``
             (4000 for the default 500). ``0`` (or at most ``n_exploration_steps``):
             exactly ``n_exploration_steps``, the paper's phase, which the presets keep.
-            The same cap bounds the exploration between episodes: while the held-out
-            error on a teaching episode's transitions stays above half of ``e``, the
-            next :meth:`reset` first explores another ``n_exploration_steps`` (half of
-            them with the policy's action, to reach where teaching went) and trains the
-            FDM on them (:meth:`~tips_gym.core.realiser.Realiser.explore_more`).
+            The same cap bounds ``keep_exploring``.
+        keep_exploring: Explore between episodes when the model needs it: while the
+            held-out error on a teaching episode's transitions stays above half of
+            ``e``, the next :meth:`reset` first explores another
+            ``n_exploration_steps`` (half of them with the policy's action, to reach
+            where teaching went) and trains the FDM on them, within
+            ``max_exploration_steps`` (:meth:`~tips_gym.core.realiser.Realiser.explore_more`).
+            Off by default: on the any-env suite it changed no environment's score
+            for the better and lowered PointMaze's (docs: "Your own environment").
         fdm_hidden: Hidden layer sizes of the FDM.
         policy_hidden: Hidden layer sizes of the policy.
         learning_rate: Adam's learning rate for the policy.
@@ -192,6 +196,7 @@ class TIPSWrapper(TeachingWrapper):
         candidate_bounds: Bounds = None,
         n_exploration_steps: int = 500,
         max_exploration_steps: int | None = None,
+        keep_exploring: bool = False,
         fdm_hidden: Sequence[int] = (64, 64),
         policy_hidden: Sequence[int] = (32, 32),
         learning_rate: float = 5e-3,
@@ -238,6 +243,7 @@ class TIPSWrapper(TeachingWrapper):
             n_action_samples=n_action_samples,
             n_exploration_steps=n_exploration_steps,
             max_exploration_steps=exploration_cap(n_exploration_steps, max_exploration_steps),
+            keep_exploring=keep_exploring,
             batch_size=batch_size,
             fdm_batch_size=fdm_batch_size,
             t_update=t_update,
