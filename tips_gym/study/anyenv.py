@@ -371,6 +371,7 @@ COMPARE_START, COMPARE_END = "<!-- anyenv-comparisons:start -->", "<!-- anyenv-c
 _PREVIOUS = "measurements/previous-defaults/runs.csv"  # e = 3x, the fixed 500-step phase
 MEASUREMENTS = (
     ("self-sizing phase and calibrated e (not 3×, 500 steps)", _PREVIOUS, "runs.csv"),
+    ("self-sizing phase (not 500 steps), e = 3×", _PREVIOUS, "measurements/sizing-e3x/runs.csv"),
     ("keep_exploring (not off)", "runs.csv", "measurements/keep-exploring/runs.csv"),
     ("e = 1× one step's change (not 3×)", "measurements/e3x/runs.csv", "measurements/e1x/runs.csv"),
     ("e = 0.3× one step's change (not 3×)", _PREVIOUS, "measurements/ip-e0.3x/runs.csv"),
