@@ -247,6 +247,17 @@ def test_by_default_a_good_model_or_the_papers_phase_does_not_explore_between_ep
         assert len(wrapper.experience) == report.explored + sum(row["steps"] for row in rows)
 
 
+def test_without_keep_exploring_a_reset_does_not_wait_for_the_fdm_update() -> None:
+    wrapper = _poor(keep_exploring=False, fdm_updates_per_episode=50)
+    _teach(wrapper, 1)
+    lane, joins = wrapper.realiser.lane, []
+    join = lane.join
+    lane.join = lambda: joins.append(1) or join()  # type: ignore[method-assign]
+    wrapper.reset(seed=1)  # the update after episode 0 goes on beside this reset
+    assert joins == []
+    lane.join = join  # type: ignore[method-assign]
+
+
 def test_a_reset_without_a_new_episode_does_not_explore_again() -> None:
     wrapper = _poor()
     wrapper.learn_model()

@@ -340,6 +340,8 @@ class Realiser:
         it reaches the states teaching reached; it is measured into :attr:`report` before
         the FDM trains ``fdm_initial_updates`` steps on E (normalisers kept).
         """
+        if not self.settings.keep_exploring:
+            return 0  # the FDM's update after the episode goes on beside the reset
         self.lane.join()
         n = self._more_needed()
         if n:
@@ -350,7 +352,7 @@ class Realiser:
     def _more_needed(self) -> int:
         """The steps of the round :meth:`explore_more` takes now (0: none needed)."""
         report, cfg = self.report, self.settings
-        if not cfg.keep_exploring or not report.episodes:
+        if not report.episodes:
             return 0
         answered = report.rounds[-1].get("episode") if report.rounds else None
         if answered == report.episodes[-1]["episode"]:
