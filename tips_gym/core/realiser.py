@@ -378,11 +378,8 @@ class Realiser:
         ) as bar:  # fmt: skip
             added = walk.run(n, bar)
         report.explored += n
-        if added:
-            fresh = self.experience.latest(added)
-            error = coordinate_error(self._fdm, self.codec, self.coordinates, fresh, self.device)
-            report.add_round(report.explored, error, coordinate_change(self.coordinates, fresh),
-                             episode=episode)  # fmt: skip
+        if added:  # measured before the FDM trains on them
+            self._measure_round(report.explored, self.experience.latest(added), episode)
         self.learner.train(
             self.experience,
             self.settings.fdm_initial_updates,
@@ -404,9 +401,12 @@ class Realiser:
             description="model learning: training the forward dynamics model",
         )
 
-    def _measure_round(self, steps: int, fresh: ExperienceBatch) -> None:
+    def _measure_round(
+        self, steps: int, fresh: ExperienceBatch, episode: int | None = None
+    ) -> None:
         error = coordinate_error(self._fdm, self.codec, self.coordinates, fresh, self.device)
-        self.report.add_round(steps, error, coordinate_change(self.coordinates, fresh))
+        change = coordinate_change(self.coordinates, fresh)
+        self.report.add_round(steps, error, change, episode=episode)
 
     def _measure_episode(self, episode: int, batch: ExperienceBatch) -> list[float]:
         error = coordinate_error(self._fdm, self.codec, self.coordinates, batch, self.device)

@@ -86,8 +86,8 @@ class TIPSWrapper(TeachingWrapper):
             ``n_exploration_steps`` (half of them with the policy's action, to reach
             where teaching went) and trains the FDM on them, within
             ``max_exploration_steps`` (:meth:`~tips_gym.core.realiser.Realiser.explore_more`).
-            Off by default: on the any-env suite it changed no environment's score
-            for the better and lowered PointMaze's (docs: "Your own environment").
+            Off by default: on the any-env suite no environment gained beyond
+            its interval around 0, and PointMaze lost (docs: "Your own environment").
         fdm_hidden: Hidden layer sizes of the FDM.
         policy_hidden: Hidden layer sizes of the policy.
         learning_rate: Adam's learning rate for the policy.
