@@ -126,6 +126,36 @@ def test_a_run_is_the_same_bit_for_bit_with_and_without_overlap(
     assert all(np.isfinite(r["fdm_loss"]) for r in rows_a[spread:])  # spread: none in the 1st
 
 
+@pytest.mark.parametrize("idle", ["hold", "state"])
+def test_state_teleoperation_is_the_same_bit_for_bit_with_and_without_overlap(idle: str) -> None:
+    from tips_gym.methods.teleoperation import StateTeleopWrapper
+
+    runs = []
+    for overlap in (True, False):
+        space = FeedbackSpace.from_indices([2, 3])
+        wrapper = StateTeleopWrapper(
+            gym.wrappers.TimeLimit(PointMassEnv(max_steps=40), 40), RandomFeedback(2, seed=7),
+            space, 0.02, n_action_samples=64, idle=idle, n_exploration_steps=200,
+            fdm_initial_updates=50, fdm_updates_per_episode=40, fdm_hidden=(16,), seed=3,
+            progress=False,
+        )  # fmt: skip
+        wrapper.models.overlap = overlap
+        actions = []
+        for episode in range(2):
+            wrapper.reset(seed=episode)
+            done = False
+            while not done:
+                *_, terminated, truncated, info = wrapper.step(None)
+                actions.append(np.asarray(info["tips"]["action"]).tolist())
+                done = terminated or truncated
+        runs.append((actions, wrapper.state_dict(), wrapper.models.realiser.prepared_ahead))
+        wrapper.close()
+    (actions_a, state_a, ahead_a), (actions_b, state_b, ahead_b) = runs
+    assert actions_a == actions_b
+    _assert_same(state_a, state_b)
+    assert ahead_b == 0 and (ahead_a > 0) == (idle == "hold")  # hold() selects itself
+
+
 def test_the_learning_runs_on_threads_of_its_own_when_it_overlaps() -> None:
     wrapper = _wrapper("point-mass", True)
     seen: set[str] = set()
@@ -143,6 +173,55 @@ def test_the_learning_runs_on_threads_of_its_own_when_it_overlaps() -> None:
     _teach(wrapper, 1)
     assert seen == {threading.current_thread().name}
     wrapper.close()
+
+
+def test_after_a_step_with_feedback_the_next_selection_is_prepared_beside_the_loop() -> None:
+    counts = []
+    for overlap in (True, False):
+        wrapper = _wrapper("point-mass", overlap, source=RandomFeedback(2, seed=7, rate=1.0))
+        threads: set[str] = set()
+        prepare = wrapper.models.realiser.selector.prepare
+
+        def spy(*args: Any, prepare: Any = prepare, threads: set[str] = threads) -> Any:
+            threads.add(threading.current_thread().name)
+            return prepare(*args)
+
+        wrapper.models.realiser.selector.prepare = spy  # type: ignore[method-assign]
+        rows, _ = _teach(wrapper, 2)
+        counts.append(wrapper.models.realiser.prepared_ahead)
+        wrapper.close()
+        assert sum(r["feedback_steps"] for r in rows) == 120  # every step selects
+    # each episode's first step has no step before it; a run that does not overlap
+    # selects at once
+    assert counts == [120 - 2, 0]
+    assert threads == {threading.current_thread().name}  # the last run's: inline
+
+
+@pytest.mark.parametrize("change", ["generator", "fdm"])
+def test_predictions_made_ahead_are_not_used_once_what_they_came_from_changed(
+    change: str,
+) -> None:
+    actions = []
+    for overlap in (True, False):
+        wrapper = _wrapper("point-mass", overlap, source=RandomFeedback(2, seed=7, rate=1.0))
+        realiser = wrapper.models.realiser
+        obs, _ = wrapper.reset(seed=0)
+        taken = []
+        for i in range(30):
+            if i % 3 == 2:
+                if change == "generator":
+                    torch.rand(1, generator=realiser.generator)  # another draw in between
+                else:
+                    with torch.no_grad():
+                        next(wrapper.fdm.parameters()).add_(0.01)  # the user changes it
+            before = realiser.prepared_ahead
+            obs, *_, info = wrapper.step(wrapper.predict(obs)[0])
+            taken.append(realiser.prepared_ahead - before)
+            actions.append(np.asarray(info["tips"]["action"]).tolist())
+        wrapper.close()
+        if overlap:
+            assert taken[1:] == [0 if i % 3 == 2 else 1 for i in range(1, 30)]
+    assert actions[:30] == actions[30:]
 
 
 def test_an_error_in_the_background_is_raised_in_the_caller() -> None:
@@ -202,7 +281,8 @@ def test_a_spread_update_never_queues_more_than_one_steps_worth() -> None:
         if terminated or truncated:
             obs, _ = wrapper.reset()
     wrapper.close()
-    assert max(queued) <= 2  # this step's gradient steps (and an episode's loss): not a pile
+    # this step's gradient steps, an episode's loss and the next selection's predictions
+    assert max(queued) <= 3  # not a pile
     assert max(queued) >= 1  # the lane was used
 
 

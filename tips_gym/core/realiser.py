@@ -6,7 +6,7 @@ import copy
 import warnings
 from collections.abc import Callable
 from concurrent.futures import Future
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -33,7 +33,14 @@ from tips_gym.core.model_check import (
 )
 from tips_gym.core.models import ForwardDynamicsModel
 from tips_gym.core.progress import bar as progress_bar
-from tips_gym.core.selection import Selection, make_selector, torch_coordinates, unrealisable
+from tips_gym.core.selection import (
+    Predictions,
+    Selection,
+    UniformSelector,
+    make_selector,
+    torch_coordinates,
+    unrealisable,
+)
 from tips_gym.core.spaces import FeedbackSpace, batch_unflatten
 from tips_gym.core.worker import Lane, resolve, torch_threads
 
@@ -98,6 +105,8 @@ class Realiser:
         finite: Whether :attr:`flat` is finite (no selection from NaN or inf).
         skipped: Steps not trained on for NaN or inf, so far.
         warned: The warnings given once already (``"unrealisable"``, ``"nonfinite"``).
+        prepared_ahead: Selections whose predictions :meth:`look_ahead` made beside the
+            caller.
         rng: The numpy generator it draws with.
         generator: The torch generator it draws candidates with.
 
@@ -193,11 +202,17 @@ class Realiser:
         self.report = ModelReport(space.names)
         self.episode_transitions = 0
         self.episode_error: Future[list[float]] | list[float] | None = None
+        self.prepared_ahead = 0
+        self._ahead: _Ahead | None = None
 
     @property
     def fdm(self) -> DynamicsModel:
-        """The FDM (or ensemble), its pending update done."""
+        """The FDM (or ensemble), its pending update done.
+
+        Predictions made ahead from it are dropped: whoever takes it may change it.
+        """
         self.lane.join()
+        self._ahead = None
         return self._fdm
 
     # ------------------------------------------------------------------ a step
@@ -206,6 +221,7 @@ class Realiser:
         self.flat = self.flatten(obs)
         self.finite = bool(np.isfinite(self.flat).all())
         self.episode_transitions = 0
+        self._ahead = None
 
     def realise(self, h: np.ndarray, action: Any = None) -> tuple[Selection, np.ndarray]:
         """The selection that best realises ``g(s) + h * e`` from :attr:`flat`, and that goal.
@@ -224,8 +240,13 @@ class Realiser:
             raw = torch.as_tensor(self.codec.to_raw(action), device=self.device)
             reference = self.codec.encode(raw[None])[0]
         self.lane.join()
+        predictions = self._take_ahead()
         with torch_threads(self.lane.threads):
-            selection = self.selector(self.fdm, obs, desired, reference)
+            if predictions is None:
+                selection = self.selector(self._fdm, obs, desired, reference)
+            else:
+                assert isinstance(self.selector, UniformSelector)
+                selection = self.selector.finish(predictions, desired, reference)
         self._check_realisable(h, selection.spread)
         return selection, desired
 
@@ -234,15 +255,20 @@ class Realiser:
         obs = torch.as_tensor(self.flat, device=self.device)[None]
         desired = self.coordinates(self.flat[None])[0]
         self.lane.join()
+        self._ahead = None
         with torch_threads(self.lane.threads):
-            action: np.ndarray = self.selector(self.fdm, obs, desired).action
+            action: np.ndarray = self.selector(self._fdm, obs, desired).action
         return action
 
-    def record(self, raw: np.ndarray, obs: Any, *, skipped: bool = False) -> None:
+    def record(
+        self, raw: np.ndarray, obs: Any, *, skipped: bool = False, ahead: bool = False
+    ) -> None:
         """Store the transition from :attr:`flat` with ``raw`` to ``obs`` in E; advance.
 
         A transition with NaN or inf (or ``skipped``, e.g. NaN feedback) is counted in
-        :attr:`skipped` instead of stored.
+        :attr:`skipped` instead of stored. ``ahead``: the next step is expected to
+        select (feedback tends to come in runs of steps), so its predictions are made
+        now, beside the caller (:meth:`look_ahead`).
         """
         flat = self.flatten(obs)
         finite = bool(np.isfinite(flat).all())
@@ -255,6 +281,45 @@ class Realiser:
         self.flat, self.finite = flat, finite
         if self._spread is not None and self._spread.owed:
             self._give(self.settings.fdm_updates_per_step)
+        if ahead:
+            self.look_ahead()
+
+    def look_ahead(self) -> None:
+        """Start the next selection's predictions from :attr:`flat` on :attr:`lane`.
+
+        The candidates and the FDM's predictions for them do not depend on the
+        feedback, so a step with feedback then only scores them (when the lane overlaps
+        and the selector is the uniform one; otherwise nothing). The
+        candidates are drawn with a copy of :attr:`generator`; :meth:`realise` takes
+        them only if nothing has changed since (the observation, the FDM, the
+        generator), and then advances the generator as its own draw would have, so the
+        selection is the one made at once, bit for bit. :attr:`prepared_ahead` counts
+        the selections that took them.
+        """
+        self._ahead = None
+        if not (self.lane.overlap and self.finite and isinstance(self.selector, UniformSelector)):
+            return
+        state = self.generator.get_state()
+        generator = torch.Generator()
+        generator.set_state(state)
+        obs = torch.as_tensor(self.flat, device=self.device)[None]
+        job = self.lane.submit(self._prepare, obs, generator)
+        self._ahead = _Ahead(self.flat, state, generator, job)
+
+    def _prepare(self, obs: torch.Tensor, generator: torch.Generator) -> Predictions:
+        assert isinstance(self.selector, UniformSelector)
+        return self.selector.prepare(self._fdm, obs, generator)
+
+    def _take_ahead(self) -> Predictions | None:
+        """The predictions made ahead, if they are this step's (the lane joined)."""
+        ahead, self._ahead = self._ahead, None
+        if ahead is None or ahead.flat is not self.flat:
+            return None
+        if not torch.equal(self.generator.get_state(), ahead.state):
+            return None
+        self.generator.set_state(ahead.generator.get_state())
+        self.prepared_ahead += 1
+        return ahead.job.result()
 
     # ------------------------------------------------------------------ learning
     def learn_model(self, env: gym.Env[Any, Any]) -> float:
@@ -265,6 +330,7 @@ class Realiser:
 
         """
         self.lane.join()
+        self._ahead = None
         with torch_threads(self.lane.threads):
             loss = self._learn_model(env)
         if np.isnan(self.error).any():
@@ -427,6 +493,7 @@ class Realiser:
         ending (NaN after the first). The first time steps were skipped for NaN or inf,
         a warning says so.
         """
+        self._ahead = None
         loss: float | Future[float] = float("nan")
         measured = self.episode_error
         if not isinstance(measured, Future) or measured.done():
@@ -473,6 +540,7 @@ class Realiser:
         spread = self._spread
         assert spread is not None
         self.lane.join()
+        self._ahead = None
         n = min(n, spread.owed)
         batches = self.learner.draw(self.experience, n, self.rng)
         self.lane.submit(self.learner.steps, batches, spread.losses)
@@ -511,6 +579,10 @@ class Realiser:
         return explore
 
     # ------------------------------------------------------------------ checkpoints
+    def __getstate__(self) -> dict[str, Any]:
+        self.lane.join()
+        return {**self.__dict__, "_ahead": None}  # a copy selects at once, the same
+
     def state_dict(self) -> dict[str, Any]:
         """The checkpoint entries ``fdm``, ``fdm_optimizer`` and ``experience``."""
         self.lane.join()
@@ -617,6 +689,15 @@ def check_fdm(fdm: Any, obs_dim: int, action_dim: int, members: int) -> None:
             f"the given fdm takes observations of size {got[0]} and encoded actions of size "
             f"{got[1]}; this env needs {obs_dim} and {action_dim}"
         )
+
+
+class _Ahead(NamedTuple):
+    """A selection's predictions in the making: from where, with which draw, the job."""
+
+    flat: np.ndarray
+    state: torch.Tensor
+    generator: torch.Generator
+    job: Future[Predictions]
 
 
 class _Spread:

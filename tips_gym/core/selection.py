@@ -50,6 +50,7 @@ __all__ = [
     "CEMSelector",
     "GradientSelector",
     "Objective",
+    "Predictions",
     "Selection",
     "UniformSelector",
     "make_selector",
@@ -131,6 +132,19 @@ def _rollout(fdm: DynamicsModel, obs: torch.Tensor, encoded: torch.Tensor, horiz
 def member_mean(g: np.ndarray) -> np.ndarray:
     """The mean over members (axis 0) of ``(K, n, k)`` predictions; a single model's own."""
     return g[0] if len(g) == 1 else g.mean(axis=0)
+
+
+class Predictions(NamedTuple):
+    """Candidates and what the FDM predicts for them (:meth:`UniformSelector.prepare`).
+
+    Attributes:
+        encoded: The encoded candidate actions, ``(n, A)``.
+        g: Every member's predicted feedback coordinates, ``(K, n, k)``.
+
+    """
+
+    encoded: torch.Tensor
+    g: np.ndarray
 
 
 class Objective:
@@ -292,10 +306,10 @@ class UniformSelector:
         )
         self._fixed = codec.candidates(0, generator) if codec.discrete else None
 
-    def _draw(self) -> torch.Tensor:
+    def _draw(self, generator: torch.Generator | None = None) -> torch.Tensor:
         if self._fixed is not None:
             return self._fixed
-        return self.codec.candidates(self.n_samples, self.generator)
+        return self.codec.candidates(self.n_samples, generator or self.generator)
 
     @torch.inference_mode()
     def __call__(
@@ -314,8 +328,29 @@ class UniformSelector:
             reference: The encoded reference action of the proximity term, ``(A,)``.
 
         """
-        encoded = self._draw()
-        g = self.objective.predict(fdm, obs, encoded)
+        return self.finish(self.prepare(fdm, obs), desired, reference)
+
+    @torch.inference_mode()
+    def prepare(
+        self, fdm: DynamicsModel, obs: torch.Tensor, generator: torch.Generator | None = None
+    ) -> Predictions:
+        """The part of a selection that the desired coordinates do not enter.
+
+        The candidates (drawn with ``generator``, default :attr:`generator`) and every
+        member's predicted coordinates for them; :meth:`finish` scores them.
+        """
+        encoded = self._draw(generator)
+        return Predictions(encoded, self.objective.predict(fdm, obs, encoded))
+
+    @torch.inference_mode()
+    def finish(
+        self,
+        predictions: Predictions,
+        desired: np.ndarray,
+        reference: torch.Tensor | None = None,
+    ) -> Selection:
+        """The selection from :meth:`prepare`'s predictions (the two make one call)."""
+        encoded, g = predictions
         spread = np.ptp(member_mean(g), axis=0)
         scores = self.objective.score(g, desired, encoded, reference)
         return _chosen(self.codec, encoded, scores, spread)

@@ -299,6 +299,7 @@ class TIPSWrapper(TeachingWrapper):
         self._clip = ActionClip(env.action_space)
         self._input = PredictInput(env.observation_space)
         self._skip = False
+        self._selected = False
 
     # ------------------------------------------------------------------ public
     @property
@@ -421,8 +422,10 @@ class TIPSWrapper(TeachingWrapper):
         """With feedback: the action realising ``g(s) + h * e``, demonstrated and learnt."""
         realiser = self._realiser
         self._skip = h is None
+        self._selected = False
         if h is not None and (h.any() or tips["control"] == _HOLD) and realiser.finite:
             selection, desired = realiser.realise(h, tips["action"])
+            self._selected = True
             if np.isfinite(desired).all():
                 raw = selection.action
                 self._imitator.demonstrate(realiser.flat, raw, self._stats)
@@ -437,7 +440,8 @@ class TIPSWrapper(TeachingWrapper):
         self._raw = self._codec.to_raw(tips["action"])
 
     def _observe(self, obs: Any, h: np.ndarray | None, done: bool) -> None:
-        self._realiser.record(self._raw, obs, skipped=self._skip)
+        ahead = self._selected and not done  # feedback comes in runs of steps
+        self._realiser.record(self._raw, obs, skipped=self._skip, ahead=ahead)
         self._imitator.every_t_update(self.total_steps, self._stats)
 
     def _begin(self, obs: Any) -> None:

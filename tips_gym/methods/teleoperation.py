@@ -315,6 +315,7 @@ class StateTeleopWrapper(TeachingWrapper):
         self._held: Any = neutral
         self._raw = np.zeros(codec.raw_dim, dtype=np.float32)
         self._executed: Any = neutral
+        self._selected = False
 
     # ------------------------------------------------------------------ public
     @property
@@ -389,8 +390,10 @@ class StateTeleopWrapper(TeachingWrapper):
     def _act(self, tips: TipsInfo, h: np.ndarray | None) -> None:
         """With feedback: TIPS's selection; without: the held (idle) action."""
         realiser, held = self._realiser, self._held
+        self._selected = False
         if h is not None and h.any() and realiser.finite:
             selection, desired = realiser.realise(h, held)
+            self._selected = True
             raw = selection.action
             tips["action"] = self._codec.to_env(raw)
             tips["substituted"] = True
@@ -404,8 +407,10 @@ class StateTeleopWrapper(TeachingWrapper):
 
     def _observe(self, obs: Any, h: np.ndarray | None, done: bool) -> None:
         realiser = self._realiser
-        realiser.record(self._raw, obs, skipped=h is None)
-        if self._idle == "state" and not done and realiser.finite:
+        hold = self._idle == "state" and not done
+        ahead = self._selected and not done and not hold  # hold() selects first
+        realiser.record(self._raw, obs, skipped=h is None, ahead=ahead)
+        if hold and realiser.finite:
             self._held = self._codec.to_env(realiser.hold())  # for the next step's idle
         elif self._idle != "neutral":
             self._held = self._executed

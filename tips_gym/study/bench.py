@@ -87,6 +87,9 @@ NOTES = {
 LATENCY_SAMPLES = (1000, 10000)
 """The point mass's ``N_a`` values whose teaching runs are timed whole."""
 
+PACED_PERIOD, PACED_STEPS = 0.02, 500
+"""The paced point-mass runs: a step every 20 ms (50 Hz, the teaching window's rate)."""
+
 SPREAD = 4
 """``fdm_updates_per_step`` of the latency rows with the FDM update spread over steps."""
 
@@ -312,6 +315,10 @@ def _latency(steps: int, thread_steps: int, samples: Sequence[int]) -> dict[str,
         for overlap in (True, False):
             row = teaching_latency(functools.partial(_wrapper, n), steps, overlap=overlap)
             rows.append({"config": f"point mass N_a={n}", **row})
+    for n in samples:
+        make = functools.partial(_wrapper, n)
+        row = teaching_latency(make, min(steps, PACED_STEPS), overlap=True, period=PACED_PERIOD)
+        rows.append({"config": f"point mass N_a={n} 50 Hz", **row})
     for spread in (0, SPREAD):
         make = functools.partial(cartpole_wrapper, fdm_updates_per_step=spread)
         label = "CartPole README" + (f" m={spread}" if spread else "")
@@ -485,8 +492,8 @@ def _latency_table(latency: dict[str, Any]) -> list[str]:
     names = ["median", "p99", "max", "fb med", "end max", "median", "median", "max"]
     lines = [
         "Teaching runs, wall time in ms (episode ends included, after the first reset)",
-        f"{'':28} {'step':^44} {'predict':>8} {'loop':^17}",
-        f"{'configuration':24} {'ovl':>3} " + " ".join(f"{c:>8}" for c in names),
+        f"{'':31} {'step':^39} {'predict':>7} {'loop':^15}",
+        f"{'configuration':26} {'ovl':>3} " + " ".join(f"{c:>7}" for c in names) + " ahead",
     ]
     lines.append("-" * len(lines[-1]))
     for row in latency.get("runs", []):
@@ -497,13 +504,17 @@ def _latency_table(latency: dict[str, Any]) -> list[str]:
             loop["median"], loop["max"],
         ]  # fmt: skip
         mode = "on" if row["overlap"] else "off"
-        label = str(row["config"])[:24]
-        lines.append(f"{label:24} {mode:>3} " + " ".join(_fmt(c, 8) for c in cells))
+        label = str(row["config"])[:26]
+        ahead = _share(row.get("prepared_ahead"), row["feedback_steps"])
+        share = "-".rjust(6) if ahead is None else f"{ahead:6.2f}"
+        lines.append(f"{label:26} {mode:>3} " + " ".join(_fmt(c, 7) for c in cells) + share)
     lines += [
         "ovl off: the paper's loop, learning inside step (the reference rows). m=4: the FDM",
         f"update spread over the next episode's steps, {SPREAD} gradient steps a step. fb med: the",
         "median step with feedback; end max: the slowest step ending an episode; loop:",
         "predict + step (+ reset), predict waiting for the policy's updates when overlapping.",
+        "50 Hz: a step every 20 ms, as a person teaches. ahead: the share of feedback steps",
+        "whose FDM predictions were made beside the loop after the step before.",
     ]
     lines += _key_wait_lines(latency.get("key_wait") or [])
     threads = latency.get("threads") or []
@@ -520,6 +531,11 @@ def _latency_table(latency: dict[str, Any]) -> list[str]:
                 f"{row['first_reset_s']:6.2f} s, loop median {_fmt(row['loop_ms']['median'], 6)} ms"
             )
     return lines
+
+
+def _share(part: int | None, whole: int) -> float | None:
+    """``part / whole``, or ``None`` when unknown or ``whole`` is 0."""
+    return None if part is None or not whole else part / whole
 
 
 def _key_wait_lines(rows: list[dict[str, Any]]) -> list[str]:

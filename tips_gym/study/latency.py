@@ -70,10 +70,13 @@ def teaching_latency(
     *,
     overlap: bool,
     threads: int | None = 1,
+    period: float | None = None,
 ) -> dict[str, Any]:
     """Time every ``predict``, ``step`` and loop iteration of a ``steps``-step teaching run.
 
-    The first reset (model learning) is timed on its own (``first_reset_s``).
+    The first reset (model learning) is timed on its own (``first_reset_s``). With
+    ``period`` (seconds) each iteration starts a period after the one before, as at a
+    control rate (a person teaching at 50 Hz: 0.02); without, at once.
     """
     wrapper = make()
     wrapper.overlap = overlap
@@ -86,6 +89,8 @@ def teaching_latency(
     feedback = np.zeros(steps, dtype=bool)
     run_start = time.perf_counter()
     for i in range(steps):
+        if period is not None and i:
+            time.sleep(max(0.0, run_start + i * period - time.perf_counter()))
         t0 = time.perf_counter()
         action, _ = wrapper.predict(obs)
         t1 = time.perf_counter()
@@ -98,13 +103,16 @@ def teaching_latency(
         loop_s[i], step_s[i], predict_s[i] = time.perf_counter() - t0, t2 - t1, t1 - t0
     run = time.perf_counter() - run_start
     episodes = wrapper.episodes
+    ahead = wrapper.models.realiser.prepared_ahead
     wrapper.close()
     return {
         "overlap": overlap,
         "torch_threads": threads,
+        "period_s": period,
         "steps": steps,
         "episodes": episodes,
         "feedback_steps": int(feedback.sum()),
+        "prepared_ahead": ahead,
         "first_reset_s": first_reset,
         "run_s": run,
         "step_ms": timing_stats(step_s),
