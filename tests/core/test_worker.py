@@ -104,18 +104,24 @@ def _assert_same(a: Any, b: Any) -> None:
         ("cartpole", {}),
         ("point-mass", {"fdm_members": 2}),
         ("point-mass", {"fdm_updates_per_step": 3}),
+        (
+            "point-mass",
+            {"fdm_members": 3, "horizon": 3, "uncertainty_weight": 0.5, "proximity_weight": 0.1},
+        ),
     ],
-    ids=["box", "discrete", "ensemble", "spread"],
+    ids=["box", "discrete", "ensemble", "spread", "rollout-objective"],
 )
 def test_a_run_is_the_same_bit_for_bit_with_and_without_overlap(
     env_id: str, settings: dict[str, Any]
 ) -> None:
-    runs = []
+    runs, ahead = [], []
     for overlap in (True, False):
         wrapper = _wrapper(env_id, overlap, **settings)
         rows, actions = _teach(wrapper, 3)
         runs.append((rows, actions, wrapper.state_dict()))
+        ahead.append(wrapper.models.realiser.prepared_ahead)
         wrapper.close()
+    assert ahead[0] > 0 and ahead[1] == 0  # the overlapping run used predictions made ahead
     (rows_a, actions_a, state_a), (rows_b, actions_b, state_b) = runs
     assert actions_a == actions_b
     _assert_same(rows_a, rows_b)
