@@ -221,7 +221,6 @@ class Realiser:
         self.flat = self.flatten(obs)
         self.finite = bool(np.isfinite(self.flat).all())
         self.episode_transitions = 0
-        self._ahead = None
 
     def realise(self, h: np.ndarray, action: Any = None) -> tuple[Selection, np.ndarray]:
         """The selection that best realises ``g(s) + h * e`` from :attr:`flat`, and that goal.
@@ -255,7 +254,6 @@ class Realiser:
         obs = torch.as_tensor(self.flat, device=self.device)[None]
         desired = self.coordinates(self.flat[None])[0]
         self.lane.join()
-        self._ahead = None
         with torch_threads(self.lane.threads):
             action: np.ndarray = self.selector(self._fdm, obs, desired).action
         return action
@@ -311,7 +309,12 @@ class Realiser:
         return self.selector.prepare(self._fdm, obs, generator)
 
     def _take_ahead(self) -> Predictions | None:
-        """The predictions made ahead, if they are this step's (the lane joined)."""
+        """The predictions made ahead, if they are this step's (the lane joined).
+
+        Every FDM update is given before a step's look-ahead (:meth:`_give`) or between
+        episodes (a new :attr:`flat` at :meth:`start`), so the same :attr:`flat`
+        means the same FDM, unless it was handed out (:attr:`fdm` drops them).
+        """
         ahead, self._ahead = self._ahead, None
         if ahead is None or ahead.flat is not self.flat:
             return None
@@ -330,7 +333,6 @@ class Realiser:
 
         """
         self.lane.join()
-        self._ahead = None
         with torch_threads(self.lane.threads):
             loss = self._learn_model(env)
         if np.isnan(self.error).any():
@@ -493,7 +495,6 @@ class Realiser:
         ending (NaN after the first). The first time steps were skipped for NaN or inf,
         a warning says so.
         """
-        self._ahead = None
         loss: float | Future[float] = float("nan")
         measured = self.episode_error
         if not isinstance(measured, Future) or measured.done():
@@ -540,7 +541,6 @@ class Realiser:
         spread = self._spread
         assert spread is not None
         self.lane.join()
-        self._ahead = None
         n = min(n, spread.owed)
         batches = self.learner.draw(self.experience, n, self.rng)
         self.lane.submit(self.learner.steps, batches, spread.losses)
