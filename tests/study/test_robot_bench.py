@@ -20,12 +20,13 @@ def test_the_reference_and_the_look_ahead_teach_the_same_run(tmp_path, capsys) -
     assert main(["bench", "--robot", "--steps", "12", "--out", str(out)]) == 0
     result = json.loads(out.read_text())
     assert result["same_trajectory"] is True
-    assert set(result["rows"]) == {"copy all of MjData", "mj_getState, reuse"}
+    assert list(result["rows"]) == list(robot_bench.ROWS)
     for row in result["rows"].values():
         assert 0 < row["median"] <= row["p99"] <= row["max"]
-    assert result["ratio_mean"] > 0
+    assert result["rows"][robot_bench.REFERENCE]["ratio_mean"] == 1.0
+    assert result["ratio_mean"] == result["rows"][robot_bench.CURRENT]["ratio_mean"] > 0
     printed = capsys.readouterr().out
-    assert "same trajectory: True" in printed and "ratio (mj_getState / copy all)" in printed
+    assert "same trajectory: True" in printed and "ratio (as it is / reference)" in printed
 
 
 def test_the_reference_really_copies_and_simulates_every_step() -> None:

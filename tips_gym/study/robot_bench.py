@@ -1,17 +1,20 @@
-"""A robot teaching step, timed: the look-ahead as it is against copying all of ``MjData``.
+"""A robot teaching step, timed: the step as it is against the step before its savings.
 
 A simulated teacher on a robosuite task looks one step ahead (twice a step for the
 state teacher: after the expert's action and after the agent's). The adapter's
 look-ahead (:meth:`~tips_gym.tasks.adapter.RobosuiteEnv.lookahead`) saves and restores
 MuJoCo's integration state (``mj_getState``/``mj_setState``), the task's Python state
 and the RNG, and keeps the state it reached so that the executed step, when it is the
-agent's looked-at action, is not simulated again; and the teacher looks ahead only on
-the steps whose answer its noise model lets through. The *reference* does without
-these three savings: it also copies every array of ``MjData`` and writes each back,
-it simulates every executed step, and its teacher looks ahead at every step
-(``StateTeacher(skip_dropped=False)``). Both teach the same run (same seed, same teacher, same
-feedback), so the two trajectories must be equal, and the benchmark checks that they
-are.
+agent's looked-at action, is not simulated again; the teacher looks ahead only on
+the steps whose answer its noise model lets through; and the task computes the joint
+PD torques of a step's inner sub-steps directly
+(:attr:`~tips_gym.tasks.iiwa.IiwaPlanarJointEnv.direct_control`). The *reference* does
+without these four savings: it also copies every array of ``MjData`` and writes each
+back, it simulates every executed step, its teacher looks ahead at every step
+(``StateTeacher(skip_dropped=False)``) and every sub-step runs robosuite's controller
+stack. A middle row has the look-ahead's savings without the direct sub-steps. All rows
+teach the same run (same seed, same teacher, same feedback), so their trajectories
+must be equal, and the benchmark checks that they are.
 
 ``tips-gym bench --robot`` runs :func:`run_benchmark` and prints :func:`format_table`.
 """
@@ -30,9 +33,13 @@ from tips_gym.core.wrapper import TIPSWrapper
 from tips_gym.feedback.lookahead import array_fields
 from tips_gym.feedback.teachers import StateTeacher
 from tips_gym.study.latency import timing_stats
+from tips_gym.tasks.adapter import RobosuiteEnv
 
 __all__ = [
+    "CURRENT",
     "ENV_ID",
+    "REFERENCE",
+    "ROWS",
     "copy_all_of_mjdata",
     "format_table",
     "run_benchmark",
@@ -43,6 +50,10 @@ __all__ = [
 ENV_ID = "TIPS/IiwaFishing-v0"
 #: A short model-learning phase: the step's cost does not depend on how good the FDM is.
 SMALL = {"n_exploration_steps": 200, "fdm_initial_updates": 50, "progress": False}
+#: The reference row: the look-ahead and the controller as they were before either saving.
+REFERENCE = "copy all, robosuite PD"
+#: The row of the teaching step as it is.
+CURRENT = "mj_getState, direct PD"
 
 
 def copy_all_of_mjdata(env: Any) -> None:
@@ -79,17 +90,26 @@ def copy_all_of_mjdata(env: Any) -> None:
     inner.save_state, inner.restore_state, inner.lookahead = save_state, restore_state, lookahead
 
 
-def teaching_steps(steps: int, reference: bool, seed: int = 0) -> dict[str, Any]:
+def teaching_steps(
+    steps: int, reference: bool, seed: int = 0, *, direct_control: bool | None = None
+) -> dict[str, Any]:
     """Teach ``steps`` steps of Fishing with the preset's ``non_expert`` teacher; time each.
 
-    The first reset (model learning, :data:`SMALL`) is not timed. Returns the seconds
-    of every ``step`` (the teacher's look-aheads, the selection and the env's own step)
+    ``reference`` turns the look-ahead into :func:`copy_all_of_mjdata`'s and makes the
+    teacher look ahead at every step; ``direct_control`` (default: ``not reference``)
+    sets the task's :attr:`~tips_gym.tasks.iiwa.IiwaPlanarJointEnv.direct_control`. The
+    first reset (model learning, :data:`SMALL`) is not timed. Returns the seconds of
+    every ``step`` (the teacher's look-aheads, the selection and the env's own step)
     and every observation, to compare two runs.
     """
     if steps < 1:
         raise ValueError(f"steps must be at least 1, got {steps}")
     preset = presets.get(ENV_ID)
     env = preset.make_env()
+    inner = env.unwrapped
+    if not isinstance(inner, RobosuiteEnv):
+        raise TypeError(f"the robot bench needs {ENV_ID} behind a RobosuiteEnv, got {inner!r}")
+    inner.task.direct_control = not reference if direct_control is None else direct_control
     if reference:
         copy_all_of_mjdata(env)
     teacher = presets.make_teacher(env, ENV_ID, "non_expert", seed=seed + 7919)
@@ -115,23 +135,31 @@ def teaching_steps(steps: int, reference: bool, seed: int = 0) -> dict[str, Any]
     return {"seconds": seconds, "observations": np.stack(observations), "feedback": feedback}
 
 
+#: The rows: (look-ahead as the reference, ``direct_control``); the first is the
+#: reference, the last the step as it is, the middle one the look-ahead's savings alone.
+ROWS = {
+    REFERENCE: (True, False),
+    "mj_getState, robosuite PD": (False, False),
+    CURRENT: (False, True),
+}
+
+
 def run_benchmark(steps: int = 300, out: str | Path | None = None) -> dict[str, Any]:
-    """Both look-aheads on the same run, one after the other; their step times and ratio."""
-    rows = {}
-    runs = {}
-    for name, reference in (("copy all of MjData", True), ("mj_getState, reuse", False)):
-        runs[name] = run = teaching_steps(steps, reference)
+    """The three rows on the same run, one after the other; their step times and ratios."""
+    rows, runs = {}, {}
+    for name, (reference, direct) in ROWS.items():
+        runs[name] = run = teaching_steps(steps, reference, direct_control=direct)
         rows[name] = {**timing_stats(run["seconds"]), "feedback_steps": run["feedback"]}
-    reference_run, current = runs["copy all of MjData"], runs["mj_getState, reuse"]
+    for name, row in rows.items():
+        row["ratio_mean"] = float(runs[name]["seconds"].mean() / runs[REFERENCE]["seconds"].mean())
+    first = runs[REFERENCE]["observations"]
     result = {
         "env_id": ENV_ID,
         "steps": steps,
         "rows": rows,
-        "ratio_median": rows["mj_getState, reuse"]["median"] / rows["copy all of MjData"]["median"],
-        "ratio_mean": float(current["seconds"].mean() / reference_run["seconds"].mean()),
-        "same_trajectory": bool(
-            np.array_equal(reference_run["observations"], current["observations"])
-        ),
+        "ratio_median": rows[CURRENT]["median"] / rows[REFERENCE]["median"],
+        "ratio_mean": rows[CURRENT]["ratio_mean"],
+        "same_trajectory": all(np.array_equal(first, run["observations"]) for run in runs.values()),
     }
     if out is not None:
         write_json(Path(out), result)
@@ -143,16 +171,17 @@ def format_table(result: dict[str, Any]) -> str:
     lines = [
         f"A teaching step on {result['env_id']} with the simulated non_expert teacher, "
         f"{result['steps']} steps after model learning (ms)",
-        f"{'look-ahead':<22}{'median':>9}{'p99':>9}{'max':>9}{'feedback':>10}",
-        "-" * 59,
+        f"{'look-ahead, sub-steps':<27}{'median':>9}{'p99':>9}{'max':>9}{'feedback':>10}"
+        f"{'mean ratio':>12}",
+        "-" * 76,
     ]
     for name, row in result["rows"].items():
         lines.append(
-            f"{name:<22}{row['median']:>9.2f}{row['p99']:>9.2f}{row['max']:>9.2f}"
-            f"{row['feedback_steps']:>10d}"
+            f"{name:<27}{row['median']:>9.2f}{row['p99']:>9.2f}{row['max']:>9.2f}"
+            f"{row['feedback_steps']:>10d}{row['ratio_mean']:>12.2f}"
         )
     lines += [
-        f"ratio (mj_getState / copy all): median {result['ratio_median']:.2f}, "
+        f"ratio (as it is / reference): median {result['ratio_median']:.2f}, "
         f"mean {result['ratio_mean']:.2f}",
         f"same trajectory: {result['same_trajectory']}",
     ]

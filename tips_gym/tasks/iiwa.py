@@ -48,6 +48,7 @@ at reset must come from ``self.rng`` (the adapter sets it to the Gymnasium env's
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import mujoco
@@ -56,6 +57,7 @@ from robosuite.controllers import load_part_controller_config
 from robosuite.controllers.composite.composite_controller_factory import (
     refactor_composite_controller_config,
 )
+from robosuite.controllers.parts.generic.joint_pos import JointPositionController
 from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
 from robosuite.models.arenas import EmptyArena
 from robosuite.models.tasks import ManipulationTask
@@ -91,6 +93,18 @@ def _check_joints(joints: Sequence[int]) -> tuple[int, ...]:
     return tuple(int(j) for j in joints)
 
 
+@dataclass(frozen=True)
+class _JointPD:
+    """The indices and limits a direct JOINT_POSITION sub-step reads, for one controller."""
+
+    controller: Any
+    qpos_index: list[int]
+    qvel_index: list[int]
+    actuators: list[int]
+    low: np.ndarray
+    high: np.ndarray
+
+
 class IiwaPlanarJointEnv(ManipulationEnv):
     """The iiwa (no gripper) on its pedestal, two joints moved by velocity commands.
 
@@ -100,6 +114,13 @@ class IiwaPlanarJointEnv(ManipulationEnv):
     stay at their initial positions. The controller is JOINT_POSITION (absolute goals,
     ``kp``), so that the measured velocity follows the command after a lag of about two
     control steps.
+
+    A control step is ``1 / (control_freq * model_timestep)`` MuJoCo sub-steps, each with
+    a fresh PD torque. robosuite's controller stack spends about 0.2 ms of Python on a
+    sub-step, most of it on what the joint law does not read; with
+    :attr:`direct_control` (the default) the sub-steps between a step's first and last
+    compute the same torques directly, bit for bit, which makes a step about three times
+    faster. Set it to ``False`` to run robosuite's stack on every sub-step.
 
     Reward terms: none here (``reward`` returns 0); tasks list their own.
 
@@ -112,8 +133,7 @@ class IiwaPlanarJointEnv(ManipulationEnv):
             on the initial joint positions, drawn from ``self.rng``; ``None`` for none.
         kp: The controller's stiffness.
         model_timestep: MuJoCo's time step (s); a control step runs
-            ``1 / (control_freq * model_timestep)`` sub-steps (each costs about 0.1 ms of
-            robosuite's Python controller code).
+            ``1 / (control_freq * model_timestep)`` sub-steps.
         control_freq: Control steps per second (Hz).
         horizon: Steps per episode (the adapter reports it as ``truncated``).
         seed: Seeds ``self.rng`` (the adapter replaces it on a seeded reset).
@@ -127,6 +147,11 @@ class IiwaPlanarJointEnv(ManipulationEnv):
         True
 
     """
+
+    #: Whether the inner sub-steps of a control step apply the JOINT_POSITION torques
+    #: directly (``True``) or through robosuite's controller stack (``False``); both give
+    #: the same trajectory bit for bit.
+    direct_control: bool = True
 
     def __init__(
         self,
@@ -165,6 +190,8 @@ class IiwaPlanarJointEnv(ManipulationEnv):
         self._goal = np.zeros(N_JOINTS)
         self._goal_low = np.full(N_JOINTS, -np.inf)
         self._goal_high = np.full(N_JOINTS, np.inf)
+        self._substep, self._substeps = 0, 1
+        self._joint_pd: _JointPD | None = None
         kwargs.setdefault("has_renderer", False)
         kwargs.setdefault("has_offscreen_renderer", False)
         kwargs.setdefault("use_camera_obs", False)
@@ -233,13 +260,86 @@ class IiwaPlanarJointEnv(ManipulationEnv):
         self._goal_high = np.minimum(self._goal_high, limits[:, 1])
 
     def _pre_action(self, action: np.ndarray, policy_step: bool = False) -> None:
-        """On a policy step advance the moved joints' goal by ``qdot / control_freq``."""
+        """On a policy step advance the moved joints' goal by ``qdot / control_freq``.
+
+        The first and the last sub-step of a control step run robosuite's controller
+        stack; with :attr:`direct_control` the sub-steps between them apply its
+        JOINT_POSITION torques directly (:meth:`_apply_joint_pd`), with the same result.
+        """
         if policy_step:
-            command = np.clip(np.asarray(action, dtype=float).reshape(2), -1.0, 1.0)
+            moved = list(self.moved_joints)
+            command = np.clip(np.asarray(action, dtype=float).reshape(len(moved)), -1.0, 1.0)
             step = np.zeros(N_JOINTS)
-            step[list(self.moved_joints)] = command * self.max_joint_speed / self.control_freq
+            step[moved] = command * self.max_joint_speed / self.control_freq
             self._goal = np.clip(self._goal + step, self._goal_low, self._goal_high)
-        super()._pre_action(self._goal, policy_step)
+            self._substep, self._substeps = 0, int(self.control_timestep / self.model_timestep)
+        self._substep += 1
+        inner = not policy_step and self._substep < self._substeps
+        joint_pd = self._joint_pd_plan() if inner and self.direct_control else None
+        if joint_pd is None:
+            super()._pre_action(self._goal, policy_step)
+        else:
+            self._apply_joint_pd(joint_pd)
+
+    def _joint_pd_plan(self) -> _JointPD | None:
+        """What :meth:`_apply_joint_pd` reads, or ``None`` where robosuite's stack must run.
+
+        The direct path holds for one fixed-base robot whose only part is a
+        JOINT_POSITION controller (fixed impedance, no interpolator, gravity
+        compensated) under robosuite's ``lite_physics`` sub-steps, as
+        :func:`joint_position_controller` builds it; this is checked at every sub-step,
+        the indices and limits are kept per controller.
+        """
+        robot = self.robots[0]
+        controller = robot.part_controllers.get("right")
+        if (
+            len(self.robots) != 1
+            or len(robot.part_controllers) != 1
+            or type(controller) is not JointPositionController
+            or controller.interpolator is not None
+            or controller.impedance_mode != "fixed"
+            or not controller.use_torque_compensation
+            or not self.lite_physics
+        ):
+            return None
+        plan = self._joint_pd
+        if plan is None or plan.controller is not controller:
+            actuators = list(robot._ref_actuators_indexes_dict["right"])
+            ctrlrange = self.sim.model._model.actuator_ctrlrange
+            self._joint_pd = plan = _JointPD(
+                controller=controller,
+                qpos_index=list(controller.qpos_index),
+                qvel_index=list(controller.qvel_index),
+                actuators=actuators,
+                low=ctrlrange[actuators, 0].copy(),
+                high=ctrlrange[actuators, 1].copy(),
+            )
+        return plan
+
+    def _apply_joint_pd(self, plan: _JointPD) -> None:
+        """Write JOINT_POSITION's torques for this sub-step into ``ctrl``.
+
+        The same arithmetic, in the same order, as robosuite's ``JointPositionController``
+        (PD on the goal, times the joints' block of the mass matrix, plus the bias
+        forces) and ``FixedBaseRobot.control`` (clipped to the actuators' range), without
+        the controller's per-sub-step bookkeeping that this law does not read (the
+        reference site's pose, velocity and Jacobians, the base pose). That bookkeeping
+        costs about 0.2 ms of Python per sub-step; the last sub-step of a step runs it,
+        so the controller's attributes after a step are robosuite's own.
+        """
+        model, data = self.sim.model._model, self.sim.data._data
+        controller = plan.controller
+        joint_pos = np.array(data.qpos[plan.qpos_index])
+        joint_vel = np.array(data.qvel[plan.qvel_index])
+        full: np.ndarray = np.ndarray(shape=(model.nv, model.nv), dtype=np.float64, order="C")
+        mujoco.mj_fullM(model, full, data.qM)
+        mass_matrix = full[plan.qvel_index, :][:, plan.qvel_index]
+        position_error = np.array(controller.goal_qpos) - joint_pos
+        desired_torque = np.multiply(position_error, np.array(controller.kp)) + np.multiply(
+            -joint_vel, controller.kd
+        )
+        torques = np.dot(mass_matrix, desired_torque) + data.qfrc_bias[plan.qvel_index]
+        data.ctrl[plan.actuators] = np.clip(torques, plan.low, plan.high)
 
     def _post_action(self, action: np.ndarray) -> tuple[float, bool, dict[str, Any]]:
         """Refresh the poses (see :meth:`_refresh_kinematics`), record, then reward."""

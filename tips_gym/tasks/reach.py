@@ -20,7 +20,6 @@ from typing import Any
 import gymnasium as gym
 import mujoco
 import numpy as np
-from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
 
 from tips_gym.core.spaces import FeedbackSpace
 from tips_gym.tasks.adapter import RobosuiteEnv, lookahead_of
@@ -84,14 +83,6 @@ class IiwaReach(IiwaPlanarJointEnv):
         self._refresh_kinematics()
         offset = self.rng.uniform(-self.target_range, self.target_range)
         self.target = self.eef_position() + offset
-
-    def _pre_action(self, action: np.ndarray, policy_step: bool = False) -> None:
-        """On a policy step advance every joint's goal by ``qdot / control_freq``."""
-        if policy_step:
-            command = np.clip(np.asarray(action, dtype=float).reshape(N_JOINTS), -1.0, 1.0)
-            step = command * self.max_joint_speed / self.control_freq
-            self._goal = np.clip(self._goal + step, self._goal_low, self._goal_high)
-        ManipulationEnv._pre_action(self, self._goal, policy_step)
 
     def distance(self) -> float:
         """Distance (m) of the end effector to the target."""
