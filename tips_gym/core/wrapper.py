@@ -300,6 +300,7 @@ class TIPSWrapper(TeachingWrapper):
         self._input = PredictInput(env.observation_space)
         self._skip = False
         self._selected = False
+        self._demonstration: tuple[np.ndarray, np.ndarray] | None = None
 
     # ------------------------------------------------------------------ public
     @property
@@ -419,16 +420,22 @@ class TIPSWrapper(TeachingWrapper):
 
     # ------------------------------------------------------------------ the TIPS step
     def _act(self, tips: TipsInfo, h: np.ndarray | None) -> None:
-        """With feedback: the action realising ``g(s) + h * e``, demonstrated and learnt."""
+        """With feedback: the action realising ``g(s) + h * e``, to demonstrate after the step.
+
+        The demonstration (and the policy's updates it submits) waits for
+        :meth:`_observe`: the same updates in the same order, but the env's step does not
+        share the interpreter with them.
+        """
         realiser = self._realiser
         self._skip = h is None
         self._selected = False
+        self._demonstration = None
         if h is not None and (h.any() or tips["control"] == _HOLD) and realiser.finite:
             selection, desired = realiser.realise(h, tips["action"])
             self._selected = True
             if np.isfinite(desired).all():
                 raw = selection.action
-                self._imitator.demonstrate(realiser.flat, raw, self._stats)
+                self._demonstration = (realiser.flat, raw)
                 tips["action"] = self._codec.to_env(raw)
                 tips["substituted"] = True
                 tips["desired"] = desired
@@ -440,6 +447,9 @@ class TIPSWrapper(TeachingWrapper):
         self._raw = self._codec.to_raw(tips["action"])
 
     def _observe(self, obs: Any, h: np.ndarray | None, done: bool) -> None:
+        if self._demonstration is not None:
+            self._imitator.demonstrate(*self._demonstration, self._stats)
+            self._demonstration = None
         ahead = self._selected and not done  # feedback comes in runs of steps
         self._realiser.record(self._raw, obs, skipped=self._skip, ahead=ahead)
         self._imitator.every_t_update(self.total_steps, self._stats)

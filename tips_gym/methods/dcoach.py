@@ -130,6 +130,7 @@ class DCOACHWrapper(TeachingWrapper):
         )
         self.model_ready = settings.n_normalisation_steps == 0
         self._flat = np.zeros(obs_dim, dtype=np.float32)
+        self._label_raw: np.ndarray | None = None
 
     @property
     def policy(self) -> Policy:
@@ -196,14 +197,21 @@ class DCOACHWrapper(TeachingWrapper):
 
     # ------------------------------------------------------------------ the D-COACH step
     def _act(self, tips: TipsInfo, h: np.ndarray | None) -> None:
-        """With feedback: the corrected action, executed, stored and learnt."""
+        """With feedback: the corrected action, executed, then stored and learnt.
+
+        As in TIPS, the demonstration waits for :meth:`_observe`, after the env's step.
+        """
+        self._label_raw = None
         if h is not None and h.any():
             label = self._label(tips["action"], h)
-            self._imitator.demonstrate(self._flat, self._codec.to_raw(label), self._stats)
+            self._label_raw = self._codec.to_raw(label)
             tips["action"] = label
             tips["substituted"] = True
 
     def _observe(self, obs: Any, h: np.ndarray | None, done: bool) -> None:
+        if self._label_raw is not None:
+            self._imitator.demonstrate(self._flat, self._label_raw, self._stats)
+            self._label_raw = None
         self._imitator.every_t_update(self.total_steps, self._stats)
         self._flat = np.asarray(obs, dtype=np.float32).reshape(-1)
 

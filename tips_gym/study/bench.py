@@ -88,7 +88,7 @@ LATENCY_SAMPLES = (1000, 10000)
 """The point mass's ``N_a`` values whose teaching runs are timed whole."""
 
 PACED_PERIOD, PACED_STEPS = 0.02, 500
-"""The paced point-mass runs: a step every 20 ms (50 Hz, the teaching window's rate)."""
+"""The paced runs (point mass, CartPole): a step every 20 ms (50 Hz, CartPole's rate)."""
 
 SPREAD = 4
 """``fdm_updates_per_step`` of the latency rows with the FDM update spread over steps."""
@@ -325,6 +325,9 @@ def _latency(steps: int, thread_steps: int, samples: Sequence[int]) -> dict[str,
         for overlap in (True, False):
             row = teaching_latency(make, steps, overlap=overlap)
             rows.append({"config": label, "fdm_updates_per_step": spread, **row})
+        paced = min(steps, PACED_STEPS)
+        row = teaching_latency(make, paced, overlap=True, period=PACED_PERIOD)
+        rows.append({"config": f"{label} 50 Hz", "fdm_updates_per_step": spread, **row})
     schedules: list[tuple[str, float, dict[str, Any]]] = [("paper", 0.0, {}), ("paper", 1.0, {})]
     schedules.append((f"m={SPREAD}", 0.0, {"fdm_updates_per_step": SPREAD}))
     keys = [
