@@ -364,6 +364,75 @@ def test_lanes_run_jobs_in_order_and_inline_at_once() -> None:
     lane.close()
 
 
+def test_jobs_given_in_a_held_block_start_when_it_ends_in_order() -> None:
+    order: list[int] = []
+    started = threading.Event()
+    lane = Lane("test")
+    lane.submit(order.append, 0)
+    lane.join()
+    with lane.held():
+        lane.submit(order.append, 1)
+        future = lane.submit(lambda: started.set() or 2)
+        assert not started.wait(0.2)  # held: not started, although the lane is idle
+        assert lane.queued == 2 and lane.busy
+    assert future.result(timeout=5) == 2 and order == [0, 1]
+    with lane.held():
+        lane.submit(order.append, 3)
+        lane.join()  # a join inside the block starts the held jobs and waits
+        assert order == [0, 1, 3]
+        lane.submit(order.append, 4)
+        assert order == [0, 1, 3]
+    lane.join()
+    assert order == [0, 1, 3, 4]
+    with lane.held():
+        lane.submit(lambda: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        lane.join()
+    inline = Lane("test", overlap=False)
+    with inline.held():
+        inline.submit(order.append, 5)
+        assert order[-1] == 5  # an inline lane runs each job at once, held or not
+    lane.close()
+
+
+def test_a_step_starts_its_learning_only_once_it_has_given_all_of_it() -> None:
+    wrapper = _wrapper("point-mass", overlap=True)
+    imitator, realiser = wrapper.models.imitator, wrapper.models.realiser
+    state = {"giving": False}
+    starts: list[tuple[str, bool]] = []
+
+    def spy(obj: Any, name: str, before: Any = None, after: Any = None) -> None:
+        original = getattr(obj, name)
+
+        def wrapped(*args: Any, **kwargs: Any) -> Any:
+            if before is not None:
+                before()
+            out = original(*args, **kwargs)
+            if after is not None:
+                after()
+            return out
+
+        setattr(obj, name, wrapped)
+
+    def giving() -> None:
+        state["giving"] = True
+
+    def given() -> None:
+        state["giving"] = False
+
+    for name, lane in (("policy", imitator.lane), ("fdm", realiser.lane)):
+        spy(lane, "_start", before=lambda name=name: starts.append((name, state["giving"])))
+    spy(imitator, "demonstrate", before=giving)
+    spy(realiser, "record", before=giving)
+    spy(imitator, "every_t_update", after=given)
+    _teach(wrapper, 2)
+    wrapper.close()
+    assert {name for name, _ in starts} == {"policy", "fdm"}
+    assert realiser.prepared_ahead > 0 and wrapper.models.imitator.demonstrations
+    # no job a step gave started while the step was still giving its jobs
+    assert not [start for start in starts if start[1]]
+
+
 def test_torch_threads_limits_the_block_and_restores_the_caller() -> None:
     before = torch.get_num_threads()
     with torch_threads(1):

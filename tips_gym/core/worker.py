@@ -5,7 +5,9 @@ given, on a thread of its own (torch releases the GIL while it computes, so the 
 steps meanwhile). Whoever reads what the jobs write calls :meth:`Lane.join` first; the
 jobs' inputs (batches drawn from a buffer, random numbers) are drawn by the caller when
 it submits, so every update sees what it would have seen run inline, and the results
-are the same bit for bit. A lane that does not overlap runs each job at once.
+are the same bit for bit. A lane that does not overlap runs each job at once. Jobs
+given inside :meth:`Lane.held` start when the block ends, so that the caller finishes
+its own work first.
 
 Torch work runs under :func:`torch_threads`: the networks are small, and torch's
 default of one thread per core makes each of their operations slower, often much
@@ -84,6 +86,7 @@ class Lane:
         self.threads = threads
         self._executor: ThreadPoolExecutor | None = None
         self._pending: list[Future[Any]] = []
+        self._held: list[tuple[Future[Any], Callable[..., Any], tuple[Any, ...]]] | None = None
         self._pid = os.getpid()
 
     def submit(self, fn: Callable[..., T], *args: Any) -> Future[T]:
@@ -93,6 +96,17 @@ class Lane:
             with torch_threads(self.threads):
                 done.set_result(fn(*args))  # an exception is raised here, at once
             return done
+        if self._held is not None:
+            future: Future[T] = Future()
+            self._held.append((future, fn, args))
+            self._pending.append(future)
+            return future
+        future = self._start(Future(), fn, args)
+        self._pending.append(future)
+        return future
+
+    def _start(self, future: Future[T], fn: Callable[..., T], args: tuple[Any, ...]) -> Future[T]:
+        """Queue ``fn(*args)`` on the lane's thread; its outcome goes to ``future``."""
         if self._executor is not None and self._pid != os.getpid():  # forked: no thread
             self._executor, self._pending = None, []
         if self._executor is None:
@@ -103,9 +117,30 @@ class Lane:
                 initializer=_limit,
                 initargs=(self.threads,),
             )
-        future = self._executor.submit(_limited, self.threads, fn, *args)
-        self._pending.append(future)
+        self._executor.submit(_run_into, future, self.threads, fn, args)
         return future
+
+    @contextlib.contextmanager
+    def held(self) -> Iterator[None]:
+        """Keep the jobs given in the block from starting until it ends (or a join).
+
+        The caller's thread then runs the rest of the block without sharing the
+        interpreter with them: on networks this small most of a job is Python, which
+        holds the GIL. The jobs run in the order given, as always.
+        """
+        if not self.overlap or self._held is not None:
+            yield
+            return
+        self._held = []
+        try:
+            yield
+        finally:
+            self._release()
+
+    def _release(self) -> None:
+        held, self._held = self._held, None
+        for future, fn, args in held or ():
+            self._start(future, fn, args)
 
     @property
     def queued(self) -> int:
@@ -119,6 +154,9 @@ class Lane:
 
     def join(self) -> None:
         """Wait for every job given so far; raise the first exception one of them raised."""
+        if self._held is not None:  # a join inside held(): the held jobs start now
+            self._release()
+            self._held = []
         pending, self._pending = self._pending, []
         error: BaseException | None = None
         for future in pending:
@@ -159,6 +197,14 @@ def _limit(threads: int | None) -> None:
         torch.set_num_threads(threads)
 
 
-def _limited(threads: int | None, fn: Callable[..., T], *args: Any) -> T:
+def _run_into(
+    future: Future[T], threads: int | None, fn: Callable[..., T], args: tuple[Any, ...]
+) -> None:
+    """Run ``fn(*args)`` on a lane's thread; its result or exception into ``future``."""
+    if not future.set_running_or_notify_cancel():
+        return
     _limit(threads)
-    return fn(*args)
+    try:
+        future.set_result(fn(*args))
+    except BaseException as exc:  # raised in the caller's thread by the next join
+        future.set_exception(exc)

@@ -447,12 +447,14 @@ class TIPSWrapper(TeachingWrapper):
         self._raw = self._codec.to_raw(tips["action"])
 
     def _observe(self, obs: Any, h: np.ndarray | None, done: bool) -> None:
-        if self._demonstration is not None:
-            self._imitator.demonstrate(*self._demonstration, self._stats)
-            self._demonstration = None
-        ahead = self._selected and not done  # feedback comes in runs of steps
-        self._realiser.record(self._raw, obs, skipped=self._skip, ahead=ahead)
-        self._imitator.every_t_update(self.total_steps, self._stats)
+        # The step's jobs start once it has given them all (see Lane.held).
+        with self._imitator.lane.held(), self._realiser.lane.held():
+            if self._demonstration is not None:
+                self._imitator.demonstrate(*self._demonstration, self._stats)
+                self._demonstration = None
+            ahead = self._selected and not done  # feedback comes in runs of steps
+            self._realiser.record(self._raw, obs, skipped=self._skip, ahead=ahead)
+            self._imitator.every_t_update(self.total_steps, self._stats)
 
     def _begin(self, obs: Any) -> None:
         self._realiser.start(obs)

@@ -209,10 +209,11 @@ class DCOACHWrapper(TeachingWrapper):
             tips["substituted"] = True
 
     def _observe(self, obs: Any, h: np.ndarray | None, done: bool) -> None:
-        if self._label_raw is not None:
-            self._imitator.demonstrate(self._flat, self._label_raw, self._stats)
-            self._label_raw = None
-        self._imitator.every_t_update(self.total_steps, self._stats)
+        with self._imitator.lane.held():  # the updates start once all are given
+            if self._label_raw is not None:
+                self._imitator.demonstrate(self._flat, self._label_raw, self._stats)
+                self._label_raw = None
+            self._imitator.every_t_update(self.total_steps, self._stats)
         self._flat = np.asarray(obs, dtype=np.float32).reshape(-1)
 
     def _begin(self, obs: Any) -> None:
