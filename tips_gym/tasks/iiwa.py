@@ -119,8 +119,9 @@ class IiwaPlanarJointEnv(ManipulationEnv):
     a fresh PD torque. robosuite's controller stack spends about 0.2 ms of Python on a
     sub-step, most of it on what the joint law does not read; with
     :attr:`direct_control` (the default) the sub-steps between a step's first and last
-    compute the same torques directly, bit for bit, which makes a step about three times
-    faster. Set it to ``False`` to run robosuite's stack on every sub-step.
+    compute the same torques directly, bit for bit, and a step takes 0.34–0.58 of its
+    time with the stack (median CPU time on Fishing, laser drawing and Reach). Set it to
+    ``False`` to run robosuite's stack on every sub-step.
 
     Reward terms: none here (``reward`` returns 0); tasks list their own.
 
