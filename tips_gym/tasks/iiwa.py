@@ -330,13 +330,13 @@ class IiwaPlanarJointEnv(ManipulationEnv):
         """
         model, data = self.sim.model._model, self.sim.data._data
         controller = plan.controller
-        joint_pos = np.array(data.qpos[plan.qpos_index])
-        joint_vel = np.array(data.qvel[plan.qvel_index])
+        joint_pos = data.qpos[plan.qpos_index]  # indexing with a list copies
+        joint_vel = data.qvel[plan.qvel_index]
         full: np.ndarray = np.ndarray(shape=(model.nv, model.nv), dtype=np.float64, order="C")
         mujoco.mj_fullM(model, full, data.qM)
         mass_matrix = full[plan.qvel_index, :][:, plan.qvel_index]
-        position_error = np.array(controller.goal_qpos) - joint_pos
-        desired_torque = np.multiply(position_error, np.array(controller.kp)) + np.multiply(
+        position_error = controller.goal_qpos - joint_pos
+        desired_torque = np.multiply(position_error, controller.kp) + np.multiply(
             -joint_vel, controller.kd
         )
         torques = np.dot(mass_matrix, desired_torque) + data.qfrc_bias[plan.qvel_index]
