@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
@@ -41,3 +42,21 @@ def test_the_study_figures_keep_the_users_backend(tmp_path: Path) -> None:
     )
     assert (tmp_path / "bench.png").is_file() and (tmp_path / "exploration.png").is_file()
     assert matplotlib.get_backend() == "pdf"
+
+
+def test_a_run_taught_without_its_figure_draws_it_when_resumed(
+    taught_run: Path, tmp_path: Path
+) -> None:
+    run = runs.teach(  # the shared ``taught_run``'s call (conftest.py), without its figure
+        "CartPole-v1", episodes=2, seed=3, out=tmp_path / "run", quiet=True, figure=False
+    )
+    assert not (run / "learning_curve.png").exists()
+    # the same run as with its figure (each episode's wall time aside)
+    assert _untimed(run / "metrics.csv") == _untimed(taught_run / "metrics.csv")
+    runs.resume(run, quiet=True, echo=lambda line: None)
+    assert (run / "learning_curve.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def _untimed(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as handle:
+        return [{k: v for k, v in row.items() if k != "seconds"} for row in csv.DictReader(handle)]

@@ -486,6 +486,9 @@ def test_interrupted_jobs_leave_no_stale_outputs(tmp_path: Path) -> None:
     assert res["auc_20"] is None  # no policy-alone evaluation: no learning curve
     assert sorted(os.listdir(folder)) == ["job.json", "log.txt", "result.json", "run"]
     assert "episode   1/1" in (folder / "log.txt").read_text()
+    # a study draws its runs together (report.build): none draws its own learning curve
+    assert (folder / "run" / "metrics.csv").is_file()
+    assert not (folder / "run" / "learning_curve.png").exists()
 
 
 def test_a_study_started_at_import_time_of_a_spawned_worker_is_refused(

@@ -83,6 +83,7 @@ def teach(
     callbacks: Sequence[Any] | None = None,
     tensorboard: str | os.PathLike[str] | None = None,
     teacher_model: str = "oracle",
+    figure: bool = True,
 ) -> Path:
     """Teach ``env_id`` with its preset and a simulated teacher, writing a run folder.
 
@@ -125,6 +126,10 @@ def teach(
         teacher_model: The simulated teacher: ``"oracle"`` (the expert's own answer) or
             ``"fair"`` (knows only where the state should go; :mod:`tips_gym.feedback.fair`).
             Recorded in ``config.json``; ignored when ``feedback`` is given.
+        figure: Draw ``learning_curve.png`` when the call ends. ``False`` leaves it out:
+            a study's runs, whose study draws them together (matplotlib takes about a
+            third of a second per figure). :func:`~tips_gym.runs.figures.plot_learning_curve`,
+            or resuming the finished run, draws it later.
 
     Returns:
         The run folder. Every finished episode is also recorded in
@@ -140,7 +145,7 @@ def teach(
         env_id, teacher=teacher, episodes=episodes, seed=seed, out=out,
         eval_episodes=eval_episodes, feedback=feedback, window=window, method=method,
         quiet=quiet, echo=echo, overrides=overrides, preset=preset, callbacks=callbacks,
-        tensorboard=tensorboard, teacher_model=teacher_model,
+        tensorboard=tensorboard, teacher_model=teacher_model, figure=figure,
     )  # fmt: skip
 
 
@@ -163,6 +168,7 @@ def _teach(
     tensorboard: str | os.PathLike[str] | None = None,
     replay_of: str | None = None,
     teacher_model: str = "oracle",
+    figure: bool = True,
 ) -> Path:
     """:func:`teach`; a replay names the run it replays (its earlier folder is replaced)."""
     check_positive("episodes", episodes)
@@ -216,8 +222,9 @@ def _teach(
             config["replay_of"] = replay_of
         write_json(run / CONFIG, config)
         return _loop(
-            run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window, callbacks=hooks
-        )
+            run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window,
+            callbacks=hooks, figure=figure,
+        )  # fmt: skip
 
 
 def _claim(run: Path, replay_of: str | None) -> None:
@@ -495,15 +502,19 @@ def _loop(
     echo: Callable[[str], None] | None,
     window: TeachingWindow | None = None,
     callbacks: Callbacks | None = None,
+    figure: bool = True,
 ) -> Path:
-    """Teach episodes ``start .. config['episodes'] - 1``, checkpointing after each."""
+    """Teach episodes ``start .. config['episodes'] - 1``, checkpointing after each.
+
+    ``figure``: redraw the learning curve at the end (see :func:`teach`).
+    """
     metrics = MetricsFile(run / METRICS_FILE, keep=start)
     feedback_log = FeedbackLog(run / LOG, feedback_names(wrapper))
     feedback_log.truncate(start)
     truncate_episodes(run / DEMONSTRATIONS, start)
     if start >= config["episodes"]:
         if not (run / FIGURE).exists():
-            _draw(run)  # the command that saved the last episode stopped before its figure
+            _draw(run)  # stopped before its figure, or taught with figure=False
         (echo or print)(
             f"the run is complete: {run} has all its {config['episodes']} episodes; to teach "
             f"more, give a larger total (`tips-gym teach --resume {run} --episodes N`)"
@@ -594,7 +605,8 @@ def _loop(
             hooks.close()
             if window is not None:
                 window.close()
-            _draw(run)
+            if figure:
+                _draw(run)
     return run
 
 

@@ -197,7 +197,7 @@ def key_wait(
             run = runs.teach(
                 "CartPole-v1", episodes=episodes, seed=seed, out=Path(folder) / "run",
                 feedback=keys, window=window, quiet=True, echo=lambda line: None,
-                overrides=overrides,
+                overrides=overrides, figure=False,
             )  # fmt: skip
             rows = MetricsFile.read(run / METRICS_FILE)
     finally:

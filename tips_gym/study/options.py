@@ -335,7 +335,7 @@ def _teach_and_evaluate(
     path = runs.teach(
         arm.env_id, method="tips", teacher="non_expert", episodes=episodes, seed=seed, out=run,
         eval_episodes=1 if quick else DEFAULT_EVAL_EPISODES.get(arm.task, 5), quiet=True,
-        overrides=overrides or None, **kwargs,
+        overrides=overrides or None, figure=False, **kwargs,
     )  # fmt: skip
     rows, _ = read_metrics(path / METRICS_FILE)
     curve = [float(r["eval_normalised_return"]) for r in rows]

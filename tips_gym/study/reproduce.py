@@ -377,6 +377,7 @@ def _teach(job: Job, out: Path, method: str, eval_episodes: int) -> Path:
         eval_episodes=eval_episodes,
         quiet=True,
         teacher_model=job.teacher_model,
+        figure=False,  # the study's figures show every run (report.build)
         **kwargs,
     )
 
