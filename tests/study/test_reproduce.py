@@ -274,6 +274,23 @@ def test_a_failing_job_is_recorded_and_the_others_finish(
     assert result(out, bad)["finished"] >= failed["finished"]
 
 
+def test_the_last_pool_is_not_waited_for(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Its workers' interpreters shut down (about a second) while the caller reports."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    waits: list[bool] = []
+    shutdown = ProcessPoolExecutor.shutdown
+
+    def spy(self: ProcessPoolExecutor, wait: bool = True, **kwargs: Any) -> None:
+        waits.append(wait)
+        shutdown(self, wait=wait, **kwargs)
+
+    monkeypatch.setattr(ProcessPoolExecutor, "shutdown", spy)
+    job = rp.Job("teleop-action", "CartPole-v1", 0, episodes=1, final_eval_episodes=1)
+    [done] = rp.reproduce([job], tmp_path / "study", workers=1, progress=False)
+    assert done["status"] == "ok" and waits == [False]
+
+
 def test_no_successful_demonstrations_is_a_result_not_a_failure() -> None:
     assert rp._no_demonstrations(
         ValueError("no episode of the dataset reaches a normalised return of 0.4 (...)")

@@ -806,7 +806,9 @@ def _run_processes(
         except KeyboardInterrupt:
             _terminate(pool)
             raise
-        pool.shutdown(wait=True)
+        # the last pool's workers exit (about a second: their interpreters shut down) while
+        # the caller writes the report; a broken pool is gone before its replacement starts
+        pool.shutdown(wait=bool(queue))
 
 
 _DIED_HINT = (
