@@ -211,7 +211,9 @@ def tiny_job(method: str = "dcoach", **kwargs: Any) -> rp.Job:
 def inline_runner(ran: list[str]) -> Any:
     """A stand-in for the process pool: runs the pending jobs here, noting their names."""
 
-    def run(pending: list[rp.Job], out: Path, workers: int, finished: Any, _: Any) -> None:
+    def run(
+        pending: list[rp.Job], out: Path, workers: int, finished: Any, *_: Any, **__: Any
+    ) -> None:
         for job in pending:
             ran.append(job.name)
             finished(rp.run_job(job, rp.job_folder(out, job)))
@@ -291,6 +293,55 @@ def test_the_last_pool_is_not_waited_for(tmp_path: Path, monkeypatch: pytest.Mon
     assert done["status"] == "ok" and waits == [False]
 
 
+def test_jobs_that_share_a_model_learning_phase_compute_it_once(tmp_path: Path) -> None:
+    """TIPS and tele-operation in state space explore and fit the same FDM: once, same numbers."""
+    settings = {"episodes": 2, "final_eval_episodes": 1, "overrides": {"n_exploration_steps": 100}}
+    jobs = [rp.Job(m, "CartPole-v1", 0, **settings) for m in ("teleop-state", "tips")]
+    runs_of: dict[bool, list[dict[str, Any]]] = {}
+    for share in (True, False):
+        out = tmp_path / f"share-{share}"
+        runs_of[share] = rp.reproduce(
+            jobs, out, workers=1, progress=False, share_model_learning=share
+        )
+        for job in jobs:
+            _, rows = read_csv(rp.job_folder(out, job) / "run" / "metrics.csv")
+            runs_of[share].append({"metrics": [{**r, "seconds": ""} for r in rows]})
+    shared, alone = runs_of[True], runs_of[False]
+    assert [r["fits_loaded"] for r in alone[:2]] == [0, 0]
+    # the longer job's phase first (teleop-state's projected cost is below tips's)
+    assert shared[1]["fits_loaded"] == 0 and shared[0]["fits_loaded"] >= 1
+    for a, b in zip(shared[:2], alone[:2], strict=True):
+        assert a["status"] == "ok" and numbers(a) == numbers(b)
+        assert (a["feedback_signals"], a["key_presses"]) == (
+            b["feedback_signals"],
+            b["key_presses"],
+        )
+    assert [r["metrics"] for r in shared[2:]] == [r["metrics"] for r in alone[2:]]
+
+
+def test_the_first_job_of_a_shared_model_learning_phase_starts_first() -> None:
+    cartpole, reacher = "CartPole-v1", "TIPS/ReacherFixedTarget-v0"
+    tasks = [(cartpole, "tips"), (cartpole, "teleop-state"), (cartpole, "gail")]
+    tasks += [(reacher, "tips"), (reacher, "teleop-state"), (reacher, "dcoach")]
+    jobs = [rp.Job(m, e, s, episodes=1) for s in (1, 0) for e, m in tasks]
+    names = lambda jobs: [(j.seed, j.env_id[:4], j.method) for j in jobs]  # noqa: E731
+    by_cost = ["gail", "teleop-state", "tips", "tips", "teleop-state", "dcoach"]  # rp._COST
+    assert names(rp._order(jobs, False)) == [
+        (s, e, m)
+        for s in (0, 1)
+        for e, m in zip(["Cart", "TIPS", "Cart", "TIPS", "Cart", "TIPS"], by_cost, strict=True)
+    ]
+    # each task's costliest job with a model-learning phase leads, then the rest by cost
+    assert names(rp._order(jobs, True)) == [
+        (s, e, m)
+        for s in (0, 1)
+        for e, m in [
+            ("TIPS", "teleop-state"), ("Cart", "tips"), ("Cart", "gail"), ("TIPS", "tips"),
+            ("Cart", "teleop-state"), ("TIPS", "dcoach"),
+        ]
+    ]  # fmt: skip
+
+
 def test_no_successful_demonstrations_is_a_result_not_a_failure() -> None:
     assert rp._no_demonstrations(
         ValueError("no episode of the dataset reaches a normalised return of 0.4 (...)")
@@ -305,7 +356,9 @@ def test_ctrl_c_keeps_finished_jobs_and_says_how_to_continue(
     jobs = [rp.Job("dcoach", "CartPole-v1", s, episodes=1, final_eval_episodes=1) for s in (0, 1)]
     out = tmp_path / "study"
 
-    def interrupted(pending: list[rp.Job], out: Path, workers: int, finished: Any, _: Any) -> None:
+    def interrupted(
+        pending: list[rp.Job], out: Path, workers: int, finished: Any, *_: Any, **__: Any
+    ) -> None:
         finished(rp.run_job(pending[0], rp.job_folder(out, pending[0])))
         raise KeyboardInterrupt
 
@@ -431,6 +484,26 @@ def test_an_out_folder_of_another_study_is_refused(
     assert "--report DIR runs nothing; drop --seeds" in capsys.readouterr().err
     assert cli.main(["reproduce", "--report", str(tmp_path / "none")]) == 2
     assert "not a study folder" in capsys.readouterr().err
+
+
+def test_the_command_can_compute_every_model_learning_phase_alone(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    given: list[bool] = []
+
+    def record(*args: Any, share_model_learning: bool = True, **kwargs: Any) -> list[Any]:
+        given.append(share_model_learning)
+        raise KeyboardInterrupt  # stop before any job runs
+
+    monkeypatch.setattr("tips_gym.cli.reproduce.reproduce", record)
+    for flags, share in (([], True), (["--no-shared-model-learning"], False)):
+        argv = ["reproduce", "--quick", "--envs", "CartPole-v1", "--methods", "tips"]
+        assert cli.main([*argv, "--out", str(tmp_path / str(share)), "--quiet", *flags]) == 130
+        assert given[-1] is share
+    capsys.readouterr()
+    study = str(tmp_path / "True")
+    assert cli.main(["reproduce", "--report", study, "--no-shared-model-learning"]) == 2
+    assert "runs nothing; drop --no-shared-model-learning" in capsys.readouterr().err
 
 
 def test_job_validation() -> None:

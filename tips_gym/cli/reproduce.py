@@ -86,6 +86,11 @@ def add_parser(sub: Any) -> Any:
         "--jobs", nargs="+", metavar="JOB", default=None,
         help=f"with --verify: the jobs to rerun (default: {' '.join(staleness.CHECKED)})",
     )  # fmt: skip
+    parser.add_argument(
+        "--no-shared-model-learning", dest="share_model_learning", action="store_false",
+        help="every job computes its own model-learning phase, even where an earlier job "
+        "computed the same one (the same numbers; each job's wall time then stands alone)",
+    )  # fmt: skip
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     add_robot_arguments(parser)
     return parser
@@ -100,6 +105,7 @@ def _verify(args: Any) -> int:
         if getattr(args, name) is not None
     ]  # fmt: skip
     given += ["--quick"] if args.quick else []
+    given += _sharing(args)
     given += ["--suite"] if args.suite != "paper" else []
     given += ["--characters"] if getattr(args, "characters", None) is not None else []
     if given:
@@ -107,6 +113,10 @@ def _verify(args: Any) -> int:
     result = staleness.check(args.verify, jobs=args.jobs or staleness.CHECKED)
     print(result)
     return 1 if result.stale else 0
+
+
+def _sharing(args: Any) -> list[str]:
+    return [] if args.share_model_learning else ["--no-shared-model-learning"]
 
 
 def main(args: Any, argv: Sequence[str] | None = None) -> int:
@@ -124,7 +134,7 @@ def main(args: Any, argv: Sequence[str] | None = None) -> int:
             for name in ("envs", "methods", "teacher", "teacher_models", "seeds", "workers",
                          "out", "backend", "address")
             if getattr(args, name) is not None
-        ] + (["--quick"] if args.quick else [])  # fmt: skip
+        ] + (["--quick"] if args.quick else []) + _sharing(args)  # fmt: skip
         if given:
             raise ValueError(f"--report DIR runs nothing; drop {', '.join(given)}")
         out = Path(args.report)
@@ -151,6 +161,7 @@ def main(args: Any, argv: Sequence[str] | None = None) -> int:
                     address=args.address,
                     command=shlex.join(["tips-gym", *(sys.argv[1:] if argv is None else argv)]),
                     check=False,  # the report below names the failed jobs; the status says 1
+                    share_model_learning=args.share_model_learning,
                 )
         except ImportError as exc:
             print(f"tips-gym: error: {exc}", file=sys.stderr)

@@ -100,6 +100,7 @@ def _run(args: Any, argv: Sequence[str] | None) -> Path:
             jobs, out, workers=workers, backend=args.backend or "process",
             progress=not args.quiet, address=args.address,
             command=shlex.join(["tips-gym", *(sys.argv[1:] if argv is None else argv)]),
+            share_model_learning=args.share_model_learning,
         )  # fmt: skip
     return out
 

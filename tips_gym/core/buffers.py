@@ -62,6 +62,10 @@ class _RingBuffer:
             return data[: self.pos]
         return np.concatenate([data[self.pos :], data[: self.pos]])
 
+    def sampled_rows(self) -> dict[str, np.ndarray]:
+        """The stored rows of every field as sampling indexes them (storage order)."""
+        return {name: data[: len(self)] for name, data in self._data.items()}
+
     def state_dict(self) -> dict[str, Any]:
         """The stored rows (oldest first) and the capacity, for checkpoints."""
         return {

@@ -11,6 +11,7 @@ import torch
 from tips_gym.core.actions import ActionCodec
 from tips_gym.core.buffers import DemonstrationBuffer, ExperienceBatch, ExperienceBuffer
 from tips_gym.core.ensemble import DynamicsModel, EnsembleDynamicsModel, members_of
+from tips_gym.core.fit_memo import current_memo
 from tips_gym.core.models import Policy
 from tips_gym.core.progress import bar as progress_bar
 
@@ -90,9 +91,21 @@ class DynamicsLearner:
         progress: bool = False,
         description: str = "training the forward dynamics model",
     ) -> float:
-        """``n_updates`` gradient steps; returns the mean loss of the last tenth of them."""
+        """``n_updates`` gradient steps; returns the mean loss of the last tenth of them.
+
+        While a :class:`~tips_gym.core.fit_memo.FitMemo` is active, a fit it holds is
+        loaded instead of computed (the same parameters, optimiser and ``rng`` state).
+        """
+        memo = current_memo()
+        key = memo.key(self, buffer, n_updates, rng) if memo is not None else ""
+        if memo is not None and (losses := memo.recall(key, self, rng)) is not None:
+            return tail_loss(losses, n_updates)
         batches = (self.draw(buffer, 1, rng)[0] for _ in range(n_updates))
-        return self.fit(batches, n_updates, progress=progress, description=description)
+        losses = []
+        self.steps(batches, losses, n_updates, progress=progress, description=description)
+        if memo is not None:
+            memo.store(key, self, rng, losses)
+        return tail_loss(losses, n_updates)
 
     def draw(
         self, buffer: ExperienceBuffer, n_updates: int, rng: np.random.Generator

@@ -19,6 +19,7 @@ after Ctrl-C or a crash continues the study).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -27,8 +28,10 @@ import re
 import shlex
 import shutil
 import sys
+import tempfile
 import time
 import traceback
+from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
 from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import asdict, dataclass, field
@@ -39,7 +42,7 @@ from typing import Any
 from tips_gym import presets, runs
 from tips_gym.baselines.bc import train_bc
 from tips_gym.baselines.gail import train_gail
-from tips_gym.core import atomic
+from tips_gym.core import atomic, fit_memo
 from tips_gym.core.folder_lock import LOCK
 from tips_gym.core.progress import bar as progress_bar
 from tips_gym.methods import registry as methods
@@ -71,6 +74,8 @@ LEARNERS = tuple(m.name for m in methods.METHODS.values() if m.learns_policy)
 TELEOP = tuple(m.name for m in methods.METHODS.values() if not m.learns_policy)
 #: The methods compared in the paper, in the order of its figures.
 METHODS = (*LEARNERS, *TELEOP, "bc", "gail")
+#: Methods whose jobs begin with a model-learning phase (explore, fit the FDM).
+MODEL_LEARNING = tuple(m.name for m in methods.METHODS.values() if m.has_model)
 #: Imitation from the job's own teleop-action demonstrations.
 IMITATION = ("bc", "gail")
 #: The study's tasks (each has a preset).
@@ -321,6 +326,7 @@ def run_job(job: Job, out_dir: str | os.PathLike[str]) -> dict[str, Any]:
     folder.mkdir(parents=True)
     atomic.write_json(folder / JOB, job.to_dict(), default=str)
     start = time.perf_counter()
+    loaded = fit_memo.hits()
     result: dict[str, Any] = {
         "job": job.to_dict(),
         "name": job.name,
@@ -346,6 +352,8 @@ def run_job(job: Job, out_dir: str | os.PathLike[str]) -> dict[str, Any]:
                 traceback=traceback.format_exc(),
             )
     result["wall_seconds"] = time.perf_counter() - start
+    # FDM fits this job loaded from the study's shared ones instead of computing them
+    result["fits_loaded"] = fit_memo.hits() - loaded
     result["finished"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
     result["host"] = platform.node()
     atomic.write_json(folder / RESULT, _finite(result), default=str)
@@ -498,6 +506,13 @@ def _worker(job: dict[str, Any], folder: str) -> dict[str, Any]:
     return run_job(Job.from_dict(job), folder)
 
 
+def _start_worker(fits: str | None) -> None:
+    """A pool worker's start: :func:`one_thread`, and the study's shared FDM fits."""
+    one_thread()
+    if fits is not None:
+        fit_memo.activate(fit_memo.FitMemo(fits))
+
+
 def one_thread() -> None:
     """A worker process's start: one torch (and OpenMP) thread, matplotlib's Agg backend."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -553,6 +568,7 @@ def reproduce(
     command: str | None = None,
     check: bool = True,
     worker: Callable[[dict[str, Any], str], dict[str, Any]] | None = None,
+    share_model_learning: bool = True,
 ) -> list[dict[str, Any]]:
     """Run ``jobs`` into the study folder ``out``; returns every job's result, in order.
 
@@ -574,6 +590,13 @@ def reproduce(
         worker: Runs one job in a worker: a module-level ``(job_dict, folder) -> result``
             (default: :func:`run_job` on a :class:`Job`); another suite's jobs need only
             ``name``, ``env_id``, ``method`` and ``to_dict`` (:mod:`tips_gym.study.robots`).
+        share_model_learning: With the process backend, the workers share finished
+            FDM fits (:mod:`tips_gym.core.fit_memo`, in a temporary folder for the
+            length of the call): a job whose model-learning phase an earlier job of the
+            study computed (the same task, seed and settings: TIPS and tele-operation
+            in state space, or one method with two teachers) loads it instead, with the
+            same numbers. The first such job of each seed runs first. False: every job
+            computes its own.
 
     Raises:
         JobsFailed: With ``check``, after every job ran, when one of them failed.
@@ -605,9 +628,7 @@ def reproduce(
             results[job.name] = done
         else:
             pending.append(job)
-    # seed by seed, the long jobs of each seed first: a study stopped early has the same
-    # seeds of every method, task and teacher, and the last jobs to finish are short
-    pending.sort(key=lambda j: (j.seed, -_cost(j)))
+    pending = _order(pending, share_model_learning)
     from tqdm.auto import tqdm
 
     bar = progress_bar(
@@ -632,7 +653,9 @@ def reproduce(
     try:
         if pending:
             runner = _run_ray if backend == "ray" else _run_processes
-            other = {} if worker is None else {"worker": worker}  # another suite's jobs
+            other: dict[str, Any] = {} if worker is None else {"worker": worker}
+            if backend == "process":
+                other["share_fits"] = share_model_learning
             runner(pending, out, workers, finished, address, **other)
     except KeyboardInterrupt:
         bar.close()
@@ -649,6 +672,37 @@ def reproduce(
     if check and any(r["status"] == "failed" for r in ordered):
         raise JobsFailed(ordered, out)
     return ordered
+
+
+def _order(jobs: list[Any], share_model_learning: bool) -> list[Any]:
+    """The order jobs start in.
+
+    Seed by seed, the long jobs of each seed first: a study stopped early has the same
+    seeds of every method, task and teacher, and the last jobs to finish are short.
+    With ``share_model_learning``, the first job of each model-learning phase that
+    several jobs share goes before the other jobs of its seed, so that theirs is
+    usually computed by the time they start.
+    """
+    ordered = sorted(jobs, key=lambda j: (j.seed, -_cost(j)))
+    if not share_model_learning:
+        return ordered
+    shared = Counter(_model_learning(job) for job in ordered)
+    leads, seen = set(), set()
+    for i, job in enumerate(ordered):
+        group = _model_learning(job)
+        if group is not None and shared[group] > 1 and group not in seen:
+            seen.add(group)
+            leads.add(i)
+    # a stable sort: the leading jobs of a seed, then its others, each in the order above
+    by_seed = sorted(enumerate(ordered), key=lambda item: (item[1].seed, item[0] not in leads))
+    return [job for _, job in by_seed]
+
+
+def _model_learning(job: Any) -> str | None:
+    """What a job's model-learning phase depends on (None: the job has none)."""
+    if not isinstance(job, Job) or job.method not in MODEL_LEARNING:
+        return None
+    return json.dumps([job.env_id, job.seed, job.overrides or {}], sort_keys=True, default=str)
 
 
 def _cost(job: Any) -> float:
@@ -773,8 +827,30 @@ def _run_processes(
     finished: Callable[[dict[str, Any]], None],
     address: str | None,
     worker: Callable[[dict[str, Any], str], dict[str, Any]] = _worker,
+    share_fits: bool = True,
 ) -> None:
-    """A spawn-context process pool; a pool whose worker died is replaced."""
+    """A spawn-context process pool; a pool whose worker died is replaced.
+
+    With ``share_fits`` its workers share one :class:`~tips_gym.core.fit_memo.FitMemo`
+    in a temporary folder, removed at the end.
+    """
+    with contextlib.ExitStack() as stack:
+        fits = None
+        if share_fits:
+            fits = stack.enter_context(
+                tempfile.TemporaryDirectory(prefix="tips-gym-fits-", ignore_cleanup_errors=True)
+            )
+        _pools(jobs, out, workers, finished, worker, fits)
+
+
+def _pools(
+    jobs: list[Job],
+    out: Path,
+    workers: int,
+    finished: Callable[[dict[str, Any]], None],
+    worker: Callable[[dict[str, Any], str], dict[str, Any]],
+    fits: str | None,
+) -> None:
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
@@ -782,7 +858,9 @@ def _run_processes(
     queue = list(jobs)
     context = multiprocessing.get_context("spawn")
     while queue:
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=one_thread)
+        pool = ProcessPoolExecutor(
+            max_workers=workers, mp_context=context, initializer=_start_worker, initargs=(fits,)
+        )
         running: dict[Future[dict[str, Any]], Job] = {}
         broken = False
         try:

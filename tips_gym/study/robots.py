@@ -41,7 +41,7 @@ import numpy as np
 from scipy import stats
 
 from tips_gym import presets
-from tips_gym.core import atomic
+from tips_gym.core import atomic, fit_memo
 from tips_gym.runs import episode_seed
 from tips_gym.study import reproduce as rp
 from tips_gym.tasks.characters import CHARACTERS
@@ -263,6 +263,7 @@ def run_job(job: RobotJob, out_dir: str | os.PathLike[str]) -> dict[str, Any]:
     folder.mkdir(parents=True)
     atomic.write_json(folder / rp.JOB, job.to_dict())
     start = time.perf_counter()
+    loaded = fit_memo.hits()
     result: dict[str, Any] = {
         "job": job.to_dict(),
         "name": job.name,
@@ -277,6 +278,7 @@ def run_job(job: RobotJob, out_dir: str | os.PathLike[str]) -> dict[str, Any]:
             status="failed", error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc()
         )
     result["wall_seconds"] = time.perf_counter() - start
+    result["fits_loaded"] = fit_memo.hits() - loaded  # shared FDM fits (reproduce)
     result["finished"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
     result["host"] = rp.machine()["host"]
     atomic.write_json(folder / rp.RESULT, rp._finite(result), default=str)
@@ -420,10 +422,12 @@ def run(
     progress: bool = True,
     address: str | None = None,
     command: str | None = None,
+    share_model_learning: bool = True,
 ) -> list[dict[str, Any]]:
     """Run the robot jobs into the study folder ``out`` (resumable, as the paper's study).
 
-    Returns every job's result, failed ones included.
+    Returns every job's result, failed ones included. ``share_model_learning`` as in
+    :func:`~tips_gym.study.reproduce.reproduce`.
     """
     jobs = list(jobs)
     if not jobs:
@@ -431,6 +435,7 @@ def run(
     return rp.reproduce(
         cast(Any, jobs), out, workers=workers, backend=backend, progress=progress,
         address=address, command=command, check=False, worker=_worker,
+        share_model_learning=share_model_learning,
     )  # fmt: skip
 
 
