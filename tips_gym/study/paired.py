@@ -17,8 +17,6 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from scipy import stats
-
 __all__ = ["PairedDifference", "paired_difference"]
 
 
@@ -87,6 +85,8 @@ def paired_difference(
         low = high = math.nan
     else:
         sd = math.sqrt(sum((d - mean) ** 2 for d in diffs) / (n - 1))
+        from scipy import stats  # here: scipy.stats takes 0.7 s to import, one seed needs none
+
         half = float(stats.t.ppf(0.5 + confidence / 2, n - 1)) * sd / math.sqrt(n)
         low, high = mean - half, mean + half
     return PairedDifference(

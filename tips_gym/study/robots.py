@@ -38,7 +38,6 @@ from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
-from scipy import stats
 
 from tips_gym import presets
 from tips_gym.core import atomic, fit_memo
@@ -458,6 +457,8 @@ def interval(values: Sequence[float], confidence: float = 0.95) -> tuple[float, 
     mean = float(np.mean(values))
     if n < 2:
         return mean, math.nan, math.nan
+    from scipy import stats  # here: scipy.stats takes 0.7 s to import, one seed needs none
+
     half = float(stats.t.ppf(0.5 + confidence / 2, n - 1) * np.std(values, ddof=1) / math.sqrt(n))
     return mean, mean - half, mean + half
 
