@@ -155,3 +155,16 @@ def test_a_damaged_stored_fit_is_computed_again(tmp_path: Path) -> None:
         lr.train(buf, 10, rng)
     assert (memo.hits, memo.misses) == (0, 1)
     assert not list(tmp_path.glob("*.tmp"))  # the store's temporary file was renamed
+
+
+def test_a_fit_that_cannot_be_stored_is_kept_with_a_warning(tmp_path: Path) -> None:
+    buf, folder = buffer(), tmp_path / "fits"
+    memo = fit_memo.FitMemo(folder)
+    folder.rmdir()
+    folder.write_text("a file where the folder was")
+    lr, rng = learner(), np.random.default_rng(0)
+    expected, expected_rng = learner(), np.random.default_rng(0)
+    loss = expected.train(buf, 10, expected_rng)
+    with fit_memo.active_memo(memo), pytest.warns(RuntimeWarning, match="could not be stored"):
+        assert lr.train(buf, 10, rng) == loss
+    assert_same(state(lr, rng), state(expected, expected_rng))

@@ -319,6 +319,22 @@ def test_jobs_that_share_a_model_learning_phase_compute_it_once(tmp_path: Path) 
     assert [r["metrics"] for r in shared[2:]] == [r["metrics"] for r in alone[2:]]
 
 
+def test_a_worker_whose_shared_fits_folder_fails_runs_without_it(tmp_path: Path) -> None:
+    from tips_gym.core import fit_memo
+
+    blocker = tmp_path / "a file"
+    blocker.write_text("not a folder")
+    with pytest.warns(UserWarning, match="shared FDM fits are off in this worker"):
+        rp._start_worker(str(blocker / "fits"))
+    assert fit_memo.current_memo() is None
+    rp._start_worker(str(tmp_path / "fits"))
+    try:
+        memo = fit_memo.current_memo()
+        assert memo is not None and memo.folder == tmp_path / "fits"
+    finally:
+        fit_memo.activate(None)
+
+
 def test_the_first_job_of_a_shared_model_learning_phase_starts_first() -> None:
     cartpole, reacher = "CartPole-v1", "TIPS/ReacherFixedTarget-v0"
     tasks = [(cartpole, "tips"), (cartpole, "teleop-state"), (cartpole, "gail")]

@@ -29,6 +29,7 @@ import hashlib
 import json
 import os
 import tempfile
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Protocol
@@ -142,15 +143,22 @@ class FitMemo:
             "rng": rng.bit_generator.state,
             "losses": list(losses),
         }
-        handle, tmp = tempfile.mkstemp(dir=self.folder, prefix=f".{key[:16]}-", suffix=".tmp")
+        self.misses += 1
+        try:
+            handle, tmp = tempfile.mkstemp(dir=self.folder, prefix=f".{key[:16]}-", suffix=".tmp")
+        except OSError as exc:
+            _unstored(self.folder, exc)
+            return
         try:
             with os.fdopen(handle, "wb") as file:
                 torch.save(saved, file)
             os.replace(tmp, self._path(key))
+        except OSError as exc:  # a full disk, a folder gone: the fit is kept, not shared
+            Path(tmp).unlink(missing_ok=True)
+            _unstored(self.folder, exc)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise
-        self.misses += 1
 
     def _path(self, key: str) -> Path:
         return self.folder / f"{key}.pt"
@@ -181,6 +189,15 @@ def activate(memo: FitMemo | None) -> None:
     """Make ``memo`` the process's memo until the process ends (a worker's start)."""
     global _ACTIVE
     _ACTIVE = memo
+
+
+def _unstored(folder: Path, exc: OSError) -> None:
+    warnings.warn(
+        f"an FDM fit could not be stored in {folder} ({exc}); the run goes on with it, and "
+        "a later run with the same model-learning phase computes it again",
+        RuntimeWarning,
+        stacklevel=4,
+    )
 
 
 def _qualname(obj: object) -> str:

@@ -31,6 +31,7 @@ import sys
 import tempfile
 import time
 import traceback
+import warnings
 from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
 from contextlib import redirect_stderr, redirect_stdout
@@ -509,8 +510,12 @@ def _worker(job: dict[str, Any], folder: str) -> dict[str, Any]:
 def _start_worker(fits: str | None) -> None:
     """A pool worker's start: :func:`one_thread`, and the study's shared FDM fits."""
     one_thread()
-    if fits is not None:
+    if fits is None:
+        return
+    try:
         fit_memo.activate(fit_memo.FitMemo(fits))
+    except OSError as exc:  # the jobs run as they would without sharing
+        warnings.warn(f"the study's shared FDM fits are off in this worker: {exc}", stacklevel=1)
 
 
 def one_thread() -> None:
