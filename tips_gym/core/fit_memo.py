@@ -28,7 +28,6 @@ import contextlib
 import hashlib
 import json
 import os
-import tempfile
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -38,6 +37,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from tips_gym.core import atomic
 from tips_gym.core.buffers import ExperienceBuffer
 
 __all__ = ["FitMemo", "activate", "active_memo", "current_memo", "hits"]
@@ -66,8 +66,8 @@ class Learner(Protocol):
 class FitMemo:
     """Finished FDM fits in ``folder``, one file per key; see the module's text.
 
-    Several processes may share a folder: a fit is written to a temporary file and
-    renamed into place, so a reader sees a whole file or none. Two processes that miss
+    Several processes may share a folder: a fit is written atomically
+    (:mod:`tips_gym.core.atomic`), so a reader sees a whole file or none. Two processes that miss
     the same key at once both compute it (the same numbers) and the second rename wins.
 
     Attributes:
@@ -114,14 +114,13 @@ class FitMemo:
         )
         return digest.hexdigest()
 
-    def recall(self, key: str, learner: Learner, rng: np.random.Generator) -> list[float] | None:
-        """Load the fit stored under ``key`` into ``learner`` and ``rng``; its losses.
+    def recall(self, key: str, learner: Learner, rng: np.random.Generator) -> float | None:
+        """Load the fit stored under ``key`` into ``learner`` and ``rng``; its loss.
 
         None (and nothing changed) when no whole fit is stored under ``key``.
         """
-        path = self._path(key)
         try:
-            saved = torch.load(path, weights_only=True)
+            saved = torch.load(self._path(key), weights_only=True)
         except Exception:  # none, or not a whole fit (torch's errors vary by damage)
             return None
         learner.fdm.load_state_dict(saved["fdm"])
@@ -130,35 +129,32 @@ class FitMemo:
             parameter.grad = grad
         rng.bit_generator.state = saved["rng"]
         self.hits += 1
-        return [float(x) for x in saved["losses"]]
+        return float(saved["loss"])
 
-    def store(
-        self, key: str, learner: Learner, rng: np.random.Generator, losses: list[float]
-    ) -> None:
-        """Keep the fit that ``learner`` and ``rng`` now hold under ``key``."""
+    def store(self, key: str, learner: Learner, rng: np.random.Generator, loss: float) -> None:
+        """Keep the fit that ``learner`` and ``rng`` now hold, and its ``loss``, under ``key``.
+
+        A fit that cannot be written (a full disk, the folder gone) is not shared: a
+        ``RuntimeWarning`` says so and the caller goes on with it.
+        """
         saved = {
             "fdm": learner.fdm.state_dict(),
             "optimizer": learner.optimizer.state_dict(),
             "grads": [p.grad for p in learner.fdm.parameters()],
             "rng": rng.bit_generator.state,
-            "losses": list(losses),
+            "loss": float(loss),
         }
         self.misses += 1
         try:
-            handle, tmp = tempfile.mkstemp(dir=self.folder, prefix=f".{key[:16]}-", suffix=".tmp")
+            with atomic.atomic_file(self._path(key)) as handle:
+                torch.save(saved, handle)
         except OSError as exc:
-            _unstored(self.folder, exc)
-            return
-        try:
-            with os.fdopen(handle, "wb") as file:
-                torch.save(saved, file)
-            os.replace(tmp, self._path(key))
-        except OSError as exc:  # a full disk, a folder gone: the fit is kept, not shared
-            Path(tmp).unlink(missing_ok=True)
-            _unstored(self.folder, exc)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+            warnings.warn(
+                f"an FDM fit could not be stored in {self.folder} ({exc}); the run goes on "
+                "with it, and a later run with the same model-learning phase computes it again",
+                RuntimeWarning,
+                stacklevel=3,  # the caller of DynamicsLearner.train
+            )
 
     def _path(self, key: str) -> Path:
         return self.folder / f"{key}.pt"
@@ -189,15 +185,6 @@ def activate(memo: FitMemo | None) -> None:
     """Make ``memo`` the process's memo until the process ends (a worker's start)."""
     global _ACTIVE
     _ACTIVE = memo
-
-
-def _unstored(folder: Path, exc: OSError) -> None:
-    warnings.warn(
-        f"an FDM fit could not be stored in {folder} ({exc}); the run goes on with it, and "
-        "a later run with the same model-learning phase computes it again",
-        RuntimeWarning,
-        stacklevel=4,
-    )
 
 
 def _qualname(obj: object) -> str:

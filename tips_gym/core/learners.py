@@ -98,14 +98,13 @@ class DynamicsLearner:
         """
         memo = current_memo()
         key = memo.key(self, buffer, n_updates, rng) if memo is not None else ""
-        if memo is not None and (losses := memo.recall(key, self, rng)) is not None:
-            return tail_loss(losses, n_updates)
+        if memo is not None and (recalled := memo.recall(key, self, rng)) is not None:
+            return recalled
         batches = (self.draw(buffer, 1, rng)[0] for _ in range(n_updates))
-        losses = []
-        self.steps(batches, losses, n_updates, progress=progress, description=description)
+        loss = self.fit(batches, n_updates, progress=progress, description=description)
         if memo is not None:
-            memo.store(key, self, rng, losses)
-        return tail_loss(losses, n_updates)
+            memo.store(key, self, rng, loss)
+        return loss
 
     def draw(
         self, buffer: ExperienceBuffer, n_updates: int, rng: np.random.Generator

@@ -691,13 +691,11 @@ def _order(jobs: list[Any], share_model_learning: bool) -> list[Any]:
     ordered = sorted(jobs, key=lambda j: (j.seed, -_cost(j)))
     if not share_model_learning:
         return ordered
-    shared = Counter(_model_learning(job) for job in ordered)
-    leads, seen = set(), set()
-    for i, job in enumerate(ordered):
-        group = _model_learning(job)
-        if group is not None and shared[group] > 1 and group not in seen:
-            seen.add(group)
-            leads.add(i)
+    groups = [_model_learning(job) for job in ordered]
+    shared = Counter(groups)
+    leads = {
+        i for i, g in enumerate(groups) if g is not None and shared[g] > 1 and groups.index(g) == i
+    }
     # a stable sort: the leading jobs of a seed, then its others, each in the order above
     by_seed = sorted(enumerate(ordered), key=lambda item: (item[1].seed, item[0] not in leads))
     return [job for _, job in by_seed]
