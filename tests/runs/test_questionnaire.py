@@ -39,10 +39,22 @@ def click(x: float, y: float) -> pygame.event.Event:
     return pygame.event.Event(pygame.MOUSEBUTTONDOWN, pos=(round(x), round(y)), button=1)
 
 
+def held(code: int) -> pygame.event.Event:
+    """A key-down that :func:`posted` does not follow with a key-up: the key is held."""
+    return pygame.event.Event(pygame.KEYDOWN, key=code, held=True)
+
+
+def released(code: int) -> pygame.event.Event:
+    return pygame.event.Event(pygame.KEYUP, key=code)
+
+
 def posted(*events: pygame.event.Event) -> Callable[[], list[Any]]:
-    """Post ``events`` now; the hook hands them to ``ask`` and fails once they run out."""
+    """Post ``events`` now, each key-down a tap (a key-up follows it) unless :func:`held`;
+    the hook hands them to ``ask`` and fails once they run out."""
     for event in events:
         pygame.event.post(event)
+        if event.type == pygame.KEYDOWN and not getattr(event, "held", False):
+            pygame.event.post(released(event.key))
 
     def next_events() -> list[Any]:
         found = pygame.event.get()
@@ -191,6 +203,29 @@ def test_up_goes_back_and_a_changed_answer_is_saved(tmp_path: Path) -> None:
         "tlx/physical",
         "tlx/mental",
     ]
+
+
+def test_a_held_key_moves_a_scale_but_answers_one_comparison_and_turns_one_page(
+    tmp_path: Path,
+) -> None:
+    """A held key repeats (so does a tap whose key-up the window reads late, after a slow
+    write): on a scale it moves on, a comparison or a page it acts once per press."""
+    path, trace = tmp_path / "questionnaire.json", list[dict[str, Any]]()
+    ratings = [key(pygame.K_HOME), key(pygame.K_RETURN)]  # mental 0
+    ratings += [*[held(pygame.K_RIGHT)] * 3, released(pygame.K_RIGHT)]  # physical 50, 55, 60
+    ratings += [key(pygame.K_RETURN), key(pygame.K_UP)]  # on, back: physical again
+    ratings += [*[held(pygame.K_RETURN)] * 3, released(pygame.K_RETURN)]  # on to temporal only
+    ratings += [key(pygame.K_END), key(pygame.K_RETURN)] * 4  # temporal .. frustration: 100
+    pairs = [held(pygame.K_LEFT), held(pygame.K_LEFT), key(pygame.K_ESCAPE)]  # one answered
+    assert make(posted(*ratings, *pairs), trace).ask(path) is None
+
+    saved = json.loads(path.read_text())
+    assert saved["tlx"]["ratings"] == dict(zip(KEYS, (0, 60, 100, 100, 100, 100), strict=True))
+    assert len(saved["tlx"]["pairs"]) == 1
+    assert screens(trace)[-4:] == ["tlx/effort", "tlx/frustration", "pair/0", "pair/1"]
+    assert screens(trace)[:5] == [
+        "tlx/mental", "tlx/physical", "tlx/temporal", "tlx/physical", "tlx/temporal"
+    ]  # fmt: skip
 
 
 @pytest.mark.parametrize(

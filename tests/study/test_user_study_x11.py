@@ -114,9 +114,14 @@ class Participant:
             subprocess.run(move, env=env, timeout=30, capture_output=True, check=False)
 
     def keys(self, *names: str) -> None:
+        """Tap each key: press and release with no pause between them. With xdotool's
+        default pause the window can read the press alone, then stall (writing the
+        answer on a loaded machine) past its key-repeat delay before it reads the
+        release: the key counts as held, and on a scale a held key moves on."""
         for name in names:
             env = {**os.environ, "DISPLAY": self.display}
-            subprocess.run(["xdotool", "key", name], check=True, env=env, timeout=30)
+            tap = ["xdotool", "key", "--delay", "0", name]
+            subprocess.run(tap, check=True, env=env, timeout=30)
             time.sleep(0.05)
 
     def episode(self, run: Path) -> None:

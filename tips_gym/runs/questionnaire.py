@@ -198,6 +198,7 @@ class Questionnaire:
         self._index = 0
         self._path = Path()
         self._surface: Any = None
+        self._held: set[int] = set()  # keys pressed and not yet released
 
     def _make_pages(self, seed: int) -> list[Page]:
         pages = [Page("rating", f"tlx/{s.key}", s.key) for s in SUBSCALES if self.tlx]
@@ -229,7 +230,7 @@ class Questionnaire:
         self._save()
         owner = self._open()
         try:
-            self._index = -1
+            self._index, self._held = -1, set()
             self._go(self._first_unanswered())
             submitted = self._loop()
         finally:
@@ -320,7 +321,15 @@ class Questionnaire:
 
         if event.type == pygame.QUIT:
             return False
+        if event.type == pygame.KEYUP:
+            self._held.discard(event.key)
+        elif event.type == pygame.WINDOWFOCUSLOST:
+            self._held.clear()
         if event.type == pygame.KEYDOWN:
+            repeat = event.key in self._held
+            self._held.add(event.key)
+            if repeat and not self._slides(event.key):
+                return None
             return self._key(event.key)
         if event.type == pygame.MOUSEBUTTONDOWN and getattr(event, "button", 1) == 1:
             self._click(event.pos)
@@ -344,6 +353,18 @@ class Questionnaire:
         elif page.kind != "summary" and (value := self._keyed(page, key)) is not None:
             self._set(page, value)
         return None
+
+    def _slides(self, key: int) -> bool:
+        """Whether a held ``key`` repeats on this page: Left and Right on a scale.
+
+        No other key acts twice per press (a comparison answered, a page turned). A
+        repeat is a key-down with no key-up since the last one; it also comes when the
+        window stalls between the two (a slow disk while an answer is written).
+        """
+        import pygame
+
+        kind = self.pages[self._index].kind
+        return kind in ("rating", "likert") and key in (pygame.K_LEFT, pygame.K_RIGHT)
 
     def _next(self, page: Page, *, submit: bool) -> bool | None:
         if page.kind != "summary":
