@@ -115,9 +115,9 @@ class Participant:
 
     def keys(self, *names: str) -> None:
         """Tap each key: press and release with no pause between them. With xdotool's
-        default pause the window can read the press alone, then stall (writing the
-        answer on a loaded machine) past its key-repeat delay before it reads the
-        release: the key counts as held, and on a scale a held key moves on."""
+        default pause the window can read the press alone, then stall (a loaded
+        machine) past its key-repeat delay before it reads the release: the key counts
+        as held, and on a scale a held key moves on."""
         for name in names:
             env = {**os.environ, "DISPLAY": self.display}
             tap = ["xdotool", "key", "--delay", "0", name]

@@ -359,7 +359,7 @@ class Questionnaire:
 
         No other key acts twice per press (a comparison answered, a page turned). A
         repeat is a key-down with no key-up since the last one; it also comes when the
-        window stalls between the two (a slow disk while an answer is written).
+        window stalls between reading the two (a busy machine, a slow disk).
         """
         import pygame
 
