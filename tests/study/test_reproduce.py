@@ -7,6 +7,7 @@ import importlib.util
 import json
 import os
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -320,6 +321,8 @@ def test_jobs_that_share_a_model_learning_phase_compute_it_once(tmp_path: Path) 
 
 
 def test_a_worker_whose_shared_fits_folder_fails_runs_without_it(tmp_path: Path) -> None:
+    """A folder that cannot be opened warns; one already removed (the study over) does not
+    warn and is not made again."""
     from tips_gym.core import fit_memo
 
     blocker = tmp_path / "a file"
@@ -327,6 +330,11 @@ def test_a_worker_whose_shared_fits_folder_fails_runs_without_it(tmp_path: Path)
     with pytest.warns(UserWarning, match="shared FDM fits are off in this worker"):
         rp._start_worker(str(blocker / "fits"))
     assert fit_memo.current_memo() is None
+    with warnings.catch_warnings():  # a worker that starts after the study ended: silent
+        warnings.simplefilter("error")
+        rp._start_worker(str(tmp_path / "gone"))
+    assert fit_memo.current_memo() is None and not (tmp_path / "gone").exists()
+    (tmp_path / "fits").mkdir()
     rp._start_worker(str(tmp_path / "fits"))
     try:
         memo = fit_memo.current_memo()

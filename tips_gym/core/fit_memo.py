@@ -28,6 +28,7 @@ import contextlib
 import hashlib
 import json
 import os
+import stat
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -76,9 +77,13 @@ class FitMemo:
 
     """
 
-    def __init__(self, folder: str | os.PathLike[str]) -> None:
+    def __init__(self, folder: str | os.PathLike[str], *, create: bool = True) -> None:
+        """Open ``folder``; ``create=False``: it must exist already (``FileNotFoundError``)."""
         self.folder = Path(folder)
-        self.folder.mkdir(parents=True, exist_ok=True)
+        if create:
+            self.folder.mkdir(parents=True, exist_ok=True)
+        elif not stat.S_ISDIR(self.folder.stat().st_mode):
+            raise NotADirectoryError(f"{self.folder} is not a folder")
         self.hits = 0
         self.misses = 0
 

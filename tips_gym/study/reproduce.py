@@ -513,9 +513,13 @@ def _start_worker(fits: str | None) -> None:
     if fits is None:
         return
     try:
-        fit_memo.activate(fit_memo.FitMemo(fits))
+        memo = fit_memo.FitMemo(fits, create=False)
+    except FileNotFoundError:  # the study ended, removing it, before this worker started
+        return
     except OSError as exc:  # the jobs run as they would without sharing
         warnings.warn(f"the study's shared FDM fits are off in this worker: {exc}", stacklevel=1)
+        return
+    fit_memo.activate(memo)
 
 
 def one_thread() -> None:
@@ -837,12 +841,12 @@ def _run_processes(
     With ``share_fits`` its workers share one :class:`~tips_gym.core.fit_memo.FitMemo`
     in a temporary folder, removed at the end.
     """
-    with contextlib.ExitStack() as stack:
-        fits = None
-        if share_fits:
-            fits = stack.enter_context(
-                tempfile.TemporaryDirectory(prefix="tips-gym-fits-", ignore_cleanup_errors=True)
-            )
+    folder: contextlib.AbstractContextManager[str | None] = (
+        tempfile.TemporaryDirectory(prefix="tips-gym-fits-", ignore_cleanup_errors=True)
+        if share_fits
+        else contextlib.nullcontext()
+    )
+    with folder as fits:
         _pools(jobs, out, workers, finished, worker, fits)
 
 
