@@ -7,6 +7,7 @@ each teaching method on it.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -15,7 +16,7 @@ import gymnasium as gym
 from tips_gym.core.protocol import FeedbackSource
 from tips_gym.core.wrapper import TIPSWrapper
 from tips_gym.feedback.demonstrators import SimulatedDemonstrator
-from tips_gym.feedback.teachers import ActionTeacher, StateTeacher
+from tips_gym.feedback.teachers import ActionTeacher, NoiseModel, StateTeacher
 from tips_gym.methods import registry as methods
 from tips_gym.methods.dcoach import DCOACHWrapper
 from tips_gym.methods.teleoperation import ActionTeleopWrapper, StateTeleopWrapper
@@ -39,6 +40,8 @@ __all__ = [
     "make_wrapper",
     "names",
     "origin",
+    "paced",
+    "people_fps",
     "register",
 ]
 
@@ -65,6 +68,25 @@ def check_teacher_model(model: str) -> str:
     return model
 
 
+def people_fps(env_id: str) -> float:
+    """The steps per second a person watches the task at: its pace for people.
+
+    The preset's ``people_fps`` where it names one, else its control rate ``fps``.
+    """
+    preset = get(env_id)
+    return float(getattr(preset, "people_fps", None) or preset.fps)
+
+
+def paced(noise: Any, env_id: str) -> Any:
+    """``noise`` with a reaction time and no ``step_seconds`` gets the task's pace for people.
+
+    Anything else (a preset name, a noise without a reaction time) comes back as given.
+    """
+    if isinstance(noise, NoiseModel) and noise.reaction_time and noise.step_seconds is None:
+        return dataclasses.replace(noise, step_seconds=1.0 / people_fps(env_id))
+    return noise
+
+
 def make_teacher(
     env: gym.Env[Any, Any],
     env_id: str,
@@ -77,6 +99,7 @@ def make_teacher(
     ``model="oracle"``: an expert with look-ahead (``StateTeacher``, or the preset's own
     teacher); ``model="fair"``: :func:`tips_gym.tasks.fair.fair_state_teacher`.
     """
+    noise = paced(noise, env_id)
     if check_teacher_model(model) == "fair":
         return fair.fair_state_teacher(env, env_id, noise, seed=seed)
     preset = get(env_id)
@@ -109,6 +132,7 @@ def make_action_teacher(
     (``model="fair"``, :func:`tips_gym.tasks.fair.fair_action_teacher`) maps the state
     teacher's intention to action keys through an internal model.
     """
+    noise = paced(noise, env_id)
     if check_teacher_model(model) == "fair":
         return fair.fair_action_teacher(env, env_id, noise, seed=seed)
     preset = get(env_id)

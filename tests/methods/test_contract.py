@@ -35,6 +35,7 @@ AFTER_RELEASE: dict[str, Any] = {
     "normalise": True,
     "max_exploration_steps": 0,  # the presets keep the fixed phase the release had
     "keep_exploring": False,
+    "credit_assignment": True,  # a source without a reaction time: nothing credited
 }
 
 #: Small settings per method; the same as the previous release's fixture runs used.

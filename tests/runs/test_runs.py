@@ -508,7 +508,8 @@ def test_a_teacher_with_noise_of_its_own_is_recorded_and_resumed(tmp_path: Path)
     assert config["teacher"] == "custom"
     assert config["noise"] == {
         "feedback_probability": 0.4, "decay": 0.0, "wrong_sign_probability": 0.05,
-        "delay": 0, "one_key": True,
+        "delay": 0, "one_key": True, "reaction_time": 0.0, "reaction_spread": 0.0,
+        "step_seconds": None,
     }  # fmt: skip
     split = runs.teach("CartPole-v1", teacher=noise, episodes=2, out=tmp_path / "b", **common)
     runs.resume(split, episodes=3, quiet=True)

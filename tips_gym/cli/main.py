@@ -67,6 +67,20 @@ def _parser() -> argparse.ArgumentParser:
         "(knows only where the state should go, as a person does)",
     )
     teach.add_argument(
+        "--reaction-time",
+        metavar="MEAN[,SPREAD]",
+        default=None,
+        help="the simulated teacher answers like a person, this many seconds late (mean and "
+        "standard deviation, e.g. 0.3,0.075; default: at once); it watches at --fps, "
+        "default the task's pace for people",
+    )
+    teach.add_argument(
+        "--no-credit-assignment",
+        action="store_true",
+        help="every signal labels the step it arrives at, however late (default: credited "
+        "to the steps it answers, for sources with a reaction time)",
+    )
+    teach.add_argument(
         "--episodes",
         type=int,
         default=None,
@@ -402,7 +416,7 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         source, window = _person(args, args.env_id, mode, args.method or "tips")
         run = runs.teach(
             args.env_id,
-            teacher=mode if source is not None else args.teacher or "non_expert",
+            teacher=mode if source is not None else _teacher_noise(args),
             episodes=10 if args.episodes is None else args.episodes,
             seed=0 if args.seed is None else args.seed,
             out=args.out,
@@ -414,11 +428,45 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             preset=args.preset,
             tensorboard=args.tensorboard,
             teacher_model=args.teacher_model or "oracle",
+            overrides={"credit_assignment": False} if args.no_credit_assignment else None,
         )
     if window is not None:
         _report_window(window.summary())
     print(f"run folder: {run}")
     return 0
+
+
+def _teacher_noise(args: argparse.Namespace) -> Any:
+    """The simulated teacher's noise: the preset's name, or with ``--reaction-time`` its model.
+
+    Raises:
+        ValueError: A ``--reaction-time`` that is not ``MEAN`` or ``MEAN,SPREAD`` seconds.
+
+    """
+    name = args.teacher or "non_expert"
+    if args.reaction_time is None:
+        return name
+    import dataclasses
+
+    from tips_gym.feedback.teachers import resolve_noise
+
+    parts = args.reaction_time.split(",")
+    try:
+        if len(parts) > 2:
+            raise ValueError
+        mean, spread = float(parts[0]), float(parts[1]) if len(parts) == 2 else 0.0
+        return dataclasses.replace(
+            resolve_noise(name),
+            reaction_time=mean,
+            reaction_spread=spread,
+            step_seconds=None if args.fps is None else 1.0 / args.fps,
+        )
+    except ValueError as exc:
+        detail = f" ({exc})" if str(exc) else ""
+        raise ValueError(
+            f"--reaction-time must be MEAN or MEAN,SPREAD in seconds (numbers >= 0, e.g. "
+            f"0.3,0.075), got {args.reaction_time!r}{detail}"
+        ) from None
 
 
 def _feedback_mode(parser: argparse.ArgumentParser, args: argparse.Namespace) -> str:

@@ -370,6 +370,7 @@ class TIPSConfig(Config):
     exploration_between: Annotated[str, choice(*BETWEEN)] = "hold"
     selection_norm: Annotated[str, choice(*NORMS)] = "l2"
     normalise: Flag = True
+    credit_assignment: Flag = True
 
     def check(self) -> None:
         """Refuse settings that are valid alone but not together."""
@@ -418,6 +419,7 @@ class DCOACHConfig(Config):
     t_update: PositiveInt = 10
     buffer_capacity: PositiveInt = 5_000
     n_normalisation_steps: NonNegativeInt = 500
+    credit_assignment: Flag = True
     seed: Seed = None  # type: ignore[assignment]  # None: a random seed, drawn once
 
 

@@ -26,7 +26,15 @@ from typing import Any, Generic, TypeVar
 
 import numpy as np
 
-__all__ = ["NO_DELAY", "PERSON", "CreditAssigner", "ReactionTime", "declared", "step_seconds"]
+__all__ = [
+    "NO_DELAY",
+    "PERSON",
+    "CreditAssigner",
+    "ReactionTime",
+    "control_period",
+    "declared",
+    "step_seconds",
+]
 
 Record = TypeVar("Record")
 
@@ -140,10 +148,16 @@ class ReactionTime:
         return cls(**value)
 
 
-#: Answers at once: what the simulated teachers without a reaction time give.
 NO_DELAY = ReactionTime()
-#: A person at a keyboard or gamepad: 0.4 s on average, from 0.2 to 0.6 s.
+"""Answers at once: what the simulated teachers without a reaction time give."""
+
 PERSON = ReactionTime(mean=0.4, spread=0.1)
+"""A person at a keyboard or gamepad: 0.4 s on average, from 0.2 to 0.6 s.
+
+Simple reaction times to a visual change are some 0.2-0.3 s, and choosing a key and
+judging a moving state add to them; TAMER and COACH credit human signals over windows
+of this order.
+"""
 
 
 def declared(source: Any) -> ReactionTime:

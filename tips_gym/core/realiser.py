@@ -222,14 +222,18 @@ class Realiser:
         self.finite = bool(np.isfinite(self.flat).all())
         self.episode_transitions = 0
 
-    def realise(self, h: np.ndarray, action: Any = None) -> tuple[Selection, np.ndarray]:
+    def realise(
+        self, h: np.ndarray, action: Any = None, flat: np.ndarray | None = None
+    ) -> tuple[Selection, np.ndarray]:
         """The selection that best realises ``g(s) + h * e`` from :attr:`flat`, and that goal.
 
         ``action`` (the agent's) is the proximity term's reference, when that is on. The
         first time the candidates' predictions of a coordinate with feedback do not
-        differ, a warning says so.
+        differ, a warning says so. ``flat``: another (past) state to realise from, as
+        credit assignment labels one; predictions made ahead are for :attr:`flat` only.
         """
-        flat = self.flat
+        ahead = flat is None
+        flat = self.flat if flat is None else flat
         obs = torch.as_tensor(flat, device=self.device)[None]
         desired = self.coordinates(flat[None])[0] + h * self.error
         if self._zero is not None:
@@ -239,7 +243,7 @@ class Realiser:
             raw = torch.as_tensor(self.codec.to_raw(action), device=self.device)
             reference = self.codec.encode(raw[None])[0]
         self.lane.join()
-        predictions = self._take_ahead()
+        predictions = self._take_ahead() if ahead else None
         with torch_threads(self.lane.threads):
             if predictions is None:
                 selection = self.selector(self._fdm, obs, desired, reference)

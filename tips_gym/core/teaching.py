@@ -13,6 +13,7 @@ import torch
 from gymnasium.envs.registration import EnvSpec
 
 from tips_gym.core.config import Config
+from tips_gym.core.credit import CreditAssigner, declared, step_seconds
 from tips_gym.core.observations import sb3_predict
 from tips_gym.core.protocol import Control, NoFeedback, TipsInfo, check_feedback
 from tips_gym.core.worker import resolve
@@ -138,6 +139,9 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
     #: Whether ``step``'s action is the agent's proposal that the source judges; the
     #: tele-operations ignore it (the demonstrator acts), so it may be ``None`` there.
     takes_agent_action = True
+    #: Whether the method labels past states with feedback that came late (credit
+    #: assignment, :mod:`tips_gym.core.credit`): it then implements :meth:`_credited`.
+    credits_late_feedback = False
 
     def __init__(
         self,
@@ -170,6 +174,10 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         self._obs: Any = None
         self._info: dict[str, Any] = {}
         self._stats = EpisodeStats()
+        self._credit: CreditAssigner[Any] | None = None
+        self._pace = getattr(source, "step_seconds", None) is not None
+        #: The signals the source gave after the last episode's end (see ``late_feedback``).
+        self.late_feedback: list[np.ndarray] = []
         self._finite_actions = self.takes_agent_action and isinstance(
             env.action_space, gym.spaces.Discrete | gym.spaces.MultiDiscrete
         )
@@ -291,6 +299,7 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         obs, info = self.env.reset(seed=seed, options=options)
         self._obs, self._info = obs, info
         self._stats = EpisodeStats()
+        self._credit = self._credit_assigner()
         self._begin(obs)
         self._episode_open = True
         reset = getattr(self._source, "reset", None)
@@ -401,9 +410,56 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         self.total_steps = int(counters["total_steps"])
         self.model_ready = bool(counters["model_ready"])
 
+    # ------------------------------------------------------------------ credit assignment
+    @property
+    def crediting(self) -> bool:
+        """Whether this episode's feedback is credited to the past states it answers.
+
+        True for a method that credits late feedback, with ``credit_assignment`` on, when
+        the source declares a reaction time (``source.reaction_time``, a
+        :class:`~tips_gym.core.credit.ReactionTime` other than none); then a step's
+        feedback still chooses the step's executed action, but the demonstrations are
+        the credited past states' (see :mod:`tips_gym.core.credit`).
+        """
+        return self._credit is not None
+
+    def _credit_assigner(self) -> CreditAssigner[Any] | None:
+        if not (self.credits_late_feedback and getattr(self._settings, "credit_assignment", False)):
+            return None
+        reaction = declared(self._source)
+        if reaction.none:
+            return None
+        return CreditAssigner(reaction, step_seconds(self._source, self.env), self._k)
+
+    def _credit_step(self, record: Any, h: np.ndarray | None) -> None:
+        """Push this step's record and signal; label the past steps decided now."""
+        assert self._credit is not None
+        seconds = self._source.step_seconds if self._pace else None
+        for past, credited in self._credit.push(record, h, seconds):
+            self._credited(past, credited)
+
+    def _credit_rest(self) -> None:
+        """The episode ended: credit the source's late signals, label what is left."""
+        late = getattr(self._source, "late_feedback", None)
+        signals = [np.asarray(h, dtype=np.int8) for h in late()] if callable(late) else []
+        for h in signals:
+            check_feedback(h, self._k)
+        self.late_feedback = signals
+        if self._credit is None:
+            return
+        self._credit.late(signals)
+        for past, credited in self._credit.flush():
+            self._credited(past, credited)
+        self._credit = None
+
+    def _credited(self, record: Any, h: np.ndarray) -> None:
+        """Learn from the credited feedback ``h`` of a past step, given its record."""
+        raise NotImplementedError
+
     # ------------------------------------------------------------------ episodes
     def _end_episode(self) -> None:
         self._episode_open = False
+        self._credit_rest()
         fdm_loss = self._learn_after_episode()
         self._closing = (
             self.episodes, self._stats, fdm_loss, self._recorded(), self._skipped(),

@@ -157,6 +157,13 @@ class TIPSWrapper(TeachingWrapper):
         normalise: Standardise the FDM's input states and target state changes (and so
             the policy's input) with statistics of the exploration (default). ``False``:
             raw states and changes, as the authors' code.
+        credit_assignment: Credit feedback to the past states it answers when the
+            source declares a reaction time (``feedback.reaction_time``, see
+            :mod:`tips_gym.core.credit`; a person's keyboard and gamepad do): each
+            credited past state is labelled with the action the FDM chooses there for
+            its credited ``h``, while the step with the signal still executes the action
+            chosen for its own state. A source without a reaction time is unaffected.
+            ``False``: every signal labels the step it arrives at, as in the paper.
 
     A source whose ``control()`` returns :attr:`~tips_gym.core.protocol.Control.HOLD`
     on a step asks to keep the state where it is: without other feedback, the wrapper
@@ -184,6 +191,8 @@ class TIPSWrapper(TeachingWrapper):
         False
 
     """
+
+    credits_late_feedback = True
 
     def __init__(
         self,
@@ -233,6 +242,7 @@ class TIPSWrapper(TeachingWrapper):
         exploration_between: str = "hold",
         selection_norm: str = "l2",
         normalise: bool = True,
+        credit_assignment: bool = True,
     ) -> None:
         codec, error = check_arguments(env, feedback, space, error_constant, candidate_bounds)
         check_device(device)
@@ -278,6 +288,7 @@ class TIPSWrapper(TeachingWrapper):
             exploration_between=exploration_between,
             selection_norm=selection_norm,
             normalise=normalise,
+            credit_assignment=credit_assignment,
         )
         super().__init__(
             env,
@@ -301,6 +312,7 @@ class TIPSWrapper(TeachingWrapper):
         self._skip = False
         self._selected = False
         self._demonstration: tuple[np.ndarray, np.ndarray] | None = None
+        self._proposed: Any = None
 
     # ------------------------------------------------------------------ public
     @property
@@ -430,12 +442,15 @@ class TIPSWrapper(TeachingWrapper):
         self._skip = h is None
         self._selected = False
         self._demonstration = None
+        if self._credit is not None:
+            self._proposed = tips["action"]
         if h is not None and (h.any() or tips["control"] == _HOLD) and realiser.finite:
             selection, desired = realiser.realise(h, tips["action"])
             self._selected = True
             if np.isfinite(desired).all():
                 raw = selection.action
-                self._demonstration = (realiser.flat, raw)
+                if self._credit is None:  # else the credited past states are demonstrated
+                    self._demonstration = (realiser.flat, raw)
                 tips["action"] = self._codec.to_env(raw)
                 tips["substituted"] = True
                 tips["desired"] = desired
@@ -452,12 +467,23 @@ class TIPSWrapper(TeachingWrapper):
             if self._demonstration is not None:
                 self._imitator.demonstrate(*self._demonstration, self._stats)
                 self._demonstration = None
+            elif self._credit is not None:
+                self._credit_step((self._realiser.flat, self._proposed), None if self._skip else h)
             ahead = self._selected and not done  # feedback comes in runs of steps
             self._realiser.record(self._raw, obs, skipped=self._skip, ahead=ahead)
             self._imitator.every_t_update(self.total_steps, self._stats)
 
     def _begin(self, obs: Any) -> None:
         self._realiser.start(obs)
+
+    def _credited(self, record: Any, h: np.ndarray) -> None:
+        """A past state's credited feedback: its own label, the action realising it there."""
+        flat, proposed = record
+        if not np.isfinite(flat).all():
+            return
+        selection, desired = self._realiser.realise(h, proposed, flat=flat)
+        if np.isfinite(desired).all():
+            self._imitator.demonstrate(flat, selection.action, self._stats)
 
     def _learn_after_episode(self) -> float | Future[float]:
         return self._realiser.end_episode(self.episodes)

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from tips_gym.core import atomic
+from tips_gym.core.credit import ReactionTime, declared
 from tips_gym.core.protocol import Control
 
 __all__ = ["FeedbackLog", "ReplayFeedback", "read_log"]
@@ -22,24 +23,38 @@ VERSION = 1
 class FeedbackLog:
     """Appends a run's feedback to a JSON-lines file, one episode at a time.
 
-    The first line names the format and the feedback coordinates. Every step with
-    non-zero feedback or a control request is one line ``{"episode", "step", "h"}``
-    (``"control"`` too when there was one); every finished episode ends with
-    ``{"episode", "end": steps}``. An episode reaches the disk when it ends, so a crash
-    loses at most the episode in progress.
+    The first line names the format and the feedback coordinates, and, for a source
+    that declares one, its reaction time and the seconds a step lasted
+    (``"reaction_time"``, ``"step_seconds"``: what credit assignment used, see
+    :mod:`tips_gym.core.credit`). Every step with non-zero feedback or a control request
+    is one line ``{"episode", "step", "h"}`` (``"control"`` too when there was one, and
+    ``"seconds"`` at a step where the source's pace changed); every finished episode
+    ends with ``{"episode", "end": steps}`` (and ``"late"``: the signals the source gave
+    after the episode's last step). An episode reaches the disk when it ends, so a
+    crash loses at most the episode in progress.
 
     Args:
         path: The log file; created with its header when missing.
         names: The feedback coordinates' names.
+        source: The feedback source, whose ``reaction_time`` and ``step_seconds`` are
+            recorded (default none: a source that answers at once).
 
     """
 
-    def __init__(self, path: str | os.PathLike[str], names: Sequence[str]) -> None:
+    def __init__(
+        self, path: str | os.PathLike[str], names: Sequence[str], source: Any = None
+    ) -> None:
         self.path = Path(path)
         self.names = list(names)
         self._pending: list[str] = []
+        reaction = declared(source)
+        self._source = None if reaction.none else source
+        self._seconds = None if self._source is None else _seconds_of(source)
         if not self.path.exists() or self.path.stat().st_size == 0:
-            header = {"format": FORMAT, "version": VERSION, "names": self.names}
+            header: dict[str, Any] = {"format": FORMAT, "version": VERSION, "names": self.names}
+            if self._source is not None:
+                header["reaction_time"] = reaction.to_dict()
+                header["step_seconds"] = self._seconds
             self._write([json.dumps(header)])
         else:
             saved = _read_header(self.path, self.path.read_text().splitlines()[:1])["names"]
@@ -52,21 +67,39 @@ class FeedbackLog:
         """Note one step's ``info["tips"]`` (kept in memory until the episode ends)."""
         h = tips["feedback"]
         control = tips.get("control", Control.NONE.value)
-        if not h.any() and control == Control.NONE.value:
+        seconds = None
+        if self._source is not None:
+            now = _seconds_of(self._source)
+            if now != self._seconds:
+                seconds = self._seconds = now
+        if not h.any() and control == Control.NONE.value and seconds is None:
             return
         line: dict[str, Any] = {"episode": episode, "step": step, "h": h.tolist()}
         if control != Control.NONE.value:
             line["control"] = control
+        if seconds is not None:
+            line["seconds"] = seconds
         self._pending.append(json.dumps(line))
 
-    def end_episode(self, episode: int, steps: int) -> None:
+    def end_episode(
+        self, episode: int, steps: int, late: Sequence[np.ndarray] | None = None
+    ) -> None:
         """Write the episode's lines and its end marker to disk."""
-        self.write(self.close_episode(episode, steps))
+        self.write(self.close_episode(episode, steps, late))
 
-    def close_episode(self, episode: int, steps: int) -> list[str]:
-        """The episode's lines and its end marker, to :meth:`write` (the next may start)."""
+    def close_episode(
+        self, episode: int, steps: int, late: Sequence[np.ndarray] | None = None
+    ) -> list[str]:
+        """The episode's lines and its end marker, to :meth:`write` (the next may start).
+
+        ``late``: the signals the source gave after the episode's last step
+        (the wrapper's ``late_feedback``).
+        """
         lines, self._pending = self._pending, []
-        lines.append(json.dumps({"episode": episode, "end": steps}))
+        end: dict[str, Any] = {"episode": episode, "end": steps}
+        if late:
+            end["late"] = [np.asarray(h).tolist() for h in late]
+        lines.append(json.dumps(end))
         return lines
 
     def write(self, lines: list[str]) -> None:
@@ -82,6 +115,11 @@ class FeedbackLog:
 
     def _write(self, lines: list[str]) -> None:
         atomic.append_text(self.path, "".join(line + "\n" for line in lines))
+
+
+def _seconds_of(source: Any) -> float | None:
+    value = getattr(source, "step_seconds", None)
+    return None if value is None else float(value)
 
 
 def _episode_of(line: str) -> float:
@@ -113,8 +151,12 @@ def read_log(
             number of steps (the run's ``metrics.csv``).
 
     Returns:
-        ``{"names", "episodes", "ended", "unfinished"}``: ``ended`` maps every finished
-        episode to its steps.
+        ``{"names", "episodes", "ended", "unfinished", "reaction_time", "step_seconds",
+        "seconds", "late"}``: ``ended`` maps every finished episode to its steps;
+        ``reaction_time`` (a :class:`~tips_gym.core.credit.ReactionTime`, ``None``
+        without one) and ``step_seconds`` come from the header; ``seconds`` maps an
+        episode to ``{step: seconds}`` where the pace changed, ``late`` an episode to its
+        signals after its end.
 
     Raises:
         ValueError: Naming the file and the line, and what is wrong with it.
@@ -138,6 +180,12 @@ def read_log(
         torn = number == len(lines) and not text.endswith("\n")
         parser.line(number, line, torn=torn)
     log = parser.result(header["names"])
+    try:
+        reaction = header.get("reaction_time")
+        log["reaction_time"] = None if reaction is None else ReactionTime.from_dict(reaction)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path}, line 1: {exc}") from exc
+    log["step_seconds"] = header.get("step_seconds")
     if steps is not None:
         _check_steps(path, log, list(steps), parser.end_lines)
     return log
@@ -166,6 +214,8 @@ class _LogParser:
     def __init__(self, path: Path, k: int) -> None:
         self.path, self.k = path, k
         self.episodes: dict[int, dict[int, tuple[np.ndarray, str]]] = {}
+        self.seconds: dict[int, dict[int, float]] = {}
+        self.late: dict[int, list[np.ndarray]] = {}
         self.ended: dict[int, int] = {}
         self.end_lines: dict[int, int] = {}
         self.unfinished: list[int] = []
@@ -198,8 +248,16 @@ class _LogParser:
             self._step(number, entry, episode)
 
     def _end(self, number: int, entry: dict[str, Any], episode: int) -> None:
-        if set(entry) != {"episode", "end"}:
-            raise self._error(number, f"has unknown keys {sorted(set(entry) - {'episode', 'end'})}")
+        unknown = set(entry) - {"episode", "end", "late"}
+        if unknown:
+            raise self._error(number, f"has unknown keys {sorted(unknown)}")
+        late = entry.get("late", [])
+        try:
+            if not isinstance(late, list):
+                raise ValueError(f"'late' must be a list of feedback, got {late!r}")
+            self.late[episode] = [_feedback(h, self.k) for h in late]
+        except ValueError as exc:
+            raise self._error(number, str(exc)) from exc
         end = entry["end"]
         if type(end) is not int or end < 1:
             raise self._error(number, f"ends episode {episode} after {end!r} steps (an int >= 1)")
@@ -214,7 +272,7 @@ class _LogParser:
         self._open, self._last_step = episode + 1, -1
 
     def _step(self, number: int, entry: dict[str, Any], episode: int) -> None:
-        unknown = set(entry) - {"episode", "step", "h", "control"}
+        unknown = set(entry) - {"episode", "step", "h", "control", "seconds"}
         if unknown:
             raise self._error(number, f"has unknown keys {sorted(unknown)}")
         step = entry.get("step")
@@ -230,6 +288,13 @@ class _LogParser:
         except ValueError as exc:
             raise self._error(number, str(exc)) from exc
         self.episodes.setdefault(episode, {})[step] = (h, control)
+        if "seconds" in entry:
+            seconds = entry["seconds"]
+            if not (isinstance(seconds, int | float) and not isinstance(seconds, bool)) or not (
+                seconds > 0
+            ):
+                raise self._error(number, f"needs 'seconds' > 0, got {seconds!r}")
+            self.seconds.setdefault(episode, {})[step] = float(seconds)
         self.unfinished.append(number)
         self._last_step, self._last_line = step, number
 
@@ -242,6 +307,8 @@ class _LogParser:
             "episodes": self.episodes,
             "ended": self.ended,
             "unfinished": list(self.unfinished),
+            "seconds": {e: v for e, v in self.seconds.items() if e in self.ended},
+            "late": {e: v for e, v in self.late.items() if e in self.ended},
         }
 
     def _error(self, number: int, what: str) -> ValueError:
@@ -262,7 +329,7 @@ def _read_header(path: Path, lines: list[str]) -> dict[str, Any]:
         raise ValueError(f"{path}, line 1: not a tips_gym feedback log (no header line)") from exc
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise ValueError(f"{path}, line 1: not a tips_gym feedback log (header {lines[0][:80]!r})")
-    unknown = sorted(set(header) - {"format", "version", "names"})
+    unknown = sorted(set(header) - {"format", "version", "names", "reaction_time", "step_seconds"})
     if unknown:
         raise ValueError(f"{path}, line 1: the header has unknown keys {unknown}")
     version = header.get("version")
@@ -286,7 +353,9 @@ class ReplayFeedback:
 
     Episodes are replayed in order from ``first_episode``; each ``reset`` starts the
     next. Steps the log does not mention get no feedback. Recorded control requests
-    (an episode ended by a key) are replayed through :meth:`control`.
+    (an episode ended by a key) are replayed through :meth:`control`. The recorded
+    reaction time, pace and late signals are declared again (``reaction_time``,
+    ``step_seconds``, :meth:`late_feedback`), so credit assignment repeats too.
 
     Args:
         path: A log written by :class:`FeedbackLog`.
@@ -298,6 +367,12 @@ class ReplayFeedback:
         log = read_log(path)
         self.names: list[str] = log["names"]
         self._episodes: dict[int, dict[int, tuple[np.ndarray, str]]] = log["episodes"]
+        self.reaction_time: ReactionTime | None = log["reaction_time"]
+        self.step_seconds: float | None = log["step_seconds"]
+        self._seconds: dict[int, dict[int, float]] = log["seconds"]
+        self._late: dict[int, list[np.ndarray]] = log["late"]
+        for episode in sorted(e for e in self._seconds if e < first_episode):
+            self.step_seconds = self._seconds[episode][max(self._seconds[episode])]
         self._zero = np.zeros(len(self.names), dtype=np.int8)
         self._episode = first_episode - 1
         self._step = 0
@@ -311,6 +386,9 @@ class ReplayFeedback:
     def __call__(self, obs: Any, action: Any, info: dict[str, Any]) -> np.ndarray:
         """The recorded feedback of this step."""
         entry = self._episodes.get(self._episode, {}).get(self._step)
+        seconds = self._seconds.get(self._episode, {}).get(self._step)
+        if seconds is not None:
+            self.step_seconds = seconds
         self._step += 1
         if entry is None:
             self._control = Control.NONE
@@ -321,6 +399,10 @@ class ReplayFeedback:
     def control(self) -> Control:
         """The control request recorded at the step just replayed."""
         return self._control
+
+    def late_feedback(self) -> list[np.ndarray]:
+        """The signals recorded after the episode's end."""
+        return [h.copy() for h in self._late.get(self._episode, [])]
 
     def close(self) -> None:
         """Nothing to release."""

@@ -21,6 +21,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from tips_gym.core.credit import ReactionTime
 from tips_gym.core.spaces import FeedbackSpace, batch_of_one
 from tips_gym.feedback.lookahead import Lookahead, SimulatorLookahead
 
@@ -53,11 +54,24 @@ class NoiseModel:
         decay: ``λ`` per step: at the teacher's ``t``-th judged step (counted across
             episodes) the probability is ``p0 * exp(-λ t)``, as in D-COACH.
         wrong_sign_probability: Each non-zero coordinate flips sign with this probability.
-        delay: Reaction delay in steps: the feedback given at step ``t`` is what the
+        delay: A fixed delay in steps: the feedback given at step ``t`` is what the
             teacher judged at step ``t - delay`` of the same episode; nothing during the
-            first ``delay`` steps of an episode.
+            first ``delay`` steps of an episode, and what is still delayed when the
+            episode ends is dropped. The teacher declares no reaction time, so the
+            wrapper credits nothing (see ``reaction_time`` for a person's).
         one_key: Keep only the coordinate with the largest difference relative to its
             threshold ("one key at a time").
+        reaction_time: A person's mean reaction time in seconds: each answer is drawn
+            a reaction time (:class:`~tips_gym.core.credit.ReactionTime` of this mean
+            and ``reaction_spread``) and arrives that many seconds, in steps of
+            ``step_seconds``, after the state it judged; answers still on their way
+            when an episode ends arrive after it (``late_feedback``). The teacher
+            declares the distribution (``teacher.reaction_time``), so a teaching
+            wrapper can credit each answer to the states it answers. 0: at once.
+        reaction_spread: The reaction time's standard deviation in seconds.
+        step_seconds: The seconds a step lasts as the simulated person watches it (the
+            teaching window's pace); needed with a ``reaction_time``. The presets'
+            teachers take the task's pace for people when it is ``None``.
 
     Example:
         >>> NoiseModel(feedback_probability=0.5, decay=0.01).probability(100)
@@ -70,6 +84,9 @@ class NoiseModel:
     wrong_sign_probability: float = 0.0
     delay: int = 0
     one_key: bool = False
+    reaction_time: float = 0.0
+    reaction_spread: float = 0.0
+    step_seconds: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("feedback_probability", "wrong_sign_probability"):
@@ -89,6 +106,26 @@ class NoiseModel:
         if not isinstance(self.one_key, bool | np.bool_):
             raise TypeError(f"one_key must be a bool, got {self.one_key!r}")
         object.__setattr__(self, "one_key", bool(self.one_key))
+        reaction = ReactionTime(self.reaction_time, self.reaction_spread)  # checks both
+        object.__setattr__(self, "reaction_time", reaction.mean)
+        object.__setattr__(self, "reaction_spread", reaction.spread)
+        if self.step_seconds is not None:
+            seconds = self.step_seconds
+            if isinstance(seconds, bool) or not isinstance(seconds, int | float | np.number):
+                raise TypeError(f"step_seconds must be None or a number > 0, got {seconds!r}")
+            if not (math.isfinite(seconds) and seconds > 0):
+                raise ValueError(f"step_seconds must be None or a number > 0, got {seconds!r}")
+            object.__setattr__(self, "step_seconds", float(seconds))
+        if self.delay and not reaction.none:
+            raise ValueError(
+                "give a reaction time in seconds (reaction_time) or a fixed delay in steps "
+                f"(delay), not both: got delay={self.delay}, reaction_time={reaction.mean}"
+            )
+
+    @property
+    def reaction(self) -> ReactionTime:
+        """``reaction_time`` and ``reaction_spread`` as a distribution."""
+        return ReactionTime(self.reaction_time, self.reaction_spread)
 
     def probability(self, t: int) -> float:
         """Return the probability of feedback at the teacher's ``t``-th step (from 0)."""
@@ -177,6 +214,14 @@ class _NoisyTeacher:
         self._k = k
         self._rng = np.random.default_rng(seed)
         self._pending: deque[np.ndarray] = deque()
+        self._reaction = self.noise.reaction
+        if not self._reaction.none and self.noise.step_seconds is None:
+            raise ValueError(
+                "a teacher with a reaction_time needs the seconds a step lasts: give the "
+                "NoiseModel a step_seconds (the presets' teachers take the task's pace)"
+            )
+        self._arrivals: dict[int, np.ndarray] = {}  # step of the episode -> sum of answers
+        self._step = 0  # the step of the episode judged next
         self.steps = 0  # steps judged so far, across episodes
         self.given = 0  # steps at which non-zero feedback was given, across episodes
 
@@ -185,9 +230,34 @@ class _NoisyTeacher:
         """The per-coordinate thresholds (as given, until the number of coordinates is known)."""
         return self._threshold.copy()
 
+    @property
+    def reaction_time(self) -> ReactionTime | None:
+        """The reaction time this teacher answers with (``None``: at once, or ``delay``)."""
+        return None if self._reaction.none else self._reaction
+
+    @property
+    def step_seconds(self) -> float | None:
+        """The seconds a step lasts as the teacher watches it (``noise.step_seconds``)."""
+        return self.noise.step_seconds
+
     def reset(self, obs: Any, info: dict[str, Any]) -> None:
-        """Start an episode: feedback still delayed from the last one is dropped."""
+        """Start an episode: feedback of a fixed ``delay`` still pending is dropped."""
         self._pending.clear()
+        self._arrivals.clear()
+        self._step = 0
+
+    def late_feedback(self) -> list[np.ndarray]:
+        """The answers still on their way at the episode's end, one per step after it.
+
+        A teacher with a reaction time answers the episode's last states after it
+        ended; the wrapper credits them (:mod:`tips_gym.core.credit`). Empty without one.
+        """
+        if not self._arrivals:
+            return []
+        last, size = max(self._arrivals), int(self._k or 0)
+        late = [self._arrival(step, size) for step in range(self._step, last + 1)]
+        self.given += sum(int(h.any()) for h in late)
+        return late
 
     def state_dict(self) -> dict[str, Any]:
         """The random state and counters, so a resumed run continues as it would have."""
@@ -235,12 +305,30 @@ class _NoisyTeacher:
         if not self._answers(gate):
             h = np.zeros_like(h)
         self.steps += 1
+        if self.reaction_time is not None:
+            return self._react(h)
         self._pending.append(h)
         if len(self._pending) <= self.noise.delay:
             return np.zeros_like(h)
         out = self._pending.popleft()
         self.given += int(out.any())
         return out
+
+    def _react(self, h: np.ndarray) -> np.ndarray:
+        """Send ``h`` on its way (a reaction time drawn for it); what arrives now."""
+        if h.any():
+            seconds = self._reaction.draw(self._rng)
+            assert self.noise.step_seconds is not None
+            at = self._step + self._reaction.steps(seconds, self.noise.step_seconds)
+            self._arrivals[at] = self._arrivals.get(at, np.zeros(h.size, np.int64)) + h
+        out = self._arrival(self._step, h.size)
+        self._step += 1
+        self.given += int(out.any())
+        return out
+
+    def _arrival(self, step: int, size: int) -> np.ndarray:
+        """The answers arriving at ``step``: the sign of their sum (opposite ones cancel)."""
+        return np.sign(self._arrivals.pop(step, np.zeros(size, np.int64))).astype(np.int8)
 
 
 class StateTeacher(_NoisyTeacher):

@@ -59,6 +59,11 @@ class DCOACHWrapper(TeachingWrapper):
         buffer_capacity: Size of the label buffer (oldest overwritten first).
         n_normalisation_steps: Random steps whose observations fit the input statistics.
         seed: Seeds the networks, the random steps and the batches.
+        credit_assignment: Credit feedback to the past steps it answers when the source
+            declares a reaction time (see :mod:`tips_gym.core.credit`): a credited step
+            is labelled ``clip(a + h * e)`` with the action it executed, while the step
+            with the signal still executes its own correction. ``False``: every signal
+            labels the step it arrives at.
 
     Attributes:
         policy: The policy; ``demonstrations``: its buffer of corrected actions.
@@ -79,6 +84,7 @@ class DCOACHWrapper(TeachingWrapper):
     """
 
     _settings: DCOACHConfig
+    credits_late_feedback = True
 
     def __init__(
         self,
@@ -93,6 +99,7 @@ class DCOACHWrapper(TeachingWrapper):
         buffer_capacity: int = 5_000,
         n_normalisation_steps: int = 500,
         seed: int | None = None,
+        credit_assignment: bool = True,
     ) -> None:
         if not isinstance(env.observation_space, spaces.Box):
             raise TypeError(f"DCOACHWrapper takes Box observations, got {env.observation_space}")
@@ -109,6 +116,7 @@ class DCOACHWrapper(TeachingWrapper):
             buffer_capacity=buffer_capacity,
             n_normalisation_steps=n_normalisation_steps,
             seed=seed,  # type: ignore[arg-type]  # None: a random one, drawn once
+            credit_assignment=credit_assignment,
         )
         super().__init__(env, feedback, names, settings)
         self._codec = codec
@@ -131,6 +139,7 @@ class DCOACHWrapper(TeachingWrapper):
         self.model_ready = settings.n_normalisation_steps == 0
         self._flat = np.zeros(obs_dim, dtype=np.float32)
         self._label_raw: np.ndarray | None = None
+        self._executed: Any = None
 
     @property
     def policy(self) -> Policy:
@@ -207,12 +216,21 @@ class DCOACHWrapper(TeachingWrapper):
             self._label_raw = self._codec.to_raw(label)
             tips["action"] = label
             tips["substituted"] = True
+        if self._credit is not None:
+            self._executed = tips["action"]
+
+    def _credited(self, record: Any, h: np.ndarray) -> None:
+        """A past step's credited feedback: the correction of the action it executed."""
+        flat, executed = record
+        self._imitator.demonstrate(flat, self._codec.to_raw(self._label(executed, h)), self._stats)
 
     def _observe(self, obs: Any, h: np.ndarray | None, done: bool) -> None:
         with self._imitator.lane.held():  # the updates start once all are given
-            if self._label_raw is not None:
+            if self._credit is not None:
+                self._credit_step((self._flat, self._executed), h)
+            elif self._label_raw is not None:
                 self._imitator.demonstrate(self._flat, self._label_raw, self._stats)
-                self._label_raw = None
+            self._label_raw = None
             self._imitator.every_t_update(self.total_steps, self._stats)
         self._flat = np.asarray(obs, dtype=np.float32).reshape(-1)
 

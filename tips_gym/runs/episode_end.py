@@ -126,7 +126,7 @@ class EpisodeEnd:
             model = model_payload(wrapper)
             self._result = False  # from here on, a failure writes nothing more
             lane.join()  # the previous episode's files: an error in them is raised here
-            lines = log.close_episode(self.episode, row["steps"])
+            lines = log.close_episode(self.episode, row["steps"], wrapper.late_feedback)
             lane.submit(self._write, metrics, row, log, lines, payload, model, written)
         self._result = bool(self._report(row))
         return self._result

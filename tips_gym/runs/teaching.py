@@ -189,6 +189,7 @@ def _teach(
     hooks = _callbacks(callbacks, tensorboard)
     task = presets.get(env_id)
     model = "" if teacher_model == "oracle" else teacher_model + "-"
+    teacher = presets.paced(teacher, env_id)  # a reaction time: the pace is recorded too
     noise = teacher if isinstance(teacher, NoiseModel) else None
     teacher_name = "custom" if noise is not None else str(teacher)
     label = f"{'' if method == 'tips' else method + '-'}{model}{teacher_name}"
@@ -509,7 +510,7 @@ def _loop(
     ``figure``: redraw the learning curve at the end (see :func:`teach`).
     """
     metrics = MetricsFile(run / METRICS_FILE, keep=start)
-    feedback_log = FeedbackLog(run / LOG, feedback_names(wrapper))
+    feedback_log = FeedbackLog(run / LOG, feedback_names(wrapper), wrapper.feedback)
     feedback_log.truncate(start)
     truncate_episodes(run / DEMONSTRATIONS, start)
     if start >= config["episodes"]:
