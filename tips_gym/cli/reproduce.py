@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from tips_gym.cli import reaction as reaction_cli
 from tips_gym.cli.robots import add_arguments as add_robot_arguments
 from tips_gym.cli.robots import check_paper_arguments
 from tips_gym.cli.robots import main as robots_main
@@ -93,6 +94,7 @@ def add_parser(sub: Any) -> Any:
     )  # fmt: skip
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     add_robot_arguments(parser)
+    reaction_cli.add_arguments(parser)
     return parser
 
 
@@ -125,6 +127,9 @@ def main(args: Any, argv: Sequence[str] | None = None) -> int:
         return _verify(args)
     if args.jobs is not None:
         raise ValueError("--jobs names the jobs --verify reruns; add --verify DATA")
+    if args.suite == "reaction":
+        return reaction_cli.main(args, argv)
+    reaction_cli.check_paper_arguments(args)
     if args.suite == "robots":
         return robots_main(args, argv)
     check_paper_arguments(args)

@@ -15,7 +15,7 @@ from tips_gym.study.reproduce import parse_list
 
 __all__ = ["SUITES", "add_arguments", "check_paper_arguments", "main"]
 
-SUITES = ("paper", "robots")
+SUITES = ("paper", "robots", "reaction")
 #: Options of the paper's study that the robot suite has no use for.
 _PAPER_ONLY = ("envs", "methods")
 #: Options that choose what runs (refused with ``--report``).
@@ -28,7 +28,9 @@ def add_arguments(parser: Any) -> None:
         "--suite", choices=SUITES, default=None,
         help="paper: the comparison study (default); robots: iiwa Fishing (60 episodes) and "
         "laser drawing (80 episodes, every character) with TIPS, 3 seeds; with --quick a "
-        "reduced run (1 seed, 20 episodes, characters L and S)",
+        "reduced run (1 seed, 20 episodes, characters L and S); reaction: TIPS and D-COACH "
+        "on CartPole and Reacher against the teacher's reaction time, with and without "
+        "credit assignment, 10 seeds",
     )  # fmt: skip
     parser.add_argument(
         "--characters", nargs="+", metavar="CHAR",

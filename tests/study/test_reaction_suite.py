@@ -1,0 +1,104 @@
+"""``tips-gym reproduce --suite reaction``: its plan, its comparisons, its command."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tips_gym.cli.main import main
+from tips_gym.study import reaction
+from tips_gym.study import reproduce as rp
+from tips_gym.study.reaction import ReactionJob
+
+
+def test_the_plan_has_a_credit_and_a_no_credit_arm_per_reaction_time() -> None:
+    jobs = reaction.plan(tasks=["CartPole-v1"], methods=["tips"], reaction_times=[0, 0.3],
+                         paces=["people", "control"], seeds=2)  # fmt: skip
+    names = sorted(job.name for job in jobs)
+    assert len(jobs) == 2 * (1 + 2 * 2)  # per seed: zero delay once, then 2 paces x 2 arms
+    assert "CartPole-v1/tips-people-rt300-none-seed1" in names
+    assert "CartPole-v1/tips-control-rt300-credit-seed0" in names
+    assert sum("rt0-" in name for name in names) == 2
+
+
+def test_a_job_s_teacher_answers_late_at_its_pace() -> None:
+    job = ReactionJob("CartPole-v1", "dcoach", 0, 0.3, "control")
+    noise = job.noise()
+    assert (noise.reaction_time, noise.reaction_spread) == (0.3, 0.075)
+    assert noise.step_seconds == pytest.approx(0.02)
+    assert noise.feedback_probability == 0.5 and noise.one_key
+    assert ReactionJob.from_dict(job.to_dict()) == job
+
+
+@pytest.mark.parametrize(
+    ("fields", "match"),
+    [({"env_id": "Pendulum-v1"}, "task"), ({"pace": "slow"}, "pace"),
+     ({"reaction_time": 3.0}, "reaction_time"), ({"method": "bc"}, "method")],
+)  # fmt: skip
+def test_a_job_refuses_what_the_suite_does_not_measure(fields: dict, match: str) -> None:
+    base = {"env_id": "CartPole-v1", "method": "tips", "seed": 0, "reaction_time": 0.3,
+            "pace": "people"}  # fmt: skip
+    with pytest.raises(ValueError, match=match):
+        ReactionJob(**{**base, **fields})
+
+
+def _study(tmp_path: Path, aucs: dict[str, list[float]]) -> Path:
+    """A study folder whose jobs finished with the given AUC20 per arm and seed."""
+    jobs = reaction.plan(tasks=["CartPole-v1"], methods=["tips"], reaction_times=[0, 0.3],
+                         paces=["control"], seeds=3)  # fmt: skip
+    out = tmp_path / "study"
+    out.mkdir()
+    (out / rp.PLAN).write_text(json.dumps({"jobs": [j.to_dict() for j in jobs]}))
+    for job in jobs:
+        arm = "zero" if not job.reaction_time else ("credit" if job.credit else "none")
+        folder = rp.job_folder(out, job)  # type: ignore[arg-type]
+        folder.mkdir(parents=True)
+        auc = aucs[arm][job.seed]
+        (folder / rp.RESULT).write_text(json.dumps({
+            "name": job.name, "job": job.to_dict(), "status": "ok", "auc_20": auc,
+            "final_normalised_return": auc, "feedback_rate": 0.1, "wall_seconds": 1.0,
+        }))  # fmt: skip
+    return out
+
+
+def test_the_comparisons_pair_the_arms_seed_by_seed(tmp_path: Path) -> None:
+    out = _study(tmp_path, {"zero": [0.8, 0.9, 1.0], "credit": [0.7, 0.9, 0.8],
+                            "none": [0.1, 0.2, 0.3]})  # fmt: skip
+    built = reaction.build(out)
+    rows = {(r["comparison"], r["measure"]): r for r in built["comparisons"]}
+    credit = rows["credit", "auc_20"]
+    assert credit["difference"] == pytest.approx(0.6) and credit["n"] == 3
+    assert credit["low"] > 0  # the same +0.6 on every seed
+    kept = rows["kept", "auc_20"]
+    assert kept["kept"] == pytest.approx(0.8 / 0.9)
+    assert kept["difference"] == pytest.approx(-0.1)
+    assert (out / "figures" / reaction.FIGURE).stat().st_size > 0
+    assert (out / "comparisons.csv").read_text().count("\n") == 1 + 4
+
+
+def test_a_missing_job_is_listed_not_counted(tmp_path: Path) -> None:
+    out = _study(tmp_path, {"zero": [0.8, 0.9, 1.0], "credit": [0.7, 0.9, 0.8],
+                            "none": [0.1, 0.2, 0.3]})  # fmt: skip
+    job = ReactionJob("CartPole-v1", "tips", 2, 0.3, "control", credit=False)
+    (rp.job_folder(out, job) / rp.RESULT).unlink()  # type: ignore[arg-type]
+    built = reaction.build(out)
+    assert [r["status"] for r in built["rows"]].count("missing") == 1
+    credit = next(r for r in built["comparisons"] if r["comparison"] == "credit")
+    assert credit["n"] == 2
+
+
+def test_the_report_runs_nothing_and_refuses_running_options(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = _study(tmp_path, {"zero": [0.8, 0.9, 1.0], "credit": [0.7, 0.9, 0.8],
+                            "none": [0.1, 0.2, 0.3]})  # fmt: skip
+    page = tmp_path / "docs" / "reaction.md"
+    assert main(["reproduce", "--suite", "reaction", "--report", str(out),
+                 "--page", str(page)]) == 0  # fmt: skip
+    assert "| credit |" in page.read_text()
+    assert (page.parent / "images" / "reaction" / reaction.FIGURE).exists()
+    assert main(["reproduce", "--suite", "reaction", "--report", str(out), "--seeds", "3"]) == 2
+    assert "--seeds" in capsys.readouterr().err
+    assert main(["reproduce", "--reaction-times", "0.3", "--report", str(out)]) == 2
