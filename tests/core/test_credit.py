@@ -17,6 +17,7 @@ from tips_gym.core.credit import (
     control_period,
     declared,
 )
+from tips_gym.core.protocol import Control
 from tips_gym.methods.dcoach import DCOACHWrapper
 
 SMALL = {"n_exploration_steps": 60, "fdm_initial_updates": 5, "fdm_updates_per_episode": 2}
@@ -197,3 +198,62 @@ def test_dcoach_labels_the_late_signal_s_state_with_its_executed_action() -> Non
     assert len(rows["observations"]) == 2
     assert np.array_equal(rows["observations"][0], source.seen[1])
     assert rows["actions"][0].tolist() == [min(int(executed[1]) + 1, 1)]  # "more", clipped
+
+
+class Undoing(Scripted):
+    """Pushes up at every step and asks to undo at the steps of ``undo``."""
+
+    def __init__(self, undo: set[int], seconds: float, reaction: ReactionTime | None = None):
+        super().__init__({}, reaction, seconds)
+        self.undo = undo
+
+    def __call__(self, obs: Any, action: Any, info: dict[str, Any]) -> np.ndarray:
+        super().__call__(obs, action, info)
+        return np.array([1], dtype=np.int8)
+
+    def control(self) -> Control:
+        return Control.UNDO if self._step - 1 in self.undo else Control.NONE
+
+
+def _pendulum(source: Scripted) -> TIPSWrapper:
+    """TIPS on Pendulum, whose episodes never end early."""
+    return TIPSWrapper(
+        gym.make("Pendulum-v1"), source, FeedbackSpace.from_indices([2]), seed=0,
+        progress=False, error_constant=0.5, n_action_samples=20, **SMALL,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("method", ["tips", "dcoach"])
+def test_an_undo_takes_back_the_last_seconds_of_demonstrations(method: str) -> None:
+    source = Undoing({11}, seconds=0.5)  # UNDO_SECONDS of 3 s: the last 6 steps
+    if method == "tips":
+        env: Any = _pendulum(source)
+    else:
+        env = DCOACHWrapper(gym.make("Pendulum-v1"), source, n_normalisation_steps=20, seed=0)
+    obs, _ = env.reset(seed=1)
+    counts = []
+    for _ in range(14):
+        obs, *_ = env.step(env.predict(obs)[0])
+        counts.append(len(env.demonstrations))
+    assert counts[10] == 11 and counts[11] == 6  # steps 6 .. 11 taken back
+    assert counts[13] == 8  # teaching goes on after it
+    rows = env.demonstrations.sampled_rows()["observations"]
+    assert np.array_equal(rows[5], np.asarray(source.seen[5]).reshape(-1))
+    assert np.array_equal(rows[6], np.asarray(source.seen[12]).reshape(-1))
+
+
+def test_an_undo_drops_the_credit_still_waiting() -> None:
+    source = Undoing({8}, seconds=0.02, reaction=ReactionTime(0.1))  # 5 steps late
+    env = _pendulum(source)
+    obs, _ = env.reset(seed=1)
+    counts = []
+    for _ in range(10):
+        obs, *_ = env.step(env.predict(obs)[0])
+        counts.append(len(env.demonstrations))
+    # Steps 0-3 were decided at steps 5-8, and the undo at step 8 took back 3 s: all of
+    # them; steps 4-8 lost their votes, and step 9's signal credits step 4 alone.
+    assert counts == [0, 0, 0, 0, 0, 1, 2, 3, 0, 1]
+    env.reset(seed=2)
+    rows = env.demonstrations.sampled_rows()["observations"]
+    assert len(rows) == 2  # and the late signal after the end credits step 5
+    assert np.array_equal(rows[0], source.seen[4]) and np.array_equal(rows[1], source.seen[5])

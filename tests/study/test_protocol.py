@@ -111,3 +111,16 @@ def test_an_unreadable_file_names_its_path(tmp_path: Path) -> None:
     bad.write_text("name = 3\ntasks = []\nconditions = []\n")
     with pytest.raises(protocol.ProtocolError, match=r"bad\.toml: name must be"):
         protocol.load(bad)
+
+
+def test_simulated_participants_can_answer_a_reaction_time_late() -> None:
+    from tips_gym.study import session
+
+    text = GOOD.replace("delay = [0, 2]", "reaction_time = [0.2, 0.4], reaction_spread = 0.05")
+    p = protocol.parse(text)
+    drawn = [session.participant_noise(p, index) for index in range(5)]
+    assert all(0.2 <= n.reaction_time <= 0.4 and n.reaction_spread == 0.05 for n in drawn)
+    assert len({n.reaction_time for n in drawn}) == 5  # each participant its own
+    both = GOOD.replace("delay = [0, 2]", "delay = 1, reaction_time = 0.3")
+    with pytest.raises(protocol.ProtocolError, match="not both"):
+        protocol.parse(both)

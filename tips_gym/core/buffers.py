@@ -162,3 +162,14 @@ class DemonstrationBuffer(_RingBuffer):
     def all(self) -> DemonstrationBatch:
         """Every stored pair, oldest first."""
         return DemonstrationBatch(*(self._ordered(name) for name in self._data))
+
+    def remove_newest(self, n: int) -> None:
+        """Take the ``n`` newest pairs back out (all of them when fewer are stored)."""
+        n = min(int(n), len(self))
+        if n <= 0:
+            return
+        rows = {name: self._ordered(name)[: len(self) - n].copy() for name in self._data}
+        self.pos, self.full = 0, False
+        for name in self._data:
+            self._data[name][:] = 0
+        self.load_state_dict({"capacity": self.capacity, **rows})

@@ -273,6 +273,11 @@ class CreditAssigner(Generic[Record]):
         for offset, h in enumerate(signals, start=1):
             self._credit(np.asarray(h), newest + offset)
 
+    def forget(self) -> None:
+        """Drop the votes of every step still waiting (an undo): they decide nothing."""
+        for _, vote in self._pending:
+            vote[:] = 0.0
+
     def flush(self) -> list[tuple[Record, np.ndarray]]:
         """The episode ended: decide every step still waiting, oldest first."""
         decided = []

@@ -76,6 +76,8 @@ class Imitator:
         self._rng = rng
         self._t_update = t_update
         self._device = next(policy.parameters()).device
+        #: Demonstrations given so far and not taken back (the buffer's capacity aside).
+        self.added = 0
 
     @property
     def policy(self) -> Policy:
@@ -86,6 +88,7 @@ class Imitator:
     def demonstrate(self, flat: np.ndarray, raw: np.ndarray, stats: EpisodeStats) -> None:
         """Store ``(flat, raw)`` in D and train on it and on a batch of D."""
         self.demonstrations.add(flat, raw)
+        self.added += 1
         pair = DemonstrationBatch(flat[None].copy(), raw[None].copy())
         if len(self.demonstrations) < self._full:
             stats.policy_updates += 1
@@ -94,6 +97,12 @@ class Imitator:
         batch = self.demonstrations.sample(self.learner.batch_size, self._rng)
         stats.policy_updates += 2
         stats.pending.append(self.lane.submit(self._train, stats, pair, batch))
+
+    def take_back(self, n: int) -> None:
+        """Remove the ``n`` newest demonstrations from D (an undo; trained steps stay)."""
+        n = max(0, min(int(n), self.added))
+        self.demonstrations.remove_newest(n)
+        self.added -= n
 
     def every_t_update(self, total_steps: int, stats: EpisodeStats) -> None:
         """Train on a batch of D when ``total_steps`` is a multiple of ``t_update``."""

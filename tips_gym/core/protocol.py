@@ -25,6 +25,14 @@ class Control(enum.Enum):
     END_EPISODE = "end_episode"
     PAUSE = "pause"
     QUIT = "quit"
+    #: Take back the feedback of the last :data:`UNDO_SECONDS`: the methods that learn
+    #: from it remove its demonstrations (and the credit still waiting for its states);
+    #: feedback logs record it, so a replay repeats it.
+    UNDO = "undo"
+
+
+#: How far back an undo reaches, in seconds (converted with the source's pace).
+UNDO_SECONDS = 3.0
 
 
 class TipsInfo(TypedDict):

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import math
+from collections import deque
 from collections.abc import Mapping, Sequence
 from concurrent.futures import Future
 from typing import Any, SupportsFloat
@@ -13,14 +15,16 @@ import torch
 from gymnasium.envs.registration import EnvSpec
 
 from tips_gym.core.config import Config
-from tips_gym.core.credit import CreditAssigner, declared, step_seconds
+from tips_gym.core.credit import CreditAssigner, control_period, declared, step_seconds
 from tips_gym.core.observations import sb3_predict
-from tips_gym.core.protocol import Control, NoFeedback, TipsInfo, check_feedback
+from tips_gym.core.protocol import UNDO_SECONDS, Control, NoFeedback, TipsInfo, check_feedback
 from tips_gym.core.worker import resolve
 
 __all__ = ["EpisodeStats", "TeachingWrapper", "check_source"]
 
 _NAN = float("nan")
+#: Steps of history an undo may reach (``UNDO_SECONDS`` at up to 1000 steps a second).
+_UNDO_REACH = 3000
 
 
 class EpisodeStats:
@@ -175,6 +179,7 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         self._info: dict[str, Any] = {}
         self._stats = EpisodeStats()
         self._credit: CreditAssigner[Any] | None = None
+        self._given: deque[int] = deque(maxlen=_UNDO_REACH)  # demonstrations after each step
         self._pace = getattr(source, "step_seconds", None) is not None
         #: The signals the source gave after the last episode's end (see ``late_feedback``).
         self.late_feedback: list[np.ndarray] = []
@@ -335,6 +340,9 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         stats.reward += float(reward)
         stats.feedback_steps += tips["substituted"]
         self._observe(obs, h, done)
+        if control is Control.UNDO:
+            self._take_back()
+        self._given.append(self._added())
         info["tips"] = tips
         self._obs, self._info = obs, info
         if done:
@@ -441,9 +449,8 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
     def _credit_rest(self) -> None:
         """The episode ended: credit the source's late signals, label what is left."""
         late = getattr(self._source, "late_feedback", None)
-        signals = [np.asarray(h, dtype=np.int8) for h in late()] if callable(late) else []
-        for h in signals:
-            check_feedback(h, self._k)
+        checked = [check_feedback(h, self._k) for h in late()] if callable(late) else []
+        signals = [h.copy() for h in checked if h is not None]  # NaN or inf: skipped
         self.late_feedback = signals
         if self._credit is None:
             return
@@ -455,6 +462,28 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
     def _credited(self, record: Any, h: np.ndarray) -> None:
         """Learn from the credited feedback ``h`` of a past step, given its record."""
         raise NotImplementedError
+
+    # ------------------------------------------------------------------ undo
+    def _take_back(self) -> None:
+        """``Control.UNDO``: remove the demonstrations of the last ``UNDO_SECONDS``.
+
+        Counted in steps of the source's pace (else the env's control period); the
+        credit still waiting for past states is dropped too. What was executed stays.
+        """
+        seconds = getattr(self._source, "step_seconds", None) or control_period(self.env)
+        steps = min(math.ceil(UNDO_SECONDS / (seconds or 1 / 30)), len(self._given))
+        before = self._given[-steps] if steps else self._added()
+        if self._credit is not None:
+            self._credit.forget()
+        self._remove_newest(self._added() - before)
+        self._given = deque((min(g, before) for g in self._given), maxlen=_UNDO_REACH)
+
+    def _added(self) -> int:
+        """Demonstrations given so far (a method that keeps none: 0)."""
+        return 0
+
+    def _remove_newest(self, n: int) -> None:
+        """Take the ``n`` newest demonstrations back out of the method's buffer."""
 
     # ------------------------------------------------------------------ episodes
     def _end_episode(self) -> None:

@@ -449,7 +449,7 @@ class TIPSWrapper(TeachingWrapper):
             self._selected = True
             if np.isfinite(desired).all():
                 raw = selection.action
-                if self._credit is None:  # else the credited past states are demonstrated
+                if self._credit is None or not h.any():  # HOLD: no lag, at once
                     self._demonstration = (realiser.flat, raw)
                 tips["action"] = self._codec.to_env(raw)
                 tips["substituted"] = True
@@ -467,7 +467,7 @@ class TIPSWrapper(TeachingWrapper):
             if self._demonstration is not None:
                 self._imitator.demonstrate(*self._demonstration, self._stats)
                 self._demonstration = None
-            elif self._credit is not None:
+            if self._credit is not None:  # every step, so that lags count steps
                 self._credit_step((self._realiser.flat, self._proposed), None if self._skip else h)
             ahead = self._selected and not done  # feedback comes in runs of steps
             self._realiser.record(self._raw, obs, skipped=self._skip, ahead=ahead)
@@ -496,6 +496,12 @@ class TIPSWrapper(TeachingWrapper):
 
     def _recorded(self) -> int:
         return len(self._imitator.demonstrations)
+
+    def _added(self) -> int:
+        return self._imitator.added
+
+    def _remove_newest(self, n: int) -> None:
+        self._imitator.take_back(n)
 
     def _skipped(self) -> int:
         return self._realiser.skipped

@@ -240,6 +240,12 @@ class DCOACHWrapper(TeachingWrapper):
     def _recorded(self) -> int:
         return len(self._imitator.demonstrations)
 
+    def _added(self) -> int:
+        return self._imitator.added
+
+    def _remove_newest(self, n: int) -> None:
+        self._imitator.take_back(n)
+
     def _label(self, action: Any, h: np.ndarray) -> Any:
         """The corrected action ``clip(a + h * e)`` (Discrete: the neighbouring action)."""
         codec = self._codec

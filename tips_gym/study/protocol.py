@@ -69,6 +69,9 @@ NOISE_FIELDS = {
     "wrong_sign_probability": float,
     "delay": int,
     "one_key": bool,
+    "reaction_time": float,
+    "reaction_spread": float,
+    "step_seconds": float,
 }
 
 
