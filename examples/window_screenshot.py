@@ -67,9 +67,9 @@ def main(args: Args) -> Path:
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     torch.set_num_threads(1)
-    names = presets.get(args.env_id).space().names
-    source = KeyboardFeedback(names)
-    window = ScriptedPerson(args, source=source, fps=50, countdown=0)
+    preset = presets.get(args.env_id)
+    source = KeyboardFeedback(preset.space().names)
+    window = ScriptedPerson(args, source=source, fps=50, countdown=0, scene=preset.scene)
     with tempfile.TemporaryDirectory() as folder:
         runs.teach(
             args.env_id,

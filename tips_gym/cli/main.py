@@ -93,7 +93,19 @@ def _parser() -> argparse.ArgumentParser:
     )
     window = teach.add_argument_group("teaching window (--feedback keyboard or gamepad)")
     window.add_argument(
-        "--fps", type=float, default=None, help="steps per second (default: the task's rate)"
+        "--fps",
+        type=float,
+        default=None,
+        help="steps per second at the start (default: the task's pace for people, e.g. "
+        "CartPole 10; - and = change it in the window)",
+    )
+    window.add_argument(
+        "--practice",
+        type=int,
+        default=0,
+        metavar="N",
+        help="N practice episodes after model learning: the feedback acts, nothing of them "
+        "is recorded or learnt (default 0)",
     )
     window.add_argument(
         "--countdown",
@@ -383,6 +395,8 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                 "ENV_ID" if n == "env_id" else "--" + n.replace("_", "-") for n in given
             )
             parser.error(f"--resume RUN keeps the run's own settings; drop {flags}")
+        if args.practice:
+            parser.error("--practice is for a new run (practice before its first episode)")
         saved = _run_config(args.resume)
         from tips_gym.runs.evaluation import load_preset
 
@@ -414,6 +428,7 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             preset=args.preset,
             tensorboard=args.tensorboard,
             teacher_model=args.teacher_model or "oracle",
+            practice=args.practice,
         )
     if window is not None:
         _report_window(window.summary())

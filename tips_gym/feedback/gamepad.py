@@ -13,6 +13,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from tips_gym.core.credit import PERSON, ReactionTime
 from tips_gym.feedback.keyboard import InteractiveSource
 
 __all__ = ["GamepadFeedback", "Joystick", "open_joystick"]
@@ -65,6 +66,10 @@ class GamepadFeedback(InteractiveSource):
         invert: Per coordinate, whether pushing the axis negative means +1 (default:
             coordinate 1 inverted, so that pushing the stick up means up).
         dead_zone: An axis within ``[-dead_zone, dead_zone]`` gives no feedback.
+        reaction_time: The person's reaction time, which credit assignment reads
+            (default :data:`~tips_gym.core.credit.PERSON`; see
+            :class:`~tips_gym.feedback.keyboard.InteractiveSource`, which also
+            describes ``step_seconds``).
 
     Example:
         >>> class Stick:  # any object with pygame's joystick methods
@@ -85,8 +90,9 @@ class GamepadFeedback(InteractiveSource):
         axes: Sequence[int] | None = None,
         invert: Sequence[bool] | None = None,
         dead_zone: float = 0.5,
+        reaction_time: ReactionTime = PERSON,
     ) -> None:
-        super().__init__(len(names))
+        super().__init__(len(names), reaction_time=reaction_time)
         self.names = tuple(names)
         self.joystick = open_joystick() if joystick is None else joystick
         self.axes = tuple(range(self.k)) if axes is None else tuple(int(a) for a in axes)

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from tips_gym.core.credit import PERSON, ReactionTime
 from tips_gym.core.protocol import Control
 
 __all__ = [
@@ -46,6 +47,9 @@ RESERVED_KEYS: Mapping[str, str] = {
     "p": "pause / continue",
     "e": "evaluate the policy alone / teach again",
     "escape": "quit and save the run",
+    "-": "slow the pace down",
+    "=": "speed the pace up",
+    "tab": "show / hide the model's readings",
 }
 
 
@@ -182,14 +186,34 @@ def _parse_remap(remap: str | Mapping[str, Sequence[str]] | None) -> dict[str, t
 
 
 class InteractiveSource:
-    """What a person's input device shares: control requests and a press-time record.
+    """What a person's input device shares: control requests, presses, reaction time.
 
     The teaching window calls :meth:`request` (Space ends the episode, Esc quits); the
     wrapper collects the request through :meth:`control` after the step's feedback.
+
+    Args:
+        k: The number of feedback coordinates.
+        reaction_time: How late the person answers what they saw
+            (:class:`~tips_gym.core.credit.ReactionTime`); default
+            :data:`~tips_gym.core.credit.PERSON`, 0.4 s on average, 0.2-0.6 s.
+
+    Attributes:
+        reaction_time: The person's reaction time, which credit assignment reads.
+        step_seconds: The seconds one env step lasts on screen: one over the teaching
+            window's pace, set by the window when it opens and whenever the person
+            changes the pace (``None`` until a window paces the source).
+
     """
 
-    def __init__(self, k: int) -> None:
+    def __init__(self, k: int, *, reaction_time: ReactionTime = PERSON) -> None:
+        if not isinstance(reaction_time, ReactionTime):
+            raise TypeError(
+                f"reaction_time must be a tips_gym.core.credit.ReactionTime (e.g. "
+                f"ReactionTime(mean=0.4, spread=0.1)), got {reaction_time!r}"
+            )
         self.k = k
+        self.reaction_time = reaction_time
+        self.step_seconds: float | None = None
         self._request = Control.NONE
         self._pressed_at: float | None = None
         self.latencies: list[float] = []
@@ -231,6 +255,7 @@ class KeyboardFeedback(InteractiveSource):
             held (or after a tap, at the next step) and no direction key gives feedback,
             :meth:`control` returns :attr:`~tips_gym.core.protocol.Control.HOLD`, which
             TIPS realises as ``g_des = g(s)``. Default ``None``: no HOLD key.
+        reaction_time: The person's reaction time (see :class:`InteractiveSource`).
 
     Attributes:
         latencies: Seconds from the event that pressed a key (as handed to
@@ -251,12 +276,14 @@ class KeyboardFeedback(InteractiveSource):
         names: Sequence[str],
         bindings: KeyBindings | str | Mapping[str, Sequence[str]] | None = None,
         hold_key: str | None = None,
+        *,
+        reaction_time: ReactionTime = PERSON,
     ) -> None:
         if not isinstance(bindings, KeyBindings):
             bindings = KeyBindings.default(names, bindings)
         if bindings.names != tuple(names):
             raise ValueError(f"bindings are for {bindings.names}, the coordinates are {names}")
-        super().__init__(len(bindings.names))
+        super().__init__(len(bindings.names), reaction_time=reaction_time)
         self.hold_key = hold_key
         self._hold = None if hold_key is None else _hold_code(hold_key, bindings)
         self._holding = False  # the HOLD key is held, or was tapped since the last step

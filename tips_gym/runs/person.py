@@ -88,11 +88,20 @@ def teaching_window(
     size: tuple[int, int] = (960, 560),
     title: str | None = None,
 ) -> TeachingWindow:
-    """A teaching window for ``source`` at the task's control rate (or ``fps``)."""
+    """A teaching window for ``source`` at the task's pace for people (or ``fps``).
+
+    The pace is the preset's ``people_fps``; the window shows the preset's scene (the
+    keys in the task's words, arrows at the anchor) when the source's keys are the
+    task's feedback coordinates (TIPS, state tele-operation), not action dimensions.
+    """
+    preset = presets.get(env_id)
+    names = tuple(row[0] for row in source.legend())
+    scene = preset.scene if names == tuple(preset.space().names) else None
     return TeachingWindow(
         source,
-        fps=fps if fps is not None else presets.get(env_id).fps,
+        fps=fps if fps is not None else preset.people_fps,
         countdown=countdown,
         size=size,
         title=title or f"tips_gym: teaching {env_id}",
+        scene=scene,
     )

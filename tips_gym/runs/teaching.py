@@ -84,6 +84,7 @@ def teach(
     tensorboard: str | os.PathLike[str] | None = None,
     teacher_model: str = "oracle",
     figure: bool = True,
+    practice: int = 0,
 ) -> Path:
     """Teach ``env_id`` with its preset and a simulated teacher, writing a run folder.
 
@@ -130,6 +131,11 @@ def teach(
             a study's runs, whose study draws them together (matplotlib takes about a
             third of a second per figure). :func:`~tips_gym.runs.figures.plot_learning_curve`,
             or resuming the finished run, draws it later.
+        practice: With a ``window``: this many practice episodes after model learning,
+            before the first teaching episode (:meth:`TeachingWindow.practise
+            <tips_gym.runs.window.TeachingWindow.practise>`): the person's feedback acts,
+            but nothing of them reaches the run (metrics, feedback log, demonstrations,
+            the learnt models).
 
     Returns:
         The run folder. Every finished episode is also recorded in
@@ -145,7 +151,7 @@ def teach(
         env_id, teacher=teacher, episodes=episodes, seed=seed, out=out,
         eval_episodes=eval_episodes, feedback=feedback, window=window, method=method,
         quiet=quiet, echo=echo, overrides=overrides, preset=preset, callbacks=callbacks,
-        tensorboard=tensorboard, teacher_model=teacher_model, figure=figure,
+        tensorboard=tensorboard, teacher_model=teacher_model, figure=figure, practice=practice,
     )  # fmt: skip
 
 
@@ -169,9 +175,13 @@ def _teach(
     replay_of: str | None = None,
     teacher_model: str = "oracle",
     figure: bool = True,
+    practice: int = 0,
 ) -> Path:
     """:func:`teach`; a replay names the run it replays (its earlier folder is replaced)."""
     check_positive("episodes", episodes)
+    check_positive("practice", practice, minimum=0)
+    if practice and window is None:
+        raise ValueError(f"practice episodes are a person's, in a window; got practice={practice}")
     check_positive("eval_episodes", eval_episodes, minimum=0)
     SEED("seed", seed)
     spec = methods.get(method)
@@ -223,7 +233,7 @@ def _teach(
         write_json(run / CONFIG, config)
         return _loop(
             run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window,
-            callbacks=hooks, figure=figure,
+            callbacks=hooks, figure=figure, practice=practice,
         )  # fmt: skip
 
 
@@ -503,10 +513,12 @@ def _loop(
     window: TeachingWindow | None = None,
     callbacks: Callbacks | None = None,
     figure: bool = True,
+    practice: int = 0,
 ) -> Path:
     """Teach episodes ``start .. config['episodes'] - 1``, checkpointing after each.
 
-    ``figure``: redraw the learning curve at the end (see :func:`teach`).
+    ``figure``: redraw the learning curve at the end; ``practice``: practice episodes
+    in the window first (see :func:`teach`).
     """
     metrics = MetricsFile(run / METRICS_FILE, keep=start)
     feedback_log = FeedbackLog(run / LOG, feedback_names(wrapper))
@@ -562,11 +574,16 @@ def _loop(
     bar = progress_bar(range(start, total), desc="teaching", unit="episode", enabled=not quiet)
     try:
         if not wrapper.model_ready:
-            wrapper.learn_model()
+            if window is None:
+                wrapper.learn_model()
+            else:
+                window.learn_model(wrapper)  # its progress in the window
             model = getattr(wrapper, "model_report", None)
             if model is not None and model.rounds and not quiet:
                 say(f"model learning: {model.explored} steps explored, "
                     f"{model.line(wrapper.error_constant)}")  # fmt: skip
+        if window is not None:
+            window.practise(wrapper, practice, seed=config["seed"])  # before recording
         if recorder is not None:
             recorder.recording = True  # after model learning: its steps are no demonstrations
         for episode in bar:

@@ -6,19 +6,24 @@ whose feedback source is a person's input (:class:`~tips_gym.feedback.keyboard.K
 next control period, hands pygame's events to the source, then steps the wrapper and
 draws the frame, so a key press reaches the executed action within one period.
 
-Keys of the window itself: Space ends the episode, P pauses, E switches between
-teaching and evaluating the policy alone (no feedback, no learning), Esc or closing the
-window quits (the run is saved). The run folder gets ``session.jsonl``: the key events
-with the step they reached, and a summary with the frame rate held and the key-to-action
-latency.
+Keys of the window itself: Space ends the episode, P pauses (the countdown too), E
+switches between teaching and evaluating the policy alone (no feedback, no learning),
+- and = slow the pace down and speed it up, Tab shows the model's readings, Esc or
+closing the window quits (the run is saved). Over the frame an
+:class:`~tips_gym.runs.overlay.Overlay` shows the direction asked and the action
+executed. The run folder gets ``session.jsonl``: the key events with the step they
+reached, every change of pace, and a summary with the frame rate held and the
+key-to-action latency.
 """
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import math
 import os
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -29,8 +34,10 @@ import numpy as np
 
 from tips_gym.core.model_check import TOO_LARGE
 from tips_gym.core.protocol import Control
+from tips_gym.runs.overlay import Frame, Overlay
+from tips_gym.tasks.scene import Scene
 
-__all__ = ["TRACE", "TeachingWindow", "WindowStats", "summary_line"]
+__all__ = ["PACES", "TRACE", "TeachingWindow", "WindowStats", "paces", "summary_line"]
 
 TRACE = "session.jsonl"
 EVALUATIONS = "evaluations.csv"
@@ -44,6 +51,8 @@ PALETTE = (
     (240, 180, 60),
 )
 _BACKGROUND, _TEXT, _DIM, _ACCENT, _WARN = PALETTE
+#: The paces (steps per second) that - and = step through; the window's own pace joins them.
+PACES = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.5, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0, 60.0)
 
 
 @dataclass
@@ -89,13 +98,15 @@ class TeachingWindow:
     Args:
         source: The person's input: a feedback source with ``handle(event)``,
             ``request(control)``, ``active()`` and ``legend()`` (the keyboard and gamepad
-            sources have them).
-        fps: Control rate: steps (and frames) per second.
+            sources have them). Its ``step_seconds``, when it has one, follows the pace.
+        fps: The pace: steps (and frames) per second at the start; - and = change it.
         countdown: Seconds of countdown before each episode (0 skips it).
         size: Window size in pixels; the frame is scaled into the part left of the HUD.
         title: Window title.
         run: The run folder, for ``session.jsonl`` and ``evaluations.csv``.
         eval_seed: Seed of the first evaluation episode.
+        scene: The task's :class:`~tips_gym.tasks.scene.Scene`: the keys' words and
+            where the arrows go (``None``: coordinate names, arrows in the corner).
 
     Example:
         >>> import os
@@ -119,6 +130,7 @@ class TeachingWindow:
         title: str = "tips_gym",
         run: str | os.PathLike[str] | None = None,
         eval_seed: int = 20_000,
+        scene: Scene | None = None,
     ) -> None:
         for name in ("handle", "request", "active", "legend"):
             if not callable(getattr(source, name, None)):
@@ -133,8 +145,17 @@ class TeachingWindow:
         width, height = size
         if width < _HUD_WIDTH + 160 or height < 360:
             raise ValueError(f"window size must be at least {_HUD_WIDTH + 160}x360, got {size}")
+        if scene is not None and not isinstance(scene, Scene):
+            raise TypeError(f"scene must be a tips_gym.tasks.scene.Scene or None, got {scene!r}")
+        names = tuple(row[0] for row in source.legend())
+        if scene is not None:
+            scene.legend(names)  # one cue per coordinate, or a ValueError naming both
         self.source = source
+        self.scene = scene
+        self.overlay = Overlay(scene, names)
         self.fps = float(fps)
+        self._paces = tuple(sorted({*PACES, self.fps}))
+        self._set_step_seconds()
         self.countdown_seconds = float(countdown)
         self.size = (int(width), int(height))
         self.title = title
@@ -142,6 +163,8 @@ class TeachingWindow:
         self.stats = WindowStats()
         self.paused = False
         self.evaluating = False
+        self.details = False  # Tab: the model's readings in the HUD
+        self.practising = False
         self.quit = False
         self._counting = False
         self._eval_seed = eval_seed
@@ -153,17 +176,20 @@ class TeachingWindow:
         self._fonts: dict[int, Any] = {}
         self._trace: Any = None
         self._position = (0, 0)
+        self._frame = Frame(0, 0, 1.0, 1, 1)
         self.hud: dict[str, Any] = {}
 
     # ------------------------------------------------------------------ window
     @property
     def state(self) -> str:
-        """``teaching``, ``paused``, ``evaluating`` or ``counting down``."""
+        """``teaching``, ``practice``, ``paused``, ``evaluating`` or ``counting down``."""
         if self.paused:
             return "paused"
         if self._counting:
             return "counting down"
-        return "evaluating" if self.evaluating else "teaching"
+        if self.evaluating:
+            return "evaluating"
+        return "practice" if self.practising else "teaching"
 
     def open(self) -> None:
         """Open the window (the first draw does it too)."""
@@ -184,6 +210,7 @@ class TeachingWindow:
             self._trace = (self.run / TRACE).open("a", buffering=1)
             window_id = pygame.display.get_wm_info().get("window")
             self._write({"event": "window", "id": window_id, "size": list(self.size)})
+            self._write_pace()
 
     def close(self) -> None:
         """Write the summary to the trace and close the window."""
@@ -214,36 +241,89 @@ class TeachingWindow:
     # ------------------------------------------------------------------ input and pacing
     def pump(self) -> None:
         """Handle pygame's pending events: window keys here, the rest to the source."""
+        self._pump(teaching=True)
+
+    def _pump(self, *, teaching: bool) -> None:
+        """Pygame's events; ``teaching=False`` (model learning): the window's keys only.
+
+        The source's keys are dropped then, so that nothing pressed counts as feedback.
+        """
         import pygame
 
         self.open()
         for event in pygame.event.get():
             if event.type == pygame.QUIT:
                 self._quit()
-            elif event.type == pygame.KEYDOWN and event.key == pygame.K_ESCAPE:
-                self._quit()
-            elif event.type == pygame.KEYDOWN and event.key == pygame.K_SPACE:
-                self.source.request(Control.END_EPISODE)
-            elif event.type == pygame.KEYDOWN and event.key == pygame.K_p:
-                self.paused = not self.paused
-            elif event.type == pygame.KEYDOWN and event.key == pygame.K_e:
-                self.evaluating = not self.evaluating
-                if self.evaluating:
-                    self.source.request(Control.END_EPISODE)
+            elif event.type == pygame.KEYDOWN and event.key in self._window_keys():
+                self._window_keys()[event.key]()
+            elif not teaching:
+                continue
             elif self.source.handle(event) and event.type in (pygame.KEYDOWN, pygame.KEYUP):
                 self._write(
                     {
                         "event": "key",
                         "key": pygame.key.name(event.key),
                         "down": event.type == pygame.KEYDOWN,
-                        "episode": self._position[0],
-                        "step": self._position[1],
+                        **self._where(),
                     }
                 )
+
+    def _window_keys(self) -> dict[int, Callable[[], object]]:
+        import pygame
+
+        return {
+            pygame.K_ESCAPE: self._quit,
+            pygame.K_SPACE: lambda: self.source.request(Control.END_EPISODE),
+            pygame.K_p: self._toggle_pause,
+            pygame.K_e: self._toggle_evaluation,
+            pygame.K_MINUS: lambda: self.change_pace(-1),
+            pygame.K_KP_MINUS: lambda: self.change_pace(-1),
+            pygame.K_EQUALS: lambda: self.change_pace(+1),
+            pygame.K_KP_PLUS: lambda: self.change_pace(+1),
+            pygame.K_TAB: self._toggle_details,
+        }
+
+    def _toggle_pause(self) -> None:
+        self.paused = not self.paused
+
+    def _toggle_evaluation(self) -> None:
+        self.evaluating = not self.evaluating
+        if self.evaluating:
+            self.source.request(Control.END_EPISODE)
+
+    def _toggle_details(self) -> None:
+        self.details = not self.details
 
     def _quit(self) -> None:
         self.quit = True
         self.source.request(Control.QUIT)
+
+    def change_pace(self, by: int) -> float:
+        """Move ``by`` places along :data:`PACES` (-1: slower); the new steps per second.
+
+        The change applies from the next step, is written to ``session.jsonl``
+        (``{"event": "pace", "fps", "step_seconds", "episode", "step"}``: from that step
+        on) and sets the source's ``step_seconds``.
+        """
+        index = self._paces.index(self.fps) if self.fps in self._paces else 0
+        fps = self._paces[min(max(index + by, 0), len(self._paces) - 1)]
+        if fps != self.fps:
+            self.fps = fps
+            self._set_step_seconds()
+            self._write_pace()
+        return self.fps
+
+    def _set_step_seconds(self) -> None:
+        if hasattr(self.source, "step_seconds"):
+            self.source.step_seconds = 1.0 / self.fps
+
+    def _write_pace(self) -> None:
+        self._write({"event": "pace", "fps": self.fps, "step_seconds": 1.0 / self.fps,
+                     **self._where()})  # fmt: skip
+
+    def _where(self) -> dict[str, Any]:
+        episode, step = self._position
+        return {"episode": episode, "step": step, **({"practice": True} if self.practising else {})}
 
     def wait(self) -> None:
         """Sleep until the next control period starts."""
@@ -262,28 +342,86 @@ class TeachingWindow:
             self.pump()
             self.draw(frame)
             time.sleep(1.0 / 30)
+        self._restart_clocks()
+
+    def countdown(self, frame: Any) -> None:
+        """Show the episode's first frame with a countdown; P pauses it, Esc quits."""
+        left = self.countdown_seconds
+        self._counting = True
+        try:
+            last = time.perf_counter()
+            while not self.quit and left > 0:
+                self.pump()
+                now = time.perf_counter()
+                if not self.paused:
+                    left -= now - last
+                last = now
+                self.draw(frame, banner="paused" if self.paused else str(math.ceil(max(left, 0))))
+                time.sleep(min(max(left, 0), 1.0 / 30))
+        finally:
+            self._counting = False
+        self._restart_clocks()
+
+    def _restart_clocks(self) -> None:
         self._deadline = time.perf_counter()
         self._last_flip = None
         restart = getattr(self.source, "restart_clock", None)
         if callable(restart):
             restart()
 
-    def countdown(self, frame: Any) -> None:
-        """Show the episode's first frame with a countdown (Esc still quits)."""
-        end = time.perf_counter() + self.countdown_seconds
-        self._counting = True
-        try:
-            while not self.quit and (left := end - time.perf_counter()) > 0:
-                self.pump()
-                self.draw(frame, banner=str(math.ceil(left)))
-                time.sleep(min(left, 1.0 / 30))
-        finally:
-            self._counting = False
-        self._deadline = time.perf_counter()
-        self._last_flip = None
-        restart = getattr(self.source, "restart_clock", None)
-        if callable(restart):
-            restart()
+    # ------------------------------------------------------------------ model learning
+    def learn_model(self, wrapper: Any) -> None:
+        """Run ``wrapper.learn_model()`` while the window shows its progress.
+
+        The learning runs on a thread; the window keeps drawing and reading its own
+        keys (Esc quits once the model is learnt). Arrow keys pressed meanwhile are no
+        feedback.
+        """
+        failure: list[BaseException] = []
+
+        def learn() -> None:
+            try:
+                wrapper.learn_model()
+            except BaseException as exc:  # handed to the caller below
+                failure.append(exc)
+
+        thread = threading.Thread(target=learn, name="tips-gym model learning", daemon=True)
+        start = time.perf_counter()
+        thread.start()
+        while thread.is_alive():
+            self._pump(teaching=False)
+            self._draw_learning(wrapper, time.perf_counter() - start)
+            thread.join(0.1)
+        if failure:
+            raise failure[0]
+
+    def _draw_learning(self, wrapper: Any, seconds: float) -> None:
+        import pygame
+
+        self.open()
+        screen = self._screen
+        screen.fill(_BACKGROUND)
+        target = int(getattr(wrapper, "config", {}).get("n_exploration_steps", 0) or 0)
+        explored = len(getattr(wrapper, "experience", ()) or ()) if target else 0
+        done = min(explored / target, 1.0) if target else 0.0
+        stage = "exploring: random actions" if done < 1 else "training the forward model"
+        lines = [
+            ("Model learning", _ACCENT, 44),
+            ("The agent tries random actions to learn how its actions move the state;", _TEXT, 24),
+            ("then teaching starts. Keys pressed now are no feedback.", _TEXT, 24),
+            (f"{stage}   {explored} / {target} steps   {seconds:.0f} s", _WARN, 26),
+        ]
+        y = 60
+        for text, colour, size in lines:
+            screen.blit(self._font(size).render(text, True, colour), (40, y))
+            y += size + 16
+        width = self.size[0] - 80
+        pygame.draw.rect(screen, _DIM, (40, y + 10, width, 24), 2)
+        pygame.draw.rect(screen, _ACCENT, (42, y + 12, int((width - 4) * done), 20))
+        if self.quit:
+            screen.blit(self._font(24).render("quitting once the model is learnt", True, _WARN),
+                        (40, y + 50))  # fmt: skip
+        pygame.display.flip()
 
     # ------------------------------------------------------------------ episodes
     def run_episode(
@@ -305,8 +443,9 @@ class TeachingWindow:
         self.open()
         obs, _ = wrapper.reset(seed=seed)
         self._position = (episode, 0)
-        self._write({"event": "episode", "episode": episode})
-        frame = wrapper.render()
+        self._write({"event": "episode", **self._where()})
+        self.overlay.clear()
+        frame = self._render(wrapper)
         self.hud.update(step=0, episode_return=0.0, feedback_steps=0)
         if self.countdown_seconds:
             self.countdown(frame)
@@ -322,16 +461,49 @@ class TeachingWindow:
             obs, reward, terminated, truncated, info = wrapper.step(wrapper.predict(obs)[0])
             tips = info["tips"]
             self._note_step(episode, step, tips)
+            self.overlay.note(tips)
             log.record(episode, step, tips)
             step += 1
             self._position = (episode, step)
             self.hud["step"] = step
             self.hud["episode_return"] += float(reward)
             self.hud["feedback_steps"] += bool(tips["substituted"])
-            frame = wrapper.render()
-            self.draw(frame)
+            frame = self._render(wrapper)
             done = terminated or truncated
+            self.draw(frame, banner=f"return {self.hud['episode_return']:.0f}" if done else None)
+        self.hud["last_return"] = self.hud["episode_return"]
         return True
+
+    def _render(self, wrapper: Any) -> Any:
+        """The env's frame, and where the scene's anchor sits in it."""
+        frame = wrapper.render()
+        self.overlay.locate(wrapper)
+        return frame
+
+    def practise(self, wrapper: Any, episodes: int, *, seed: int) -> None:
+        """``episodes`` practice episodes that leave the wrapper as they found it.
+
+        The person's feedback acts as in teaching (the overlay shows what it does); at
+        the end the wrapper's state (models, buffers, counters, random generators) is
+        put back, so nothing learnt or recorded in practice reaches the run. Call it
+        with the run's demonstration recording off.
+        """
+        if episodes <= 0:
+            return
+        saved = copy.deepcopy(wrapper.state_dict())
+        self.practising = True
+        try:
+            for i in range(episodes):
+                self.hud["episode"] = f"practice {i + 1}/{episodes}"
+                entropy = np.random.SeedSequence([seed, 0x9A7C, i]).generate_state(1)[0]
+                if not self.run_episode(wrapper, _NO_LOG, i, seed=int(entropy)) or self.quit:
+                    break
+            wrapper.last_episode  # noqa: B018  # waits for the learning still running
+        finally:
+            self.practising = False
+            wrapper.load_state_dict(saved)
+            wrapper.last_episode = {}
+            self.source.control()  # a request made in practice is not the run's
 
     def _note_step(self, episode: int, step: int, tips: dict[str, Any]) -> None:
         latencies = getattr(self.source, "latencies", [])
@@ -340,8 +512,7 @@ class TeachingWindow:
             self._write(
                 {
                     "event": "feedback",
-                    "episode": episode,
-                    "step": step,
+                    **self._where(),
                     "substituted": bool(tips["substituted"]),
                     "latency_ms": 1000 * self.stats.latencies[-1],
                 }
@@ -369,6 +540,7 @@ class TeachingWindow:
         seed = self._eval_seed + self._eval_count
         obs, _ = env.reset(seed=seed)
         self.hud.update(step=0, episode_return=0.0, feedback_steps=0)
+        self.overlay.clear()
         done, total, steps = False, 0.0, 0
         while not done and self.evaluating and not self.quit:
             self.wait()
@@ -379,8 +551,9 @@ class TeachingWindow:
             total += float(reward)
             steps += 1
             self.hud.update(step=steps, episode_return=total)
-            self.draw(env.render())
+            self.overlay.locate(env)
             done = terminated or truncated
+            self.draw(env.render(), banner=f"return {total:.0f}" if done else None)
         self.source.control()  # requests made while evaluating are not the next episode's
         if done and self.run is not None:
             self._eval_count += 1
@@ -404,7 +577,7 @@ class TeachingWindow:
 
     # ------------------------------------------------------------------ drawing
     def draw(self, frame: Any, banner: str | None = None) -> None:
-        """Draw the frame (scaled) and the HUD, and show them."""
+        """Draw the frame (scaled), the feedback over it and the HUD, and show them."""
         import pygame
 
         self.open()
@@ -413,10 +586,14 @@ class TeachingWindow:
         area = (self.size[0] - _HUD_WIDTH, self.size[1])
         if frame is not None:
             self._blit_frame(np.asarray(frame), area)
+            self.overlay.draw(screen, self._frame, self._font(24))
         self._draw_hud(area[0] + 16)
         if banner is not None:
-            text = self._font(120).render(banner, True, _WARN)
-            screen.blit(text, text.get_rect(center=(area[0] // 2, area[1] // 2)))
+            size = 120 if len(banner) <= 2 else 72
+            text = self._font(size).render(banner, True, _WARN)
+            box = text.get_rect(center=(area[0] // 2, area[1] // 2))
+            pygame.draw.rect(screen, _BACKGROUND, box.inflate(30, 14))
+            screen.blit(text, box)
         pygame.display.flip()
         now = time.perf_counter()
         if self._last_flip is not None and not (self.paused or self._counting):
@@ -434,9 +611,11 @@ class TeachingWindow:
         size = (max(1, int(frame.shape[1] * scale)), max(1, int(frame.shape[0] * scale)))
         if size != surface.get_size():
             surface = pygame.transform.scale(surface, size)
-        self._screen.blit(surface, ((area[0] - size[0]) // 2, (area[1] - size[1]) // 2))
+        left, top = (area[0] - size[0]) // 2, (area[1] - size[1]) // 2
+        self._screen.blit(surface, (left, top))
+        self._frame = Frame(left, top, scale, frame.shape[1], frame.shape[0])
 
-    def _draw_hud(self, x: int) -> None:
+    def _hud_lines(self) -> list[tuple[str, tuple[int, int, int], int]]:
         hud = self.hud
         steps = max(int(hud.get("step", 0)), 1)
         state = self.state
@@ -444,25 +623,45 @@ class TeachingWindow:
             (state.upper(), _ACCENT if state == "teaching" else _WARN, 30),
             (f"episode {hud.get('episode', '-')}   step {hud.get('step', 0)}", _TEXT, 22),
             (f"return so far {hud.get('episode_return', 0.0):.1f}", _TEXT, 22),
+            (f"last return {_number(hud.get('last_return'))}", _TEXT, 22),
             (f"feedback rate {100 * hud.get('feedback_steps', 0) / steps:.0f}%", _TEXT, 22),
-            (f"last return {_number(hud.get('last_return'))}", _DIM, 20),
-            (f"FDM loss {_number(hud.get('fdm_loss'))}", _DIM, 20),
-            (_model_line(hud), _model_colour(hud), 20),
-            (f"policy loss {_number(hud.get('policy_loss'))}", _DIM, 20),
-            (f"{self._held_fps():.0f} / {self.fps:g} fps", _DIM, 20),
-            ("", _TEXT, 12),
-            ("active keys", _TEXT, 22),
-            *((f"  {name}", _ACCENT, 22) for name in self.source.active() or ["-"]),
-            ("", _TEXT, 12),
-            ("keys", _TEXT, 22),
+            (f"pace {self.fps:g} steps/s   (- slower, = faster)", _TEXT, 22),
         ]
-        for name, minus, plus in self.source.legend():
+        if self.details:
+            lines += [
+                (f"FDM loss {_number(hud.get('fdm_loss'))}", _DIM, 20),
+                (_model_line(hud), _model_colour(hud), 20),
+                (f"policy loss {_number(hud.get('policy_loss'))}", _DIM, 20),
+                (f"held {self._held_fps():.0f} frames/s", _DIM, 20),
+            ]
+        asked = self.overlay.asked() if self.overlay.showing else []
+        lines += [("", _TEXT, 8), ("you ask", _TEXT, 22)]
+        lines += [(f"  {words}", _ACCENT, 22) for words in asked or ["-"]]
+        lines += [("", _TEXT, 8), ("keys", _TEXT, 22)]
+        for name, minus, plus in self._legend():
             lines.append((f"  {name}: {minus} / {plus}".rstrip(" /"), _TEXT, 20))
-        for key, what in (("space", "end episode"), ("p", "pause"), ("e", "evaluate"),
-                          ("esc", "quit and save")):  # fmt: skip
-            lines.append((f"  {key}: {what}", _DIM, 20))
+        window_keys = (("space", "end episode"), ("p", "pause"), ("e", "evaluate"),
+                       ("tab", "model readings"), ("esc", "quit and save"))  # fmt: skip
+        lines += [(f"  {key}: {what}", _DIM, 20) for key, what in window_keys]
+        return lines
+
+    def _legend(self) -> list[tuple[str, str, str]]:
+        """The keys in the task's words: ``("pole tip", "left", "right")`` per row.
+
+        Without a scene: the coordinate's name and its keys.
+        """
+        rows = self.source.legend()
+        if self.scene is None:
+            return [tuple(row) for row in rows]
+        words = self.scene.legend([row[0] for row in rows])
+        return [
+            (label, _key_words(minus, row[1]), _key_words(plus, row[2]))
+            for (label, minus, plus), row in zip(words, rows, strict=True)
+        ]
+
+    def _draw_hud(self, x: int) -> None:
         y, width = 14, _HUD_WIDTH - 24
-        for text, colour, size in lines:
+        for text, colour, size in self._hud_lines():
             if text:
                 font = self._font(size)
                 while len(text) > 4 and font.size(text)[0] > width:
@@ -480,6 +679,34 @@ class TeachingWindow:
 
             self._fonts[size] = pygame.font.Font(None, size)
         return self._fonts[size]
+
+
+class _NoLog:
+    """A feedback log that keeps nothing: practice episodes are not the run's."""
+
+    def record(self, episode: int, step: int, tips: Any) -> None:
+        """Keep nothing."""
+
+
+_NO_LOG = _NoLog()
+
+
+def paces(trace: Sequence[dict[str, Any]]) -> list[tuple[int, int, float]]:
+    """The teaching paces in a ``session.jsonl``: ``(episode, step, step_seconds)`` rows.
+
+    Each row holds from that step of that episode on, until the next row; practice
+    episodes' changes count from the teaching step where they were made.
+    """
+    return [
+        (int(e["episode"]), int(e["step"]), float(e["step_seconds"]))
+        for e in trace
+        if e.get("event") == "pace"
+    ]
+
+
+def _key_words(words: str, key: str) -> str:
+    """``"up [w]"``; just ``"left"`` when the key is the word (the arrow keys)."""
+    return words if words == key else f"{words} [{key}]"
 
 
 def _model_line(hud: dict[str, Any]) -> str:

@@ -12,8 +12,14 @@ import gymnasium as gym
 from tips_gym.core.protocol import FeedbackSource
 from tips_gym.core.spaces import FeedbackSpace
 from tips_gym.feedback.lookahead import Lookahead
+from tips_gym.tasks.scene import Scene
 
-__all__ = ["Preset", "get", "load", "names", "origin", "register"]
+__all__ = ["PEOPLE_FPS", "Preset", "get", "load", "names", "origin", "register"]
+
+#: A teaching window's pace for people when a preset names none (steps per second, and
+#: never faster than the task's own rate): a person's reaction time, 0.2-0.6 s
+#: (:data:`tips_gym.core.credit.PERSON`), then spans 2-6 steps.
+PEOPLE_FPS = 10.0
 
 
 @dataclass(frozen=True)
@@ -34,7 +40,14 @@ class Preset:
             current one (``StateTeacher(horizon=k)``).
         notes: How the settings were chosen.
         make_kwargs: Keyword arguments of ``gym.make``.
-        fps: The task's control rate in steps per second (a teaching window paces at it).
+        fps: The task's control rate in steps per second (the env's own time step).
+        people_fps: The teaching window's default pace for a person, in steps per
+            second: slow enough that a person's reaction time (0.2-0.6 s) spans few
+            steps. Default ``0``: :data:`PEOPLE_FPS`, or ``fps`` when that is slower.
+            A simulated teacher ignores it.
+        scene: How the teaching window shows the task's feedback
+            (:class:`~tips_gym.tasks.scene.Scene`: words, an arrow at the coordinate's
+            anchor in the frame); ``None``: coordinate names and no arrows.
         lookahead: Builds the simulated teacher's look-ahead (``action -> next
             observation``, leaving the env as it was) from the env; default
             :class:`~tips_gym.feedback.lookahead.SimulatorLookahead`.
@@ -60,6 +73,16 @@ class Preset:
     action_threshold: float = 0.05
     dcoach_error_constant: float = 0.5
     teacher_horizon: int | None = None
+    people_fps: float = 0.0
+    scene: Scene | None = None
+
+    def __post_init__(self) -> None:
+        if self.people_fps == 0.0:
+            object.__setattr__(self, "people_fps", min(float(self.fps), PEOPLE_FPS))
+        value = self.people_fps
+        if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+            raise ValueError(f"people_fps must be a number of steps per second > 0, got {value!r}")
+        object.__setattr__(self, "people_fps", float(value))
 
     def make_env(self, render_mode: str | None = None, **env_kwargs: Any) -> gym.Env[Any, Any]:
         """``gym.make`` of the task with the preset's keyword arguments (and ``env_kwargs``)."""
