@@ -192,6 +192,16 @@ class RobosuiteEnv(gym.Env[np.ndarray, np.ndarray]):
             decorate(self._renderer.scene)
         return self._renderer.render().copy()
 
+    def rendered_scene(self) -> tuple[Any, tuple[int, int]] | None:
+        """The ``MjvScene`` of the latest frame and its ``(width, height)``; ``None``: none yet.
+
+        A teaching window projects points of the world into the frame with it
+        (:func:`tips_gym.tasks.scene.project`).
+        """
+        if self._renderer is None:
+            return None
+        return self._renderer.scene, (self.width, self.height)
+
     def close(self) -> None:
         """Free the renderer and the simulation."""
         self._close_renderer()

@@ -25,6 +25,7 @@ import numpy as np
 from tips_gym.core.spaces import FeedbackSpace
 from tips_gym.tasks import rendering
 from tips_gym.tasks.registry import Preset
+from tips_gym.tasks.scene import Cue, Scene, SiteAnchor
 
 __all__ = ["ENV_ID", "FetchLookahead", "FetchReachExpert", "preset", "space"]
 
@@ -168,11 +169,21 @@ def preset() -> Preset:
         expert=lambda env: FetchReachExpert(),
         teacher_threshold=0.002,
         fps=25.0,
+        people_fps=10.0,
+        scene=Scene(
+            (
+                Cue("gripper", "back", "forward"),
+                Cue("gripper", "right", "left"),
+                Cue("gripper", "down", "up"),
+            ),
+            anchor=SiteAnchor("robot0:grip", ((1, 0, 0), (0, 1, 0), (0, 0, 1))),
+        ),
         lookahead=FetchLookahead,
         notes=(
             "Not in the paper. Feedback on the gripper's x-y-z (observation[0:3]); an error "
             "constant of 2 cm (one unit of action moves the gripper's target by 5 cm); the "
             "sparse reward counts -1 per step away from the goal, so returns range from -50 "
-            "to 0."
+            "to 0. A person teaches at 10 steps a second (people_fps), 0.4 of the task's "
+            "25: a reaction time of 0.2-0.6 s then spans 2-6 steps, not 5-15."
         ),
     )

@@ -39,6 +39,7 @@ from tips_gym.core.spaces import FeedbackSpace
 from tips_gym.tasks.adapter import RobosuiteEnv, lookahead_of
 from tips_gym.tasks.iiwa import IiwaPlanarJointEnv
 from tips_gym.tasks.registry import Preset
+from tips_gym.tasks.scene import Cue, Scene, TaskPointAnchor
 
 __all__ = [
     "FishingExpert",
@@ -461,12 +462,18 @@ def preset() -> Preset:
         expert=_expert,
         teacher_threshold=TEACHER_THRESHOLD,
         fps=10.0,
+        people_fps=10.0,
+        scene=Scene(
+            (Cue("cup", "left", "right"), Cue("cup", "down", "up")),
+            anchor=TaskPointAnchor("eef_position", ((1, 0, 0), (0, 0, 1))),
+        ),
         lookahead=lookahead_of,
         notes=(
             "Table 1 of the paper. Feedback on the end effector's x and z (observation "
             "entries 8 and 9). The simulated teacher looks ahead exactly (the adapter steps "
             "a copy of the simulation). Returns are normalised between doing nothing for "
             "the whole episode and the scripted expert, which puts the ball in the cup "
-            "in about 3 s."
+            "in about 3 s. A person teaches at the task's own 10 steps a second "
+            "(people_fps): a reaction time of 0.2-0.6 s spans 2-6 steps."
         ),
     )

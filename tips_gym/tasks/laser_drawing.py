@@ -35,6 +35,7 @@ from tips_gym.tasks.adapter import RobosuiteEnv, lookahead_of
 from tips_gym.tasks.characters import CHARACTERS, character_path, resample
 from tips_gym.tasks.iiwa import IiwaPlanarJointEnv
 from tips_gym.tasks.registry import Preset
+from tips_gym.tasks.scene import Cue, Scene, TaskPointAnchor
 
 __all__ = [
     "IiwaLaserDrawing",
@@ -197,6 +198,10 @@ class IiwaLaserDrawing(IiwaPlanarJointEnv):
         return self.timestep >= self.horizon and self.score() <= 0.1 * self.character_height
 
     # ------------------------------------------------------------------ laser geometry
+    def laser_world_point(self) -> np.ndarray:
+        """The laser point in the world (m): :meth:`laser_point` on the board's surface."""
+        return self._to_world(self.laser_point())
+
     def laser_point(self) -> np.ndarray:
         """Where the tool's axis meets the board (``mujoco.mj_ray``), in the board frame.
 
@@ -455,10 +460,17 @@ def preset() -> Preset:
         expert=_expert,
         teacher_threshold=0.005,
         fps=10.0,
+        people_fps=10.0,
+        scene=Scene(
+            (Cue("laser dot", "left", "right"), Cue("laser dot", "down", "up")),
+            # the board's x is the world's y, its y the world's -x (_to_world)
+            anchor=TaskPointAnchor("laser_world_point", ((0, 1, 0), (-1, 0, 0))),
+        ),
         lookahead=lookahead_of,
         notes=(
             "Table 1 of the paper. Feedback coordinates: the laser point's x-y on the board "
             "(m). The observation carries the phase t/50, so that a state-feedback policy "
-            "can draw a whole character."
+            "can draw a whole character. A person teaches at the task's own 10 steps a "
+            "second (people_fps): a reaction time of 0.2-0.6 s spans 2-6 steps."
         ),
     )

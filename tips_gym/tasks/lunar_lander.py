@@ -13,13 +13,14 @@ import Box2D
 import gymnasium as gym
 import numpy as np
 from Box2D.b2 import fixtureDef, revoluteJointDef
-from gymnasium.envs.box2d.lunar_lander import ContactDetector, LunarLander
+from gymnasium.envs.box2d.lunar_lander import SCALE, VIEWPORT_H, ContactDetector, LunarLander
 
 from tips_gym.core.protocol import FeedbackSource
 from tips_gym.core.spaces import FeedbackSpace
 from tips_gym.feedback.teachers import TargetTeacher
 from tips_gym.tasks.experts import LunarLanderExpert
 from tips_gym.tasks.registry import Preset
+from tips_gym.tasks.scene import Anchor, Cue, Scene
 from tips_gym.tasks.table1 import TABLE_1_CONTINUOUS
 
 __all__ = ["LUNAR_LANDER", "LunarLanderLookahead", "preset"]
@@ -170,6 +171,31 @@ def _lunar_lander_teacher(env: gym.Env[Any, Any], noise: Any, seed: Any) -> Feed
     )
 
 
+def _lander_anchor(env: Any) -> Anchor | None:
+    """The lander's pixel in Gymnasium's 600x400 frame: up for rising, a turn for turning."""
+    lander = getattr(env, "lander", None)
+    if lander is None:
+        return None
+    x, y = lander.position
+    return Anchor((x * SCALE, VIEWPORT_H - y * SCALE), ((0.0, -1.0), None))
+
+
+def _engines(action: Any) -> str:
+    """The continuous lander's engines in words (Gymnasium's thresholds: main > 0, side 0.5)."""
+    main, side = (float(v) for v in np.asarray(action, dtype=float).ravel()[:2])
+    words = [f"main engine {50 + 50 * min(main, 1.0):.0f}%" if main > 0 else "main engine off"]
+    if abs(side) > 0.5:
+        words.append("left engine" if side < 0 else "right engine")
+    return ", ".join(words)
+
+
+#: Rising or sinking, and turning (counter-clockwise is +1, as Box2D counts angles).
+LUNAR_LANDER_SCENE = Scene(
+    (Cue("lander", "down", "up"), Cue("lander", "turn clockwise", "turn counter-clockwise")),
+    anchor=_lander_anchor,
+    action=_engines,
+)
+
 #: The heuristic lander acts on corrections above 0.05 (its discrete version's rule).
 _LUNAR_THRESHOLD = 0.05
 
@@ -188,6 +214,8 @@ LUNAR_LANDER = Preset(
     expert=_lunar_lander_expert,
     teacher_threshold=_LUNAR_THRESHOLD,
     fps=50.0,
+    people_fps=10.0,
+    scene=LUNAR_LANDER_SCENE,
     teacher=_lunar_lander_teacher,
     lookahead=LunarLanderLookahead,
     action_threshold=0.1,
@@ -202,7 +230,9 @@ LUNAR_LANDER = Preset(
         "look-ahead (LunarLanderLookahead: Box2D cannot copy a world, so it steps a twin "
         "lander) serves StateTeacher and the competence check. Return range: -240 is the "
         "mean return of uniformly random actions, 285 that of the heuristic lander (30 "
-        "seeds each: -239 and 286)."
+        "seeds each: -239 and 286). A person teaches at 10 steps a second (people_fps), "
+        "a fifth of the task's 50, so that a reaction time of 0.2-0.6 s spans 2-6 steps; "
+        "a landing of some 300 steps then takes half a minute."
     ),
 )
 

@@ -25,6 +25,7 @@ from tips_gym.core.spaces import FeedbackSpace
 from tips_gym.tasks.adapter import RobosuiteEnv, lookahead_of
 from tips_gym.tasks.iiwa import N_JOINTS, IiwaPlanarJointEnv
 from tips_gym.tasks.registry import Preset
+from tips_gym.tasks.scene import Cue, Scene, TaskPointAnchor
 
 __all__ = ["EEF_INDICES", "IiwaReach", "IiwaReachEnv", "ReachExpert", "preset"]
 
@@ -227,6 +228,15 @@ def preset() -> Preset:
         expert=_expert,
         teacher_threshold=0.001,
         fps=10.0,
+        people_fps=10.0,
+        scene=Scene(
+            (
+                Cue("hand", "left", "right"),  # as the frame shows it: x right,
+                Cue("hand", "nearer", "farther"),  # y away from the camera
+                Cue("hand", "down", "up"),
+            ),
+            anchor=TaskPointAnchor("eef_position", ((1, 0, 0), (0, 1, 0), (0, 0, 1))),
+        ),
         lookahead=lookahead_of,
         notes=(
             "Not in the paper: all seven joint velocities as the action, feedback on the end "
@@ -234,6 +244,8 @@ def preset() -> Preset:
             "selection with a proximity weight of 0.003 (seven joints realise a 3-D move in "
             "many ways; the weight picks the one nearest the policy's action) and a policy "
             "batch update every 2 steps (see docs/selection.md). The episode ends when the "
-            "end effector is within 5 cm of the target, else after 100 steps (10 s)."
+            "end effector is within 5 cm of the target, else after 100 steps (10 s). A "
+            "person teaches at the task's own 10 steps a second (people_fps): a reaction "
+            "time of 0.2-0.6 s spans 2-6 steps."
         ),
     )

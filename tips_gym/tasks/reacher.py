@@ -22,6 +22,7 @@ from tips_gym.core.spaces import FeedbackSpace
 from tips_gym.tasks import rendering
 from tips_gym.tasks.experts import ReacherExpert
 from tips_gym.tasks.registry import Preset
+from tips_gym.tasks.scene import Anchor, Cue, Scene, gymnasium_scene, mujoco_anchor
 from tips_gym.tasks.table1 import TABLE_1_CONTINUOUS
 
 __all__ = [
@@ -123,6 +124,22 @@ def _reacher_space() -> FeedbackSpace:
     return FeedbackSpace(["fingertip_x", "fingertip_y"], fingertip)
 
 
+def _fingertip_anchor(env: Any) -> Anchor | None:
+    """The fingertip's pixel in the latest frame; world x and y for the coordinates."""
+    rendered = gymnasium_scene(env)
+    if rendered is None:
+        return None
+    scene, size = rendered
+    return mujoco_anchor(scene, env.data.body("fingertip").xpos, ((1, 0, 0), (0, 1, 0)), size)
+
+
+#: The fingertip's x (left and right in the frame) and y (down and up in it).
+REACHER_SCENE = Scene(
+    (Cue("fingertip", "left", "right"), Cue("fingertip", "down", "up")),
+    anchor=_fingertip_anchor,
+)
+
+
 def _reacher_expert(env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
     return ReacherExpert()
 
@@ -148,6 +165,8 @@ REACHER = Preset(
     teacher_threshold=0.0008,
     teacher_horizon=ORACLE_HORIZON,
     fps=50.0,
+    people_fps=10.0,
+    scene=REACHER_SCENE,
     action_threshold=0.05,
     dcoach_error_constant=0.15,
     notes=(
@@ -159,7 +178,10 @@ REACHER = Preset(
         "50 seeds), -2.5 that of the expert (ReacherExpert, 50 seeds: -2.45). The "
         "teacher's threshold is a tenth of e: one step moves the fingertip by a few mm. "
         "The state-space oracle compares the expert's fingertip 25 steps ahead with the "
-        "current one: a one-step comparison fails the competence check."
+        "current one: a one-step comparison fails the competence check. A person "
+        "teaches at 10 steps a second (people_fps), a fifth of the task's 50: a reaction "
+        "time of 0.2-0.6 s spans 2-6 steps, and an episode of 50 steps lasts 5 s instead "
+        "of 1."
     ),
 )
 
@@ -172,6 +194,8 @@ REACHER_VELOCITY = Preset(
     expert=_reacher_expert,
     teacher_threshold=0.08,
     fps=REACHER.fps,
+    people_fps=REACHER.people_fps,
+    scene=REACHER_SCENE,
     action_threshold=REACHER.action_threshold,
     dcoach_error_constant=REACHER.dcoach_error_constant,
     notes=(
@@ -179,7 +203,7 @@ REACHER_VELOCITY = Preset(
         "feedback coordinates are the fingertip's velocity (m/s, the arm's kinematic "
         "Jacobian times the joint velocities), which a torque changes within one step, "
         "where the paper's fingertip position barely moves in one: e = 0.1 m/s, teacher "
-        "threshold 0.08 m/s."
+        "threshold 0.08 m/s. Paced for people as the position variant (10 steps a second)."
     ),
 )
 

@@ -17,7 +17,16 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Anchor", "Cue", "Scene", "mujoco_anchor", "project"]
+__all__ = [
+    "Anchor",
+    "Cue",
+    "Scene",
+    "SiteAnchor",
+    "TaskPointAnchor",
+    "gymnasium_scene",
+    "mujoco_anchor",
+    "project",
+]
 
 #: A direction on screen: pixels right and down of a unit step (``(0, 0)``: none to
 #: draw, the motion points at the camera); ``None``: a turn (``+1`` is
@@ -125,11 +134,14 @@ class Scene:
 def project(scene: Any, point: Sequence[float], size: tuple[int, int]) -> tuple[float, float]:
     """A world point's pixel in a MuJoCo frame rendered from ``scene`` (an ``MjvScene``).
 
-    ``size`` is the frame's ``(width, height)``. Reads the scene's first OpenGL camera
-    (set by ``mjv_updateScene``, as every MuJoCo renderer does before drawing).
+    ``size`` is the frame's ``(width, height)``. Reads the scene's OpenGL cameras (the
+    two eyes ``mjv_updateScene`` sets, as every MuJoCo renderer does before drawing).
     """
-    camera = scene.camera[0]
-    pos, forward, up = (np.asarray(v, dtype=float) for v in (camera.pos, camera.forward, camera.up))
+    camera = scene.camera[0]  # the left eye; a mono frame is seen from between the eyes
+    pos, forward, up = (
+        (np.asarray(getattr(camera, name), dtype=float) + getattr(scene.camera[1], name)) / 2
+        for name in ("pos", "forward", "up")
+    )
     right = np.cross(forward, up)
     offset = np.asarray(point, dtype=float) - pos
     depth = float(offset @ forward)
@@ -141,6 +153,8 @@ def project(scene: Any, point: Sequence[float], size: tuple[int, int]) -> tuple[
     center, half = float(camera.frustum_center), float(camera.frustum_width)
     bottom, top = float(camera.frustum_bottom), float(camera.frustum_top)
     width, height = size
+    if half == 0.0:  # MuJoCo's "from the viewport": the frame's aspect ratio
+        half = (top - bottom) / 2 * width / height
     return (x - (center - half)) / (2 * half) * width, (top - y) / (top - bottom) * height
 
 
@@ -162,3 +176,59 @@ def mujoco_anchor(
         norm = math.hypot(dx, dy)
         directions.append((dx / norm, dy / norm) if norm > 1e-6 else (0.0, 0.0))
     return Anchor(pixel, tuple(directions))
+
+
+def gymnasium_scene(env: Any) -> tuple[Any, tuple[int, int]] | None:
+    """The ``MjvScene`` of a Gymnasium MuJoCo env's latest ``rgb_array`` frame, and its size.
+
+    ``None`` before the first frame.
+    """
+    renderer = getattr(env, "mujoco_renderer", None)
+    viewer = getattr(renderer, "_viewers", {}).get("rgb_array") if renderer else None
+    if renderer is None or viewer is None:
+        return None
+    return viewer.scn, (int(renderer.width), int(renderer.height))
+
+
+@dataclass(frozen=True)
+class TaskPointAnchor:
+    """A robot task's point (``env.task.<method>()``, world metres) in the adapter's frame.
+
+    Args:
+        method: The task's method that gives the point (``"eef_position"``).
+        axes: Per feedback coordinate, the world direction its ``+1`` moves the point.
+
+    """
+
+    method: str
+    axes: tuple[tuple[float, float, float], ...]
+
+    def __call__(self, env: Any) -> Anchor | None:
+        """The anchor in the latest frame of the robosuite adapter ``env``."""
+        rendered = env.rendered_scene() if hasattr(env, "rendered_scene") else None
+        if rendered is None:
+            return None
+        scene, size = rendered
+        return mujoco_anchor(scene, getattr(env.task, self.method)(), self.axes, size)
+
+
+@dataclass(frozen=True)
+class SiteAnchor:
+    """A MuJoCo site of a Gymnasium MuJoCo env (``data.site(name)``) in its frame.
+
+    Args:
+        site: The site's name (``"robot0:grip"``).
+        axes: Per feedback coordinate, the world direction its ``+1`` moves the site.
+
+    """
+
+    site: str
+    axes: tuple[tuple[float, float, float], ...]
+
+    def __call__(self, env: Any) -> Anchor | None:
+        """The anchor in ``env``'s latest ``rgb_array`` frame."""
+        rendered = gymnasium_scene(env)
+        if rendered is None:
+            return None
+        scene, size = rendered
+        return mujoco_anchor(scene, env.data.site(self.site).xpos, self.axes, size)
