@@ -1,11 +1,12 @@
 """Teach CartPole in the teaching window from Python, with scripted key presses.
 
-The window is the one `tips-gym teach --feedback keyboard` opens. Here a script holds
-the Right and Left arrows instead of a person, and a screenshot of the window is saved
-mid-episode. Without a display it runs on SDL's dummy driver (nothing is shown, the
-screenshot is the same).
+The window is the one `tips-gym teach --feedback keyboard` opens, at the task's pace
+for people and with its scene (the arrows of the direction asked and of the action
+executed). Here a script holds the Right and Left arrows instead of a person, and a
+screenshot of the window is saved mid-episode. Without a display it runs on SDL's
+dummy driver (nothing is shown, the screenshot is the same).
 
-    python examples/window_screenshot.py --out docs/images/teaching-window.png
+    xvfb-run python examples/window_screenshot.py --out docs/images/teaching-window-overlay.png
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ class Args:
     episodes: int = 3
     seed: int = 4
     screenshot_step: int = 6  # of the last episode
-    out: str = "teaching-window.png"
+    out: str = "teaching-window-overlay.png"
 
 
 class ScriptedPerson(TeachingWindow):
@@ -69,7 +70,9 @@ def main(args: Args) -> Path:
     torch.set_num_threads(1)
     preset = presets.get(args.env_id)
     source = KeyboardFeedback(preset.space().names)
-    window = ScriptedPerson(args, source=source, fps=50, countdown=0, scene=preset.scene)
+    window = ScriptedPerson(
+        args, source=source, fps=preset.people_fps, countdown=0, scene=preset.scene
+    )
     with tempfile.TemporaryDirectory() as folder:
         runs.teach(
             args.env_id,

@@ -2,11 +2,11 @@
 
 :class:`PixelPerson` grabs the teaching window from the X server (a screenshot, never
 the env's state), finds the cart's axle and the pole by their colours, estimates the
-cart's position and the pole's angle and their rates from successive frames, judges
-which way the pole tip should go (the sign of CartPole's LQR push, the expert's rule
-written for a person: a pole falling right wants its tip slowed, "pole tip left") and
-presses or releases the arrow keys through xdotool a fixed reaction time after the frame
-it judged.
+cart's position and the pole's angle and their rates from successive frames, looks
+ahead by its own lag (as a person who knows it does), judges which way the pole tip
+should go (the sign of CartPole's LQR push, the expert's rule written for a person: a
+pole falling right wants its tip slowed, "pole tip left") and presses or releases the
+arrow keys through xdotool a fixed reaction time after the frame it judged.
 """
 
 from __future__ import annotations
@@ -113,6 +113,8 @@ class PixelPerson:
         reaction: Seconds from the frame judged to the key event sent.
         dead_zone: No key while the LQR push is weaker than this (a person who lets
             the pole be when it is nearly still).
+        episode_seconds: Press Space once an episode has run this long (``None``:
+            never), as a person who has seen the pole stay up long enough.
 
     """
 
@@ -121,7 +123,9 @@ class PixelPerson:
     fps: float
     reaction: float = 0.3
     dead_zone: float = 0.5
+    episode_seconds: float | None = None
     judged: int = 0
+    _episode_start: float = math.inf
     sent: list[tuple[float, float, str, bool]] = field(default_factory=list)
     _box: tuple[int, int, int, int] | None = None
     _last: Reading | None = None
@@ -198,11 +202,22 @@ class PixelPerson:
         )
         if last is None or jumped or reading.t - last.t > 1.0:
             self._decide(reading.t, None)  # a new episode: let go, and judge it afresh
+            self._episode_start = reading.t
             return  # rates need two frames of the same run of steps
+        limit = self.episode_seconds
+        if limit is not None and reading.t - self._episode_start > limit:
+            self._decide(reading.t, "space")  # long enough: end the episode
+            self._episode_start = reading.t + 2.0  # about when the next one starts
+            return
         steps = max(1, round((reading.t - last.t) * self.fps))
         seconds = TAU * steps  # of the cart's own time
         x_rate, theta_rate = (reading.x - last.x) / seconds, (reading.theta - last.theta) / seconds
-        state = np.array([reading.x, x_rate, reading.theta, theta_rate])
+        # Where the cart and the pole will be when the key lands: a person who knows
+        # their own lag looks ahead by it (the reaction and the frame still to come).
+        ahead = TAU * (self.reaction + 1.0 / self.fps) * self.fps
+        state = np.array(
+            [reading.x + ahead * x_rate, x_rate, reading.theta + ahead * theta_rate, theta_rate]
+        )
         push = -float(self._gain @ state)  # > 0: the expert pushes right
         self.judged += 1
         key = None if abs(push) < self.dead_zone else ("Left" if push > 0 else "Right")
@@ -224,6 +239,10 @@ class PixelPerson:
                     return
                 due, seen, key = self._pending.popleft()
             time.sleep(max(0.0, due - time.monotonic()))
+            if key == "space":
+                self.sent.append((seen, time.monotonic(), key, True))
+                self._xdotool("key", key)
+                continue
             if key == self._held:
                 continue
             if self._held is not None:
@@ -263,7 +282,14 @@ class Lesson:
         return [1000 * (sent - seen) for seen, sent, _, _ in self.keys]
 
 
-def teach(run: Path, display: str, episodes: int, *extra: str, timeout: float = 420) -> Lesson:
+def teach(
+    run: Path,
+    display: str,
+    episodes: int,
+    *extra: str,
+    episode_seconds: float | None = None,
+    timeout: float = 420,
+) -> Lesson:
     """``tips-gym teach CartPole-v1 --feedback keyboard`` taught by a :class:`PixelPerson`."""
     import x11
 
@@ -271,7 +297,7 @@ def teach(run: Path, display: str, episodes: int, *extra: str, timeout: float = 
     session = x11.start(run, display, "CartPole-v1", "--episodes", str(episodes), *extra)
     window = int(session.wait_for("window")["id"])
     pace = session.wait_for("pace")["fps"]
-    person = PixelPerson(display, window, fps=float(pace))
+    person = PixelPerson(display, window, fps=float(pace), episode_seconds=episode_seconds)
     try:
         while session.process.poll() is None and time.monotonic() - start < timeout:
             person.look()
