@@ -26,13 +26,18 @@ pytestmark = [
     ),
 ]
 
-EPISODES = 8
+#: Teaching episodes, and the seconds after which the person ends one (Space) once the
+#: pole stays up: enough for the policy to learn, few enough for CI (about 2-3 minutes).
+EPISODES = 6
+EPISODE_SECONDS = 30.0
 
 
 def test_a_person_who_sees_only_pixels_teaches_cartpole_to_balance(tmp_path: Path) -> None:
     run = tmp_path / "person"
     with x11.xvfb() as display:
-        lesson = person_x11.teach(run, display, EPISODES, "--countdown", "1")
+        lesson = person_x11.teach(
+            run, display, EPISODES, "--countdown", "1", episode_seconds=EPISODE_SECONDS
+        )
     assert lesson.returncode == 0, lesson.output
     trace = [json.loads(line) for line in (run / TRACE).read_text().splitlines()]
     paces = [e["fps"] for e in trace if e["event"] == "pace"]
