@@ -14,6 +14,7 @@ import pytest
 from windows import Schedule, ScheduledWindow, key
 
 from tips_gym import presets, runs
+from tips_gym.core.credit import ReactionTime
 from tips_gym.core.protocol import Control, NoFeedback
 from tips_gym.feedback.keyboard import KeyboardFeedback
 from tips_gym.feedback.replay import read_log
@@ -212,3 +213,35 @@ def test_a_window_session_resumes_with_the_same_input(tmp_path: Path) -> None:
     rows = list(csv.DictReader((run / runs.METRICS_FILE).open()))
     assert [int(r["episode"]) for r in rows] == [0, 1, 2]
     assert sum(1 for e in trace(run) if e["event"] == "summary") == 2  # one per session
+
+
+def test_backspace_takes_back_the_last_seconds_and_the_replay_repeats_it(
+    tmp_path: Path,
+) -> None:
+    def schedule(undo: bool) -> Schedule:
+        release = [key(pygame.KEYUP, pygame.K_RIGHT)]
+        return {
+            (0, 1): [key(pygame.KEYDOWN, pygame.K_RIGHT)],
+            (0, 5): release + ([key(pygame.KEYDOWN, pygame.K_BACKSPACE)] if undo else []),
+            (0, 6): [key(pygame.KEYDOWN, pygame.K_SPACE)],
+        }
+
+    names = presets.get("CartPole-v1").space().names
+    quick = ReactionTime(mean=2 / 240)  # two steps at the test's pace
+    demonstrations = []
+    for undo in (True, False):
+        source = KeyboardFeedback(names, reaction_time=quick)
+        window = ScheduledWindow(schedule(undo), source=source, fps=240, countdown=0)
+        run = runs.teach(
+            "CartPole-v1", teacher="keyboard", episodes=1, seed=1, out=tmp_path / f"{undo}",
+            feedback=source, window=window, quiet=True,
+        )  # fmt: skip
+        rows = list(csv.DictReader((run / runs.METRICS_FILE).open()))
+        assert int(rows[0]["feedback_steps"]) == 4  # what was executed stays executed
+        demonstrations.append(int(rows[0]["demonstrations"]))
+        if undo:
+            log = read_log(run / runs.LOG)
+            assert log["episodes"][0][5][1] == Control.UNDO.value
+            _, differences = runs.replay(run, quiet=True)
+            assert differences == []
+    assert demonstrations == [0, 3]  # without the undo: steps 0-2, from the presses at 2-4

@@ -50,6 +50,7 @@ RESERVED_KEYS: Mapping[str, str] = {
     "-": "slow the pace down",
     "=": "speed the pace up",
     "tab": "show / hide the model's readings",
+    "backspace": "undo the last seconds of feedback",
 }
 
 

@@ -8,7 +8,8 @@ draws the frame, so a key press reaches the executed action within one period.
 
 Keys of the window itself: Space ends the episode, P pauses (the countdown too), E
 switches between teaching and evaluating the policy alone (no feedback, no learning),
-- and = slow the pace down and speed it up, Tab shows the model's readings, Esc or
+- and = slow the pace down and speed it up, Backspace takes back the last seconds of
+feedback (``Control.UNDO``), Tab shows the model's readings, Esc or
 closing the window quits (the run is saved). Over the frame an
 :class:`~tips_gym.runs.overlay.Overlay` shows the direction asked and the action
 executed. The run folder gets ``session.jsonl``: the key events with the step they
@@ -281,6 +282,7 @@ class TeachingWindow:
             pygame.K_EQUALS: lambda: self.change_pace(+1),
             pygame.K_KP_PLUS: lambda: self.change_pace(+1),
             pygame.K_TAB: self._toggle_details,
+            pygame.K_BACKSPACE: lambda: self.source.request(Control.UNDO),
         }
 
     def _toggle_pause(self) -> None:
@@ -641,7 +643,8 @@ class TeachingWindow:
         for name, minus, plus in self._legend():
             lines.append((f"  {name}: {minus} / {plus}".rstrip(" /"), _TEXT, 20))
         window_keys = (("space", "end episode"), ("p", "pause"), ("e", "evaluate"),
-                       ("tab", "model readings"), ("esc", "quit and save"))  # fmt: skip
+                       ("backspace", "undo the last 3 s"), ("tab", "model readings"),
+                       ("esc", "quit and save"))  # fmt: skip
         lines += [(f"  {key}: {what}", _DIM, 20) for key, what in window_keys]
         return lines
 
