@@ -83,6 +83,7 @@ nav:
       - Results: results.md
       - TIPS's options: options.md
       - Robot validations: robots.md
+      - Reaction time: reaction-time.md
       - Running a user study: user-study.md
       - "Simulated user study: report": data/user-study-simulated/report/report.md
   - Command line: cli.md

@@ -99,6 +99,12 @@ def test_the_report_runs_nothing_and_refuses_running_options(
                  "--page", str(page)]) == 0  # fmt: skip
     assert "| credit |" in page.read_text()
     assert (page.parent / "images" / "reaction" / reaction.FIGURE).exists()
+    data = page.parent / "data" / "reaction"
+    assert f"--report {data}" in page.read_text()  # the page is rebuilt from its own data
+    again = tmp_path / "again.md"
+    reaction.write_page(data, again, command=page.read_text().split("`")[1])
+    assert again.read_text() == page.read_text()
+    assert not list(data.glob("jobs/*/*/run/checkpoint.pt"))
     assert main(["reproduce", "--suite", "reaction", "--report", str(out), "--seeds", "3"]) == 2
     assert "--seeds" in capsys.readouterr().err
     assert main(["reproduce", "--reaction-times", "0.3", "--report", str(out)]) == 2

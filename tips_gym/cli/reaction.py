@@ -71,11 +71,14 @@ def main(args: Any, argv: Sequence[str] | None = None) -> int:
             )
     print(f"\nstudy folder: {out}  (reaction.csv, summary.csv, comparisons.csv, figures/)")
     if args.page is not None:
+        data = Path(args.page).parent / "data" / "reaction"
+        if data.resolve() != out.resolve():
+            reaction.copy_inputs(out, data)  # the page is built from what it keeps
         page = reaction.write_page(
-            out, args.page,
-            command=f"tips-gym reproduce --suite reaction --report {out} --page {args.page}",
+            data, args.page,
+            command=f"tips-gym reproduce --suite reaction --report {data} --page {args.page}",
         )  # fmt: skip
-        print(f"reaction-time page: {page}")
+        print(f"reaction-time page: {page} (its data: {data})")
     bad = [r for r in built["rows"] if r["status"] != "ok"]
     if bad:
         print(f"{len(bad)} job(s) failed or did not finish", file=sys.stderr)
