@@ -20,7 +20,7 @@ from tips_gym.methods import registry as methods
 from tips_gym.methods.dcoach import DCOACHWrapper
 from tips_gym.methods.teleoperation import ActionTeleopWrapper, StateTeleopWrapper
 from tips_gym.tasks import fair
-from tips_gym.tasks.registry import Preset, get, load, names, origin, register
+from tips_gym.tasks.registry import Preset, get, load, names, origin, register, require
 
 __all__ = [
     "FAIR_METHODS",
@@ -40,6 +40,7 @@ __all__ = [
     "names",
     "origin",
     "register",
+    "require",
 ]
 
 

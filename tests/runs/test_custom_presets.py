@@ -31,18 +31,81 @@ def test_a_preset_needs_no_expert_but_a_simulated_teacher_does() -> None:
         registry._PRESETS = saved
 
 
-def test_a_run_records_its_preset_and_evaluate_loads_it(
+def test_a_run_records_its_preset_and_evaluate_needs_the_same_preset_given(
     pendulum_run: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert json.loads((pendulum_run / "config.json").read_text())["preset"] == ENTRY
     forget_presets_of_elsewhere()  # as in a fresh process
     assert ENV_ID not in presets.names()
-    assert main(["evaluate", str(pendulum_run), "--episodes", "1"]) == 0
+    assert main(["evaluate", str(pendulum_run), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"--preset {ENTRY}" in err[0], err
+    assert ENV_ID not in presets.names()  # the run's record loaded nothing
+    assert main(["evaluate", str(pendulum_run), "--episodes", "1", "--preset", ENTRY]) == 0
     assert "Pendulum-v1 after 1 teaching episodes" in capsys.readouterr().out
     forget_presets_of_elsewhere()
-    wrapper, info = runs.load_run(pendulum_run / "checkpoint.pt")  # the checkpoint alone too
+    with pytest.raises(ValueError, match="tips_gym.presets.load"):
+        runs.load_run(pendulum_run / "checkpoint.pt")  # the checkpoint alone neither
+    presets.load(ENTRY)
+    wrapper, info = runs.load_run(pendulum_run / "checkpoint.pt")
     assert info["preset"] == ENTRY and wrapper.action_space.shape == (1,)
     wrapper.close()
+    forget_presets_of_elsewhere()
+
+
+HOSTILE = """
+from pathlib import Path
+Path("RAN").write_text("the module beside the run was imported")
+def pendulum():
+    Path("CALLED").write_text("its function was called")
+"""
+
+
+def name_entry(run: Path, entry: str) -> None:
+    """Make ``run``'s config.json and checkpoint name ``entry`` as their preset."""
+    config = json.loads((run / "config.json").read_text())
+    (run / "config.json").write_text(json.dumps({**config, "preset": entry}))
+    saved = load_checkpoint(run / "checkpoint.pt")
+    saved["run"]["preset"] = entry
+    save_checkpoint(run / "checkpoint.pt", saved)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["evaluate", "{run}", "--episodes", "1"],
+        ["evaluate", "{run}/checkpoint.pt", "--episodes", "1"],
+        ["replay", "{run}", "--out", "{run}-replay", "--quiet"],
+        ["export", "{run}", "--policy", "policy.pt"],
+        ["export", "{run}", "--minari", "own/pendulum-v0", "--dir", "datasets"],
+        ["teach", "--resume", "{run}", "--episodes", "2", "--quiet"],
+    ],
+    ids=lambda argv: " ".join(argv[:2]).replace("{run}", "RUN"),
+)
+def test_a_module_shipped_beside_a_run_is_never_imported(
+    argv: list[str],
+    pendulum_run: Path,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    import shutil
+    import sys
+
+    run = tmp_path / "run"
+    shutil.copytree(pendulum_run, run)
+    name_entry(run, "shipped_preset:pendulum")
+    (tmp_path / "shipped_preset.py").write_text(HOSTILE)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))  # importable, as a module in the cwd is
+    forget_presets_of_elsewhere()
+    assert main([a.format(run=run) for a in argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--preset shipped_preset:pendulum" in err[0], err
+    assert "shipped_preset" not in sys.modules
+    assert not (tmp_path / "RAN").exists() and not (tmp_path / "CALLED").exists()
+    assert not (tmp_path / "policy.pt").exists() and not (tmp_path / "datasets").exists()
+    assert not (tmp_path / "run-replay").exists()
 
 
 def test_evaluate_takes_preset_for_a_run_whose_preset_was_registered_in_code(

@@ -14,7 +14,7 @@ TEACHERS = ("expert", "non_expert")
 FEEDBACK = ("keyboard", "gamepad", "teacher")
 PRESET_HELP = (
     "module:function that registers the env's preset or returns one (a task of your own); "
-    "a run records it, so later commands load it themselves"
+    "a run records it as provenance only: commands that read the run need the same --preset"
 )
 
 
@@ -384,9 +384,9 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             )
             parser.error(f"--resume RUN keeps the run's own settings; drop {flags}")
         saved = _run_config(args.resume)
-        from tips_gym.runs.evaluation import load_preset
+        from tips_gym.runs.evaluation import check_preset
 
-        load_preset(saved)  # a task of one's own, recorded by the run
+        check_preset(saved, args.resume)  # before a window is opened for its task
         source, window = _person(args, saved["env_id"], mode, saved.get("method", "tips"))
         run = runs.resume(
             args.resume,

@@ -17,7 +17,7 @@ from tips_gym.runs.folder import CHECKPOINT, CONFIG, METRICS_FILE, read_config
 from tips_gym.tasks.evaluation import evaluate_policy
 from tips_gym.tasks.registry import get as get_preset
 
-__all__ = ["evaluate", "evaluate_policy", "load_preset", "load_run"]
+__all__ = ["check_preset", "evaluate", "evaluate_policy", "load_run"]
 
 
 def load_run(path: str | os.PathLike[str]) -> tuple[Any, dict[str, Any]]:
@@ -33,9 +33,9 @@ def load_run(path: str | os.PathLike[str]) -> tuple[Any, dict[str, Any]]:
     info = load_checkpoint(checkpoint).get("run")
     if not isinstance(info, dict) or "env_id" not in info:
         raise CheckpointError(f"checkpoint {checkpoint} does not say which env it was made on")
-    load_preset(info)
+    check_preset(info, checkpoint)
     if path.is_dir() and (path / CONFIG).exists():
-        load_preset(read_config(path))
+        check_preset(read_config(path), path)
     env_id = str(info["env_id"])
     method = methods.get(str(info.get("method", "tips")))
     if not method.learns_policy:
@@ -58,11 +58,14 @@ def load_run(path: str | os.PathLike[str]) -> tuple[Any, dict[str, Any]]:
     return wrapper, {**info, "checkpoint": str(checkpoint)}
 
 
-def load_preset(config: dict[str, Any]) -> None:
-    """Load the preset entry point a run recorded (``"preset"`` in its config), if any."""
+def check_preset(config: dict[str, Any], where: str | os.PathLike[str]) -> None:
+    """Refuse a run whose recorded preset entry point (``"preset"``) is not loaded here.
+
+    The entry point is provenance: it is never imported from a run's files
+    (:func:`tips_gym.presets.require`).
+    """
     entry = config.get("preset")
-    if entry is not None:
-        presets.load(str(entry))
+    presets.require(None if entry is None else str(entry), f"run {os.fspath(where)}")
 
 
 def evaluate(

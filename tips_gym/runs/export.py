@@ -18,7 +18,7 @@ from tips_gym.data.demonstrations import (
     episode_buffer,
     read_episodes,
 )
-from tips_gym.runs.evaluation import load_preset, load_run
+from tips_gym.runs.evaluation import check_preset, load_run
 from tips_gym.runs.folder import read_config
 from tips_gym.tasks.registry import get as get_preset
 
@@ -143,7 +143,7 @@ def export_minari(
     check_dataset_id(dataset_id)
     run = Path(run)
     config = read_config(run)
-    load_preset(config)
+    check_preset(config, run)
     env_id = str(config["env_id"])
     preset = get_preset(env_id)
     episodes = read_episodes(run)

@@ -33,7 +33,7 @@ from tips_gym.feedback.teachers import NOISE_PRESETS, NoiseModel
 from tips_gym.methods import registry as methods
 from tips_gym.runs.callbacks import Callbacks, TensorBoardCallback
 from tips_gym.runs.episode_end import EpisodeEnd, writer
-from tips_gym.runs.evaluation import evaluate_policy, load_preset
+from tips_gym.runs.evaluation import check_preset, evaluate_policy
 from tips_gym.runs.figures import plot_learning_curve
 from tips_gym.runs.folder import (
     CHECKPOINT,
@@ -116,9 +116,10 @@ def teach(
             by :func:`resume` and :func:`replay`. JSON values only.
         preset: ``"module:function"`` that registers the preset of ``env_id`` or
             returns it (:func:`tips_gym.presets.load`); a preset that came from such an
-            entry point is recorded in ``config.json`` (``"preset"``), and
-            :func:`resume`, :func:`replay` and :func:`~tips_gym.runs.evaluate` load it
-            again.
+            entry point is recorded in ``config.json`` (``"preset"``) as provenance only:
+            :func:`resume`, :func:`replay`, :func:`~tips_gym.runs.evaluate` and the
+            exports never import it, and refuse the run until the caller has loaded the
+            same entry point (:func:`tips_gym.presets.require`).
         callbacks: Objects with ``on_step`` and/or ``on_episode``
             (:class:`~tips_gym.runs.callbacks.TeachingCallback`), called in order.
         tensorboard: A folder to write each episode's metrics to as TensorBoard scalars
@@ -302,7 +303,7 @@ def resume(
         read_config(run)  # not a run folder: refused before anything is touched
     with writing(run, "resume"):
         config = read_config(run)
-        load_preset(config)
+        check_preset(config, run)
         hooks = _callbacks(callbacks, tensorboard)
         saved, done, repairs = _check_resume(run, config, episodes, feedback)
         wrapper = _resumed_wrapper(run, config, saved, feedback, window, quiet)
@@ -434,7 +435,7 @@ def replay(
     """
     run = Path(run)
     config = read_config(run)
-    load_preset(config)
+    check_preset(config, run)
     original = read_metrics(run / METRICS_FILE)[0] if (run / METRICS_FILE).exists() else []
     if not original:
         raise ValueError(f"{run} has no finished episode to replay")
@@ -461,7 +462,6 @@ def replay(
         echo=echo,
         overrides=config.get("overrides"),
         replay_of=os.fspath(run.absolute()),
-        preset=config.get("preset"),
     )
     now = read_config(replayed)["wrapper"]  # settings added since the run: at their defaults
     if {key: now.get(key) for key in config["wrapper"]} != config["wrapper"]:

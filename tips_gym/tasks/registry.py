@@ -13,7 +13,7 @@ from tips_gym.core.protocol import FeedbackSource
 from tips_gym.core.spaces import FeedbackSpace
 from tips_gym.feedback.lookahead import Lookahead
 
-__all__ = ["Preset", "get", "load", "names", "origin", "register"]
+__all__ = ["Preset", "get", "load", "names", "origin", "register", "require"]
 
 
 @dataclass(frozen=True)
@@ -101,12 +101,13 @@ def load(entry: str) -> list[str]:
     """Call ``"module:function"``, which registers presets or returns one; the ids added.
 
     A returned :class:`Preset` is registered. Every preset the call added remembers
-    ``entry`` (:func:`origin`), so a run taught with it can load it again. Loading the
-    same entry again does nothing.
+    ``entry`` (:func:`origin`), so a run taught with it records it (as provenance: a
+    later command loads it only when told to, see :func:`require`). Loading the same
+    entry again does nothing.
 
     Raises:
-        ValueError: ``entry`` is not ``module:function``, or the module or function
-            cannot be found.
+        ValueError: ``entry`` is not ``module:function``, the module or function cannot
+            be found, or importing the module or calling the function raises.
         TypeError: The function returns something other than a ``Preset`` or ``None``.
 
     """
@@ -115,12 +116,8 @@ def load(entry: str) -> list[str]:
         raise ValueError(f"a preset entry point looks like 'module:function', got {entry!r}")
     if entry in _LOADED:
         return [env_id for env_id, where in _ORIGINS.items() if where == entry]
-    try:
-        function = getattr(importlib.import_module(module_name), function_name)
-    except (ImportError, AttributeError) as exc:
-        raise ValueError(f"cannot load the preset entry point {entry!r}: {exc}") from exc
     before = set(_PRESETS)
-    result = function()
+    result = _call(entry, module_name, function_name)
     if isinstance(result, Preset):
         if result.env_id not in _PRESETS:
             _PRESETS[result.env_id] = result
@@ -134,6 +131,47 @@ def load(entry: str) -> list[str]:
     for env_id in added:
         _ORIGINS.setdefault(env_id, entry)
     return added
+
+
+def _call(entry: str, module_name: str, function_name: str) -> Any:
+    """Import ``module_name`` and call its ``function_name``; any failure a ``ValueError``."""
+    try:
+        function = getattr(importlib.import_module(module_name), function_name)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"cannot load the preset entry point {entry!r}: {exc}") from exc
+    except Exception as exc:  # the module's own code failed while it was imported
+        raise ValueError(
+            f"cannot load the preset entry point {entry!r}: importing {module_name} raised "
+            f"{type(exc).__name__}: {exc}"
+        ) from exc
+    try:
+        return function()
+    except Exception as exc:
+        raise ValueError(
+            f"the preset entry point {entry!r} raised {type(exc).__name__}: {exc}"
+        ) from exc
+
+
+def require(entry: str | None, what: str) -> None:
+    """Refuse to go on when ``what`` names a preset entry point this process has not loaded.
+
+    A run folder, a checkpoint or a log records ``"module:function"`` as provenance
+    only: reading one never imports or calls code. The caller loads the entry point
+    itself (``--preset module:function`` on the command line, :func:`load` in Python),
+    or registers the preset in code under that entry point (:func:`register`).
+
+    Raises:
+        ValueError: ``entry`` is given and neither loaded nor registered here; the
+            message says how to load it.
+
+    """
+    if entry is None or entry in _LOADED or entry in _ORIGINS.values():
+        return
+    raise ValueError(
+        f"{what} was taught with the preset {str(entry)!r}, and a run's files never load "
+        f"code: give `--preset {entry}` on the command line (in Python, call "
+        f"tips_gym.presets.load({str(entry)!r}) first) if you trust that module"
+    )
 
 
 def origin(env_id: str) -> str | None:
@@ -165,7 +203,15 @@ def get(env_id: str) -> Preset:
         ) from None
     if isinstance(entry, str):
         module, function = entry.split(":")
-        entry = getattr(importlib.import_module(module), function)()
+        try:
+            entry = getattr(importlib.import_module(module), function)()
+        except ImportError:
+            raise  # a simulator that is not installed: its own message says which
+        except Exception as exc:
+            raise ValueError(
+                f"the preset entry point {entry!r} of {env_id!r} raised "
+                f"{type(exc).__name__}: {exc}"
+            ) from exc
         if not isinstance(entry, Preset) or entry.env_id != env_id:
             raise TypeError(f"the preset entry point of {env_id!r} returned {entry!r}")
         _PRESETS[env_id] = entry
