@@ -209,8 +209,7 @@ def get(env_id: str) -> Preset:
             raise  # a simulator that is not installed: its own message says which
         except Exception as exc:
             raise ValueError(
-                f"the preset entry point {entry!r} of {env_id!r} raised "
-                f"{type(exc).__name__}: {exc}"
+                f"the preset entry point {entry!r} of {env_id!r} raised {type(exc).__name__}: {exc}"
             ) from exc
         if not isinstance(entry, Preset) or entry.env_id != env_id:
             raise TypeError(f"the preset entry point of {env_id!r} returned {entry!r}")
