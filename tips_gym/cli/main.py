@@ -172,6 +172,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     export.add_argument("--preset", metavar="MODULE:FUNCTION", help=PRESET_HELP)
     export.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing --policy FILE (never a file inside a run folder)",
+    )
+    export.add_argument(
         "--dir", default=None, help="datasets folder (default MINARI_DATASETS_PATH or ~/.minari)"
     )
     export.add_argument(
@@ -535,9 +540,16 @@ def _evaluate(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace) -> int:
     from tips_gym.data.demonstrations import load_demonstrations
     from tips_gym.runs import POLICY_FORMATS, export_minari, export_policy
+    from tips_gym.runs.export import check_minari_target, check_policy_target
 
+    if args.policy:  # every output checked before any is written
+        check_policy_target(args.run, args.policy, force=args.force)
+    if args.minari:
+        check_minari_target(
+            args.run, args.minari, root=args.dir, successful_only=args.successful_only
+        )
     if args.policy:
-        written = export_policy(args.run, args.policy)
+        written = export_policy(args.run, args.policy, force=args.force)
         print(f"policy of {args.run} as {POLICY_FORMATS[written.suffix]}: {written}")
     if not args.minari:
         return 0

@@ -8,6 +8,7 @@ import json
 import os
 import pickle
 import re
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -60,6 +61,12 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise CheckpointError(f"no checkpoint file at {path}")
     if path.stat().st_size == 0:
         raise CheckpointError(f"checkpoint {path} is empty (0 bytes): not a tips_gym checkpoint")
+    if _is_torchscript(path):
+        raise CheckpointError(
+            f"{path} is a TorchScript module (such as `tips-gym export --policy` writes), not "
+            "a tips_gym checkpoint: run it with torch.jit.load; a run's checkpoint is "
+            "RUN/checkpoint.pt"
+        )
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
@@ -102,6 +109,18 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
             "gradients, which a tips_gym checkpoint never stores"
         )
     return content
+
+
+def _is_torchscript(path: Path) -> bool:
+    """Whether ``path`` is a TorchScript archive (a zip file with compiled code in it)."""
+    try:
+        if not zipfile.is_zipfile(path):
+            return False
+        with zipfile.ZipFile(path) as archive:
+            names = archive.namelist()
+    except (OSError, zipfile.BadZipFile):
+        return False  # torch.load says what is wrong with it
+    return any(n.endswith("/constants.pkl") or "/code/__torch__" in n for n in names)
 
 
 def _requiring_grad(obj: Any, where: str = "") -> str | None:

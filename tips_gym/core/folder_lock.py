@@ -3,7 +3,9 @@
 A run folder (or a study folder) has one writer at a time. :func:`folder_lock` takes an
 exclusive ``fcntl.flock`` on ``<folder>/.tips_gym.lock`` and writes who holds it (process
 id, command line, start time) into that file; a second process that asks for the lock is
-refused at once with :class:`FolderLockedError` naming the first. The operating system
+refused with :class:`FolderLockedError` naming the first: at once, or after waiting up to
+``wait`` seconds for it (a lock held only for a moment, such as a study's assignments,
+says on stderr that it waits when the wait grows past a second). The operating system
 releases the lock when the holder's process ends, however it ends (SIGKILL included), so
 a stale lock file never blocks anyone: the next command takes the lock over. On a normal
 release the lock file is deleted, and a folder the lock itself created is removed again
@@ -52,19 +54,22 @@ class FolderLockedError(ValueError):
 
 
 @contextlib.contextmanager
-def folder_lock(folder: str | os.PathLike[str], *, operation: str) -> Iterator[Path]:
+def folder_lock(
+    folder: str | os.PathLike[str], *, operation: str, wait: float = 0.0
+) -> Iterator[Path]:
     """Hold the folder's exclusive lock for the block (creating the folder when missing).
 
     Args:
         folder: The run or study folder.
         operation: What the holder does (``"teach"``, ``"resume"``, ...), written into
             the lock file for whoever is refused.
+        wait: Seconds to wait for a lock another process holds (default: refuse at once).
 
     Yields:
         The folder.
 
     Raises:
-        FolderLockedError: When another process holds the lock.
+        FolderLockedError: When another process holds the lock (past ``wait``).
 
     """
     folder = Path(folder)
@@ -78,7 +83,7 @@ def folder_lock(folder: str | os.PathLike[str], *, operation: str) -> Iterator[P
         return
     created = _make_folder(folder)
     try:
-        fd = _acquire(folder, operation)
+        fd = _acquire(folder, operation, wait)
     except BaseException:
         _remove_empty(created)
         raise
@@ -106,21 +111,36 @@ def _remove_empty(created: list[Path]) -> None:
             return  # not empty: something was written, keep it
 
 
-def _acquire(folder: Path, operation: str) -> int:
+def _acquire(folder: Path, operation: str, wait: float = 0.0) -> int:
     path = folder / LOCK
     if fcntl is None:  # pragma: no cover - Windows
         return -1
+    deadline, said = time.monotonic() + wait, False
     for _ in range(100):
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = _holder(fd)
-            os.close(fd)
-            raise FolderLockedError(
-                f"{folder} is being written by another process ({holder}); one folder takes "
-                "one writer at a time: wait until that command ends, or stop it"
-            ) from None
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    holder = _holder(fd)
+                    os.close(fd)
+                    waited = f" after waiting {wait:g} s" if wait > 0 else ""
+                    raise FolderLockedError(
+                        f"{folder} is being written by another process ({holder}){waited}; "
+                        "one folder takes one writer at a time: wait until that command "
+                        "ends, or stop it"
+                    ) from None
+                if not said and wait - left > 1.0:
+                    said = True
+                    print(
+                        f"tips-gym: waiting up to {wait:g} s for {folder}, which another "
+                        f"process is writing ({_holder(fd)})",
+                        file=sys.stderr,
+                    )
+                time.sleep(min(0.02, left))
         try:
             current = os.stat(path).st_ino == os.fstat(fd).st_ino
         except FileNotFoundError:

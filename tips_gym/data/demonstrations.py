@@ -59,7 +59,7 @@ __all__ = [
 
 #: The run folder's sub-folder of recorded episodes.
 FOLDER = "demonstrations"
-_FILE = re.compile(r"^episode-(\d{6,})\.npz$")
+_FILE = re.compile(r"episode-(\d{6,})\.npz")
 _OBS_PREFIX = "observations."
 
 # Minari's own id syntax (minari.dataset.minari_dataset.DATASET_ID_RE), with the version
@@ -195,7 +195,7 @@ def truncate_episodes(folder: str | os.PathLike[str], keep: int) -> None:
         return
     atomic.remove_temporaries(folder)
     for path in folder.iterdir():
-        match = _FILE.match(path.name)
+        match = _FILE.fullmatch(path.name)
         if match and int(match.group(1)) >= keep:
             path.unlink(missing_ok=True)
 
@@ -213,7 +213,7 @@ def read_episodes(run: str | os.PathLike[str]) -> list[dict[str, Any]]:
     files = sorted(
         (int(m.group(1)), p)
         for p in (folder.iterdir() if folder.is_dir() else [])
-        if (m := _FILE.match(p.name))
+        if (m := _FILE.fullmatch(p.name))
     )
     if not files:
         raise ValueError(

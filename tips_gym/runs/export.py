@@ -19,16 +19,64 @@ from tips_gym.data.demonstrations import (
     read_episodes,
 )
 from tips_gym.runs.evaluation import check_preset, load_run
-from tips_gym.runs.folder import read_config
+from tips_gym.runs.folder import CHECKPOINT, CONFIG, read_config
 from tips_gym.tasks.registry import get as get_preset
 
-__all__ = ["POLICY_FORMATS", "export_minari", "export_policy"]
+__all__ = ["POLICY_FORMATS", "check_minari_target", "check_policy_target", "export_minari",
+           "export_policy"]  # fmt: skip
 
 #: The policy files :func:`export_policy` writes, by suffix.
 POLICY_FORMATS = {".pt": "TorchScript", ".onnx": "ONNX"}
 
 
-def export_policy(run: str | os.PathLike[str], path: str | os.PathLike[str]) -> Path:
+def check_policy_target(
+    run: str | os.PathLike[str], path: str | os.PathLike[str], *, force: bool = False
+) -> Path:
+    """The policy file ``path`` checked before anything is written; returned as a ``Path``.
+
+    Refused: a suffix other than :data:`POLICY_FORMATS`, a path inside the run folder
+    (its files are the run's: a checkpoint replaced by a module could no longer be
+    resumed or evaluated) or inside any other run folder, a folder, and an existing file
+    unless ``force``.
+
+    Raises:
+        ValueError: Naming the path and what is accepted.
+
+    """
+    path = Path(path)
+    if path.suffix not in POLICY_FORMATS:
+        raise ValueError(
+            f"the policy file's suffix chooses its format: .pt (TorchScript) or .onnx (ONNX); "
+            f"got {str(path)!r}"
+        )
+    target = path.absolute().resolve()
+    source = Path(run).absolute().resolve()
+    folder = source if source.is_dir() else source.parent
+    inside = folder == target.parent or folder in target.parents
+    if inside or _is_run_folder(target.parent):
+        where = folder if inside else target.parent
+        raise ValueError(
+            f"export never writes into a run folder: {path} is inside {where}, whose files "
+            "the run needs; write the policy outside it"
+        )
+    if target.is_dir():
+        raise ValueError(f"{path} is a folder; give the policy a file name ending in .pt or .onnx")
+    if target.exists() and not force:
+        raise ValueError(
+            f"{path} exists and is kept; choose another file, or replace it with --force "
+            "(force=True)"
+        )
+    return path
+
+
+def _is_run_folder(folder: Path) -> bool:
+    """Whether ``folder`` holds a run (its ``config.json`` or ``checkpoint.pt``)."""
+    return (folder / CONFIG).is_file() or (folder / CHECKPOINT).is_file()
+
+
+def export_policy(
+    run: str | os.PathLike[str], path: str | os.PathLike[str], *, force: bool = False
+) -> Path:
     """Write a run's policy as one self-contained file: TorchScript (``.pt``) or ONNX.
 
     The file holds the policy with its input standardisation and its action decoding
@@ -39,21 +87,21 @@ def export_policy(run: str | os.PathLike[str], path: str | os.PathLike[str]) -> 
     ``InferenceSession(path)`` with input ``observation`` and output ``action``
     (ONNX needs the ``onnx`` package: ``pip install tips_gym[export]``).
 
+    The file is written atomically (beside its destination, then renamed over it).
+
     Args:
         run: A run folder or checkpoint (:func:`~tips_gym.runs.load_run`).
         path: The file to write; its suffix chooses the format (:data:`POLICY_FORMATS`).
+            Never inside a run folder (:func:`check_policy_target`).
+        force: Replace an existing file at ``path`` (default: refuse it).
 
     Raises:
-        ValueError: Another suffix, or a run whose method learns no policy.
+        ValueError: Another suffix, a path inside a run folder, an existing file without
+            ``force``, or a run whose method learns no policy.
         ImportError: ONNX without the ``onnx`` package.
 
     """
-    path = Path(path)
-    if path.suffix not in POLICY_FORMATS:
-        raise ValueError(
-            f"the policy file's suffix chooses its format: .pt (TorchScript) or .onnx (ONNX); "
-            f"got {str(path)!r}"
-        )
+    path = check_policy_target(run, path, force=force)
     wrapper, _ = load_run(run)
     try:
         module = wrapper.action_policy()
@@ -140,22 +188,10 @@ def export_minari(
     import minari
     from minari.data_collector import EpisodeBuffer
 
-    check_dataset_id(dataset_id)
     run = Path(run)
-    config = read_config(run)
-    check_preset(config, run)
+    config, kept = _minari_plan(run, dataset_id, root, successful_only, threshold)
     env_id = str(config["env_id"])
     preset = get_preset(env_id)
-    episodes = read_episodes(run)
-    kept = [
-        e for e in episodes
-        if not successful_only or preset.normalise(float(e["rewards"].sum())) >= threshold
-    ]  # fmt: skip
-    if not kept:
-        raise ValueError(
-            f"none of the {len(episodes)} episodes of {run} reaches a normalised return of "
-            f"{threshold} (successful_only); nothing to export"
-        )
     buffers = [episode_buffer(EpisodeBuffer, i, e) for i, e in enumerate(kept)]
     method = str(config.get("method", "tips"))
     if description is None:
@@ -167,12 +203,7 @@ def export_minari(
         env.close()
     low, high = preset.return_range
     with datasets_root(root) as datasets:
-        path = datasets / dataset_id
-        if path.exists():
-            raise ValueError(
-                f"a Minari dataset {dataset_id!r} already exists at {path}; choose another "
-                "name or version, or delete it (minari.delete_dataset)"
-            )
+        path = _new_dataset(datasets, dataset_id)
         try:
             with warnings.catch_warnings():
                 warnings.filterwarnings("ignore", message=r".*is set to None", module="minari")
@@ -201,6 +232,61 @@ def export_minari(
         "teaching_episodes": [int(e["episode"]) for e in kept],
     }
     atomic.write_json(path / "tips_gym.json", provenance)
+    return path
+
+
+def check_minari_target(
+    run: str | os.PathLike[str],
+    dataset_id: str,
+    *,
+    root: str | os.PathLike[str] | None = None,
+    successful_only: bool = False,
+    threshold: float = 0.4,
+) -> None:
+    """Everything :func:`export_minari` checks before it writes, with nothing written.
+
+    Raises:
+        ValueError: See :func:`export_minari`.
+
+    """
+    _minari_plan(Path(run), dataset_id, root, successful_only, threshold)
+    with datasets_root(root) as datasets:
+        _new_dataset(datasets, dataset_id)
+
+
+def _minari_plan(
+    run: Path,
+    dataset_id: str,
+    root: str | os.PathLike[str] | None,
+    successful_only: bool,
+    threshold: float,
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """The run's config and the episodes to export, every input checked."""
+    check_dataset_id(dataset_id)
+    config = read_config(run)
+    check_preset(config, run)
+    preset = get_preset(str(config["env_id"]))
+    episodes = read_episodes(run)
+    kept = [
+        e for e in episodes
+        if not successful_only or preset.normalise(float(e["rewards"].sum())) >= threshold
+    ]  # fmt: skip
+    if not kept:
+        raise ValueError(
+            f"none of the {len(episodes)} episodes of {run} reaches a normalised return of "
+            f"{threshold} (successful_only); nothing to export"
+        )
+    return config, kept
+
+
+def _new_dataset(datasets: Path, dataset_id: str) -> Path:
+    """The folder of a new dataset ``dataset_id``; refused when it exists."""
+    path = datasets / dataset_id
+    if path.exists():
+        raise ValueError(
+            f"a Minari dataset {dataset_id!r} already exists at {path}; choose another "
+            "name or version, or delete it (minari.delete_dataset)"
+        )
     return path
 
 

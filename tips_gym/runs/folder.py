@@ -267,10 +267,12 @@ def unexpected_files(run: Path) -> list[str]:
     """What a folder holds besides its lock file and temporaries (a fresh run has none)."""
     if not run.is_dir():
         return []
-    return sorted(p.name for p in run.iterdir() if p.name != LOCK and not _TEMPORARY.match(p.name))
+    return sorted(
+        p.name for p in run.iterdir() if p.name != LOCK and not _TEMPORARY.fullmatch(p.name)
+    )
 
 
-_TEMPORARY = re.compile(r"^\..+\.tmp(\.\w+)?$")
+_TEMPORARY = re.compile(r"\..+\.tmp(\.\w+)?")
 
 
 def check_history(run: Path, done: int, names: list[str] | None) -> list[str]:

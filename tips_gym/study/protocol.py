@@ -26,6 +26,7 @@ with every key is on the docs page "Running a user study".
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import re
@@ -36,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from tips_gym import presets
+from tips_gym.core.config import RESOLVED, error_constant
 from tips_gym.feedback.teachers import NoiseModel
 from tips_gym.methods import registry as methods
 from tips_gym.runs.person import MODES
@@ -61,7 +63,7 @@ __all__ = [
 ]
 
 #: What a study's and a condition's name may hold (they name folders).
-NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
+NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
 #: The noise parameters a simulated participant may have, and their kinds.
 NOISE_FIELDS = {
     "feedback_probability": float,
@@ -253,7 +255,7 @@ def _table(data: Mapping[str, Any], key: str, known: set[str]) -> dict[str, Any]
 
 
 def _name(value: Any, where: str) -> str:
-    if not isinstance(value, str) or not NAME.match(value):
+    if not isinstance(value, str) or not NAME.fullmatch(value):
         raise ProtocolError(
             f"{where} must be 1-64 letters, digits, '-' or '_' (it names a folder), got {value!r}"
         )
@@ -335,6 +337,7 @@ def _condition(entry: Any, index: int) -> Condition:
             f"{where}.overrides: unknown setting(s) {unknown} for method {spec.name!r}; "
             f"accepted are {sorted(spec.settings())}"
         )
+    _override_values(spec, overrides, f"{where}.overrides")
     stop = _stop(entry["stop"], f"{where}.stop") if "stop" in entry else None
     fps = entry.get("fps")
     return Condition(
@@ -349,6 +352,30 @@ def _condition(entry: Any, index: int) -> Condition:
         instructions=_text(entry.get("instructions", ""), f"{where}.instructions"),
         fps=None if fps is None else _number(fps, f"{where}.fps", 1.0, 240.0),
     )
+
+
+def _override_values(spec: methods.Method, overrides: dict[str, Any], where: str) -> None:
+    """Every override's value through the rule of the method's configuration.
+
+    The settings the wrapper resolves against the env are checked as far as they can be
+    without it (``error_constant``: finite and positive); combinations are checked by
+    making the configuration.
+    """
+    rules = spec.config.rules()
+    try:
+        for key, value in overrides.items():
+            if rules[key] is not RESOLVED:
+                rules[key](key, value)
+            elif key == "error_constant":
+                count = len(value) if isinstance(value, list) else 1
+                error_constant(value, [f"coordinate {i}" for i in range(count)])
+        needed = {
+            f.name: None for f in dataclasses.fields(spec.config)
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        }  # fmt: skip
+        spec.config(**{**needed, **overrides})
+    except (TypeError, ValueError) as exc:
+        raise ProtocolError(f"{where}: {exc}") from None
 
 
 def _stop(value: Any, where: str) -> StopRule:

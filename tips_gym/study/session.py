@@ -59,6 +59,7 @@ __all__ = [
     "NoImprovement",
     "Paused",
     "assign",
+    "check_start",
     "participant_noise",
     "run_participant",
     "simulate",
@@ -67,7 +68,7 @@ __all__ = [
 #: A block's phases, in order.
 PHASES = ("instructions", "practice", "teaching", "evaluation", "questionnaire", "done")
 #: What a participant ID may hold: an ID, never a name.
-PARTICIPANT_ID = re.compile(r"^[A-Za-z0-9_-]{1,32}$")
+PARTICIPANT_ID = re.compile(r"[A-Za-z0-9_-]{1,32}")
 PROTOCOL, ASSIGNMENTS, PARTICIPANT, TRACE = (
     "protocol.toml",
     "assignments.json",
@@ -75,6 +76,8 @@ PROTOCOL, ASSIGNMENTS, PARTICIPANT, TRACE = (
     "session.jsonl",
 )
 EVALUATION, QUESTIONNAIRE, PRACTICE = "evaluation.json", "questionnaire.json", "practice"
+#: Seconds a participant's assignment waits for another process assigning at once.
+ASSIGN_WAIT = 30.0
 #: Seed offsets: practice runs, and the evaluation episodes (as in the study's runs).
 PRACTICE_SEED, EVALUATION_SEED = 500_000, 10_000
 
@@ -102,7 +105,7 @@ def study_folder(protocol: Protocol, root: str | os.PathLike[str]) -> Path:
 
 def check_participant(participant: str) -> str:
     """``participant`` if it is a valid ID (letters, digits, ``-``, ``_``; 1-32)."""
-    if not isinstance(participant, str) or not PARTICIPANT_ID.match(participant):
+    if not isinstance(participant, str) or not PARTICIPANT_ID.fullmatch(participant):
         raise ValueError(
             "a participant ID is 1-32 letters, digits, '-' or '_' (an ID such as P07, never "
             f"a name), got {participant!r}"
@@ -122,7 +125,7 @@ def assign(protocol: Protocol, root: str | os.PathLike[str], participant: str) -
     """
     check_participant(participant)
     folder = study_folder(protocol, root)
-    with folder_lock(folder, operation="assign"):
+    with folder_lock(folder, operation="assign", wait=ASSIGN_WAIT):
         _check_protocol(protocol, folder)
         path = folder / ASSIGNMENTS
         data = _read(path, "participants") if path.exists() else {"participants": {}}
@@ -153,11 +156,58 @@ def _check_protocol(protocol: Protocol, folder: Path) -> None:
     path = folder / PROTOCOL
     if not path.exists():
         atomic.write_text(path, protocol.text)
-    elif path.read_text() != protocol.text:
+    else:
+        _same_protocol(protocol, folder)
+
+
+def _same_protocol(protocol: Protocol, folder: Path) -> None:
+    """Refuse a protocol other than the one the study in ``folder`` was started with."""
+    path = folder / PROTOCOL
+    if path.exists() and path.read_text() != protocol.text:
         raise ValueError(
             f"{folder} was started with another protocol ({path}); a study keeps one "
             "protocol: give that one, or a new study name for the changed protocol"
         )
+
+
+def check_start(
+    protocol: Protocol,
+    root: str | os.PathLike[str],
+    participant: str,
+    *,
+    resume: bool,
+    simulated: bool,
+) -> None:
+    """Refuse, before anything is written, a session that cannot start or resume.
+
+    The same checks as the session makes under its lock (a bad ID, another protocol,
+    a session started and not resumed or resumed and never started, a simulated
+    participant resumed as a person), made first so that a refused command leaves the
+    study folder as it was: no assignment, no protocol copy.
+
+    Raises:
+        ValueError: Naming the participant and what to do.
+
+    """
+    check_participant(participant)
+    folder = study_folder(protocol, root)
+    _same_protocol(protocol, folder)
+    _check_state(folder / participant, participant, resume=resume, simulated=simulated)
+
+
+def _check_state(folder: Path, participant: str, *, resume: bool, simulated: bool) -> None:
+    path = folder / PARTICIPANT
+    if path.exists():
+        state = _read(path, "blocks")
+        if not resume:
+            raise ValueError(
+                f"{participant} already has a session in {folder}; continue it with --resume"
+            )
+        if bool(state.get("simulated")) != simulated:
+            kind = "simulated" if state.get("simulated") else "a person"
+            raise ValueError(f"{participant} in {folder} is {kind}; resume it as such")
+    elif resume:
+        raise ValueError(f"{participant} has no session in {folder} to resume; start it")
 
 
 def participant_noise(protocol: Protocol, index: int) -> NoiseModel:
@@ -289,6 +339,7 @@ def run_participant(
 
     """
     protocol = protocol if isinstance(protocol, Protocol) else load(protocol)
+    check_start(protocol, root, participant, resume=resume, simulated=simulated)
     record = assign(protocol, root, participant)
     folder = study_folder(protocol, root) / participant
     with folder_lock(folder, operation="study"):
@@ -326,18 +377,9 @@ def _state(
     simulated: bool,
 ) -> dict[str, Any]:
     path = folder / PARTICIPANT
+    _check_state(folder, participant, resume=resume, simulated=simulated)
     if path.exists():
-        state = _read(path, "blocks")
-        if not resume:
-            raise ValueError(
-                f"{participant} already has a session in {folder}; continue it with --resume"
-            )
-        if bool(state.get("simulated")) != simulated:
-            kind = "simulated" if state.get("simulated") else "a person"
-            raise ValueError(f"{participant} in {folder} is {kind}; resume it as such")
-        return state
-    if resume:
-        raise ValueError(f"{participant} has no session in {folder} to resume; start it")
+        return _read(path, "blocks")
     noise = participant_noise(protocol, record["index"]) if simulated else None
     return {
         "participant": participant,
@@ -569,9 +611,14 @@ def simulate(
     ``workers > 1`` runs participants in that many processes.
     """
     loaded = load(protocol)
-    if isinstance(participants, bool) or not isinstance(participants, int) or participants < 1:
-        raise ValueError(f"participants must be an int >= 1, got {participants!r}")
+    for name, value in (("participants", participants), ("workers", workers)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an int >= 1, got {value!r}")
     ids = [f"{prefix}{i + 1:02d}" for i in range(participants)]
+    folder = study_folder(loaded, root)
+    for participant in ids:  # every participant checked before any is assigned
+        again = resume and (folder / participant / PARTICIPANT).exists()
+        check_start(loaded, root, participant, resume=again, simulated=True)
     for participant in ids:
         assign(loaded, root, participant)  # indices follow the IDs' order
     say = echo or print
