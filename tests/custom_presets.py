@@ -74,3 +74,8 @@ def forget_presets_of_elsewhere() -> None:
             registry._PRESETS.pop(env_id, None)
             registry._ORIGINS.pop(env_id)
     registry._LOADED.clear()
+
+
+def raising() -> Preset:
+    """A preset entry point whose own code fails."""
+    raise RuntimeError("the preset's settings file is missing")

@@ -14,6 +14,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 
 from tips_gym import FeedbackSpace, TIPSWrapper, runs
 from tips_gym.cli.main import main
@@ -69,6 +70,21 @@ def no_header(run: Path) -> None:
     path.write_text("".join(path.read_text().splitlines(keepends=True)[1:]))
 
 
+def broken_module(run: Path) -> None:
+    (run.parent / "broken_preset.py").write_text("raise RuntimeError('broken on purpose')\n")
+
+
+def torchscript_beside(run: Path) -> None:
+    torch.jit.save(torch.jit.script(torch.nn.Linear(4, 2)), str(run.parent / "module.pt"))
+
+
+def study_protocol(run: Path) -> None:
+    (run.parent / "sim.toml").write_text(
+        'name = "sim"\ntasks = ["CartPole-v1"]\n[[conditions]]\nname = "a"\n'
+        'method = "teleop-action"\nepisodes = 1\n'
+    )
+
+
 #: (case, prepares the run copy, argv with {run}, phrases its one line must hold)
 CLI_CASES: list[tuple[str, Callable[[Path], None], list[str], list[str]]] = [
     ("evaluate --seed -1", lambda r: None, ["evaluate", "{run}", "--seed", "-1"], ["seed", "-1"]),
@@ -83,6 +99,22 @@ CLI_CASES: list[tuple[str, Callable[[Path], None], list[str], list[str]]] = [
      ["replay", "{run}", "--out", "{run}-replay"], ["metrics.csv, line 1"]),
     ("evaluate a folder without a run", lambda r: (r / "checkpoint.pt").rename(r / "x"),
      ["evaluate", "{run}/demonstrations"], ["not a run folder"]),
+    ("--preset whose function raises", lambda r: None,
+     ["teach", "Pendulum-v1", "--preset", "custom_presets:raising", "--teacher", "expert",
+      "--out", "{run}-new"], ["custom_presets:raising", "raised RuntimeError", "missing"]),
+    ("--preset whose module fails on import", broken_module,
+     ["evaluate", "{run}", "--preset", "broken_preset:settings"],
+     ["importing broken_preset raised RuntimeError", "broken on purpose"]),
+    ("--tensorboard onto a file", lambda r: None,
+     ["teach", "CartPole-v1", "--teacher", "expert", "--out", "{run}-new", "--quiet",
+      "--tensorboard", "{run}/config.json/tb"], ["--tensorboard", "is a file"]),
+    ("a TorchScript file as the checkpoint", torchscript_beside,
+     ["evaluate", "{run}/../module.pt"], ["TorchScript module", "torch.jit.load"]),
+    ("reproduce --workers 0", lambda r: None, ["reproduce", "--quick", "--workers", "0"],
+     ["workers", "0"]),
+    ("study run --workers -5", study_protocol,
+     ["study", "run", "{run}/../sim.toml", "--simulate", "2", "--workers", "-5", "--root",
+      "{run}-new"], ["workers", "-5"]),
 ]  # fmt: skip
 
 
@@ -100,6 +132,7 @@ def test_each_user_error_on_the_command_line_is_one_line_and_exit_2(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))  # a module of one's own, as in the cwd
     run = copy_run(taught_run, tmp_path)
     prepare(run)
     assert main([a.format(run=run) for a in argv]) == 2
@@ -109,7 +142,7 @@ def test_each_user_error_on_the_command_line_is_one_line_and_exit_2(
     assert all(p in lines[0] for p in phrases), lines
     assert "Traceback" not in err + out
     assert not (tmp_path / "bench-envs.json").exists() and not (tmp_path / "run-new").exists()
-    assert not (tmp_path / "run-replay").exists()
+    assert not (tmp_path / "run-replay").exists() and not (tmp_path / "runs").exists()
 
 
 def test_ctrl_c_during_model_learning_prints_how_to_resume(
@@ -167,6 +200,15 @@ def missing_key(taught_run: Path, tmp_path: Path) -> None:
     env.load_state_dict(state)
 
 
+def step_with_prediction(taught_run: Path, tmp_path: Path) -> None:
+    env = TIPSWrapper(
+        gym.make("Pendulum-v1"), Counting(1), FeedbackSpace.from_indices([2]), progress=False,
+        **{"seed": 0, **SMALL},
+    )  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    env.step(env.predict(obs))
+
+
 #: (case, the call, the exception, a pattern its message must match)
 API_CASES: list[tuple[str, Callable[[Path, Path], Any], type[Exception], str]] = [
     ("seed=2**64 (teach)",
@@ -182,6 +224,8 @@ API_CASES: list[tuple[str, Callable[[Path, Path], Any], type[Exception], str]] =
     ("error_constant='0.1'", lambda r, t: cartpole(error_constant="0.1"), ValueError, "'0.1'"),
     ("metrics.csv without its header", replay_no_header, ValueError, "line 1"),
     ("evaluate with seed -1", lambda r, t: runs.evaluate(r, episodes=1, seed=-1), ValueError, "-1"),
+    ("step() given predict()'s pair (Box)", step_with_prediction, TypeError,
+     r"tuple \(ndarray, NoneType\).*env\.predict\(obs\)\[0\]"),
 ]  # fmt: skip
 
 

@@ -316,3 +316,13 @@ def test_a_resumed_run_is_the_uninterrupted_run_of_the_previous_release(
     assert len(metrics(old)) == 4 and metrics(old)[:3] == metrics(fixture)
     assert metrics(old) == metrics(run)
     assert (old / runs.LOG).read_text() == (run / runs.LOG).read_text()
+
+
+@every_method
+def test_step_given_the_pair_predict_returns_says_to_take_its_action(name: str) -> None:
+    wrapper = make(name)
+    obs, _ = wrapper.reset(seed=0)
+    with pytest.raises(TypeError, match=r"predict\(obs\)\[0\]"):
+        wrapper.step(wrapper.predict(obs))
+    obs, *_ = wrapper.step(wrapper.predict(obs)[0])  # the refusal changed nothing
+    wrapper.close()

@@ -92,3 +92,14 @@ def test_cli_export_needs_a_target(taught_run: Path, capsys: pytest.CaptureFixtu
         main(["export", str(taught_run)])
     assert exit_info.value.code == 2
     assert "--minari" in capsys.readouterr().err
+
+
+def test_export_keeps_an_existing_file_unless_forced(taught_run: Path, tmp_path: Path) -> None:
+    out = tmp_path / "policy.pt"
+    out.write_bytes(b"a file of the user's")
+    with pytest.raises(ValueError, match=r"exists and is kept.*--force"):
+        runs.export_policy(taught_run, out)
+    assert out.read_bytes() == b"a file of the user's"
+    runs.export_policy(taught_run, out, force=True)
+    assert torch.jit.load(str(out))(torch.zeros(1, 4)).shape == (1,)
+    assert [p.name for p in tmp_path.iterdir()] == ["policy.pt"]  # no temporary file left

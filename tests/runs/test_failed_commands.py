@@ -91,6 +91,21 @@ CASES: list[tuple[str, Callable[[Path], None], list[str], str]] = [
     ("teach into a folder of other files", lambda r: None,
      ["teach", "CartPole-v1", "--teacher", "expert", "--out", "{other}", "--quiet"],
      "not empty"),
+    ("export onto the run's checkpoint", lambda r: None,
+     ["export", "{run}", "--policy", "{run}/checkpoint.pt"], "never writes into a run folder"),
+    ("export --force onto the run's checkpoint", lambda r: None,
+     ["export", "{run}", "--policy", "{run}/checkpoint.pt", "--force"],
+     "never writes into a run folder"),
+    ("export into the run's demonstrations", lambda r: None,
+     ["export", "{run}", "--policy", "{run}/demonstrations/policy.pt"], "inside"),
+    ("export onto an existing file", lambda r: (r.parent / "other" / "mine.pt").write_text("x"),
+     ["export", "{run}", "--policy", "{other}/mine.pt"], "--force"),
+    ("export --policy with a bad --minari id", lambda r: None,
+     ["export", "{run}", "--policy", "{other}/policy.pt", "--minari", "no version"],
+     "not a Minari dataset id"),
+    ("a TorchScript module as the checkpoint",
+     lambda r: torch.jit.save(torch.jit.script(torch.nn.Linear(4, 2)), str(r / "checkpoint.pt")),
+     RESUME, "TorchScript module"),
 ]  # fmt: skip
 
 

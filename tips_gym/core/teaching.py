@@ -173,6 +173,7 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         self._finite_actions = self.takes_agent_action and isinstance(
             env.action_space, gym.spaces.Discrete | gym.spaces.MultiDiscrete
         )
+        self._tuple_actions = isinstance(env.action_space, gym.spaces.Tuple)
 
     # ------------------------------------------------------------------ public
     @property
@@ -302,6 +303,8 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         """Ask the source about ``action``, execute the method's choice, learn, report."""
         if not self._episode_open:
             raise RuntimeError("call reset() before step(), and after an episode ends")
+        if type(action) is tuple and not self._tuple_actions:
+            _refuse_prediction(action)
         if self._finite_actions and not self.action_space.contains(action):
             raise ValueError(f"action {action!r} is not in the env's {self.action_space}")
         h = self._ask(action)
@@ -466,3 +469,13 @@ def check_source(feedback: Any) -> None:
             f"feedback must be a FeedbackSource with reset(obs, info), __call__(obs, action, "
             f"info) and close(); {type(feedback).__name__} lacks {missing}"
         )
+
+
+def _refuse_prediction(action: tuple[Any, ...]) -> None:
+    """Refuse the ``(action, state)`` pair that ``predict`` returns, given as an action."""
+    kinds = ", ".join(type(part).__name__ for part in action)
+    raise TypeError(
+        f"step() was given a tuple ({kinds}), not an action: predict(obs) returns "
+        "(action, state) as Stable-Baselines3 does; step with the action alone: "
+        "env.step(env.predict(obs)[0])"
+    )

@@ -115,7 +115,7 @@ class TensorBoardCallback:
             raise ImportError(
                 "--tensorboard needs the tensorboard package: pip install 'tips_gym[tensorboard]'"
             ) from exc
-        self.log_dir = Path(log_dir)
+        self.log_dir = _writable_folder(Path(log_dir))
         self._make_writer = SummaryWriter
         self._writer: Any = None  # made at the first episode: a failed command writes nothing
 
@@ -135,3 +135,27 @@ class TensorBoardCallback:
         if self._writer is not None:
             self._writer.close()
             self._writer = None
+
+
+def _writable_folder(folder: Path) -> Path:
+    """``folder`` when it is (or can be made) a folder this process may write; nothing made.
+
+    Raises:
+        ValueError: A file stands at ``folder`` or above it, or the nearest existing folder
+            above it cannot be written.
+
+    """
+    existing = folder
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ValueError(
+            f"--tensorboard {folder}: {existing} is a file, not a folder; choose a folder "
+            "to write the TensorBoard logs into"
+        )
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise ValueError(
+            f"--tensorboard {folder}: {existing} cannot be written (permission denied); "
+            "choose a folder you can write"
+        )
+    return folder
