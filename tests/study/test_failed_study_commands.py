@@ -148,3 +148,41 @@ def test_assignments_made_at_once_by_two_processes_all_succeed(tmp_path: Path) -
     known = json.loads((root / "sim" / session.ASSIGNMENTS).read_text())["participants"]
     assert len(known) == 50
     assert sorted(r["index"] for r in known.values()) == list(range(50))
+
+
+def tear_last_line(path: Path) -> None:
+    path.write_bytes(path.read_bytes()[:-3])
+
+
+#: (case, how S01's first block is damaged, the phrase of the refusal)
+DAMAGES = [
+    ("evaluation.json deleted", lambda b: (b / "evaluation.json").unlink(), "evaluation.json"),
+    ("metrics.csv deleted", lambda b: (b / "metrics.csv").unlink(), "metrics.csv is missing"),
+    ("feedback.jsonl deleted", lambda b: (b / "feedback.jsonl").unlink(), "feedback.jsonl is"),
+    ("the run folder deleted", shutil.rmtree, "run folder"),
+    ("feedback.jsonl's last line torn", lambda b: tear_last_line(b / "feedback.jsonl"),
+     "feedback.jsonl"),
+    ("metrics.csv's last line torn", lambda b: tear_last_line(b / "metrics.csv"),
+     "metrics.csv, line 2"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("case", "damage", "phrase"), DAMAGES, ids=[d[0] for d in DAMAGES])
+def test_study_report_refuses_a_done_block_whose_files_are_not_whole(
+    case: str,
+    damage: object,
+    phrase: str,
+    study: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    shutil.copytree(study / "studies" / "sim", tmp_path / "sim")
+    assert main(["study", "report", str(tmp_path / "sim")]) == 0  # whole, it reports
+    assert "0 incomplete" in capsys.readouterr().out
+    s01 = tmp_path / "sim" / "S01"
+    first = json.loads((s01 / session.PARTICIPANT).read_text())["blocks"][0]
+    assert callable(damage)
+    damage(s01 / first["path"])
+    assert main(["study", "report", str(tmp_path / "sim")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and phrase in err[0], err

@@ -53,12 +53,12 @@ def write_metrics(run: Path, seconds: float, with_eval: bool) -> None:
         )
 
 
-def write_feedback(run: Path) -> None:
+def write_feedback(run: Path, *, silent: bool = False) -> None:
     log = FeedbackLog(run / "feedback.jsonl", ["x", "y"])
     for episode in range(3):
         # signals 3, presses 2 (x held two steps, then turned round after a pause)
         for step, h in enumerate([[1, 0], [1, 0], [0, 0], [-1, 0]]):
-            log.record(episode, step, {"feedback": np.asarray(h)})
+            log.record(episode, step, {"feedback": np.asarray(h) * (not silent)})
         log.end_episode(episode, 4)
 
 
@@ -98,8 +98,7 @@ def write_block(folder: Path, index: int, pid: str, condition: str, position: in
     write_metrics(
         run, seconds=120.0 + index if position == 0 else 90.0, with_eval=condition == "tips"
     )
-    if (pid, condition) != ("P03", "dcoach"):  # one block without a feedback log
-        write_feedback(run)
+    write_feedback(run, silent=(pid, condition) == ("P03", "dcoach"))  # one without feedback
     if pid not in SIMULATED or pid == "P05":  # P05's file is ignored: simulated answers
         write_questionnaire(run, offset=5 * index + (10 if condition == "dcoach" else 0))
     trace = [{"event": "key", "key": SECRET_KEY, "down": True, "episode": 0, "step": 1, "t": 1.0},
@@ -190,8 +189,8 @@ def test_blocks_hold_final_auc_time_effort_and_position(built) -> None:
     assert float(tips["teaching_seconds"]) == pytest.approx(90.0)
     assert tips["teaching_episodes"] == "3"
     assert (tips["feedback_signals"], tips["key_presses"]) == ("9", "6")
-    no_log = row_of(rows, participant="P03", condition="dcoach")
-    assert no_log["feedback_signals"] == no_log["key_presses"] == ""
+    silent = row_of(rows, participant="P03", condition="dcoach")
+    assert silent["feedback_signals"] == silent["key_presses"] == "0"
     unfinished = row_of(rows, participant="P07", condition="dcoach")
     assert unfinished["phase"] == "teaching"
     assert unfinished["final"] == unfinished["teaching_seconds"] == ""

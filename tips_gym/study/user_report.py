@@ -17,7 +17,9 @@ for a person, ``questionnaire.json``) and writes into ``<study>/report/``:
 * with ``include_keys``, ``keys.csv``: the key events of every block's ``session.jsonl``.
 
 Blocks whose phase is not ``done`` are counted and listed as incomplete, and left out
-of the summary, the comparisons and the order effects.
+of the summary, the comparisons and the order effects. A block marked ``done`` must have
+its files whole (:func:`check_done`); one that does not is refused with its file and line,
+never counted as empty.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ import numpy as np
 from scipy import stats
 
 from tips_gym.core import atomic
+from tips_gym.feedback.replay import read_log
 from tips_gym.runs import tlx
 from tips_gym.runs.folder import LOG, METRICS_FILE, read_metrics
 from tips_gym.runs.window import TRACE
@@ -56,6 +59,7 @@ __all__ = [
     "SUBSCALES",
     "SUMMARY_COLUMNS",
     "build",
+    "check_done",
     "copy_inputs",
     "holm",
     "rank_biserial",
@@ -306,11 +310,45 @@ def read_blocks(folder: Path, data: dict[str, Any]) -> list[dict[str, Any]]:
         }
         if block["phase"] == "done":
             run = folder / block["path"]
+            check_done(folder, block)
             row |= teaching(run) | final(run) | effort(run)
             if not data["simulated"]:
                 row |= workload(run)
         rows.append(row)
     return rows
+
+
+def check_done(folder: Path, block: dict[str, Any]) -> None:
+    """Check that a block marked ``done`` has the files its measures come from, whole.
+
+    The run folder, a complete ``metrics.csv`` (no torn line), a ``feedback.jsonl`` that
+    ends every episode of ``metrics.csv`` after its steps, an ``evaluation.json``, and as
+    many episodes as the block recorded (``teaching_episodes``).
+
+    Raises:
+        ValueError: Naming the block's file (and line) and what is wrong with it.
+
+    """
+    run = folder / block["path"]
+    said = f"{folder / PARTICIPANT} marks block {block['path']!r} done, but"
+    if not run.is_dir():
+        raise ValueError(f"{said} its run folder {run} is missing")
+    for name in (METRICS_FILE, LOG, EVALUATION):
+        if not (run / name).is_file():
+            raise ValueError(f"{said} its {run / name} is missing")
+    rows = read_metrics(run / METRICS_FILE)[0]  # a torn line is refused with its number
+    log = read_log(run / LOG, steps=[int(r["steps"]) for r in rows])
+    if log["unfinished"]:
+        raise ValueError(
+            f"{run / LOG}, line {log['unfinished'][0]}: lines after the last episode's end "
+            f"in block {block['path']!r} marked done (a torn or unfinished episode)"
+        )
+    recorded = block.get("teaching_episodes")
+    if recorded is not None and recorded != len(rows):
+        raise ValueError(
+            f"{said} {run / METRICS_FILE} holds {len(rows)} episodes where the block "
+            f"recorded {recorded}"
+        )
 
 
 def teaching(run: Path) -> dict[str, Any]:
