@@ -19,7 +19,9 @@ What it leaves after a hit is what the computation leaves: the same parameters,
 gradients, optimiser state and generator state (tested bit for bit). The code of the
 networks and of the training step is not in the key, so a memo is kept for one run of
 the same code: :func:`tips_gym.study.reproduce.reproduce` keeps one in a temporary
-folder for the length of a study, shared by its worker processes.
+folder for the length of a study, shared by its worker processes
+(:func:`temporary_store`). That folder records the process that made it, so a later
+study removes a folder whose maker was killed before it could (:func:`remove_orphaned`).
 """
 
 from __future__ import annotations
@@ -28,7 +30,9 @@ import contextlib
 import hashlib
 import json
 import os
+import shutil
 import stat
+import tempfile
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -40,11 +44,26 @@ from torch import nn
 
 from tips_gym.core import atomic
 from tips_gym.core.buffers import ExperienceBuffer
+from tips_gym.core.parent_watch import identity, is_gone
 
-__all__ = ["FitMemo", "activate", "active_memo", "current_memo", "hits"]
+__all__ = [
+    "OWNER",
+    "PREFIX",
+    "FitMemo",
+    "activate",
+    "active_memo",
+    "current_memo",
+    "hits",
+    "remove_orphaned",
+    "temporary_store",
+]
 
 #: Bumped when what a stored fit holds changes.
 FORMAT = 1
+#: The name of a study's temporary store of fits in the system's temporary folder.
+PREFIX = "tips-gym-fits-"
+#: The file in a temporary store that names the process that made it.
+OWNER = "owner.json"
 
 _ACTIVE: FitMemo | None = None
 
@@ -163,6 +182,45 @@ class FitMemo:
 
     def _path(self, key: str) -> Path:
         return self.folder / f"{key}.pt"
+
+
+@contextlib.contextmanager
+def temporary_store() -> Iterator[str]:
+    """A new temporary folder for shared fits, removed when the block ends.
+
+    Stores of earlier studies whose process is gone are removed first
+    (:func:`remove_orphaned`); the new one records this process in :data:`OWNER`.
+    """
+    remove_orphaned()
+    folder = tempfile.mkdtemp(prefix=PREFIX)
+    try:
+        atomic.write_json(Path(folder) / OWNER, identity())
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def remove_orphaned(root: str | os.PathLike[str] | None = None) -> list[Path]:
+    """Remove the temporary stores in ``root`` (default: the system's) whose maker is gone.
+
+    Only a store whose :data:`OWNER` names a process that has certainly ended
+    (:func:`~tips_gym.core.parent_watch.is_gone`) is removed: a store of a study still
+    running, or one that does not say whose it is, is kept.
+
+    Returns:
+        The folders removed.
+
+    """
+    removed = []
+    for folder in Path(tempfile.gettempdir() if root is None else root).glob(PREFIX + "*"):
+        try:
+            record = json.loads((folder / OWNER).read_text())
+        except (OSError, ValueError):
+            continue  # no proof whose it is
+        if is_gone(record):
+            shutil.rmtree(folder, ignore_errors=True)
+            removed.append(folder)
+    return removed
 
 
 def current_memo() -> FitMemo | None:

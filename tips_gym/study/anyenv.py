@@ -32,7 +32,7 @@ from tips_gym.core.wrapper import TIPSWrapper
 from tips_gym.study import provenance
 from tips_gym.study.anyenv_rules import SUITE, SuiteEnv, make
 from tips_gym.study.paired import paired_difference
-from tips_gym.study.reproduce import one_thread
+from tips_gym.study.reproduce import start_pool_worker
 from tips_gym.tasks.evaluation import evaluate_policy
 
 __all__ = [
@@ -204,7 +204,10 @@ def run_suite(
     refs = {n: reference(SUITE[n], eval_episodes) for n in names}
     rows = []
     with ProcessPoolExecutor(
-        workers, mp_context=get_context("spawn"), initializer=one_thread
+        workers,
+        mp_context=get_context("spawn"),
+        initializer=start_pool_worker,
+        initargs=(os.getpid(),),
     ) as pool:
         futures = [pool.submit(run_one, n, s, **kwargs) for n, s in jobs]
         for future in futures:

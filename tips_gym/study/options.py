@@ -30,6 +30,7 @@ from typing import Any
 
 from tips_gym import presets, runs
 from tips_gym.core import atomic
+from tips_gym.core.parent_watch import exit_with_parent
 from tips_gym.runs.folder import METRICS_FILE, read_metrics
 from tips_gym.study.paired import PairedDifference, paired_difference
 from tips_gym.study.reproduce import DEFAULT_EVAL_EPISODES, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED
@@ -394,7 +395,12 @@ def measure(
         done = _finished(job[3])
         (results.append(done) if done is not None else pending.append(job))
     echo(f"{len(todo)} runs: {len(results)} finished before, {len(pending)} to run")
-    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+    with ProcessPoolExecutor(
+        workers,
+        mp_context=get_context("spawn"),
+        initializer=exit_with_parent,
+        initargs=(os.getpid(),),
+    ) as pool:
         futures = [pool.submit(_worker, asdict(a), s, m, str(f), quick) for a, s, m, f in pending]
         for future in as_completed(futures):
             result = future.result()

@@ -28,7 +28,6 @@ import re
 import shlex
 import shutil
 import sys
-import tempfile
 import time
 import traceback
 import warnings
@@ -45,6 +44,7 @@ from tips_gym.baselines.bc import train_bc
 from tips_gym.baselines.gail import train_gail
 from tips_gym.core import atomic, fit_memo
 from tips_gym.core.folder_lock import LOCK
+from tips_gym.core.parent_watch import exit_with_parent
 from tips_gym.core.progress import bar as progress_bar
 from tips_gym.methods import registry as methods
 from tips_gym.runs import export_minari
@@ -66,6 +66,7 @@ __all__ = [
     "plan",
     "reproduce",
     "run_job",
+    "start_pool_worker",
     "taught_by",
 ]
 
@@ -507,9 +508,9 @@ def _worker(job: dict[str, Any], folder: str) -> dict[str, Any]:
     return run_job(Job.from_dict(job), folder)
 
 
-def _start_worker(fits: str | None) -> None:
-    """A pool worker's start: :func:`one_thread`, and the study's shared FDM fits."""
-    one_thread()
+def _start_worker(fits: str | None, parent: int) -> None:
+    """A pool worker's start: :func:`start_pool_worker`, and the study's shared FDM fits."""
+    start_pool_worker(parent)
     if fits is None:
         return
     try:
@@ -520,6 +521,15 @@ def _start_worker(fits: str | None) -> None:
         warnings.warn(f"the study's shared FDM fits are off in this worker: {exc}", stacklevel=1)
         return
     fit_memo.activate(memo)
+
+
+def start_pool_worker(parent: int) -> None:
+    """A pool worker's start: it ends with its pool's process, then :func:`one_thread`.
+
+    ``parent`` is the pool's process id (:func:`~tips_gym.core.parent_watch.exit_with_parent`).
+    """
+    exit_with_parent(parent)
+    one_thread()
 
 
 def one_thread() -> None:
@@ -842,9 +852,7 @@ def _run_processes(
     in a temporary folder, removed at the end.
     """
     folder: contextlib.AbstractContextManager[str | None] = (
-        tempfile.TemporaryDirectory(prefix="tips-gym-fits-", ignore_cleanup_errors=True)
-        if share_fits
-        else contextlib.nullcontext()
+        fit_memo.temporary_store() if share_fits else contextlib.nullcontext()
     )
     with folder as fits:
         _pools(jobs, out, workers, finished, worker, fits)
@@ -866,7 +874,10 @@ def _pools(
     context = multiprocessing.get_context("spawn")
     while queue:
         pool = ProcessPoolExecutor(
-            max_workers=workers, mp_context=context, initializer=_start_worker, initargs=(fits,)
+            max_workers=workers,
+            mp_context=context,
+            initializer=_start_worker,
+            initargs=(fits, os.getpid()),
         )
         running: dict[Future[dict[str, Any]], Job] = {}
         broken = False

@@ -48,7 +48,7 @@ from tips_gym.runs.teaching import resume as resume_run
 from tips_gym.runs.teaching import teach
 from tips_gym.study import counterbalance
 from tips_gym.study.protocol import Condition, Protocol, StopRule, load
-from tips_gym.study.reproduce import one_thread
+from tips_gym.study.reproduce import start_pool_worker
 
 __all__ = [
     "ASSIGNMENTS",
@@ -630,7 +630,10 @@ def simulate(
             say(f"finished {folders[-1]}")
         return folders
     with ProcessPoolExecutor(
-        workers, mp_context=get_context("spawn"), initializer=one_thread
+        workers,
+        mp_context=get_context("spawn"),
+        initializer=start_pool_worker,
+        initargs=(os.getpid(),),
     ) as pool:
         folders = []
         for folder in pool.map(_simulated_one, *zip(*jobs, strict=True)):
