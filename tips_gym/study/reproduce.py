@@ -508,9 +508,12 @@ def _worker(job: dict[str, Any], folder: str) -> dict[str, Any]:
     return run_job(Job.from_dict(job), folder)
 
 
-def _start_worker(fits: str | None, parent: int) -> None:
+def _start_worker(fits: str | None, parent: int | None = None) -> None:
     """A pool worker's start: :func:`start_pool_worker`, and the study's shared FDM fits."""
-    start_pool_worker(parent)
+    if parent is None:
+        one_thread()
+    else:
+        start_pool_worker(parent)
     if fits is None:
         return
     try:
