@@ -638,3 +638,26 @@ def test_a_script_without_a_main_guard_fails_with_a_nonzero_status(tmp_path: Pat
     assert done.returncode != 0
     assert "JobsFailed: 1 of 1 jobs failed" in done.stderr
     assert 'if __name__ == "__main__"' in done.stderr
+
+
+@pytest.mark.parametrize("damage", ["deleted", "torn"])
+def test_the_report_refuses_an_ok_job_whose_metrics_are_not_whole(
+    damage: str,
+    quick_study: dict[str, Any],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    import shutil
+
+    out = tmp_path / "study"
+    shutil.copytree(quick_study["out"], out)
+    job = next(j for j in rp.load_plan(out) if j.method in rp.LEARNERS)
+    metrics = rp.job_folder(out, job) / "run" / "metrics.csv"
+    if damage == "deleted":
+        metrics.unlink()
+    else:
+        metrics.write_bytes(metrics.read_bytes()[:-40])
+    capsys.readouterr()
+    assert cli.main(["reproduce", "--report", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(metrics) in err[0] and "teach the job again" in err[0], err

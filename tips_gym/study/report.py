@@ -143,25 +143,48 @@ def collect(out: str | os.PathLike[str]) -> tuple[list[dict[str, Any]], list[dic
                 **{key: result.get(key) for key in SUMMARY_COLUMNS[10:]},
             }
         )
-        metrics = folder / "run" / "metrics.csv"
-        if job.method in rp.IMITATION or result.get("status") != "ok" or not metrics.is_file():
+        if job.method in rp.IMITATION or result.get("status") != "ok":
             continue
         presses = result.get("episode_key_presses") or []
-        with metrics.open(newline="") as handle:
-            rows = [
-                {
-                    "method": job.method,
-                    "env_id": job.env_id,
-                    "seed": job.seed,
-                    **{key: row.get(key, "") for key in EPISODE_COLUMNS[3:11]},
-                    "key_presses": presses[index] if index < len(presses) else None,
-                    "teacher_model": job.teacher_model,
-                }
-                for index, row in enumerate(csv.DictReader(handle))
-            ]
+        rows = [
+            {
+                "method": job.method,
+                "env_id": job.env_id,
+                "seed": job.seed,
+                **{key: row.get(key, "") for key in EPISODE_COLUMNS[3:11]},
+                "key_presses": presses[index] if index < len(presses) else None,
+                "teacher_model": job.teacher_model,
+            }
+            for index, row in enumerate(_job_metrics(folder))
+        ]
         episodes += rows
         summary[-1].update(_to_threshold(rows, learner=job.method in rp.LEARNERS))
     return episodes, summary
+
+
+def _job_metrics(folder: Path) -> list[dict[str, str]]:
+    """The rows of a finished job's ``run/metrics.csv``, every one whole.
+
+    Raises:
+        ValueError: The file is missing, or a line is torn or has extra fields (naming
+            the file and line, and how to teach the job again).
+
+    """
+    metrics = folder / "run" / "metrics.csv"
+    again = f"delete {folder} and rerun the study's command to teach the job again"
+    if not metrics.is_file():
+        raise ValueError(f"{folder / rp.RESULT} says ok, but {metrics} is missing; {again}")
+    with metrics.open(newline="") as handle:
+        reader = csv.DictReader(handle)
+        rows = []
+        for row in reader:
+            if None in row or None in row.values():
+                raise ValueError(
+                    f"{metrics}, line {reader.line_num}: not a whole row of "
+                    f"{len(reader.fieldnames or ())} fields; {again}"
+                )
+            rows.append(row)
+    return rows
 
 
 def _to_threshold(rows: list[dict[str, Any]], learner: bool) -> dict[str, Any]:
