@@ -118,8 +118,8 @@ def _is_torchscript(path: Path) -> bool:
             return False
         with zipfile.ZipFile(path) as archive:
             names = archive.namelist()
-    except (OSError, zipfile.BadZipFile):
-        return False  # torch.load says what is wrong with it
+    except Exception:  # a damaged zip directory (its errors vary): torch.load says what is wrong
+        return False
     return any(n.endswith("/constants.pkl") or "/code/__torch__" in n for n in names)
 
 
