@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -114,3 +115,35 @@ def test_the_lock_is_reentrant_in_one_process_and_leaves_no_trace(tmp_path: Path
     with folder_lock(folder, operation="replay"), folder_lock(folder, operation="teach"):
         assert (folder / LOCK).exists()
     assert not (tmp_path / "new").exists()  # created for the lock, empty: removed
+
+
+def test_a_waiting_lock_says_it_waits_takes_the_lock_once_free_and_has_a_bound(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = tmp_path / "study"
+    holder = subprocess.Popen(
+        [sys.executable, "-c",
+         "import sys, time; from tips_gym.core.folder_lock import folder_lock\n"
+         f"with folder_lock({str(folder)!r}, operation='assign'):\n"
+         "    print('held', flush=True); sys.stdin.readline()"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+        started = time.monotonic()
+        with pytest.raises(FolderLockedError, match=r"after waiting 0\.3 s"):
+            with folder_lock(folder, operation="assign", wait=0.3):
+                pass
+        assert 0.3 <= time.monotonic() - started < 5
+        assert holder.stdin is not None
+        threading.Timer(1.5, lambda: (holder.stdin.write("go\n"), holder.stdin.flush())).start()
+        with folder_lock(folder, operation="assign", wait=30):  # taken once the holder ends
+            assert json.loads((folder / LOCK).read_text())["pid"] == os.getpid()
+        assert "tips-gym: waiting up to 30 s for" in capsys.readouterr().err
+    finally:
+        if holder.poll() is None:
+            holder.kill()
+        holder.wait()
+        for stream in (holder.stdin, holder.stdout):
+            if stream is not None:
+                stream.close()

@@ -115,32 +115,14 @@ def _acquire(folder: Path, operation: str, wait: float = 0.0) -> int:
     path = folder / LOCK
     if fcntl is None:  # pragma: no cover - Windows
         return -1
-    deadline, said = time.monotonic() + wait, False
+    deadline = time.monotonic() + wait
     for _ in range(100):
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
-        while True:
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                break
-            except BlockingIOError:
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    holder = _holder(fd)
-                    os.close(fd)
-                    waited = f" after waiting {wait:g} s" if wait > 0 else ""
-                    raise FolderLockedError(
-                        f"{folder} is being written by another process ({holder}){waited}; "
-                        "one folder takes one writer at a time: wait until that command "
-                        "ends, or stop it"
-                    ) from None
-                if not said and wait - left > 1.0:
-                    said = True
-                    print(
-                        f"tips-gym: waiting up to {wait:g} s for {folder}, which another "
-                        f"process is writing ({_holder(fd)})",
-                        file=sys.stderr,
-                    )
-                time.sleep(min(0.02, left))
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        except FileNotFoundError:  # the holder we waited for removed the folder it made
+            folder.mkdir(parents=True, exist_ok=True)
+            continue
+        _lock(fd, folder, wait, deadline)
         try:
             current = os.stat(path).st_ino == os.fstat(fd).st_ino
         except FileNotFoundError:
@@ -150,6 +132,33 @@ def _acquire(folder: Path, operation: str, wait: float = 0.0) -> int:
             return fd
         os.close(fd)
     raise FolderLockedError(f"{folder}: could not take its lock {path}")  # pragma: no cover
+
+
+def _lock(fd: int, folder: Path, wait: float, deadline: float) -> None:
+    """Lock ``fd``, waiting until ``deadline``; past it, close ``fd`` and refuse."""
+    said = False
+    while True:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return
+        except BlockingIOError:
+            left = deadline - time.monotonic()
+        if left <= 0:
+            holder = _holder(fd)
+            os.close(fd)
+            waited = f" after waiting {wait:g} s" if wait > 0 else ""
+            raise FolderLockedError(
+                f"{folder} is being written by another process ({holder}){waited}; one "
+                "folder takes one writer at a time: wait until that command ends, or stop it"
+            )
+        if not said and wait - left > 1.0:
+            said = True
+            print(
+                f"tips-gym: waiting up to {wait:g} s for {folder}, which another process is "
+                f"writing ({_holder(fd)})",
+                file=sys.stderr,
+            )
+        time.sleep(min(0.02, left))
 
 
 def _describe(fd: int, operation: str) -> None:
