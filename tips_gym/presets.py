@@ -21,7 +21,7 @@ from tips_gym.methods import registry as methods
 from tips_gym.methods.dcoach import DCOACHWrapper
 from tips_gym.methods.teleoperation import ActionTeleopWrapper, StateTeleopWrapper
 from tips_gym.tasks import fair
-from tips_gym.tasks.registry import Preset, get, load, names, origin, register
+from tips_gym.tasks.registry import Preset, get, load, names, origin, register, require
 
 __all__ = [
     "FAIR_METHODS",
@@ -43,6 +43,7 @@ __all__ = [
     "paced",
     "people_fps",
     "register",
+    "require",
 ]
 
 

@@ -14,7 +14,7 @@ TEACHERS = ("expert", "non_expert")
 FEEDBACK = ("keyboard", "gamepad", "teacher")
 PRESET_HELP = (
     "module:function that registers the env's preset or returns one (a task of your own); "
-    "a run records it, so later commands load it themselves"
+    "a run records it as provenance only: commands that read the run need the same --preset"
 )
 
 
@@ -197,6 +197,11 @@ def _parser() -> argparse.ArgumentParser:
         ".pt for TorchScript, .onnx for ONNX (needs the onnx package)",
     )
     export.add_argument("--preset", metavar="MODULE:FUNCTION", help=PRESET_HELP)
+    export.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing --policy FILE (never a file inside a run folder)",
+    )
     export.add_argument(
         "--dir", default=None, help="datasets folder (default MINARI_DATASETS_PATH or ~/.minari)"
     )
@@ -412,9 +417,9 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         if args.practice:
             parser.error("--practice is for a new run (practice before its first episode)")
         saved = _run_config(args.resume)
-        from tips_gym.runs.evaluation import load_preset
+        from tips_gym.runs.evaluation import check_preset
 
-        load_preset(saved)  # a task of one's own, recorded by the run
+        check_preset(saved, args.resume)  # before a window is opened for its task
         source, window = _person(args, saved["env_id"], mode, saved.get("method", "tips"))
         run = runs.resume(
             args.resume,
@@ -598,9 +603,16 @@ def _evaluate(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace) -> int:
     from tips_gym.data.demonstrations import load_demonstrations
     from tips_gym.runs import POLICY_FORMATS, export_minari, export_policy
+    from tips_gym.runs.export import check_minari_target, check_policy_target
 
+    if args.policy:  # every output checked before any is written
+        check_policy_target(args.run, args.policy, force=args.force)
+    if args.minari:
+        check_minari_target(
+            args.run, args.minari, root=args.dir, successful_only=args.successful_only
+        )
     if args.policy:
-        written = export_policy(args.run, args.policy)
+        written = export_policy(args.run, args.policy, force=args.force)
         print(f"policy of {args.run} as {POLICY_FORMATS[written.suffix]}: {written}")
     if not args.minari:
         return 0
