@@ -180,7 +180,7 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         self._stats = EpisodeStats()
         self._credit: CreditAssigner[Any] | None = None
         self._given: deque[int] = deque(maxlen=_UNDO_REACH)  # demonstrations after each step
-        self._pace = getattr(source, "step_seconds", None) is not None
+        self._pace = False  # whether the source's pace is read at every step (see reset)
         #: The signals the source gave after the last episode's end (see ``late_feedback``).
         self.late_feedback: list[np.ndarray] = []
         self._finite_actions = self.takes_agent_action and isinstance(
@@ -440,6 +440,8 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         reaction = declared(self._source)
         if reaction.none:
             return None
+        # A window paces its source once it is built: whether to follow it, per episode.
+        self._pace = getattr(self._source, "step_seconds", None) is not None
         return CreditAssigner(reaction, step_seconds(self._source, self.env), self._k)
 
     def _credit_step(self, record: Any, h: np.ndarray | None) -> None:
