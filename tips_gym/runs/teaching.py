@@ -132,8 +132,8 @@ def teach(
             third of a second per figure). :func:`~tips_gym.runs.figures.plot_learning_curve`,
             or resuming the finished run, draws it later.
         practice: With a ``window``: this many practice episodes after model learning,
-            before the first teaching episode (:meth:`TeachingWindow.practise
-            <tips_gym.runs.window.TeachingWindow.practise>`): the person's feedback acts,
+            before the first teaching episode (the window's ``practise``): the person's
+            feedback acts,
             but nothing of them reaches the run (metrics, feedback log, demonstrations,
             the learnt models).
 

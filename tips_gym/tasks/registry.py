@@ -43,7 +43,7 @@ class Preset:
         fps: The task's control rate in steps per second (the env's own time step).
         people_fps: The teaching window's default pace for a person, in steps per
             second: slow enough that a person's reaction time (0.2-0.6 s) spans few
-            steps. Default ``0``: :data:`PEOPLE_FPS`, or ``fps`` when that is slower.
+            steps. Default ``0``: ``PEOPLE_FPS`` (10), or ``fps`` when that is slower.
             A simulated teacher ignores it.
         scene: How the teaching window shows the task's feedback
             (:class:`~tips_gym.tasks.scene.Scene`: words, an arrow at the coordinate's
