@@ -273,3 +273,24 @@ def test_the_window_shows_model_learning_from_the_start(tmp_path: Path) -> None:
     finally:
         window.close()
         wrapper.close()
+
+
+def test_a_session_whose_pace_changed_replays_exactly(tmp_path: Path) -> None:
+    slower = key(pygame.KEYDOWN, pygame.K_MINUS)
+    schedule: Schedule = {
+        (0, 1): [key(pygame.KEYDOWN, pygame.K_LEFT)],
+        (0, 4): [slower],
+        (0, 9): [key(pygame.KEYUP, pygame.K_LEFT)],
+        (1, 2): [slower, key(pygame.KEYDOWN, pygame.K_RIGHT)],
+        (1, 6): [key(pygame.KEYUP, pygame.K_RIGHT)],
+    }
+    source = KeyboardFeedback(presets.get(CARTPOLE).space().names)
+    window = ScheduledWindow(schedule, source=source, fps=120, countdown=0)
+    run = runs.teach(
+        CARTPOLE, teacher="keyboard", episodes=2, seed=5, out=tmp_path / "run",
+        feedback=source, window=window, quiet=True,
+    )  # fmt: skip
+    assert [fps for _, _, fps in paces(trace(run))] == [1 / 120, 1 / 60, 1 / 50]
+    assert '"seconds"' in (run / runs.LOG).read_text()  # the log keeps the pace changes
+    _, differences = runs.replay(run, quiet=True)
+    assert differences == []
