@@ -133,9 +133,8 @@ def teach(
             or resuming the finished run, draws it later.
         practice: With a ``window``: this many practice episodes after model learning,
             before the first teaching episode (the window's ``practise``): the person's
-            feedback acts,
-            but nothing of them reaches the run (metrics, feedback log, demonstrations,
-            the learnt models).
+            feedback acts, but nothing of them reaches the run (metrics, feedback log,
+            demonstrations, the learnt models).
 
     Returns:
         The run folder. Every finished episode is also recorded in
