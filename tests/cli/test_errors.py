@@ -73,6 +73,10 @@ def no_header(run: Path) -> None:
 CLI_CASES: list[tuple[str, Callable[[Path], None], list[str], list[str]]] = [
     ("evaluate --seed -1", lambda r: None, ["evaluate", "{run}", "--seed", "-1"], ["seed", "-1"]),
     ("bench --envs Nope-v0", lambda r: None, ["bench", "--envs", "Nope-v0"], ["Nope"]),
+    ("bench --labels --envs Nope-v0", lambda r: None, ["bench", "--labels", "--envs", "Nope-v0"],
+     ["Nope", "no preset", "CartPole-v1"]),
+    ("bench --labels --tolerance -1", lambda r: None, ["bench", "--labels", "--tolerance", "-1"],
+     ["--tolerance", ">= 0", "-1"]),
     ("teach --seed 2**64", lambda r: None,
      ["teach", "CartPole-v1", "--teacher", "expert", "--seed", str(2**64), "--out", "{run}-new"],
      ["seed", str(2**64)]),
@@ -109,6 +113,7 @@ def test_each_user_error_on_the_command_line_is_one_line_and_exit_2(
     assert all(p in lines[0] for p in phrases), lines
     assert "Traceback" not in err + out
     assert not (tmp_path / "bench-envs.json").exists() and not (tmp_path / "run-new").exists()
+    assert not (tmp_path / "bench-labels.json").exists()
     assert not (tmp_path / "run-replay").exists()
 
 

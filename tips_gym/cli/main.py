@@ -241,6 +241,25 @@ def _parser() -> argparse.ArgumentParser:
         "(default out: bench-selection.json)",
     )
     bench.add_argument(
+        "--labels",
+        action="store_true",
+        help="measure label quality on every preset task (or --envs): how often the FDM "
+        "chooses what the true dynamics would on the states teaching visits, its error, "
+        "and TIPS's and D-COACH's labels against the expert's action (default out: "
+        "bench-labels.json)",
+    )
+    bench.add_argument(
+        "--quick",
+        action="store_true",
+        help="with --labels: one short episode per task with a short model-learning phase",
+    )
+    bench.add_argument(
+        "--tolerance",
+        type=float,
+        default=0.1,
+        help="with --labels: agreement tolerance as a share of |h*e| (default 0.1)",
+    )
+    bench.add_argument(
         "--robot",
         action="store_true",
         help="time a Fishing teaching step with the simulated teacher, the look-ahead as it "
@@ -551,6 +570,8 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
+    if args.labels:
+        return _bench_labels(args)
     if args.suite:
         return _bench_suite(args)
     if args.envs:
@@ -564,6 +585,25 @@ def _bench(args: argparse.Namespace) -> int:
     result = bench.run_benchmark(steps=2000 if args.steps is None else args.steps, out=args.out)
     print(bench.format_table(result))
     print(f"written to {args.out}")
+    return 0
+
+
+def _bench_labels(args: argparse.Namespace) -> int:
+    from tips_gym import presets
+    from tips_gym.study import labels
+
+    unknown = [env_id for env_id in args.envs or () if env_id not in presets.names()]
+    if unknown:
+        raise ValueError(
+            f"--labels measures preset tasks; {unknown} have no preset (accepted: "
+            f"{', '.join(presets.names())})"
+        )
+    if not args.tolerance >= 0:
+        raise ValueError(f"--tolerance must be a number >= 0, got {args.tolerance}")
+    out = "bench-labels.json" if args.out == "bench.json" else args.out
+    result = labels.run_labels(args.envs, quick=args.quick, tolerance=args.tolerance, out=out)
+    print(labels.format_table(result))
+    print(f"written to {out}")
     return 0
 
 

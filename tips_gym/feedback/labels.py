@@ -1,0 +1,404 @@
+"""Label quality: whether the forward dynamics model chooses what the true dynamics would.
+
+At a state where the teacher gives ``h``, TIPS scores action candidates through its
+forward dynamics model (FDM) and labels the one whose predicted feedback coordinates
+lie nearest ``g_des = g(s) + h * e``. :class:`LabelCheck` scores the same candidates
+through the true dynamics, with an exact one-step look-ahead, and compares:
+
+* **agreement**: the FDM's choice is the true choice within a tolerance: its true
+  error ``‖g(s'(â)) − g_des‖`` exceeds the best candidate's true error by at most
+  ``tolerance * ‖h * e‖`` (the same norm as the selection's);
+* per action dimension (Box actions with several): the best candidate with that one
+  dimension replaced by the FDM's choice, within the same tolerance;
+* the **realised error** of the FDM's choice and the **best error** of any candidate,
+  in the feedback coordinates' units;
+* with an expert: the distance (Euclidean, in the env's action units; for ``Discrete``
+  actions 1 where the label differs from the expert's action, else 0) to the expert's
+  action of TIPS's label, of the true-dynamics choice (TIPS with a perfect model), of
+  the agent's own action and, with an action-space teacher, of D-COACH's label
+  ``clip(a + h_a * e_a)`` at the same state.
+
+:class:`LabelProbe` wraps a feedback source: on the steps where the source gives
+feedback it measures a record before the wrapper acts on the feedback, and changes
+nothing else (the env, the wrapper's random generators and the source's answers are
+left as they were).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch
+
+from tips_gym.core.realiser import Realiser, zero_mask
+from tips_gym.core.selection import UniformSelector
+from tips_gym.feedback.lookahead import Lookahead
+
+__all__ = ["LabelCheck", "LabelProbe", "LabelRecord", "summarise"]
+
+
+class LabelRecord(NamedTuple):
+    """One feedback step's label quality (see the module docstring).
+
+    Attributes:
+        agree: The FDM's choice is the true choice within the tolerance.
+        exact: The FDM's choice is the true choice (tolerance 0).
+        realised_error: The true error of the FDM's choice.
+        best_error: The smallest true error over the candidates.
+        predicted_error: The error the FDM predicted for its choice.
+        asked: ``‖h * e‖``, the change asked for (the tolerance's unit).
+        agree_dims: Per action dimension (Box actions with several; else empty).
+        candidates: Candidates scored through the true dynamics.
+        distance_tips: TIPS's label to the expert's action (NaN without an expert).
+        distance_true: The true choice to the expert's action.
+        distance_agent: The agent's action to the expert's action.
+        distance_dcoach: D-COACH's label to the expert's action (NaN where its teacher
+            is silent or there is none).
+
+    """
+
+    agree: bool
+    exact: bool
+    realised_error: float
+    best_error: float
+    predicted_error: float
+    asked: float
+    agree_dims: tuple[bool, ...]
+    candidates: int
+    distance_tips: float = math.nan
+    distance_true: float = math.nan
+    distance_agent: float = math.nan
+    distance_dcoach: float = math.nan
+
+
+class LabelCheck:
+    """Scores the FDM's candidates through the true dynamics at the realiser's state.
+
+    Args:
+        realiser: The wrapper's realiser (``wrapper.realiser``): its FDM, selection
+            settings, feedback space and current state.
+        lookahead: ``action -> next observation`` from the env's current state, leaving
+            the env as it was (with ``horizon > 1`` it needs a ``rollout`` method, as
+            :class:`~tips_gym.feedback.lookahead.SimulatorLookahead` has).
+        tolerance: The agreement's tolerance as a share of ``‖h * e‖``, at least 0.
+        max_candidates: Score at most this many of the candidates through the true
+            dynamics (the first ones drawn, and the FDM's choice); ``None``: all.
+        expert: The expert's ``obs -> action``, for the label distances.
+        action_teacher: An action-space feedback source (D-COACH's teacher) for D-COACH's
+            label at the same state.
+        dcoach_error: D-COACH's error constant in action units (Box actions).
+
+    Raises:
+        ValueError: A negative tolerance, ``max_candidates < 1``, or ``horizon > 1``
+            with a look-ahead that cannot roll out.
+
+    """
+
+    def __init__(
+        self,
+        realiser: Realiser,
+        lookahead: Lookahead,
+        *,
+        tolerance: float = 0.1,
+        max_candidates: int | None = None,
+        expert: Callable[[Any], Any] | None = None,
+        action_teacher: Any = None,
+        dcoach_error: float | Sequence[float] = 1.0,
+    ) -> None:
+        if not (isinstance(tolerance, int | float) and tolerance >= 0):
+            raise ValueError(f"tolerance must be a number >= 0, got {tolerance!r}")
+        if max_candidates is not None and not (
+            isinstance(max_candidates, int) and max_candidates >= 1
+        ):
+            raise ValueError(f"max_candidates must be an int >= 1 or None, got {max_candidates!r}")
+        settings = realiser.settings
+        if settings.horizon > 1 and not callable(getattr(lookahead, "rollout", None)):
+            raise ValueError(
+                f"horizon={settings.horizon} needs a look-ahead with rollout(policy, obs, "
+                f"steps), as SimulatorLookahead has; got {lookahead!r}"
+            )
+        self.realiser, self.lookahead = realiser, lookahead
+        self.tolerance, self.max_candidates = float(tolerance), max_candidates
+        self.expert, self.action_teacher = expert, action_teacher
+        self._dcoach_error = np.asarray(dcoach_error, dtype=np.float64)
+        self._zero = zero_mask(realiser.space, settings.zero_targets)
+        selector = realiser.selector
+        if not isinstance(selector, UniformSelector):  # the paper's candidates, whatever it is
+            selector = UniformSelector(
+                realiser.codec, settings.n_action_samples, realiser.coordinates,
+                realiser.generator, horizon=settings.horizon, norm=settings.selection_norm,
+                proximity_weight=settings.proximity_weight,
+            )  # fmt: skip
+        self._selector = selector
+
+    def measure(self, obs: Any, action: Any, h: np.ndarray) -> LabelRecord:
+        """The label quality of feedback ``h`` at the env's (and the realiser's) state.
+
+        ``obs`` is the current observation (as the env gives it), ``action`` the
+        agent's proposed action.
+        """
+        realiser, codec = self.realiser, self.realiser.codec
+        h = np.asarray(h, dtype=np.float64)
+        desired = self._desired(h)
+        encoded, predicted = self._predicted(action, desired)
+        chosen = int(np.argmin(predicted))
+        raws = [codec.from_encoded(row) for row in encoded]
+        scored = self._scored(len(raws), chosen)
+        errors = self._true_errors([raws[i] for i in scored], desired)
+        at = scored.index(chosen)
+        best = int(np.argmin(errors))
+        tol = self.tolerance * self._norm(h * realiser.error)
+        dims: tuple[bool, ...] = ()
+        if not codec.discrete and codec.raw_dim > 1:
+            dims = self._dimensions(raws[scored[best]], raws[chosen], desired, errors[best], tol)
+        record = LabelRecord(
+            agree=bool(errors[at] <= errors[best] + tol),
+            exact=bool(errors[at] <= errors[best]),
+            realised_error=float(errors[at]),
+            best_error=float(errors[best]),
+            predicted_error=float(predicted[chosen]),
+            asked=self._norm(h * realiser.error),
+            agree_dims=dims,
+            candidates=len(scored),
+        )
+        if self.expert is None:
+            return record
+        return self._distances(record, obs, action, raws[chosen], raws[scored[best]])
+
+    # ------------------------------------------------------------------ parts
+    def _desired(self, h: np.ndarray) -> np.ndarray:
+        realiser = self.realiser
+        desired = realiser.coordinates(realiser.flat[None])[0] + h * realiser.error
+        if self._zero is not None:
+            desired[self._zero & (h == 0)] = 0.0
+        return np.asarray(desired, dtype=np.float64)
+
+    def _predicted(self, action: Any, desired: np.ndarray) -> tuple[torch.Tensor, np.ndarray]:
+        """The wrapper's next candidates (its generator copied) and their FDM objective."""
+        realiser = self.realiser
+        generator = torch.Generator()
+        generator.set_state(realiser.generator.get_state())
+        fdm = realiser.fdm  # its pending update done
+        obs = torch.as_tensor(realiser.flat, device=realiser.device)[None]
+        predictions = self._selector.prepare(fdm, obs, generator)
+        reference = None
+        if realiser.settings.proximity_weight > 0 and action is not None:
+            raw = torch.as_tensor(realiser.codec.to_raw(action), device=realiser.device)
+            reference = realiser.codec.encode(raw[None])[0]
+        objective = self._selector.objective.score(
+            predictions.g, desired, predictions.encoded, reference
+        )[0]
+        return predictions.encoded, objective
+
+    def _scored(self, n: int, chosen: int) -> list[int]:
+        """The candidates to score through the true dynamics: all, or the first few."""
+        cap = self.max_candidates
+        if cap is None or n <= cap:
+            return list(range(n))
+        return sorted({*range(cap), chosen})
+
+    def _true_errors(self, raws: Sequence[np.ndarray], desired: np.ndarray) -> np.ndarray:
+        realiser = self.realiser
+        flats = np.stack([realiser.flatten(self._ahead(raw)) for raw in raws])
+        g = np.asarray(realiser.coordinates(flats), dtype=np.float64)
+        return self._selector.objective.score(g[None], desired)[1]
+
+    def _ahead(self, raw: np.ndarray) -> Any:
+        """The true observation after the candidate (held ``horizon`` steps)."""
+        action = self.realiser.codec.to_env(raw)
+        horizon = self.realiser.settings.horizon
+        if horizon == 1:
+            return self.lookahead(action)
+        rollout = self.lookahead.rollout  # type: ignore[attr-defined]
+        return rollout(lambda _obs: action, None, horizon)
+
+    def _dimensions(
+        self, best: np.ndarray, chosen: np.ndarray, desired: np.ndarray, floor: float, tol: float
+    ) -> tuple[bool, ...]:
+        """Per dimension: the best candidate with that dimension the FDM's, within tolerance."""
+        mixed = []
+        for j in range(len(best)):
+            raw = best.copy()
+            raw[j] = chosen[j]
+            mixed.append(raw)
+        errors = self._true_errors(mixed, desired)
+        return tuple(bool(err <= floor + tol) for err in errors)
+
+    def _distances(
+        self, record: LabelRecord, obs: Any, action: Any, tips: np.ndarray, true: np.ndarray
+    ) -> LabelRecord:
+        """``record`` with the labels' distances to the expert's action."""
+        codec = self.realiser.codec
+        assert self.expert is not None
+        expert = codec.to_raw(self.expert(obs)).astype(np.float64)
+        agent = codec.to_raw(action).astype(np.float64)
+        label = self._dcoach_label(obs, action, agent)
+        return record._replace(
+            distance_tips=self._distance(tips, expert),
+            distance_true=self._distance(true, expert),
+            distance_agent=self._distance(agent, expert),
+            distance_dcoach=math.nan if label is None else self._distance(label, expert),
+        )
+
+    def _dcoach_label(self, obs: Any, action: Any, agent: np.ndarray) -> np.ndarray | None:
+        """D-COACH's label at this state (``None`` where its teacher is silent)."""
+        if self.action_teacher is None:
+            return None
+        h_a = np.asarray(self.action_teacher(obs, action, {}), dtype=np.float64).ravel()
+        if not np.isfinite(h_a).all() or not h_a.any():
+            return None
+        codec = self.realiser.codec
+        if codec.discrete:
+            return np.clip(agent + h_a[:1], codec.start, codec.start + codec.n - 1)
+        space = codec.action_space
+        low = np.asarray(space.low, dtype=np.float64).ravel()  # type: ignore[attr-defined]
+        high = np.asarray(space.high, dtype=np.float64).ravel()  # type: ignore[attr-defined]
+        return np.clip(agent + h_a * self._dcoach_error, low, high)
+
+    def _distance(self, label: np.ndarray, expert: np.ndarray) -> float:
+        label = np.asarray(label, dtype=np.float64)
+        if self.realiser.codec.discrete:
+            return float(label[0] != expert[0])
+        return float(np.linalg.norm(label - expert))
+
+    def _norm(self, x: np.ndarray) -> float:
+        if self.realiser.settings.selection_norm == "l1":
+            return float(np.abs(x).sum())
+        return float(np.linalg.norm(x))
+
+
+class LabelProbe:
+    """A feedback source that measures label quality on its feedback steps.
+
+    It asks the source it wraps, and on a step with feedback (with probability
+    ``share``, at most ``limit`` times) it measures a :class:`LabelRecord` at that
+    state, before the wrapper acts on the feedback. The answer is passed on unchanged;
+    every other attribute is the wrapped source's. Nothing is measured until
+    :meth:`attach` has given it the wrapper's realiser.
+
+    Args:
+        source: The feedback source to wrap (the task's simulated teacher).
+        lookahead: The env's exact look-ahead (``action -> next observation``).
+        share: The share of feedback steps measured, in ``(0, 1]``.
+        limit: Measure at most this many steps; ``None``: no limit.
+        seed: Seeds the draw of the measured steps (its own generator).
+        **check: :class:`LabelCheck`'s keyword arguments (``tolerance``,
+            ``max_candidates``, ``expert``, ``action_teacher``, ``dcoach_error``).
+
+    Attributes:
+        records: The records measured so far, in order.
+        episode: The episode in progress: ``first_episode`` (of :meth:`attach`) at the
+            first reset after it, then one more at each reset.
+
+    """
+
+    def __init__(
+        self,
+        source: Any,
+        lookahead: Lookahead,
+        *,
+        share: float = 1.0,
+        limit: int | None = None,
+        seed: int = 0,
+        **check: Any,
+    ) -> None:
+        if not (isinstance(share, int | float) and 0 < share <= 1):
+            raise ValueError(f"share must be a number in (0, 1], got {share!r}")
+        if limit is not None and not (isinstance(limit, int) and limit >= 0):
+            raise ValueError(f"limit must be an int >= 0 or None, got {limit!r}")
+        self.source, self.lookahead = source, lookahead
+        self.share, self.limit = float(share), limit
+        self._rng = np.random.default_rng(seed)
+        self._check_kwargs = check
+        self.check: LabelCheck | None = None
+        self.records: list[LabelRecord] = []
+        self.episode = -1
+        self._episodes: list[int] = []  # the episode of each record
+
+    def attach(self, realiser: Realiser, first_episode: int = 0) -> LabelProbe:
+        """Measure with ``realiser`` (``wrapper.realiser``) from now on; ``self``.
+
+        ``first_episode``: the number of the next episode (a resumed run's episodes done).
+        """
+        self.check = LabelCheck(realiser, self.lookahead, **self._check_kwargs)
+        self.episode = int(first_episode) - 1
+        return self
+
+    def reset(self, obs: Any, info: dict[str, Any]) -> None:
+        """An episode starts: the source's reset."""
+        self.episode += 1
+        self.source.reset(obs, info)
+
+    def __call__(self, obs: Any, action: Any, info: dict[str, Any]) -> Any:
+        """The source's answer, measured first when it is feedback and drawn."""
+        h = self.source(obs, action, info)
+        if self.check is None or (self.limit is not None and len(self.records) >= self.limit):
+            return h
+        arr = np.asarray(h, dtype=np.float64)
+        if arr.size and np.isfinite(arr).all() and arr.any() and self._draw():
+            self.records.append(self.check.measure(obs, action, arr))
+            self._episodes.append(self.episode)
+        return h
+
+    def close(self) -> None:
+        """Close the source."""
+        self.source.close()
+
+    def episode_records(self, episode: int) -> list[LabelRecord]:
+        """The records measured in episode ``episode`` (numbered as :attr:`episode`)."""
+        return [r for r, e in zip(self.records, self._episodes, strict=True) if e == episode]
+
+    def _draw(self) -> bool:
+        return self.share >= 1 or bool(self._rng.random() < self.share)
+
+    def __getattr__(self, name: str) -> Any:
+        if name in ("source", "__setstate__") or name.startswith("__"):
+            raise AttributeError(name)
+        return getattr(self.source, name)
+
+
+#: The entries of :func:`summarise` that are means (``None`` without records).
+_SUMMARY_NUMBERS = (
+    "agreement", "agreement_exact", "realised_error", "best_error", "predicted_error",
+    "excess_error_e", "label_distance_tips", "label_distance_true", "label_distance_agent",
+    "label_distance_dcoach", "candidates",
+)  # fmt: skip
+
+
+def summarise(records: Sequence[LabelRecord]) -> dict[str, Any]:
+    """Means over ``records``: agreement (overall and per action dimension), errors, distances.
+
+    ``agreement_dims`` is empty for one action dimension; a distance is ``None`` where no
+    record has it; ``steps_dcoach`` counts the records with D-COACH's label.
+    """
+    if not records:
+        return {**dict.fromkeys(_SUMMARY_NUMBERS), "steps": 0, "agreement_dims": [],
+                "steps_dcoach": 0}  # fmt: skip
+    dims = np.array([r.agree_dims for r in records], dtype=float)
+    excess = [(r.realised_error - r.best_error) / r.asked for r in records if r.asked > 0]
+    dcoach = [r.distance_dcoach for r in records if not math.isnan(r.distance_dcoach)]
+    return {
+        "steps": len(records),
+        "agreement": _mean([r.agree for r in records]),
+        "agreement_exact": _mean([r.exact for r in records]),
+        "agreement_dims": dims.mean(axis=0).tolist() if dims.size else [],
+        "realised_error": _mean([r.realised_error for r in records]),
+        "best_error": _mean([r.best_error for r in records]),
+        "predicted_error": _mean([r.predicted_error for r in records]),
+        "excess_error_e": _mean(excess),
+        "label_distance_tips": _mean([r.distance_tips for r in records]),
+        "label_distance_true": _mean([r.distance_true for r in records]),
+        "label_distance_agent": _mean([r.distance_agent for r in records]),
+        "label_distance_dcoach": _mean(dcoach),
+        "steps_dcoach": len(dcoach),
+        "candidates": int(np.median([r.candidates for r in records])),
+    }
+
+
+def _mean(values: Sequence[float]) -> float | None:
+    """The mean of the finite ``values``; ``None`` when there are none."""
+    kept = [float(v) for v in values if math.isfinite(float(v))]
+    return float(np.mean(kept)) if kept else None
