@@ -84,6 +84,15 @@ def _parser() -> argparse.ArgumentParser:
         help="evaluate the policy alone this many episodes after each episode",
     )
     teach.add_argument("--quiet", action="store_true", help="no progress bars")
+    teach.add_argument(
+        "--labels",
+        type=float,
+        default=None,
+        metavar="SHARE",
+        help="check this share (0 < SHARE <= 1) of the feedback steps for label quality "
+        "through the task's exact look-ahead; per episode in labels.csv (TIPS with a "
+        "simulated teacher)",
+    )
     teach.add_argument("--preset", metavar="MODULE:FUNCTION", help=PRESET_HELP)
     teach.add_argument(
         "--tensorboard",
@@ -394,6 +403,7 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                 "seed",
                 "eval_episodes",
                 "method",
+                "labels",
             )
             if getattr(args, name) is not None
         ]
@@ -433,6 +443,7 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             preset=args.preset,
             tensorboard=args.tensorboard,
             teacher_model=args.teacher_model or "oracle",
+            label_share=args.labels,
         )
     if window is not None:
         _report_window(window.summary())

@@ -9,20 +9,57 @@ look-ahead (the preset's, or :class:`~tips_gym.feedback.lookahead.SimulatorLooka
 
 from __future__ import annotations
 
+import csv
+import io
+import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 
 from tips_gym import presets
+from tips_gym.core import atomic
+from tips_gym.core.protocol import FeedbackSource
 from tips_gym.core.wrapper import TIPSWrapper
 from tips_gym.feedback.labels import LabelProbe, summarise
 from tips_gym.feedback.lookahead import Lookahead, SimulatorLookahead
 
-__all__ = ["LABEL_COLUMNS", "label_columns", "lookahead_for", "probed_wrapper"]
+__all__ = [
+    "LABELS_FILE",
+    "LABEL_COLUMNS",
+    "LabelsFile",
+    "check_label_share",
+    "label_columns",
+    "lookahead_for",
+    "probe_teacher",
+    "probed_wrapper",
+]
 
 #: The columns :func:`label_columns` adds to an episode's metrics row.
 LABEL_COLUMNS = ("label_steps", "label_agreement", "label_excess_error_e")
+#: A run's per-episode label quality, when it is checked.
+LABELS_FILE = "labels.csv"
+
+
+def check_label_share(share: Any, method: str, feedback: Any) -> None:
+    """Refuse a label share outside ``(0, 1]``, or one for a run that cannot be checked.
+
+    Raises:
+        ValueError: A bad share, a method other than TIPS, or a feedback source of
+            one's own (a person: no expert, no look-ahead at hand).
+
+    """
+    if share is None:
+        return
+    if isinstance(share, bool) or not isinstance(share, int | float) or not 0 < share <= 1:
+        raise ValueError(f"label_share must be a number in (0, 1], got {share!r}")
+    if method != "tips" or feedback is not None:
+        raise ValueError(
+            "label quality is checked for TIPS taught by a simulated teacher (method "
+            f"'tips', no feedback source of one's own); got method {method!r}"
+            + ("" if feedback is None else f" with feedback {type(feedback).__name__}")
+        )
 
 
 def lookahead_for(env: gym.Env[Any, Any], env_id: str) -> Lookahead:
@@ -67,18 +104,62 @@ def probed_wrapper(
     preset = presets.get(env_id)
     env = preset.make_env(render_mode)
     source = presets.make_teacher(env, env_id, teacher, seed=seed + 7919, model=teacher_model)
-    action_teacher = presets.make_action_teacher(env, env_id, teacher, seed=seed + 7919)
-    probe = LabelProbe(
-        source, lookahead_for(env, env_id), share=share, limit=limit, seed=seed,
-        tolerance=tolerance, max_candidates=max_candidates,
-        expert=presets.make_expert(env, env_id), action_teacher=action_teacher,
-        dcoach_error=preset.dcoach_error_constant,
+    probe = probe_teacher(
+        source, env, env_id, teacher, seed, share, limit=limit, tolerance=tolerance,
+        max_candidates=max_candidates,
     )  # fmt: skip
     inner = env if wrap_env is None else wrap_env(env)
     kwargs = {**preset.wrapper, **overrides}
     wrapper = TIPSWrapper(inner, probe, preset.space(), seed=seed, **kwargs)
     probe.attach(wrapper.realiser)
     return wrapper
+
+
+def probe_teacher(
+    source: FeedbackSource,
+    env: gym.Env[Any, Any],
+    env_id: str,
+    teacher: Any,
+    seed: int,
+    share: float = 1.0,
+    **check: Any,
+) -> LabelProbe:
+    """The task's teacher ``source`` on ``env`` inside a label probe (not yet attached).
+
+    The label distances use the task's expert and its action-space teacher (noise
+    ``teacher``, seed ``seed + 7919`` as the state teacher's) with D-COACH's error
+    constant; ``check`` holds ``limit`` and :class:`~tips_gym.feedback.labels.LabelCheck`'s
+    keyword arguments.
+    """
+    preset = presets.get(env_id)
+    action_teacher = presets.make_action_teacher(env, env_id, teacher, seed=seed + 7919)
+    return LabelProbe(
+        source, lookahead_for(env, env_id), share=share, seed=seed,
+        expert=presets.make_expert(env, env_id), action_teacher=action_teacher,
+        dcoach_error=preset.dcoach_error_constant, **check,
+    )  # fmt: skip
+
+
+class LabelsFile:
+    """A teaching callback that appends each episode's label quality to a CSV file.
+
+    Args:
+        path: The file (``<run>/labels.csv``); its header is written with the first row.
+
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+
+    def on_episode(self, wrapper: Any, row: dict[str, Any]) -> None:
+        """Append ``episode`` and :data:`LABEL_COLUMNS` of ``row`` (empty cells: none)."""
+        names = ["episode", *LABEL_COLUMNS]
+        line = io.StringIO()
+        out = csv.DictWriter(line, names)
+        if not self.path.exists():
+            out.writeheader()
+        out.writerow({k: "" if row.get(k) is None else row.get(k) for k in names})
+        atomic.append_text(self.path, line.getvalue(), newline="")
 
 
 def label_columns(wrapper: Any, episode: int) -> dict[str, Any]:

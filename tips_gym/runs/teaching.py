@@ -28,6 +28,7 @@ from tips_gym.core.version import __version__
 from tips_gym.data.demonstrations import FOLDER as DEMONSTRATIONS
 from tips_gym.data.demonstrations import TrajectoryRecorder, find_recorder, truncate_episodes
 from tips_gym.feedback.demonstrators import ReplayDemonstrator
+from tips_gym.feedback.labels import LabelProbe
 from tips_gym.feedback.replay import FeedbackLog, ReplayFeedback, read_log
 from tips_gym.feedback.teachers import NOISE_PRESETS, NoiseModel
 from tips_gym.methods import registry as methods
@@ -52,6 +53,14 @@ from tips_gym.runs.folder import (
     slug,
     unexpected_files,
     writing,
+)
+from tips_gym.runs.labels import (
+    LABELS_FILE,
+    LabelsFile,
+    check_label_share,
+    label_columns,
+    probe_teacher,
+    probed_wrapper,
 )
 
 if TYPE_CHECKING:
@@ -84,6 +93,7 @@ def teach(
     tensorboard: str | os.PathLike[str] | None = None,
     teacher_model: str = "oracle",
     figure: bool = True,
+    label_share: float | None = None,
 ) -> Path:
     """Teach ``env_id`` with its preset and a simulated teacher, writing a run folder.
 
@@ -130,6 +140,12 @@ def teach(
             a study's runs, whose study draws them together (matplotlib takes about a
             third of a second per figure). :func:`~tips_gym.runs.figures.plot_learning_curve`,
             or resuming the finished run, draws it later.
+        label_share: Check this share of the feedback steps, in ``(0, 1]``, for label
+            quality (:mod:`tips_gym.runs.labels`): whether the FDM chose what the true
+            dynamics would, through the task's exact look-ahead. Each episode's
+            agreement goes to ``labels.csv``, its episode line and the episode
+            callbacks' row. TIPS with a simulated teacher only; ``None``: off. Recorded
+            in ``config.json``; :func:`resume` keeps checking.
 
     Returns:
         The run folder. Every finished episode is also recorded in
@@ -146,6 +162,7 @@ def teach(
         eval_episodes=eval_episodes, feedback=feedback, window=window, method=method,
         quiet=quiet, echo=echo, overrides=overrides, preset=preset, callbacks=callbacks,
         tensorboard=tensorboard, teacher_model=teacher_model, figure=figure,
+        label_share=label_share,
     )  # fmt: skip
 
 
@@ -169,6 +186,7 @@ def _teach(
     replay_of: str | None = None,
     teacher_model: str = "oracle",
     figure: bool = True,
+    label_share: float | None = None,
 ) -> Path:
     """:func:`teach`; a replay names the run it replays (its earlier folder is replaced)."""
     check_positive("episodes", episodes)
@@ -182,6 +200,7 @@ def _teach(
         )
     overrides = _check_overrides(method, overrides)
     presets.check_teacher_model(teacher_model)
+    check_label_share(label_share, method, feedback)
     if feedback is not None:
         teacher_model = "oracle"  # no simulated teacher: nothing to record
     if preset is not None:
@@ -198,8 +217,9 @@ def _teach(
         _claim(run, replay_of)
         render_mode = "rgb_array" if window is not None else None
         wrapper = _make_wrapper(
-            method, env_id, teacher, seed, feedback, render_mode, quiet, overrides, teacher_model
-        )
+            method, env_id, teacher, seed, feedback, render_mode, quiet, overrides, teacher_model,
+            label_share,
+        )  # fmt: skip
         config = {
             "env_id": env_id,
             "method": method,
@@ -220,6 +240,9 @@ def _teach(
             config["noise"] = dataclasses.asdict(noise)
         if replay_of is not None:
             config["replay_of"] = replay_of
+        if label_share is not None:
+            config["label_share"] = label_share
+            hooks = _callbacks([*(callbacks or ()), LabelsFile(run / LABELS_FILE)], tensorboard)
         write_json(run / CONFIG, config)
         return _loop(
             run, wrapper, config, start=0, quiet=quiet, echo=echo, window=window,
@@ -306,6 +329,8 @@ def resume(
         hooks = _callbacks(callbacks, tensorboard)
         saved, done, repairs = _check_resume(run, config, episodes, feedback)
         wrapper = _resumed_wrapper(run, config, saved, feedback, window, quiet)
+        if label_columns(wrapper, done):  # still checked: its file goes on
+            hooks = _callbacks([*(callbacks or ()), LabelsFile(run / LABELS_FILE)], tensorboard)
         if episodes is not None and episodes != config["episodes"]:
             config["episodes"] = episodes
             write_json(run / CONFIG, config)
@@ -383,8 +408,9 @@ def _resumed_wrapper(
     teacher = config_noise(config)
     make = (method, env_id, teacher, config["seed"], feedback, render_mode, quiet)
     model = str(config.get("teacher_model", "oracle"))  # 0.1.0 runs: the oracle
+    share = config.get("label_share") if feedback is None else None
     if saved is None:
-        return _make_wrapper(*make, overrides, model)
+        return _make_wrapper(*make, overrides, model, share)
     feedback_state = saved.get("run", {}).get("feedback_state")
     if not spec.has_model:
         rebuilt = _make_wrapper(*make, overrides, model)
@@ -399,13 +425,18 @@ def _resumed_wrapper(
         )
         if feedback_state is not None:
             feedback.load_state_dict(feedback_state)  # type: ignore[attr-defined]
-    return spec.wrapper.load(
+        if share is not None:
+            feedback = probe_teacher(feedback, env, env_id, teacher, config["seed"], share)
+    wrapper = spec.wrapper.load(
         run / CHECKPOINT,
         TrajectoryRecorder(env),
         feedback,
         presets.get(env_id).space(),
         progress=not quiet,
     )
+    if isinstance(feedback, LabelProbe):
+        feedback.attach(wrapper.realiser, first_episode=wrapper.episodes)
+    return wrapper
 
 
 def replay(
@@ -534,6 +565,7 @@ def _loop(
 
     def completed(row: dict[str, Any]) -> dict[str, Any]:
         row["normalised_return"] = preset.normalise(row["return"])
+        row.update(label_columns(wrapper, row["episode"]))
         if row.get("model_error") is not None:  # the FDM's miss, in units of e
             row["model_error_e"] = float(np.max(row["model_error"] / wrapper.error_constant))
         if config.get("eval_episodes"):
@@ -701,6 +733,8 @@ def _episode_line(row: dict[str, Any], total: int) -> str:
         line += f"  eval {row['eval_return_mean']:.1f} ± {row['eval_return_std']:.1f}"
     if row.get("model_error_e") is not None:
         line += f"  model error {row['model_error_e']:.2f} e"
+    if row.get("label_agreement") is not None:
+        line += f"  labels agree {100 * row['label_agreement']:.0f}% of {row['label_steps']}"
     return line
 
 
@@ -714,12 +748,20 @@ def _make_wrapper(
     quiet: bool,
     overrides: dict[str, Any] | None = None,
     teacher_model: str = "oracle",
+    label_share: float | None = None,
 ) -> Any:
     """The method's wrapper with the task's preset (and its simulated teacher).
 
     A :class:`~tips_gym.data.demonstrations.TrajectoryRecorder` goes directly on the env,
-    under the method's wrapper.
+    under the method's wrapper. With ``label_share`` (TIPS, a simulated teacher) the
+    teacher is inside a label probe (:func:`tips_gym.runs.labels.probed_wrapper`).
     """
+    if label_share is not None:
+        return probed_wrapper(
+            env_id, teacher, seed=seed, share=label_share, render_mode=render_mode,
+            wrap_env=TrajectoryRecorder, teacher_model=teacher_model, progress=not quiet,
+            **(overrides or {}),
+        )  # fmt: skip
     common: dict[str, Any] = {
         "seed": seed,
         "feedback": feedback,
