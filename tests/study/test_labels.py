@@ -31,7 +31,8 @@ def test_the_quick_bench_writes_one_row_per_task_with_the_schema(
     assert set(labels.ROW_KEYS) <= set(row)
     assert row["env_id"] == "CartPole-v1"
     assert 0 < row["steps"] <= labels.QUICK["states"]
-    assert 0.0 <= row["agreement_exact"] <= row["agreement"] <= 1.0
+    assert 0.0 <= row["agreement_at"]["0"] <= row["agreement"] <= row["agreement_at"]["0.5"] <= 1
+    assert row["agreement"] == row["agreement_at"]["0.1"]  # the default tolerance
     assert 0.0 <= row["best_error"] <= row["realised_error"]
     for key in ("label_distance_tips", "label_distance_true", "label_distance_agent"):
         assert 0.0 <= row[key] <= 1.0  # Discrete: the share of labels unlike the expert's

@@ -5,13 +5,17 @@ forward dynamics model (FDM) and labels the one whose predicted feedback coordin
 lie nearest ``g_des = g(s) + h * e``. :class:`LabelCheck` scores the same candidates
 through the true dynamics, with an exact one-step look-ahead, and compares:
 
-* **agreement**: the FDM's choice is the true choice within a tolerance: its true
-  error ``‖g(s'(â)) − g_des‖`` exceeds the best candidate's true error by at most
-  ``tolerance * ‖h * e‖`` (the same norm as the selection's);
+* **agreement**: the FDM's choice is the true choice within a tolerance. With
+  ``E(a) = ‖g(s'(a)) − g_des‖`` the true error of candidate ``a`` (the selection's
+  norm), ``E*`` the best candidate's and ``E_0 = ‖g(s) − g_des‖`` where the state
+  starts, the best candidate gets ``E_0 − E*`` closer (its *progress*); the FDM's choice
+  ``â`` agrees when ``E(â) − E* <= tolerance * max(E_0 − E*, 0)``: it makes at least
+  ``1 − tolerance`` of the best progress (where no candidate gets closer, only a best
+  candidate agrees);
 * per action dimension (Box actions with several): the best candidate with that one
   dimension replaced by the FDM's choice, within the same tolerance;
-* the **realised error** of the FDM's choice and the **best error** of any candidate,
-  in the feedback coordinates' units;
+* the **realised error** ``E(â)`` of the FDM's choice and the **best error** ``E*``, in
+  the feedback coordinates' units;
 * with an expert: the distance (Euclidean, in the env's action units; for ``Discrete``
   actions 1 where the label differs from the expert's action, else 0) to the expert's
   action of TIPS's label, of the true-dynamics choice (TIPS with a perfect model), of
@@ -37,7 +41,15 @@ from tips_gym.core.realiser import Realiser, zero_mask
 from tips_gym.core.selection import UniformSelector
 from tips_gym.feedback.lookahead import Lookahead
 
-__all__ = ["LabelCheck", "LabelProbe", "LabelRecord", "summarise"]
+__all__ = ["TOLERANCES", "LabelCheck", "LabelProbe", "LabelRecord", "agrees", "summarise"]
+
+#: The tolerances :func:`summarise` reports the agreement at (``agreement_at``).
+TOLERANCES = (0.0, 0.05, 0.1, 0.25, 0.5)
+
+
+def agrees(realised: float, best: float, start: float, tolerance: float) -> bool:
+    """Whether ``realised - best <= tolerance * max(start - best, 0)`` (see the module)."""
+    return realised - best <= tolerance * max(start - best, 0.0)
 
 
 class LabelRecord(NamedTuple):
@@ -45,12 +57,13 @@ class LabelRecord(NamedTuple):
 
     Attributes:
         agree: The FDM's choice is the true choice within the tolerance.
-        exact: The FDM's choice is the true choice (tolerance 0).
-        realised_error: The true error of the FDM's choice.
-        best_error: The smallest true error over the candidates.
+        realised_error: ``E(â)``, the true error of the FDM's choice.
+        best_error: ``E*``, the smallest true error over the candidates.
+        start_error: ``E_0 = ‖g(s) − g_des‖``, before the step.
         predicted_error: The error the FDM predicted for its choice.
-        asked: ``‖h * e‖``, the change asked for (the tolerance's unit).
-        agree_dims: Per action dimension (Box actions with several; else empty).
+        asked: ``‖h * e‖``, the change asked for.
+        dim_errors: Per action dimension (Box actions with several; else empty), the
+            true error of the best candidate with that dimension the FDM's.
         candidates: Candidates scored through the true dynamics.
         distance_tips: TIPS's label to the expert's action (NaN without an expert).
         distance_true: The true choice to the expert's action.
@@ -61,12 +74,12 @@ class LabelRecord(NamedTuple):
     """
 
     agree: bool
-    exact: bool
     realised_error: float
     best_error: float
+    start_error: float
     predicted_error: float
     asked: float
-    agree_dims: tuple[bool, ...]
+    dim_errors: tuple[float, ...]
     candidates: int
     distance_tips: float = math.nan
     distance_true: float = math.nan
@@ -83,7 +96,8 @@ class LabelCheck:
         lookahead: ``action -> next observation`` from the env's current state, leaving
             the env as it was (with ``horizon > 1`` it needs a ``rollout`` method, as
             :class:`~tips_gym.feedback.lookahead.SimulatorLookahead` has).
-        tolerance: The agreement's tolerance as a share of ``‖h * e‖``, at least 0.
+        tolerance: The agreement's tolerance as a share of the best candidate's progress,
+            at least 0.
         max_candidates: Score at most this many of the candidates through the true
             dynamics (the first ones drawn, and the FDM's choice); ``None``: all.
         expert: The expert's ``obs -> action``, for the label distances.
@@ -150,18 +164,18 @@ class LabelCheck:
         errors = self._true_errors([raws[i] for i in scored], desired)
         at = scored.index(chosen)
         best = int(np.argmin(errors))
-        tol = self.tolerance * self._norm(h * realiser.error)
-        dims: tuple[bool, ...] = ()
+        start = self._norm(realiser.coordinates(realiser.flat[None])[0] - desired)
+        dims: tuple[float, ...] = ()
         if not codec.discrete and codec.raw_dim > 1:
-            dims = self._dimensions(raws[scored[best]], raws[chosen], desired, errors[best], tol)
+            dims = self._dimensions(raws[scored[best]], raws[chosen], desired)
         record = LabelRecord(
-            agree=bool(errors[at] <= errors[best] + tol),
-            exact=bool(errors[at] <= errors[best]),
+            agree=agrees(float(errors[at]), float(errors[best]), start, self.tolerance),
             realised_error=float(errors[at]),
             best_error=float(errors[best]),
+            start_error=start,
             predicted_error=float(predicted[chosen]),
             asked=self._norm(h * realiser.error),
-            agree_dims=dims,
+            dim_errors=dims,
             candidates=len(scored),
         )
         if self.expert is None:
@@ -216,16 +230,15 @@ class LabelCheck:
         return rollout(lambda _obs: action, None, horizon)
 
     def _dimensions(
-        self, best: np.ndarray, chosen: np.ndarray, desired: np.ndarray, floor: float, tol: float
-    ) -> tuple[bool, ...]:
-        """Per dimension: the best candidate with that dimension the FDM's, within tolerance."""
+        self, best: np.ndarray, chosen: np.ndarray, desired: np.ndarray
+    ) -> tuple[float, ...]:
+        """Per dimension: the true error of the best candidate with that dimension the FDM's."""
         mixed = []
         for j in range(len(best)):
             raw = best.copy()
             raw[j] = chosen[j]
             mixed.append(raw)
-        errors = self._true_errors(mixed, desired)
-        return tuple(bool(err <= floor + tol) for err in errors)
+        return tuple(float(err) for err in self._true_errors(mixed, desired))
 
     def _distances(
         self, record: LabelRecord, obs: Any, action: Any, tips: np.ndarray, true: np.ndarray
@@ -362,33 +375,48 @@ class LabelProbe:
 
 #: The entries of :func:`summarise` that are means (``None`` without records).
 _SUMMARY_NUMBERS = (
-    "agreement", "agreement_exact", "realised_error", "best_error", "predicted_error",
-    "excess_error_e", "label_distance_tips", "label_distance_true", "label_distance_agent",
-    "label_distance_dcoach", "candidates",
+    "agreement", "realised_error", "best_error", "start_error", "predicted_error",
+    "excess_error_e", "best_progress_e", "label_distance_tips", "label_distance_true",
+    "label_distance_agent", "label_distance_dcoach", "candidates",
 )  # fmt: skip
 
 
-def summarise(records: Sequence[LabelRecord]) -> dict[str, Any]:
+def summarise(records: Sequence[LabelRecord], tolerance: float | None = None) -> dict[str, Any]:
     """Means over ``records``: agreement (overall and per action dimension), errors, distances.
 
-    ``agreement_dims`` is empty for one action dimension; a distance is ``None`` where no
-    record has it; ``steps_dcoach`` counts the records with D-COACH's label.
+    ``agreement`` and ``agreement_dims`` at ``tolerance`` (default 0.1), ``agreement_at``
+    at each of :data:`TOLERANCES`; ``agreement_dims`` is empty for one action dimension;
+    ``excess_error_e`` is the mean of ``(E(â) − E*) / ‖h * e‖`` and ``best_progress_e``
+    of ``(E_0 − E*) / ‖h * e‖`` (the share of the asked change one step can make); a
+    distance is ``None`` where no record has it; ``steps_dcoach`` counts the records with
+    D-COACH's label.
     """
     if not records:
         return {**dict.fromkeys(_SUMMARY_NUMBERS), "steps": 0, "agreement_dims": [],
+                "agreement_at": dict.fromkeys(f"{t:g}" for t in TOLERANCES),
                 "steps_dcoach": 0}  # fmt: skip
-    dims = np.array([r.agree_dims for r in records], dtype=float)
+    tolerance = tolerance if tolerance is not None else 0.1
+    dims = np.array(
+        [
+            [agrees(d, r.best_error, r.start_error, tolerance) for d in r.dim_errors]
+            for r in records
+        ],
+        dtype=float,
+    )
     excess = [(r.realised_error - r.best_error) / r.asked for r in records if r.asked > 0]
+    progress = [(r.start_error - r.best_error) / r.asked for r in records if r.asked > 0]
     dcoach = [r.distance_dcoach for r in records if not math.isnan(r.distance_dcoach)]
     return {
         "steps": len(records),
-        "agreement": _mean([r.agree for r in records]),
-        "agreement_exact": _mean([r.exact for r in records]),
+        "agreement": _agreement(records, tolerance),
+        "agreement_at": {f"{t:g}": _agreement(records, t) for t in TOLERANCES},
         "agreement_dims": dims.mean(axis=0).tolist() if dims.size else [],
         "realised_error": _mean([r.realised_error for r in records]),
         "best_error": _mean([r.best_error for r in records]),
+        "start_error": _mean([r.start_error for r in records]),
         "predicted_error": _mean([r.predicted_error for r in records]),
         "excess_error_e": _mean(excess),
+        "best_progress_e": _mean(progress),
         "label_distance_tips": _mean([r.distance_tips for r in records]),
         "label_distance_true": _mean([r.distance_true for r in records]),
         "label_distance_agent": _mean([r.distance_agent for r in records]),
@@ -396,6 +424,13 @@ def summarise(records: Sequence[LabelRecord]) -> dict[str, Any]:
         "steps_dcoach": len(dcoach),
         "candidates": int(np.median([r.candidates for r in records])),
     }
+
+
+def _agreement(records: Sequence[LabelRecord], tolerance: float) -> float | None:
+    """The share of ``records`` that agree at ``tolerance``."""
+    return _mean(
+        [agrees(r.realised_error, r.best_error, r.start_error, tolerance) for r in records]
+    )
 
 
 def _mean(values: Sequence[float]) -> float | None:

@@ -53,11 +53,11 @@ class LabelRun:
 RUNS: dict[str, LabelRun] = {
     "CartPole-v1": LabelRun(episodes=3, states=300, share=1.0),
     "TIPS/ReacherFixedTarget-v0": LabelRun(episodes=4, states=100, share=0.5),
-    "TIPS/ReacherFixedTargetVelocity-v0": LabelRun(episodes=4, states=100, share=0.5),
+    "TIPS/ReacherFixedTargetVelocity-v0": LabelRun(episodes=8, states=100, share=1.0),
     "LunarLanderContinuous-v3": LabelRun(episodes=2, states=150, share=0.3),
-    "TIPS/IiwaFishing-v0": LabelRun(episodes=1, states=20, share=0.1, max_candidates=100),
-    "TIPS/IiwaLaserDrawing-v0": LabelRun(episodes=2, states=20, share=0.3, max_candidates=100),
-    "TIPS/IiwaReach-v0": LabelRun(episodes=1, states=20, share=0.3, max_candidates=100),
+    "TIPS/IiwaFishing-v0": LabelRun(episodes=1, states=25, share=0.3, max_candidates=100),
+    "TIPS/IiwaLaserDrawing-v0": LabelRun(episodes=2, states=25, share=0.4, max_candidates=100),
+    "TIPS/IiwaReach-v0": LabelRun(episodes=2, states=25, share=1.0, max_candidates=100),
     "FetchReach-v4": LabelRun(episodes=2, states=30, share=0.5, max_candidates=100),
 }
 
@@ -92,7 +92,8 @@ def label_row(
     Args:
         env_id: A preset task with an expert and an exact look-ahead.
         run: The run's size (default: :data:`RUNS`'s, else :class:`LabelRun`'s).
-        tolerance: The agreement's tolerance as a share of ``‖h * e‖``.
+        tolerance: The agreement's tolerance as a share of the best candidate's
+            progress (:mod:`tips_gym.feedback.labels`).
         seed: Seeds the wrapper (the teacher gets ``seed + 7919``).
         overrides: TIPS settings replacing the preset's (e.g. ``fdm_initial_updates``).
 
@@ -113,7 +114,7 @@ def label_row(
         returns = _teach(wrapper, run.episodes, seed)
         probe = wrapper.feedback
         assert isinstance(probe, LabelProbe)
-        summary = summarise(probe.records)
+        summary = summarise(probe.records, tolerance)
         config = wrapper.config
     finally:
         wrapper.close()
@@ -170,7 +171,8 @@ def run_labels(
         env_ids: The tasks (default: every preset, :func:`tips_gym.presets.names`).
         quick: One short episode per task with a short model-learning phase
             (:data:`QUICK`, :data:`QUICK_SETTINGS`): a check that it runs, not a measure.
-        tolerance: The agreement's tolerance as a share of ``‖h * e‖``, at least 0.
+        tolerance: The agreement's tolerance as a share of the best candidate's
+            progress, at least 0.
         seed: Seeds every run.
         out: The JSON file; ``None`` writes nothing.
         progress: A progress bar over the tasks.
@@ -205,8 +207,9 @@ def run_labels(
 def format_table(result: dict[str, Any]) -> str:
     """The rows of :func:`run_labels` as an aligned plain-text table."""
     head = (
-        f"{'task':36} {'steps':>5} {'agree':>6} {'per dim':>13} {'realised':>9} "
-        f"{'best':>9} {'excess/e':>8} {'d TIPS':>7} {'d true':>7} {'d DC':>7} {'d agent':>7}"
+        f"{'task':34} {'steps':>5} {'agree':>6} {'exact':>6} {'per dim':>13} "
+        f"{'realised':>9} {'best':>9} {'prog/e':>6} {'d TIPS':>6} {'d true':>6} "
+        f"{'d DC':>6} {'d agent':>7}"
     )
     lines = [
         "Label quality on the states teaching visits (oracle teacher, noise 'expert')",
@@ -214,16 +217,18 @@ def format_table(result: dict[str, Any]) -> str:
         head,
         "-" * len(head),
     ]
-    for row in result.get("rows", []):
-        lines.append(_table_row(row))
+    rows = result.get("rows", [])
+    lines += [_table_row(row) for row in rows]
+    tolerance = next((row["tolerance"] for row in rows if "tolerance" in row), 0.1)
     lines += [
         "",
-        "agree: share of feedback steps where the FDM's choice is the true-dynamics choice",
-        "within the tolerance (tolerance x |h*e|); per dim: the same per action dimension",
-        "(named where known); realised / best: true error of the FDM's choice / of the best",
-        "candidate, in the feedback coordinates' units; excess/e: their difference over |h*e|;",
-        "d: distance to the expert's action of TIPS's label, the true-dynamics choice,",
-        "D-COACH's label (where its teacher speaks) and the agent's own action.",
+        "agree: share of feedback steps where the FDM's choice makes at least",
+        f"{1 - tolerance:g} of the best candidate's true progress toward g(s) + h*e (exact:",
+        "the best itself); per dim: the best candidate with that action dimension the FDM's (named",
+        "where known, m/s: main and side engine); realised / best: true error of the FDM's",
+        "choice / of the best candidate, in the feedback coordinates' units; prog/e: the best",
+        "candidate's progress over |h*e|; d: distance to the expert's action of TIPS's label,",
+        "the true-dynamics choice, D-COACH's label (where its teacher speaks), the agent's.",
     ]
     return "\n".join(lines)
 
@@ -235,14 +240,14 @@ def _table_row(row: dict[str, Any]) -> str:
         per = " ".join(f"{n[0]}{v:.2f}" for n, v in zip(names, dims, strict=True))
     else:
         per = " ".join(f"{v:.2f}" for v in dims[:3]) + (" ..." if len(dims) > 3 else "") or "-"
-    cells = [row.get(k) for k in ("realised_error", "best_error")]
-    tail = [row.get(k) for k in ("excess_error_e",)]
-    dist = [row.get(f"label_distance_{k}") for k in ("tips", "true", "dcoach", "agent")]
+    exact = (row.get("agreement_at") or {}).get("0")
+    errors = [row.get(k) for k in ("realised_error", "best_error")]
+    dist = [row.get(f"label_distance_{k}") for k in ("tips", "true", "dcoach")]
     return (
-        f"{row['env_id'][:36]:36} {row.get('steps', 0):>5} {_num(row.get('agreement'), 6, 3)} "
-        f"{per:>13} " + " ".join(_num(c, 9, 4) for c in cells) + " "
-        + " ".join(_num(c, 8, 3) for c in tail) + " "
-        + " ".join(_num(c, 7, 3) for c in dist)
+        f"{row['env_id'][:34]:34} {row.get('steps', 0):>5} {_num(row.get('agreement'), 6, 3)} "
+        f"{_num(exact, 6, 3)} {per:>13} " + " ".join(_num(c, 9, 4) for c in errors)
+        + f" {_num(row.get('best_progress_e'), 6, 3)} " + " ".join(_num(c, 6, 3) for c in dist)
+        + f" {_num(row.get('label_distance_agent'), 7, 3)}"
     )  # fmt: skip
 
 
