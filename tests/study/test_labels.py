@@ -24,6 +24,7 @@ def test_the_quick_bench_writes_one_row_per_task_with_the_schema(
 ) -> None:
     out = tmp_path / "labels.json"
     argv = ["bench", "--labels", "--quick", "--envs", "CartPole-v1", "--out", str(out)]
+    argv += ["--settings", '{"fdm_initial_updates": 250}']
     assert main(argv) == 0
     result = json.loads(out.read_text())
     assert result["quick"] is True and result["teacher"] == labels.TEACHER
@@ -37,6 +38,7 @@ def test_the_quick_bench_writes_one_row_per_task_with_the_schema(
     for key in ("label_distance_tips", "label_distance_true", "label_distance_agent"):
         assert 0.0 <= row[key] <= 1.0  # Discrete: the share of labels unlike the expert's
     assert row["n_exploration_steps"] == labels.QUICK_SETTINGS["n_exploration_steps"]
+    assert row["fdm_initial_updates"] == 250 == row["overrides"]["fdm_initial_updates"]
     printed = capsys.readouterr().out
     assert "CartPole-v1" in printed and f"written to {out}" in printed
 

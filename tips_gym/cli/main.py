@@ -312,7 +312,8 @@ def _parser() -> argparse.ArgumentParser:
         "--settings",
         default=None,
         metavar="JSON",
-        help="with --suite: wrapper settings replacing the defaults, e.g. "
+        help="with --suite or --labels: wrapper settings replacing the defaults (the "
+        "presets' with --labels), e.g. "
         "'{\"policy_hidden\": [64, 64]}'",
     )
     bench.add_argument(
@@ -612,7 +613,10 @@ def _bench_labels(args: argparse.Namespace) -> int:
     if not args.tolerance >= 0:
         raise ValueError(f"--tolerance must be a number >= 0, got {args.tolerance}")
     out = "bench-labels.json" if args.out == "bench.json" else args.out
-    result = labels.run_labels(args.envs, quick=args.quick, tolerance=args.tolerance, out=out)
+    settings = _settings_json(args.settings)
+    result = labels.run_labels(
+        args.envs, quick=args.quick, tolerance=args.tolerance, out=out, overrides=settings
+    )
     print(labels.format_table(result))
     print(f"written to {out}")
     return 0
@@ -624,14 +628,7 @@ def _bench_suite(args: argparse.Namespace) -> int:
     for name in ("seeds", "episodes", "workers"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name} must be at least 1, got {getattr(args, name)}")
-    import json
-
-    try:
-        settings = json.loads(args.settings) if args.settings else None
-    except ValueError as exc:
-        raise ValueError(f"--settings must be a JSON object of wrapper settings: {exc}") from None
-    if settings is not None and not isinstance(settings, dict):
-        raise ValueError(f"--settings must be a JSON object, got {args.settings!r}")
+    settings = _settings_json(args.settings)
     if args.error_scale is not None and not args.error_scale > 0:
         raise ValueError(f"--error-scale must be a number > 0, got {args.error_scale}")
     rows = anyenv.run_suite(
@@ -648,6 +645,19 @@ def _bench_suite(args: argparse.Namespace) -> int:
         print(f"wrote {path}")
     print(anyenv.render_table(anyenv.summarise(rows)))
     return 0
+
+
+def _settings_json(text: str | None) -> dict[str, Any] | None:
+    """``--settings``: a JSON object of wrapper settings (``None`` when not given)."""
+    import json
+
+    try:
+        settings = json.loads(text) if text else None
+    except ValueError as exc:
+        raise ValueError(f"--settings must be a JSON object of wrapper settings: {exc}") from None
+    if settings is not None and not isinstance(settings, dict):
+        raise ValueError(f"--settings must be a JSON object, got {text!r}")
+    return settings
 
 
 def _bench_selection(args: argparse.Namespace) -> int:

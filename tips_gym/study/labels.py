@@ -54,7 +54,7 @@ RUNS: dict[str, LabelRun] = {
     "CartPole-v1": LabelRun(episodes=3, states=300, share=1.0),
     "TIPS/ReacherFixedTarget-v0": LabelRun(episodes=4, states=100, share=0.5),
     "TIPS/ReacherFixedTargetVelocity-v0": LabelRun(episodes=8, states=100, share=1.0),
-    "LunarLanderContinuous-v3": LabelRun(episodes=2, states=150, share=0.3),
+    "LunarLanderContinuous-v3": LabelRun(episodes=3, states=150, share=0.6),
     "TIPS/IiwaFishing-v0": LabelRun(episodes=1, states=25, share=0.3, max_candidates=100),
     "TIPS/IiwaLaserDrawing-v0": LabelRun(episodes=2, states=25, share=0.4, max_candidates=100),
     "TIPS/IiwaReach-v0": LabelRun(episodes=2, states=25, share=1.0, max_candidates=100),
