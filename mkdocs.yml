@@ -76,6 +76,7 @@ nav:
       - iiwa laser drawing: tasks/laser-drawing.md
       - iiwa reach: tasks/reach.md
   - Selection, horizon and ensembles: selection.md
+  - Label quality: labels.md
   - The paper's comparison:
       - Tele-operation and demonstrations: teleoperation.md
       - BC and GAIL: baselines.md
