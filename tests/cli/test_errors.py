@@ -77,6 +77,8 @@ CLI_CASES: list[tuple[str, Callable[[Path], None], list[str], list[str]]] = [
      ["Nope", "no preset", "CartPole-v1"]),
     ("bench --labels --tolerance -1", lambda r: None, ["bench", "--labels", "--tolerance", "-1"],
      ["--tolerance", ">= 0", "-1"]),
+    ("bench --labels --seed -1", lambda r: None, ["bench", "--labels", "--seed", "-1"],
+     ["seed", "-1"]),
     ("bench --labels --settings '[1]'", lambda r: None, ["bench", "--labels", "--settings", "[1]"],
      ["--settings must be a JSON object", "[1]"]),
     ("teach --seed 2**64", lambda r: None,

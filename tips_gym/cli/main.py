@@ -269,6 +269,9 @@ def _parser() -> argparse.ArgumentParser:
         help="with --labels: agreement tolerance as a share of |h*e| (default 0.1)",
     )
     bench.add_argument(
+        "--seed", type=int, default=0, help="with --labels: seed of every run (default 0)"
+    )
+    bench.add_argument(
         "--robot",
         action="store_true",
         help="time a Fishing teaching step with the simulated teacher, the look-ahead as it "
@@ -615,8 +618,9 @@ def _bench_labels(args: argparse.Namespace) -> int:
     out = "bench-labels.json" if args.out == "bench.json" else args.out
     settings = _settings_json(args.settings)
     result = labels.run_labels(
-        args.envs, quick=args.quick, tolerance=args.tolerance, out=out, overrides=settings
-    )
+        args.envs, quick=args.quick, tolerance=args.tolerance, seed=args.seed, out=out,
+        overrides=settings,
+    )  # fmt: skip
     print(labels.format_table(result))
     print(f"written to {out}")
     return 0

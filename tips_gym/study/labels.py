@@ -179,14 +179,16 @@ def run_labels(
         overrides: TIPS settings replacing the preset's in every run.
 
     Raises:
-        ValueError: An unknown task or a negative tolerance.
+        ValueError: An unknown task, a negative tolerance or a bad seed.
 
     """
+    if not (isinstance(tolerance, int | float) and tolerance >= 0):
+        raise ValueError(f"tolerance must be a number >= 0, got {tolerance!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+        raise ValueError(f"seed must be an int in [0, 2**63), got {seed!r}")
     ids = list(presets.names() if env_ids is None else env_ids)
     for env_id in ids:
         presets.get(env_id)  # an unknown id is refused before anything runs
-    if not (isinstance(tolerance, int | float) and tolerance >= 0):
-        raise ValueError(f"tolerance must be a number >= 0, got {tolerance!r}")
     rows = []
     with progress_bar(total=len(ids), desc="labels", enabled=progress) as bar:
         for env_id in ids:
