@@ -24,8 +24,9 @@ through the true dynamics, with an exact one-step look-ahead, and compares:
 
 :class:`LabelProbe` wraps a feedback source: on the steps where the source gives
 feedback it measures a record before the wrapper acts on the feedback, and changes
-nothing else (the env, the wrapper's random generators and the source's answers are
-left as they were).
+nothing the run computes: the env, the wrapper's random generators and the source's
+answers are left as they were (predictions the wrapper made ahead of the step are made
+again, to the same numbers, so its ``prepared_ahead`` count is lower).
 """
 
 from __future__ import annotations
