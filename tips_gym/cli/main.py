@@ -98,6 +98,15 @@ def _parser() -> argparse.ArgumentParser:
         help="evaluate the policy alone this many episodes after each episode",
     )
     teach.add_argument("--quiet", action="store_true", help="no progress bars")
+    teach.add_argument(
+        "--labels",
+        type=float,
+        default=None,
+        metavar="SHARE",
+        help="check this share (0 < SHARE <= 1) of the feedback steps for label quality "
+        "through the task's exact look-ahead; per episode in labels.csv (TIPS with a "
+        "simulated teacher)",
+    )
     teach.add_argument("--preset", metavar="MODULE:FUNCTION", help=PRESET_HELP)
     teach.add_argument(
         "--tensorboard",
@@ -272,6 +281,28 @@ def _parser() -> argparse.ArgumentParser:
         "(default out: bench-selection.json)",
     )
     bench.add_argument(
+        "--labels",
+        action="store_true",
+        help="measure label quality on every preset task (or --envs): how often the FDM "
+        "chooses what the true dynamics would on the states teaching visits, its error, "
+        "and TIPS's and D-COACH's labels against the expert's action (default out: "
+        "bench-labels.json)",
+    )
+    bench.add_argument(
+        "--quick",
+        action="store_true",
+        help="with --labels: one short episode per task with a short model-learning phase",
+    )
+    bench.add_argument(
+        "--tolerance",
+        type=float,
+        default=0.1,
+        help="with --labels: agreement tolerance as a share of |h*e| (default 0.1)",
+    )
+    bench.add_argument(
+        "--seed", type=int, default=0, help="with --labels: seed of every run (default 0)"
+    )
+    bench.add_argument(
         "--robot",
         action="store_true",
         help="time a Fishing teaching step with the simulated teacher, the look-ahead as it "
@@ -315,7 +346,8 @@ def _parser() -> argparse.ArgumentParser:
         "--settings",
         default=None,
         metavar="JSON",
-        help="with --suite: wrapper settings replacing the defaults, e.g. "
+        help="with --suite or --labels: wrapper settings replacing the defaults (the "
+        "presets' with --labels), e.g. "
         "'{\"policy_hidden\": [64, 64]}'",
     )
     bench.add_argument(
@@ -406,6 +438,7 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                 "seed",
                 "eval_episodes",
                 "method",
+                "labels",
             )
             if getattr(args, name) is not None
         ]
@@ -449,6 +482,7 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             teacher_model=args.teacher_model or "oracle",
             overrides={"credit_assignment": False} if args.no_credit_assignment else None,
             practice=args.practice,
+            label_share=args.labels,
         )
     if window is not None:
         _report_window(window.summary())
@@ -626,6 +660,8 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
+    if args.labels:
+        return _bench_labels(args)
     if args.suite:
         return _bench_suite(args)
     if args.envs:
@@ -642,20 +678,36 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_labels(args: argparse.Namespace) -> int:
+    from tips_gym import presets
+    from tips_gym.study import labels
+
+    unknown = [env_id for env_id in args.envs or () if env_id not in presets.names()]
+    if unknown:
+        raise ValueError(
+            f"--labels measures preset tasks; {unknown} have no preset (accepted: "
+            f"{', '.join(presets.names())})"
+        )
+    if not args.tolerance >= 0:
+        raise ValueError(f"--tolerance must be a number >= 0, got {args.tolerance}")
+    out = "bench-labels.json" if args.out == "bench.json" else args.out
+    settings = _settings_json(args.settings)
+    result = labels.run_labels(
+        args.envs, quick=args.quick, tolerance=args.tolerance, seed=args.seed, out=out,
+        overrides=settings,
+    )  # fmt: skip
+    print(labels.format_table(result))
+    print(f"written to {out}")
+    return 0
+
+
 def _bench_suite(args: argparse.Namespace) -> int:
     from tips_gym.study import anyenv
 
     for name in ("seeds", "episodes", "workers"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name} must be at least 1, got {getattr(args, name)}")
-    import json
-
-    try:
-        settings = json.loads(args.settings) if args.settings else None
-    except ValueError as exc:
-        raise ValueError(f"--settings must be a JSON object of wrapper settings: {exc}") from None
-    if settings is not None and not isinstance(settings, dict):
-        raise ValueError(f"--settings must be a JSON object, got {args.settings!r}")
+    settings = _settings_json(args.settings)
     if args.error_scale is not None and not args.error_scale > 0:
         raise ValueError(f"--error-scale must be a number > 0, got {args.error_scale}")
     rows = anyenv.run_suite(
@@ -672,6 +724,19 @@ def _bench_suite(args: argparse.Namespace) -> int:
         print(f"wrote {path}")
     print(anyenv.render_table(anyenv.summarise(rows)))
     return 0
+
+
+def _settings_json(text: str | None) -> dict[str, Any] | None:
+    """``--settings``: a JSON object of wrapper settings (``None`` when not given)."""
+    import json
+
+    try:
+        settings = json.loads(text) if text else None
+    except ValueError as exc:
+        raise ValueError(f"--settings must be a JSON object of wrapper settings: {exc}") from None
+    if settings is not None and not isinstance(settings, dict):
+        raise ValueError(f"--settings must be a JSON object, got {text!r}")
+    return settings
 
 
 def _bench_selection(args: argparse.Namespace) -> int:
