@@ -6,9 +6,11 @@ method added to :data:`tips_gym.methods.registry.METHODS` gets these checks for 
 
 from __future__ import annotations
 
+import copy
 import csv
 import dataclasses
 import json
+import pickle
 import shutil
 from pathlib import Path
 from typing import Any
@@ -272,6 +274,25 @@ def test_a_fresh_wrapper_given_the_state_continues_identically(name: str) -> Non
         assert_same(step, other, "step")
         assert_same(dict(tips), dict(other_tips), "info['tips']")
     assert_same(old.state_dict(), new.state_dict(), "state_dict")
+
+
+@every_method
+@pytest.mark.parametrize("duplicate", ["pickle", "deepcopy"])
+def test_a_copy_after_several_episodes_steps_like_the_original(name: str, duplicate: str) -> None:
+    wrapper = make(name, Scripted(METHODS[name]))
+    play(wrapper, 120, seed=0)
+    assert wrapper.episodes >= 2  # each end of an episode leaves jobs behind
+    if duplicate == "pickle":
+        twin = pickle.loads(pickle.dumps(wrapper))
+    else:
+        twin = copy.deepcopy(wrapper)
+    assert twin is not wrapper and twin.episodes == wrapper.episodes
+    after, twin_after = play(wrapper, 60, seed=11), play(twin, 60, seed=11)
+    for (p, *step, tips), (q, *other, other_tips) in zip(after, twin_after, strict=True):
+        assert_same(p, q, "prediction")
+        assert_same(step, other, "step")
+        assert_same(dict(tips), dict(other_tips), "info['tips']")
+    assert_same(wrapper.state_dict(), twin.state_dict(), "state_dict")
 
 
 @every_method

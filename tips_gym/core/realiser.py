@@ -581,7 +581,12 @@ class Realiser:
     # ------------------------------------------------------------------ checkpoints
     def __getstate__(self) -> dict[str, Any]:
         self.lane.join()
-        return {**self.__dict__, "_ahead": None}  # a copy selects at once, the same
+        measured = self.episode_error  # a finished job holds a lock: keep its result
+        return {
+            **self.__dict__,
+            "_ahead": None,  # a copy selects at once, the same
+            "episode_error": measured.result() if isinstance(measured, Future) else measured,
+        }
 
     def state_dict(self) -> dict[str, Any]:
         """The checkpoint entries ``fdm``, ``fdm_optimizer`` and ``experience``."""
