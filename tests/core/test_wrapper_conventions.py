@@ -125,3 +125,17 @@ def test_normalize_observation_outside_then_predict_warns_once() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         predict(obs)  # once is enough
+
+
+def test_predicting_on_another_env_during_an_episode_is_silent() -> None:
+    wrapper = _cartpole()
+    other = gym.make("CartPole-v1")
+    obs, _ = wrapper.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        other_obs, _ = other.reset(seed=5)  # an evaluation between two steps of an episode
+        for _ in range(5):
+            other_obs, *_ = other.step(wrapper.predict(other_obs)[0])
+        obs, *_ = wrapper.step(wrapper.predict(obs)[0])
+    with pytest.warns(RuntimeWarning, match="step\\(\\) follows a predict\\(\\)"):
+        wrapper.step(wrapper.predict(other_obs)[0])  # stepping on another env's prediction

@@ -384,6 +384,16 @@ def test_evaluate_summarises_its_returns(taught_run: Path) -> None:
     assert again["returns"] == returns
 
 
+@pytest.mark.filterwarnings("error:TIPSWrapper")  # its predict() and step() warnings
+def test_teaching_with_evaluations_warns_about_nothing(tmp_path: Path) -> None:
+    # the evaluation after an episode runs on its own env after the next reset
+    run = runs.teach(
+        "CartPole-v1", episodes=2, eval_episodes=1, out=tmp_path / "run", quiet=True,
+        overrides={"n_exploration_steps": 100, "fdm_initial_updates": 50}, figure=False,
+    )  # fmt: skip
+    assert [row["eval_return_mean"] != "" for row in metrics(run)] == [True, True]
+
+
 def test_evaluate_policy_runs_the_policy_alone() -> None:
     result = runs.evaluate_policy(lambda obs: 0, "CartPole-v1", episodes=2, seed=0)
     assert len(result["returns"]) == 2

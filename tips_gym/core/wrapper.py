@@ -426,6 +426,7 @@ class TIPSWrapper(TeachingWrapper):
         :meth:`_observe`: the same updates in the same order, but the env's step does not
         share the interpreter with them.
         """
+        self._input.stepped()
         realiser = self._realiser
         self._skip = h is None
         self._selected = False
@@ -829,10 +830,11 @@ class PredictInput:
 
     A flat vector (from ``FlattenObservation`` outside the wrapper) is taken back to the
     observation space's form. An observation of another shape is refused. During an
-    episode, an observation whose values differ from the last one the wrapper returned
-    gets one warning: an observation wrapper outside TIPSWrapper (``NormalizeObservation``)
-    hands ``predict`` values the policy was not trained on. (Between episodes, e.g. on a
-    separate evaluation env, any observation of the right shape is taken silently.)
+    episode, a ``step`` whose last ``predict`` got values other than those the wrapper
+    last returned gets one warning (:meth:`stepped`): an observation wrapper outside
+    TIPSWrapper (``NormalizeObservation``) hands ``predict`` values the policy was not
+    trained on. Predictions that no step follows (an evaluation on another env, between
+    episodes or during one) are taken silently.
     """
 
     def __init__(self, observation_space: spaces.Space[Any]) -> None:
@@ -840,9 +842,11 @@ class PredictInput:
         self.size = spaces.flatdim(observation_space)
         self.shape = observation_space.shape if isinstance(observation_space, spaces.Box) else None
         self.warned = False
+        self.other = False  # whether the last prediction was of another observation
 
     def __call__(self, obs: Any, last: Any) -> Any:
-        """``obs`` in the observation space's form (refused or warned about, see above)."""
+        """``obs`` in the observation space's form (refused, or noted for :meth:`stepped`)."""
+        self.other = False
         if obs is last or isinstance(obs, Mapping):
             return obs
         arr = np.asarray(obs)
@@ -853,17 +857,23 @@ class PredictInput:
                     f"observations are {self.space} (or flattened, shape ({self.size},))"
                 )
             arr = spaces.unflatten(self.space, arr)
-        if last is not None and not self.warned and not _same(self.space, arr, last):
-            self.warned = True
-            warnings.warn(
-                "TIPSWrapper.predict() got an observation other than the one its last step "
-                "or reset returned. A wrapper outside TIPSWrapper that changes observations "
-                "(e.g. NormalizeObservation) hands predict values the policy was not trained "
-                "on: put such wrappers inside, TIPSWrapper(NormalizeObservation(env), ...)",
-                RuntimeWarning,
-                stacklevel=3,
-            )
+        self.other = last is not None and not self.warned and not _same(self.space, arr, last)
         return arr
+
+    def stepped(self) -> None:
+        """A step of the episode: warn once if its prediction was of another observation."""
+        if not self.other:
+            return
+        self.other, self.warned = False, True
+        warnings.warn(
+            "TIPSWrapper.step() follows a predict() of an observation other than the one its "
+            "last step or reset returned. A wrapper outside TIPSWrapper that changes "
+            "observations (e.g. NormalizeObservation) hands predict values the policy was "
+            "not trained on: put such wrappers inside, TIPSWrapper(NormalizeObservation(env), "
+            "...)",
+            RuntimeWarning,
+            stacklevel=4,  # stepped, _act, step, its caller
+        )
 
 
 def _same(space: spaces.Space[Any], obs: Any, last: Any) -> bool:
