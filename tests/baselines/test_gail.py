@@ -194,3 +194,33 @@ def test_gail_writes_nothing_to_the_temp_folder_and_its_bar_has_a_total(
     # stderr is not a terminal here: the bar's summary line, with its total
     last = capsys.readouterr().err.strip().splitlines()[-1]
     assert last.startswith("GAIL CartPole-v1: 100%") and "1024/1024" in last, last
+
+
+def test_gail_logs_ppo_and_the_discriminator_into_a_tensorboard_subfolder(
+    cartpole_data: Any, tmp_path: Path
+) -> None:
+    pytest.importorskip("tensorboard", reason="tensorboard: pip install 'tips_gym[tensorboard]'")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    tb = tmp_path / "tb"
+    for steps in (1024, 2048):  # two runs of one name: two TensorBoard runs
+        gail.train_gail(
+            cartpole_data, "CartPole-v1", total_timesteps=steps, eval_episodes=0, progress=False,
+            tensorboard=tb,
+        )  # fmt: skip
+    assert sorted(p.name for p in tb.iterdir()) == ["gail_1", "gail_2"]
+    events = EventAccumulator(str(tb / "gail_2"))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    assert {"gail/disc_loss", "train/policy_gradient_loss", "time/fps"} <= tags, sorted(tags)
+    # a rollout of 8 envs x 128 steps; PPO's losses are written with the next rollout's
+    assert [e.step for e in events.Scalars("gail/disc_loss")] == [1024, 2048]
+
+
+def test_imitate_refuses_tensorboard_for_bc(capsys: pytest.CaptureFixture[str]) -> None:
+    from tips_gym.cli.main import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["imitate", "x", "--env", "CartPole-v1", "--out", "y", "--tensorboard", "tb"])
+    assert exit_.value.code == 2
+    assert "--tensorboard is for --method gail" in capsys.readouterr().err

@@ -59,12 +59,40 @@ def test_callbacks_see_every_step_and_episode_and_tensorboard_gets_the_metrics(
         assert sum(s[2] for s in episode_steps) == round(
             float(row["feedback_rate"]) * int(row["steps"])
         )
-    events = EventAccumulator(str(tmp_path / "tb"))
+    events = EventAccumulator(str(tmp_path / "tb" / "run_1"))  # the run's own subfolder
     events.Reload()
     returns = events.Scalars("teaching/return")
     assert [e.step for e in returns] == [1, 2]
     assert [e.value for e in returns] == [float(r["return"]) for r in written]
     assert "teaching/feedback_rate" in events.Tags()["scalars"]
+
+
+def _steps(folder: Path) -> list[int]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(folder))
+    events.Reload()
+    return [e.step for e in events.Scalars("teaching/return")]
+
+
+def test_runs_into_one_tensorboard_folder_are_separate_runs(tmp_path: Path) -> None:
+    pytest.importorskip("tensorboard", reason="tensorboard: pip install 'tips_gym[tensorboard]'")
+    tb = tmp_path / "tb"
+    common: dict[str, Any] = {"quiet": True, "overrides": SHORT, "figure": False}
+    first = runs.teach("CartPole-v1", episodes=1, out=tmp_path / "a", tensorboard=tb, **common)
+    runs.teach("CartPole-v1", episodes=1, out=tmp_path / "a2", tensorboard=tb, **common)
+    main(["teach", "--resume", str(first), "--episodes", "2", "--quiet", "--tensorboard", str(tb)])
+    assert sorted(p.name for p in tb.iterdir()) == ["a2_1", "a_1"]
+    assert _steps(tb / "a_1") == [1, 2]  # resumed: in its latest subfolder, the steps go on
+    assert _steps(tb / "a2_1") == [1]
+    (tb / "a_7").mkdir()  # an older run of that name: the next takes the number after it
+    (tb / "a_x").mkdir()
+    callback = runs.TensorBoardCallback(tb, "a")
+    callback.on_episode(None, {"episode": 0, "return": 1.0})
+    callback.close()
+    assert callback.run_dir == tb / "a_8" and _steps(tb / "a_8") == [1]
+    with pytest.raises(ValueError, match="without separators"):
+        runs.TensorBoardCallback(tb, "x/y")
 
 
 def test_an_episode_callback_returning_false_stops_teaching(tmp_path: Path) -> None:

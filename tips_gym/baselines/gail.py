@@ -366,6 +366,9 @@ def _make_callback(
             self._returns = []
             self.history.append(row)
             log(row)
+            for key, value in row.items():  # beside PPO's own: TensorBoard when it logs there
+                if key != "timesteps":
+                    self.logger.record(f"gail/{key}", value)
             if self._bar is not None:
                 self._bar.set_postfix(
                     D_loss=f"{row['disc_loss']:.3f}", env_return=f"{row['env_return_mean']:.1f}"
@@ -413,6 +416,18 @@ def build_gail(
     # system temp folder at every learn(); training.csv is this module's log.
     model.set_logger(Logger(folder=None, output_formats=[]))
     return model, discriminator, trainer, {**settings, "reward": kind}
+
+
+def _tensorboard_logger(log_dir: str | os.PathLike[str], name: str) -> Any:
+    """SB3's logger into ``log_dir/<name>_<n>`` (TensorBoard only: nothing on stdout)."""
+    from stable_baselines3.common.utils import configure_logger
+
+    try:
+        return configure_logger(0, str(log_dir), name, reset_num_timesteps=True)
+    except ImportError as exc:  # SB3 names no package to install
+        raise ImportError(
+            "tensorboard= needs the tensorboard package: pip install 'tips_gym[tensorboard]'"
+        ) from exc
 
 
 # ---------------------------------------------------------------------- the run
@@ -493,6 +508,7 @@ def train_gail(
     eval_episodes: int = 10,
     progress: bool = True,
     reward: str | None = None,
+    tensorboard: str | os.PathLike[str] | None = None,
 ) -> GAILResult:
     """Imitate the successful episodes of a Minari ``dataset`` with GAIL (PPO generator).
 
@@ -508,9 +524,13 @@ def train_gail(
         eval_episodes: Episodes of the deterministic policy at the end (0: none).
         progress: Show a progress bar.
         reward: ``"positive"`` or ``"logit"`` (see the module); default per task.
+        tensorboard: A folder for TensorBoard: PPO's own scalars (``rollout/``,
+            ``train/``) and the discriminator's round (``gail/``) go into its subfolder
+            ``<name>_<n>``, Stable-Baselines3's convention (``name``: ``out``'s folder
+            name, else ``gail``); needs the ``tensorboard`` package.
 
     Raises:
-        ImportError: Without stable-baselines3.
+        ImportError: Without stable-baselines3, or ``tensorboard`` without its package.
 
     """
     started = time.perf_counter()
@@ -522,6 +542,8 @@ def train_gail(
     budget = settings["total_timesteps"] if total_timesteps is None else total_timesteps
     _check_int("total_timesteps", budget, 1)
     folder = _prepare(out)
+    if tensorboard is not None:
+        model.set_logger(_tensorboard_logger(tensorboard, folder.name if folder else "gail"))
     with _csv_log(folder, TRAINING_FIELDS) as log:
         callback = _make_callback(trainer, log, budget, progress, f"GAIL {env_id}")
         model.learn(total_timesteps=budget, callback=callback)

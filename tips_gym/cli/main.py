@@ -213,6 +213,11 @@ def _parser() -> argparse.ArgumentParser:
         "--eval-episodes", type=int, default=10, help="evaluation episodes (default 10)"
     )
     imitate.add_argument("--quiet", action="store_true", help="no progress bars")
+    imitate.add_argument(
+        "--tensorboard",
+        metavar="DIR",
+        help="GAIL: also write PPO's and the discriminator's scalars into a subfolder of DIR",
+    )
 
     bench = sub.add_parser(
         "bench",
@@ -314,6 +319,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "export" and not (args.minari or args.policy):
         parser.error("export needs --policy FILE, --minari NAME or both")
+    if args.command == "imitate" and args.tensorboard and args.method != "gail":
+        parser.error("imitate --tensorboard is for --method gail (BC writes training.csv)")
     _single_thread()
     try:
         _load_preset(args)
@@ -675,7 +682,10 @@ def _imitate(args: argparse.Namespace) -> int:
     else:
         from tips_gym.baselines.gail import train_gail
 
-        result = train_gail(dataset, args.env, total_timesteps=args.timesteps, **common).result
+        result = train_gail(
+            dataset, args.env, total_timesteps=args.timesteps, tensorboard=args.tensorboard,
+            **common,
+        ).result  # fmt: skip
     print(
         f"{args.method} on {result['episodes_used']} of {result['episodes_in_dataset']} episodes "
         f"({result['steps_used']} steps), {args.eval_episodes} evaluation episodes: return "

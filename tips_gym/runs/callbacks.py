@@ -10,7 +10,7 @@ from typing import Any, Protocol, runtime_checkable
 
 from tips_gym.core.protocol import TipsInfo
 
-__all__ = ["Callbacks", "TeachingCallback", "TensorBoardCallback"]
+__all__ = ["Callbacks", "TeachingCallback", "TensorBoardCallback", "latest_run_number"]
 
 
 @runtime_checkable
@@ -86,14 +86,20 @@ class TensorBoardCallback:
 
     Tags are ``teaching/<column>`` of ``metrics.csv`` (return, normalised return,
     feedback rate, losses, evaluation columns when present), with the episode number
-    (from 1) as the step. Needs the ``tensorboard`` package (``pip install
-    'tips_gym[tensorboard]'``).
+    (from 1) as the step. Each run writes into its own subfolder of ``log_dir``,
+    ``<name>_<n>``, with ``n`` one more than the highest already there (Stable-Baselines3's
+    convention, so runs into one folder are separate TensorBoard runs); a resumed run
+    (``resume=True``) continues in the highest one. Needs the ``tensorboard`` package
+    (``pip install 'tips_gym[tensorboard]'``).
 
     Args:
         log_dir: The TensorBoard log folder (``tensorboard --logdir`` it).
+        name: The run's name in it (``tips-gym teach`` gives the run folder's name).
+        resume: Continue in ``<name>_<n>`` of the highest ``n`` (a new one if none).
 
     Raises:
         ImportError: Without the ``tensorboard`` package.
+        ValueError: A ``name`` that is empty or holds a path separator.
 
     """
 
@@ -108,21 +114,31 @@ class TensorBoardCallback:
         "eval_normalised_return",
     )
 
-    def __init__(self, log_dir: str | os.PathLike[str]) -> None:
+    def __init__(
+        self, log_dir: str | os.PathLike[str], name: str = "teaching", *, resume: bool = False
+    ) -> None:
         try:
             from torch.utils.tensorboard import SummaryWriter
         except ImportError as exc:
             raise ImportError(
                 "--tensorboard needs the tensorboard package: pip install 'tips_gym[tensorboard]'"
             ) from exc
+        if not isinstance(name, str) or not name or Path(name).name != name:
+            raise ValueError(f"name must be a folder name without separators, got {name!r}")
         self.log_dir = Path(log_dir)
+        self.name, self.resume = name, resume
+        #: The run's subfolder of ``log_dir``; ``None`` until the first episode writes.
+        self.run_dir: Path | None = None
         self._make_writer = SummaryWriter
         self._writer: Any = None  # made at the first episode: a failed command writes nothing
 
     def on_episode(self, wrapper: Any, row: dict[str, Any]) -> None:
         """Add the row's scalars at step ``episode + 1``."""
         if self._writer is None:
-            self._writer = self._make_writer(log_dir=str(self.log_dir))
+            latest = latest_run_number(self.log_dir, self.name)
+            number = latest if self.resume and latest else latest + 1
+            self.run_dir = self.log_dir / f"{self.name}_{number}"
+            self._writer = self._make_writer(log_dir=str(self.run_dir))
         step = int(row["episode"]) + 1
         for column in self.COLUMNS:
             value = row.get(column)
@@ -135,3 +151,17 @@ class TensorBoardCallback:
         if self._writer is not None:
             self._writer.close()
             self._writer = None
+
+
+def latest_run_number(log_dir: str | os.PathLike[str], name: str) -> int:
+    """The highest ``n`` of the ``<name>_<n>`` folders in ``log_dir`` (0: none)."""
+    folder = Path(log_dir)
+    if not folder.is_dir():
+        return 0
+    prefix = name + "_"
+    numbers = [
+        int(path.name[len(prefix) :])
+        for path in folder.iterdir()
+        if path.is_dir() and path.name.startswith(prefix) and path.name[len(prefix) :].isdigit()
+    ]
+    return max(numbers, default=0)

@@ -121,7 +121,8 @@ def teach(
             again.
         callbacks: Objects with ``on_step`` and/or ``on_episode``
             (:class:`~tips_gym.runs.callbacks.TeachingCallback`), called in order.
-        tensorboard: A folder to write each episode's metrics to as TensorBoard scalars
+        tensorboard: A folder to write each episode's metrics to as TensorBoard scalars,
+            in a subfolder per run, ``<run folder's name>_<n>``
             (:class:`~tips_gym.runs.callbacks.TensorBoardCallback`).
         teacher_model: The simulated teacher: ``"oracle"`` (the expert's own answer) or
             ``"fair"`` (knows only where the state should go; :mod:`tips_gym.feedback.fair`).
@@ -186,7 +187,6 @@ def _teach(
         teacher_model = "oracle"  # no simulated teacher: nothing to record
     if preset is not None:
         presets.load(preset)
-    hooks = _callbacks(callbacks, tensorboard)
     task = presets.get(env_id)
     model = "" if teacher_model == "oracle" else teacher_model + "-"
     noise = teacher if isinstance(teacher, NoiseModel) else None
@@ -194,6 +194,7 @@ def _teach(
     label = f"{'' if method == 'tips' else method + '-'}{model}{teacher_name}"
     name = f"{slug(env_id)}-{label}-seed{seed}"
     run = check_out(out) if out is not None else Path("runs") / name
+    hooks = _callbacks(callbacks, tensorboard, run.resolve())
     with writing(run, "replay" if replay_of else "teach"):  # first: a writer is named
         _claim(run, replay_of)
         render_mode = "rgb_array" if window is not None else None
@@ -283,7 +284,7 @@ def resume(
         quiet: No progress bars.
         echo: Where episode lines go (and one line per repair, see below).
         callbacks: See :func:`teach`.
-        tensorboard: See :func:`teach`.
+        tensorboard: See :func:`teach`; the run continues in its latest subfolder there.
 
     Everything is checked before anything is written: the configuration, the
     checkpoint, and that ``metrics.csv`` and the feedback log hold the checkpoint's
@@ -303,7 +304,7 @@ def resume(
     with writing(run, "resume"):
         config = read_config(run)
         load_preset(config)
-        hooks = _callbacks(callbacks, tensorboard)
+        hooks = _callbacks(callbacks, tensorboard, run.resolve(), resume=True)
         saved, done, repairs = _check_resume(run, config, episodes, feedback)
         wrapper = _resumed_wrapper(run, config, saved, feedback, window, quiet)
         if episodes is not None and episodes != config["episodes"]:
@@ -648,9 +649,13 @@ class _StepCallbackLog:
         return getattr(self._log, name)
 
 
-def _callbacks(callbacks: Sequence[Any] | None, tensorboard: Any) -> Callbacks:
-    """The run's callbacks, TensorBoard's last."""
-    extra = [] if tensorboard is None else [TensorBoardCallback(tensorboard)]
+def _callbacks(
+    callbacks: Sequence[Any] | None, tensorboard: Any, run: Path, *, resume: bool = False
+) -> Callbacks:
+    """The run's callbacks, TensorBoard's last (in ``tensorboard/<run's name>_<n>``)."""
+    extra = (
+        [] if tensorboard is None else [TensorBoardCallback(tensorboard, run.name, resume=resume)]
+    )
     return Callbacks([*(callbacks or ()), *extra])
 
 
