@@ -50,6 +50,34 @@ def test_teach_with_evaluation_prints_it(
     assert rows(run)[0]["eval_return_mean"] != ""
 
 
+def test_set_changes_settings_and_a_runs_config_teaches_again_with_a_change(
+    tmp_path: Path,
+) -> None:
+    quick = ["--set", "n_exploration_steps=100", "--set", "fdm_initial_updates=50"]
+    first = tmp_path / "first"
+    argv = ["teach", "CartPole-v1", "--teacher", "expert", "--episodes", "1", "--seed", "4"]
+    assert main([*argv, *quick, "--set", "fdm_hidden=[8, 8]", "--out", str(first), "--quiet"]) == 0
+    config = json.loads((first / "config.json").read_text())
+    assert config["overrides"] == {
+        "n_exploration_steps": 100, "fdm_initial_updates": 50, "fdm_hidden": [8, 8],
+    }  # fmt: skip
+    assert config["wrapper"]["fdm_hidden"] == [8, 8]
+    same = tmp_path / "same"  # the run's own configuration teaches the same run again
+    assert (
+        main(["teach", "--config", str(first / "config.json"), "--out", str(same), "--quiet"]) == 0
+    )
+    assert [{**r, "seconds": ""} for r in rows(same)] == [{**r, "seconds": ""} for r in rows(first)]
+    changed = tmp_path / "changed"
+    rerun = ["teach", "--config", str(first), "--set", "batch_size=8", "--set", "t_update=5"]
+    assert main([*rerun, "--seed", "5", "--out", str(changed), "--quiet"]) == 0
+    again = json.loads((changed / "config.json").read_text())
+    assert again["overrides"] == {**config["overrides"], "batch_size": 8, "t_update": 5}
+    assert again["wrapper"] == {**config["wrapper"], "batch_size": 8, "t_update": 5, "seed": 5}
+    for key in ("env_id", "method", "teacher", "teacher_model", "episodes", "eval_episodes"):
+        assert again[key] == config[key], key
+    assert again["seed"] == 5 and len(rows(changed)) == 1
+
+
 def test_evaluate_prints_return_and_normalised_return(
     taught_run: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -121,6 +149,8 @@ def test_resuming_a_folder_that_is_not_a_run_is_an_error(
         ["teach", "--resume", "runs/x", "--seed", "3"],
         ["teach", "--resume", "runs/x", "--teacher", "expert"],
         ["teach", "--resume", "runs/x", "--eval-episodes", "2"],
+        ["teach", "--resume", "runs/x", "--set", "batch_size=8"],
+        ["teach", "--resume", "runs/x", "--config", "runs/x"],
         ["teach"],
         ["teach", "CartPole-v1", "--teacher", "genius"],
         ["teach", "CartPole-v1", "--episodes", "many"],
@@ -136,6 +166,18 @@ def test_usage_errors_exit_with_status_2(
         main(argv)
     assert exc.value.code == 2
     assert "usage: tips-gym" in capsys.readouterr().err
+
+
+def test_a_config_with_a_preset_module_needs_it_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = tmp_path / "config.json"
+    config.write_text(json.dumps({"env_id": "Mine-v0", "preset": "mine:task"}))
+    with pytest.raises(SystemExit) as exc:
+        main(["teach", "--config", str(config), "--out", str(tmp_path / "run")])
+    assert exc.value.code == 2
+    assert "give --preset mine:task" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
 
 
 def test_console_script_help() -> None:

@@ -83,6 +83,23 @@ CLI_CASES: list[tuple[str, Callable[[Path], None], list[str], list[str]]] = [
      ["replay", "{run}", "--out", "{run}-replay"], ["metrics.csv, line 1"]),
     ("evaluate a folder without a run", lambda r: (r / "checkpoint.pt").rename(r / "x"),
      ["evaluate", "{run}/demonstrations"], ["not a run folder"]),
+    ("teach --set batch_size=0", lambda r: None,
+     ["teach", "CartPole-v1", "--teacher", "expert", "--set", "batch_size=0", "--out", "{run}-new"],
+     ["batch_size must be an int >= 1, got 0"]),
+    ("teach --set without =", lambda r: None,
+     ["teach", "CartPole-v1", "--teacher", "expert", "--set", "batch_size", "--out", "{run}-new"],
+     ["--set takes KEY=VALUE", "'batch_size'"]),
+    ("teach --set an unknown setting", lambda r: None,
+     ["teach", "CartPole-v1", "--teacher", "expert", "--set", "batch=8", "--out", "{run}-new"],
+     ["unknown wrapper setting", "'batch'", "batch_size"]),
+    ("teach --set a setting twice", lambda r: None,
+     ["teach", "CartPole-v1", "--teacher", "expert", "--set", "batch_size=8", "--set",
+      "batch_size=4", "--out", "{run}-new"], ["batch_size is given twice"]),
+    ("teach --config of a file that is not JSON", lambda r: None,
+     ["teach", "--config", "{run}/metrics.csv", "--out", "{run}-new"], ["not a readable JSON"]),
+    ("teach --config of a folder without a run", lambda r: None,
+     ["teach", "--config", "{run}/demonstrations", "--out", "{run}-new"],
+     ["neither a run folder nor a run's config.json"]),
 ]  # fmt: skip
 
 

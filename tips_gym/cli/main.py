@@ -86,6 +86,19 @@ def _parser() -> argparse.ArgumentParser:
     teach.add_argument("--quiet", action="store_true", help="no progress bars")
     teach.add_argument("--preset", metavar="MODULE:FUNCTION", help=PRESET_HELP)
     teach.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="a wrapper setting replacing the preset's, e.g. batch_size=16 or "
+        "fdm_hidden=[64,64] (VALUE as JSON, else as text); repeat for more",
+    )
+    teach.add_argument(
+        "--config",
+        metavar="FILE",
+        help="teach again as a run's config.json (or run folder) records it; ENV_ID, "
+        "other flags and --set change it",
+    )
+    teach.add_argument(
         "--tensorboard",
         metavar="DIR",
         help="also write each episode's metrics as TensorBoard scalars into DIR "
@@ -369,8 +382,11 @@ def _one_line(exc: BaseException) -> str:
 
 def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from tips_gym import runs
+    from tips_gym.cli.settings import rerun_arguments
 
-    mode = _feedback_mode(parser, args)
+    base: dict[str, Any] = {} if args.resume else rerun_arguments(parser, args)  # --config, --set
+    recorded = "teacher" in base and args.feedback is None and args.teacher is None
+    mode = "teacher" if recorded else _feedback_mode(parser, args)
     if args.resume:
         given = [
             name
@@ -382,6 +398,8 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                 "seed",
                 "eval_episodes",
                 "method",
+                "set",
+                "config",
             )
             if getattr(args, name) is not None
         ]
@@ -404,23 +422,33 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             tensorboard=args.tensorboard,
         )
     else:
-        if not args.env_id:
-            parser.error("teach needs ENV_ID (or --resume RUN)")
-        source, window = _person(args, args.env_id, mode, args.method or "tips")
+        env_id = args.env_id or base.get("env_id")
+        if not env_id:
+            parser.error("teach needs ENV_ID (or --resume RUN, or --config FILE)")
+        method = args.method or base.get("method", "tips")
+        source, window = _person(args, env_id, mode, method)
+        named: dict[str, Any] = {
+            key: getattr(args, key)
+            for key in ("episodes", "seed", "eval_episodes", "teacher_model")
+            if getattr(args, key) is not None
+        }
+        chosen: dict[str, Any] = {
+            "episodes": 10, "seed": 0, "eval_episodes": 0, "teacher_model": "oracle",
+        }  # fmt: skip
+        chosen.update({k: base[k] for k in chosen if k in base}, **named)
+        teacher = args.teacher or base.get("teacher", "non_expert")
         run = runs.teach(
-            args.env_id,
-            teacher=mode if source is not None else args.teacher or "non_expert",
-            episodes=10 if args.episodes is None else args.episodes,
-            seed=0 if args.seed is None else args.seed,
+            env_id,
+            teacher=mode if source is not None else teacher,
             out=args.out,
-            eval_episodes=args.eval_episodes or 0,
             feedback=source,
             window=window,
-            method=args.method or "tips",
+            method=method,
             quiet=args.quiet,
+            overrides=base.get("overrides"),
             preset=args.preset,
             tensorboard=args.tensorboard,
-            teacher_model=args.teacher_model or "oracle",
+            **chosen,
         )
     if window is not None:
         _report_window(window.summary())
