@@ -1,4 +1,4 @@
-"""The ``tips-gym`` command: teach, replay, evaluate, bench."""
+"""The ``tips-gym`` command: teach, replay, evaluate, plot, export, imitate, bench, ..."""
 
 from __future__ import annotations
 
@@ -164,6 +164,24 @@ def _parser() -> argparse.ArgumentParser:
         help="seed of the first evaluation episode (default 10000)",
     )
     evaluate.add_argument("--preset", metavar="MODULE:FUNCTION", help=PRESET_HELP)
+
+    plot = sub.add_parser(
+        "plot",
+        help="draw runs side by side: learning curves banded over seeds, feedback rate, "
+        "model error, and a table",
+        description="Draw the runs side by side: runs that differ only in their seed form one "
+        "group, drawn as its mean with a band of one standard deviation: the return per "
+        "episode (and the policy alone where the runs evaluated it), the feedback rate and "
+        "the forward model's error in units of e. Writes the figure, the table beside it "
+        "(same name, .csv) and prints the table.",
+    )
+    plot.add_argument("runs", nargs="+", metavar="RUN", help="run folders")
+    plot.add_argument(
+        "--out",
+        default="compare.png",
+        help="the figure, its format by the suffix (.png, .svg, .pdf; default compare.png); "
+        "the table is written beside it as .csv",
+    )
 
     export = sub.add_parser(
         "export",
@@ -345,6 +363,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _evaluate(args)
         if args.command == "export":
             return _export(args)
+        if args.command == "plot":
+            return _plot(args)
         if args.command == "imitate":
             return _imitate(args)
         if args.command == "reproduce":
@@ -564,6 +584,15 @@ def _evaluate(args: argparse.Namespace) -> int:
             f"  success rate {100 * result['success_rate']:.0f}% "
             f"({sum(result['successes'])} of {args.episodes} episodes)"
         )
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from tips_gym.runs.compare import compare_runs, format_table
+
+    done = compare_runs(args.runs, args.out)
+    print(format_table(done.rows))
+    print(f"figure: {done.figure}\ntable: {done.table}")
     return 0
 
 
