@@ -55,7 +55,11 @@ def add_parser(sub: Any) -> Any:
         "dcoach and teleop-state (default: oracle)",
     )  # fmt: skip
     parser.add_argument("--seeds", type=int, default=None, help="seeds per job (default 5)")
-    parser.add_argument("--workers", type=int, default=None, help="jobs at once (default 1)")
+    parser.add_argument(
+        "--workers", type=int, default=None,
+        help="jobs at once (default 1; on a running Ray cluster, --address or RAY_ADDRESS, its "
+        "CPUs)",
+    )  # fmt: skip
     parser.add_argument(
         "--out", default=None,
         help="the study folder (default runs/reproduce, with --quick runs/reproduce-quick)",
@@ -63,7 +67,8 @@ def add_parser(sub: Any) -> Any:
     parser.add_argument("--backend", choices=BACKENDS, default=None, help="default: process")
     parser.add_argument(
         "--address", default=None,
-        help="with --backend ray: a running Ray cluster (default: start a local one)",
+        help="with --backend ray: a running Ray cluster (default: RAY_ADDRESS's, else start a "
+        "local one)",
     )  # fmt: skip
     parser.add_argument(
         "--quick", action="store_true",
@@ -155,7 +160,7 @@ def main(args: Any, argv: Sequence[str] | None = None) -> int:
                 reproduce(
                     jobs,
                     out,
-                    workers=1 if args.workers is None else args.workers,
+                    workers=args.workers,
                     backend=args.backend or "process",
                     progress=not args.quiet,
                     address=args.address,

@@ -87,7 +87,7 @@ def _run(args: Any, argv: Sequence[str] | None) -> Path:
     out = Path(args.out or ("runs/reproduce-robots" + ("-quick" if args.quick else "")))
     if args.out is not None and not str(args.out).strip():
         raise ValueError("--out must name a folder, got ''")
-    workers = 1 if args.workers is None else args.workers
+    workers = 1 if args.workers is None else args.workers  # on a Ray cluster: its CPUs
     cost = sum(job.cost() for job in jobs)
     longest = max(job.cost() for job in jobs)
     print(
@@ -97,7 +97,7 @@ def _run(args: Any, argv: Sequence[str] | None) -> Path:
     )
     with folder_lock(out, operation="reproduce"):
         robots.run(
-            jobs, out, workers=workers, backend=args.backend or "process",
+            jobs, out, workers=args.workers, backend=args.backend or "process",
             progress=not args.quiet, address=args.address,
             command=shlex.join(["tips-gym", *(sys.argv[1:] if argv is None else argv)]),
             share_model_learning=args.share_model_learning,

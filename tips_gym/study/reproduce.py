@@ -33,7 +33,7 @@ import time
 import traceback
 import warnings
 from collections import Counter
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
@@ -570,7 +570,7 @@ class JobsFailed(RuntimeError):
 def reproduce(
     jobs: Sequence[Job],
     out: str | os.PathLike[str],
-    workers: int = 1,
+    workers: int | None = None,
     backend: str = "process",
     progress: bool = True,
     address: str | None = None,
@@ -588,11 +588,14 @@ def reproduce(
     Args:
         jobs: From :func:`plan`.
         out: The study folder. It must be new, empty, or hold the same plan.
-        workers: Jobs that run at once (processes, or Ray tasks), at least 1.
+        workers: Jobs that run at once (processes, or Ray tasks), at least 1. Default
+            1, or on a running Ray cluster its CPUs (one job a CPU).
         backend: ``"process"`` (a spawn-context process pool) or ``"ray"``.
         progress: A progress bar over the jobs.
-        address: With ``backend="ray"``: a running cluster to connect to (default: start
-            a local Ray instance with ``num_cpus=workers``).
+        address: With ``backend="ray"``: a running cluster to connect to; default the
+            ``RAY_ADDRESS`` environment variable's, else a local Ray instance started
+            with ``num_cpus=workers``. Ray is connected before the study folder is
+            written, so a cluster that cannot be reached leaves nothing behind.
         command: The command line to record in ``study.json`` (default: ``sys.argv``).
         check: Raise :class:`JobsFailed` at the end when a job failed (False: return
             the results, failed ones included).
@@ -617,7 +620,8 @@ def reproduce(
     jobs = list(jobs)
     if not jobs:
         raise ValueError("no jobs to run")
-    _check_int("workers", workers, 1)
+    if workers is not None:
+        _check_int("workers", workers, 1)
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
     if address is not None and backend != "ray":
@@ -625,9 +629,26 @@ def reproduce(
     names = [job.name for job in jobs]
     if len(set(names)) != len(names):
         raise ValueError("the plan has two jobs with the same method, env and seed")
-    if backend == "ray":
-        _import_ray()  # fail before any folder is written
-    out = Path(out).absolute()
+    with _backend(backend, workers, address) as count:  # Ray: connected before any folder
+        return _study(
+            jobs, Path(out).absolute(), count, backend, progress, command, check, worker,
+            share_model_learning,
+        )  # fmt: skip
+
+
+def _study(
+    jobs: list[Job],
+    out: Path,
+    workers: int,
+    backend: str,
+    progress: bool,
+    command: str | None,
+    check: bool,
+    worker: Callable[[dict[str, Any], str], dict[str, Any]] | None,
+    share_model_learning: bool,
+) -> list[dict[str, Any]]:
+    """:func:`reproduce` once the backend is ready (``workers``: the jobs at once)."""
+    names = [job.name for job in jobs]
     _claim(out, jobs)
     results: dict[str, dict[str, Any]] = {}
     pending = []
@@ -665,7 +686,7 @@ def reproduce(
             other: dict[str, Any] = {} if worker is None else {"worker": worker}
             if backend == "process":
                 other["share_fits"] = share_model_learning
-            runner(pending, out, workers, finished, address, **other)
+            runner(pending, out, workers, finished, **other)
     except KeyboardInterrupt:
         bar.close()
         print(
@@ -676,7 +697,11 @@ def reproduce(
         _record_session(out, started, run_names, backend, workers, command, interrupted=True)
         raise
     bar.close()
-    _record_session(out, started, run_names, backend, workers, command, interrupted=False)
+    nodes = {results[name].get("ray_node") for name in run_names} - {None}
+    _record_session(
+        out, started, run_names, backend, workers, command, interrupted=False,
+        nodes=len(nodes) if backend == "ray" else None,
+    )  # fmt: skip
     ordered = [results[name] for name in names]
     if check and any(r["status"] == "failed" for r in ordered):
         raise JobsFailed(ordered, out)
@@ -778,7 +803,9 @@ def _record_session(
     workers: int,
     command: str | None,
     interrupted: bool,
+    nodes: int | None = None,
 ) -> None:
+    """Add this session to ``study.json`` (``ray_nodes``: the Ray nodes its jobs ran on)."""
     path = out / STUDY
     study = json.loads(path.read_text()) if path.is_file() else {"sessions": []}
     study["machine"] = machine()
@@ -796,6 +823,7 @@ def _record_session(
             "workers": workers,
             "command": command or shlex.join(sys.argv),
             "interrupted": interrupted,
+            **({} if nodes is None else {"ray_nodes": nodes}),
         }
     )
     atomic.write_json(path, study, default=str)
@@ -832,7 +860,6 @@ def _run_processes(
     out: Path,
     workers: int,
     finished: Callable[[dict[str, Any]], None],
-    address: str | None,
     worker: Callable[[dict[str, Any], str], dict[str, Any]] = _worker,
     share_fits: bool = True,
 ) -> None:
@@ -942,42 +969,70 @@ def _import_ray() -> Any:
     return ray
 
 
+@contextlib.contextmanager
+def _backend(backend: str, workers: int | None, address: str | None) -> Iterator[int]:
+    """The backend made ready; yields the jobs that run at once (see :func:`reproduce`).
+
+    For Ray: a connection to ``address`` or ``RAY_ADDRESS`` (its CPUs are the default
+    count), else a local instance of ``workers`` CPUs; shut down at the end.
+    """
+    if backend != "ray":
+        yield workers or 1
+        return
+    ray = _import_ray()
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    if address is None:
+        ray.init(
+            num_cpus=workers or 1,
+            include_dashboard=False,
+            log_to_driver=False,
+            runtime_env={"env_vars": {"OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}},
+        )
+    else:  # Ray refuses num_cpus when it joins a cluster
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    try:
+        if workers is None and address is not None:
+            workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        yield workers or 1
+    finally:
+        ray.shutdown()
+
+
 def _run_ray(
     jobs: list[Job],
     out: Path,
     workers: int,
     finished: Callable[[dict[str, Any]], None],
-    address: str | None,
     worker: Callable[[dict[str, Any], str], dict[str, Any]] = _worker,
 ) -> None:
-    """One Ray task per job, at most ``workers`` at once; Ray is shut down at the end."""
+    """One Ray task per job, at most ``workers`` at once, on the connected Ray.
+
+    Each result names the Ray node that ran it (``ray_node``; not in its result.json).
+    """
     ray = _import_ray()
-    if address is None:
-        ray.init(
-            num_cpus=workers,
-            include_dashboard=False,
-            log_to_driver=False,
-            runtime_env={"env_vars": {"OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}},
-        )
-    else:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False)
-    try:
-        task = ray.remote(num_cpus=1, max_retries=0)(worker)
-        queue = list(jobs)
-        running: dict[Any, Job] = {}
-        while queue or running:
-            while queue and len(running) < workers:
-                job = queue.pop(0)
-                running[task.remote(job.to_dict(), str(job_folder(out, job)))] = job
-            done, _ = ray.wait(list(running), num_returns=1)
-            for ref in done:
-                job = running.pop(ref)
-                try:
-                    finished(ray.get(ref))
-                except Exception as exc:  # the worker died (ray.exceptions.RayError)
-                    finished(_crashed(out, job, f"the Ray task died: {type(exc).__name__}: {exc}"))
-    finally:
-        ray.shutdown()
+    task = ray.remote(num_cpus=1, max_retries=0)(_on_ray_node)
+    queue = list(jobs)
+    running: dict[Any, Job] = {}
+    while queue or running:
+        while queue and len(running) < workers:
+            job = queue.pop(0)
+            running[task.remote(worker, job.to_dict(), str(job_folder(out, job)))] = job
+        done, _ = ray.wait(list(running), num_returns=1)
+        for ref in done:
+            job = running.pop(ref)
+            try:
+                finished(ray.get(ref))
+            except Exception as exc:  # the worker died (ray.exceptions.RayError)
+                finished(_crashed(out, job, f"the Ray task died: {type(exc).__name__}: {exc}"))
+
+
+def _on_ray_node(
+    worker: Callable[[dict[str, Any], str], dict[str, Any]], job: dict[str, Any], folder: str
+) -> dict[str, Any]:
+    """A Ray task: ``worker``'s result, with the id of the node that ran it."""
+    import ray
+
+    return {**worker(job, folder), "ray_node": ray.get_runtime_context().get_node_id()}
 
 
 # ------------------------------------------------------------------------------ helpers

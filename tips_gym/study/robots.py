@@ -416,7 +416,7 @@ def commit() -> str:
 def run(
     jobs: Sequence[RobotJob],
     out: str | os.PathLike[str],
-    workers: int = 1,
+    workers: int | None = None,
     backend: str = "process",
     progress: bool = True,
     address: str | None = None,
@@ -425,8 +425,8 @@ def run(
 ) -> list[dict[str, Any]]:
     """Run the robot jobs into the study folder ``out`` (resumable, as the paper's study).
 
-    Returns every job's result, failed ones included. ``share_model_learning`` as in
-    :func:`~tips_gym.study.reproduce.reproduce`.
+    Returns every job's result, failed ones included. ``workers``, ``address`` and
+    ``share_model_learning`` as in :func:`~tips_gym.study.reproduce.reproduce`.
     """
     jobs = list(jobs)
     if not jobs:
