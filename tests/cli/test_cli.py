@@ -90,6 +90,21 @@ def test_evaluate_prints_return_and_normalised_return(
     normalised = re.search(r"normalised return (\d+\.\d{3}) \(range 0 to 500\)", out)
     assert normalised, out
     assert float(normalised.group(1)) == pytest.approx(mean / 500, abs=1e-3)
+    assert main(["evaluate", str(taught_run), "--episodes", "1"]) == 0
+    assert "after 2 teaching episodes, 1 evaluation episode:" in capsys.readouterr().out
+
+
+def test_evaluate_counts_one_teaching_episode_in_the_singular(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tips_gym import runs
+
+    first = runs.teach(
+        "CartPole-v1", episodes=1, out=tmp_path / "one", quiet=True, figure=False,
+        overrides={"n_exploration_steps": 50, "fdm_initial_updates": 10},
+    )  # fmt: skip
+    assert main(["evaluate", str(first), "--episodes", "1"]) == 0
+    assert "after 1 teaching episode, 1 evaluation episode:" in capsys.readouterr().out
 
 
 def error_of(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:

@@ -573,9 +573,10 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     result = runs.evaluate(args.run, episodes=args.episodes, seed=args.seed)
     low, high = result["return_range"]
+    taught = result["teaching_episodes"]
     print(
-        f"{result['env_id']} after {result['teaching_episodes']} teaching episodes, "
-        f"{args.episodes} evaluation episodes:\n"
+        f"{result['env_id']} after {taught} teaching episode{'' if taught == 1 else 's'}, "
+        f"{args.episodes} evaluation episode{'' if args.episodes == 1 else 's'}:\n"
         f"  return {result['return_mean']:.1f} ± {result['return_std']:.1f} (mean ± std)\n"
         f"  normalised return {result['normalised_return']:.3f} (range {low:g} to {high:g})"
     )

@@ -199,10 +199,13 @@ class ModelReport:
         error = self.error
         if error is None:
             return "held-out error: not measured yet"
-        change = self.change or [float("nan")] * len(self.names)
+        change = self.change  # during the phase: the latest round's
+        if change is None and self.rounds:
+            change = self.rounds[-1]["change"]
+        steps = [None] * len(self.names) if change is None else list(change)
         parts = [
-            f"{name} {err:.3g} (step {chg:.3g}, e {e:.3g})"
-            for name, err, chg, e in zip(self.names, error, change, error_constant, strict=True)
+            f"{name} {err:.3g} (" + ("" if chg is None else f"step {chg:.3g}, ") + f"e {e:.3g})"
+            for name, err, chg, e in zip(self.names, error, steps, error_constant, strict=True)
         ]
         return "held-out error " + ", ".join(parts)
 

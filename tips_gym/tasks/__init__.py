@@ -5,14 +5,16 @@
 ``gym.make("tips_gym:TIPS/IiwaFishing-v0")`` without the import. Simulators and a
 preset's module are imported only when an env is made or the preset is looked up.
 Before any of them, :func:`tips_gym.tasks.rendering.configure` chooses MuJoCo's OpenGL
-backend on a machine without a display.
+backend on a machine without a display, and :func:`tips_gym.tasks.robosuite_logs.quiet`
+keeps robosuite's start-up messages, which concern other robots, off the console.
 """
 
 from __future__ import annotations
 
-from tips_gym.tasks import rendering
+from tips_gym.tasks import rendering, robosuite_logs
 
 rendering.configure()  # before anything imports MuJoCo: it reads MUJOCO_GL once
+robosuite_logs.quiet()  # before robosuite logs its start-up messages
 
 from gymnasium.envs import registration as gym_registration  # noqa: E402
 
