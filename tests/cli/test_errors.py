@@ -46,7 +46,7 @@ def cartpole(source: Any = None, space: FeedbackSpace | None = None, **kw: Any) 
     space = space or FeedbackSpace.from_indices([3], names=["tip"])
     return TIPSWrapper(
         gym.make("CartPole-v1"), source or Counting(), space, progress=False,
-        **{"seed": 0, **SMALL, **kw},
+        **{"error_constant": 0.1, "seed": 0, **SMALL, **kw},
     )  # fmt: skip
 
 

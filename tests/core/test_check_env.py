@@ -84,7 +84,7 @@ def _cartpole(feedback: Any = None) -> TIPSWrapper:
         feedback or NoFeedback(1),
         FeedbackSpace.from_indices([3]),
         seed=4,
-        **SMALL,
+        **{"error_constant": 0.1, **SMALL},
     )
 
 

@@ -245,7 +245,7 @@ def cartpole(max_steps: int = 60) -> gym.Env[Any, Any]:
 
 def make_wrapper(env: gym.Env[Any, Any] | None = None) -> TIPSWrapper:
     space = presets.get("CartPole-v1").space()
-    return TIPSWrapper(env or cartpole(), Scripted(), space, **SMALL)
+    return TIPSWrapper(env or cartpole(), Scripted(), space, **{"error_constant": 0.1, **SMALL})
 
 
 def run_episodes(wrapper: TIPSWrapper, seeds: list[int]) -> list[Any]:
@@ -410,7 +410,7 @@ def test_load_accepts_new_candidate_bounds(tmp_path: Path) -> None:
     space = FeedbackSpace.from_indices([2], names=["angular_velocity"])
     wrapper = TIPSWrapper(
         gym.make("Pendulum-v1"), NoFeedback(1), space, n_exploration_steps=20,
-        fdm_initial_updates=2, progress=False, seed=0,
+        fdm_initial_updates=2, progress=False, seed=0, error_constant=0.1,
     )  # fmt: skip
     wrapper.reset(seed=0)
     wrapper.save(tmp_path / "c.pt")
@@ -438,7 +438,9 @@ def test_checkpoint_without_selection_settings_loads_as_the_defaults(
         content["config"].pop(key)
     old = save_checkpoint(tmp_path / "old.pt", content)
     loaded = load(old)
-    defaults = TIPSWrapper(cartpole(), NoFeedback(1), presets.get("CartPole-v1").space()).config
+    defaults = TIPSWrapper(
+        cartpole(), NoFeedback(1), presets.get("CartPole-v1").space(), error_constant=0.1
+    ).config
     for key in NEW_SELECTION_KEYS:
         assert loaded.config[key] == defaults[key]
     assert loaded.config["selector"] == "uniform" and loaded.config["fdm_members"] == 1

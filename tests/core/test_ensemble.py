@@ -124,7 +124,7 @@ def test_wrapper_reports_disagreement_only_with_an_ensemble():
             FeedbackSpace.from_indices([0, 1]),
             fdm_members=members,
             n_action_samples=50,
-            **SMALL,
+            **{"error_constant": 0.1, **SMALL},
         )
         obs, _ = wrapper.reset(seed=0)
         _, _, _, _, with_feedback = wrapper.step(np.zeros(2, np.float32))
@@ -145,7 +145,7 @@ def test_wrapper_with_other_selectors_and_horizon(selector):
         horizon=2,
         fdm_members=2,
         uncertainty_weight=0.1,
-        **SMALL,
+        **{"error_constant": 0.1, **SMALL},
     )
     obs, _ = wrapper.reset(seed=0)
     _, _, _, _, info = wrapper.step(np.zeros(2, np.float32))
@@ -164,7 +164,7 @@ def test_disagreement_exploration_fills_the_experience_buffer():
         exploration_interval=20,
         fdm_updates_per_episode=5,
         n_action_samples=8,
-        **SMALL,
+        **{"error_constant": 0.1, **SMALL},
     )
     wrapper.learn_model()
     assert len(wrapper.experience) == wrapper.model_report.explored
@@ -189,13 +189,18 @@ def test_disagreement_exploration_fills_the_experience_buffer():
 )
 def test_bad_selection_options_are_refused(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        TIPSWrapper(linear_env(B), NoFeedback(2), FeedbackSpace.from_indices([0, 1]), **kwargs)
+        TIPSWrapper(
+            linear_env(B),
+            NoFeedback(2),
+            FeedbackSpace.from_indices([0, 1]),
+            **{"error_constant": 0.1, **kwargs},
+        )
 
 
 def test_gradient_needs_a_differentiable_feedback_map():
     space = FeedbackSpace(["x"], lambda obs: np.asarray(obs)[:, :1] ** 3)
     with pytest.raises(ValueError, match="differentiable"):
-        TIPSWrapper(linear_env(B), NoFeedback(1), space, selector="gradient")
+        TIPSWrapper(linear_env(B), NoFeedback(1), space, selector="gradient", error_constant=0.1)
 
 
 def test_ensemble_checkpoint_round_trip(tmp_path):
@@ -205,7 +210,7 @@ def test_ensemble_checkpoint_round_trip(tmp_path):
         FeedbackSpace.from_indices([0, 1]),
         fdm_members=3,
         selector="cem",
-        **SMALL,
+        **{"error_constant": 0.1, **SMALL},
     )
     obs, _ = wrapper.reset(seed=0)
     for _ in range(15):

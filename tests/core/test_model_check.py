@@ -110,7 +110,12 @@ def _teach(wrapper: TIPSWrapper, episodes: int) -> list[dict]:
 
 def _wrapper(**options) -> TIPSWrapper:
     settings = {"progress": False, "seed": 0, "fdm_initial_updates": 100, **options}
-    return TIPSWrapper(linear_env(B), ScriptedFeedback([[1, 0]] * 1000), SPACE, **settings)
+    return TIPSWrapper(
+        linear_env(B),
+        ScriptedFeedback([[1, 0]] * 1000),
+        SPACE,
+        **{"error_constant": 0.1, **settings},
+    )
 
 
 def test_a_fixed_phase_explores_exactly_n_steps_and_measures_no_round() -> None:
@@ -185,6 +190,20 @@ def test_auto_sizes_e_from_the_exploration_and_records_it_in_the_config() -> Non
     again.load_state_dict(state)  # a resumed "auto" run keeps the e it was sized with
     np.testing.assert_array_equal(again.error_constant, wrapper.error_constant)
     assert again.model_report.explored == wrapper.model_report.explored > 80
+
+
+def test_without_a_preset_e_defaults_to_auto_and_the_presets_keep_their_numbers() -> None:
+    made = TIPSWrapper(linear_env(B), ScriptedFeedback([[1, 0]]), SPACE, progress=False, seed=0,
+                       n_exploration_steps=80, fdm_initial_updates=100)  # fmt: skip
+    assert made.config["error_constant"] == "auto"
+    made.learn_model()
+    change = coordinate_change(columns, made.experience.all())
+    np.testing.assert_allclose(made.error_constant, AUTO_ERROR_SCALE * change)
+    assert made.config["n_action_samples"] == 10
+    with pytest.raises(ValueError, match=r"auto.*trained fdm.*give error_constant as a number"):
+        TIPSWrapper(linear_env(B), ScriptedFeedback([[1, 0]]), SPACE, fdm=linear_fdm())
+    cartpole = presets.make_wrapper("CartPole-v1", feedback=ScriptedFeedback([[0]]), seed=0)
+    assert cartpole.config["error_constant"] == [0.1]  # the paper's, as before
 
 
 def test_auto_is_refused_where_it_cannot_be_sized() -> None:
@@ -366,3 +385,14 @@ def test_the_window_shows_the_error_in_units_of_e_and_warns_in_colour() -> None:
     assert window._model_colour({"model_error_e": 0.7}) != window._model_colour(
         {"model_error_e": 0.1}
     )
+
+
+def test_the_line_during_exploration_shows_the_rounds_change_not_nan() -> None:
+    report = ModelReport(["x", "v"])
+    assert report.line(np.array([0.1, 0.2])) == "held-out error: not measured yet"
+    report.add_round(100, np.array([0.01, 0.02]), np.array([0.05, 0.5]))
+    line = report.line(np.array([0.1, 0.2]))
+    assert "nan" not in line
+    assert line == "held-out error x 0.01 (step 0.05, e 0.1), v 0.02 (step 0.5, e 0.2)"
+    report.change = [0.06, 0.4]  # the phase's own, once it ended
+    assert "(step 0.06, e 0.1)" in report.line(np.array([0.1, 0.2]))

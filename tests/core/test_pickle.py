@@ -38,7 +38,7 @@ class PushRight:
 def test_a_pickled_wrapper_round_trips_and_steps_like_the_original(selector: str) -> None:
     wrapper = TIPSWrapper(
         gym.make("CartPole-v1"), PushRight(), FeedbackSpace.from_indices([3]),
-        selector=selector, **SMALL,
+        selector=selector, **{"error_constant": 0.1, **SMALL},
     )  # fmt: skip
     obs, _ = wrapper.reset(seed=0)
     for _ in range(3):

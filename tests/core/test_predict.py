@@ -23,6 +23,7 @@ def cartpole() -> TIPSWrapper:
         fdm_initial_updates=5,
         seed=0,
         progress=False,
+        error_constant=0.1,
     )
     wrapper.reset(seed=0)
     return wrapper

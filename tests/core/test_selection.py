@@ -235,4 +235,5 @@ def test_wrapper_rejects_a_negative_proximity_weight():
             NoFeedback(1),
             FeedbackSpace.from_indices([0]),
             proximity_weight=-1.0,
+            error_constant=0.1,
         )

@@ -51,7 +51,9 @@ def test_teacher_and_wrapper_see_the_same_numbers_on_fetch(env_id: str) -> None:
     gymnasium_robotics = pytest.importorskip("gymnasium_robotics")
     gym.register_envs(gymnasium_robotics)
     space = FeedbackSpace.from_indices([0, 1, 2])
-    wrapper = TIPSWrapper(gym.make(env_id), NoFeedback(3), space, **SMALL)
+    wrapper = TIPSWrapper(
+        gym.make(env_id), NoFeedback(3), space, **{"error_constant": 0.1, **SMALL}
+    )
     obs, _ = wrapper.reset(seed=0)
     for _ in range(3):
         teacher_sees = space(batch_of_one(obs))  # as the simulated teachers call it

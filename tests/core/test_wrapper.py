@@ -126,6 +126,7 @@ def test_fdm_learns_a_known_linear_system():
         fdm_initial_updates=3000,
         progress=False,
         seed=0,
+        error_constant=0.1,
     )
     wrapper.reset(seed=0)
     rng = np.random.default_rng(1)
@@ -162,6 +163,7 @@ def test_no_transition_crosses_a_reset():
         fdm_initial_updates=5,
         progress=False,
         seed=0,
+        error_constant=0.1,
     )
     obs, _ = wrapper.reset(seed=0)
     explored = wrapper.model_report.explored  # the phase ran at the first reset, in rounds
@@ -251,7 +253,11 @@ class ControlSource(ScriptedFeedback):
 def test_control_requests_end_the_episode(request_):
     env = linear_env(B)
     wrapper = TIPSWrapper(
-        env, ControlSource(request_), FeedbackSpace.from_indices([0, 1]), fdm=perfect_fdm(B)
+        env,
+        ControlSource(request_),
+        FeedbackSpace.from_indices([0, 1]),
+        fdm=perfect_fdm(B),
+        error_constant=0.1,
     )
     obs, _ = wrapper.reset(seed=0)
     truncations = [wrapper.step(np.zeros(2, np.float32))[3] for _ in range(3)]
@@ -304,7 +310,7 @@ def test_same_seed_same_steps():
             linear_env(B),
             ScriptedFeedback([[1, 0], [0, 0], [-1, 1]]),
             FeedbackSpace.from_indices([0, 1]),
-            **SMALL,
+            **{"error_constant": 0.1, **SMALL},
         )
         obs, _ = wrapper.reset(seed=0)
         actions = []
@@ -325,13 +331,13 @@ def test_unsupported_action_space_is_refused():
         lambda rng: np.zeros(2, np.float32),
     )
     with pytest.raises(TypeError, match=r"accepted are Box .* and Discrete"):
-        TIPSWrapper(env, NoFeedback(1), FeedbackSpace.from_indices([0]))
+        TIPSWrapper(env, NoFeedback(1), FeedbackSpace.from_indices([0]), error_constant=0.1)
 
 
 def test_unsupported_observation_space_is_refused():
     env = FakeEnv(spaces.MultiBinary(3), spaces.Discrete(2), lambda s, a: s, lambda rng: None)
     with pytest.raises(TypeError, match="accepted are Box and Dict"):
-        TIPSWrapper(env, NoFeedback(1), FeedbackSpace.from_indices([0]))
+        TIPSWrapper(env, NoFeedback(1), FeedbackSpace.from_indices([0]), error_constant=0.1)
 
 
 @pytest.mark.parametrize(
@@ -369,7 +375,12 @@ def test_bad_feedback_is_refused(feedback, match):
 def test_bad_options_are_refused(kwargs, error, match):
     options = {"error_constant": 0.1, **kwargs}
     with pytest.raises(error, match=match):
-        TIPSWrapper(linear_env(B), NoFeedback(2), FeedbackSpace.from_indices([0, 1]), **options)
+        TIPSWrapper(
+            linear_env(B),
+            NoFeedback(2),
+            FeedbackSpace.from_indices([0, 1]),
+            **{"error_constant": 0.1, **options},
+        )
 
 
 def test_unbounded_actions_need_candidate_bounds():
@@ -380,22 +391,30 @@ def test_unbounded_actions_need_candidate_bounds():
         lambda rng: np.zeros(2, np.float32),
     )
     with pytest.raises(ValueError, match="unbounded; pass candidate_bounds"):
-        TIPSWrapper(env, NoFeedback(1), FeedbackSpace.from_indices([0]))
-    wrapper = TIPSWrapper(env, NoFeedback(1), FeedbackSpace.from_indices([0]), candidate_bounds=0.4)
+        TIPSWrapper(env, NoFeedback(1), FeedbackSpace.from_indices([0]), error_constant=0.1)
+    wrapper = TIPSWrapper(
+        env,
+        NoFeedback(1),
+        FeedbackSpace.from_indices([0]),
+        candidate_bounds=0.4,
+        error_constant=0.1,
+    )
     np.testing.assert_allclose(wrapper.config["candidate_bounds"], [[-0.4, -0.4], [0.4, 0.4]])
 
 
 def test_not_a_feedback_source_is_refused():
     with pytest.raises(TypeError, match="FeedbackSource"):
-        TIPSWrapper(linear_env(B), object(), FeedbackSpace.from_indices([0]))
+        TIPSWrapper(linear_env(B), object(), FeedbackSpace.from_indices([0]), error_constant=0.1)
 
 
 def test_feedback_space_is_validated_against_the_env():
     with pytest.raises(ValueError, match="outside the flattened observation"):
-        TIPSWrapper(linear_env(B), NoFeedback(1), FeedbackSpace.from_indices([7]))
+        TIPSWrapper(
+            linear_env(B), NoFeedback(1), FeedbackSpace.from_indices([7]), error_constant=0.1
+        )
     wrong = FeedbackSpace(["a", "b"], lambda obs: obs[:, :1])
     with pytest.raises(ValueError, match=r"expected \(1, 2\)"):
-        TIPSWrapper(linear_env(B), NoFeedback(2), wrong)
+        TIPSWrapper(linear_env(B), NoFeedback(2), wrong, error_constant=0.1)
 
 
 def test_step_before_reset_is_an_error():
@@ -443,7 +462,13 @@ def test_learn_model_mid_episode_is_refused():
 
 def test_a_given_fdm_is_copied_not_shared():
     fdm = perfect_fdm(B)
-    wrapper = TIPSWrapper(linear_env(B), NoFeedback(2), FeedbackSpace.from_indices([0, 1]), fdm=fdm)
+    wrapper = TIPSWrapper(
+        linear_env(B),
+        NoFeedback(2),
+        FeedbackSpace.from_indices([0, 1]),
+        fdm=fdm,
+        error_constant=0.1,
+    )
     assert wrapper.fdm is not fdm
     original = [p.clone() for p in fdm.parameters()]
     obs, _ = wrapper.reset(seed=0)
@@ -490,7 +515,12 @@ def test_from_indices_on_dict_observations_uses_the_flat_order():
 )
 def test_more_bad_options_name_the_option(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        TIPSWrapper(linear_env(B), NoFeedback(2), FeedbackSpace.from_indices([0, 1]), **kwargs)
+        TIPSWrapper(
+            linear_env(B),
+            NoFeedback(2),
+            FeedbackSpace.from_indices([0, 1]),
+            **{"error_constant": 0.1, **kwargs},
+        )
 
 
 def test_selection_defaults_are_the_papers():

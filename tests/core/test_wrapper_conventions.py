@@ -24,13 +24,20 @@ SMALL = {"n_exploration_steps": 30, "fdm_initial_updates": 2, "progress": False,
 
 def _cartpole(env: gym.Env | None = None, **kwargs) -> TIPSWrapper:
     env = env if env is not None else gym.make("CartPole-v1")
-    return TIPSWrapper(env, NoFeedback(1), FeedbackSpace.from_indices([3]), **{**SMALL, **kwargs})
+    return TIPSWrapper(
+        env,
+        NoFeedback(1),
+        FeedbackSpace.from_indices([3]),
+        **{"error_constant": 0.1, **SMALL, **kwargs},
+    )
 
 
 def test_image_observations_are_refused_up_front() -> None:
     env = AddRenderObservation(gym.make("CartPole-v1", render_mode="rgb_array"))
     with pytest.raises(ValueError, match="holds images; TIPS models a low-dimensional state"):
-        TIPSWrapper(env, NoFeedback(1), FeedbackSpace.from_indices([3]), **SMALL)
+        TIPSWrapper(
+            env, NoFeedback(1), FeedbackSpace.from_indices([3]), **{"error_constant": 0.1, **SMALL}
+        )
 
 
 def test_a_huge_box_is_refused_before_any_buffer_is_allocated() -> None:
@@ -39,7 +46,12 @@ def test_a_huge_box_is_refused_before_any_buffer_is_allocated() -> None:
         action_space = gym.spaces.Discrete(2)
 
     with pytest.raises(ValueError, match=f"has {MAX_OBSERVATION_SIZE + 1} entries"):
-        TIPSWrapper(Huge(), NoFeedback(1), FeedbackSpace.from_indices([0]), **SMALL)
+        TIPSWrapper(
+            Huge(),
+            NoFeedback(1),
+            FeedbackSpace.from_indices([0]),
+            **{"error_constant": 0.1, **SMALL},
+        )
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA is available here")
@@ -50,7 +62,9 @@ def test_cuda_without_cuda_says_that_cuda_is_not_available() -> None:
 
 def test_an_agent_action_outside_the_box_is_clipped_executed_and_stored_clipped() -> None:
     env = gym.make("Pendulum-v1")  # Box(-2, 2)
-    wrapper = TIPSWrapper(env, NoFeedback(1), FeedbackSpace.from_indices([2]), **SMALL)
+    wrapper = TIPSWrapper(
+        env, NoFeedback(1), FeedbackSpace.from_indices([2]), **{"error_constant": 0.1, **SMALL}
+    )
     wrapper.reset(seed=0)
     before = len(wrapper.experience)
     _, _, _, _, info = wrapper.step(np.array([5.0], dtype=np.float32))
@@ -104,7 +118,12 @@ def test_flatten_observation_outside_a_dict_wrapper_then_predict_works() -> None
             return self.observation_space.sample(), 0.0, False, False, {}
 
     env = FlattenObservation(
-        TIPSWrapper(DictEnv(), NoFeedback(1), FeedbackSpace.from_indices([0]), **SMALL)
+        TIPSWrapper(
+            DictEnv(),
+            NoFeedback(1),
+            FeedbackSpace.from_indices([0]),
+            **{"error_constant": 0.1, **SMALL},
+        )
     )
     obs, _ = env.reset(seed=0)
     assert obs.shape == (3,)
@@ -139,3 +158,18 @@ def test_predicting_on_another_env_during_an_episode_is_silent() -> None:
         obs, *_ = wrapper.step(wrapper.predict(obs)[0])
     with pytest.warns(RuntimeWarning, match="step\\(\\) follows a predict\\(\\)"):
         wrapper.step(wrapper.predict(other_obs)[0])  # stepping on another env's prediction
+
+
+def test_record_video_outside_writes_the_taught_episodes(tmp_path) -> None:
+    pytest.importorskip("moviepy", reason="moviepy: pip install 'tips_gym[video]'")
+    from gymnasium.wrappers import RecordVideo
+
+    tips = _cartpole(gym.make("CartPole-v1", render_mode="rgb_array"))
+    env = RecordVideo(tips, str(tmp_path / "videos"), episode_trigger=lambda episode: True)
+    predict = env.get_wrapper_attr("predict")
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):
+        obs, *_ = env.step(predict(obs)[0])
+    env.close()  # ends the open recording
+    videos = list((tmp_path / "videos").glob("*.mp4"))
+    assert len(videos) == 1 and videos[0].stat().st_size > 1000

@@ -92,6 +92,7 @@ def test_a_neutral_action_between_needs_box_actions() -> None:
             FeedbackSpace.from_indices([3]),
             exploration_between="neutral",
             progress=False,
+            error_constant=0.1,
         )
 
 

@@ -177,6 +177,7 @@ def test_replayed_control_ends_the_wrappers_episode(tmp_path: Path) -> None:
         fdm_updates_per_episode=5,
         progress=False,
         seed=0,
+        error_constant=0.1,
     )
     obs, _ = env.reset(seed=0)
     truncated_at = None

@@ -18,7 +18,9 @@ B = np.eye(2)
 
 def tips(**settings: Any) -> TIPSWrapper:
     space = FeedbackSpace.from_indices([0, 1])
-    return TIPSWrapper(linear_env(B), NoFeedback(2), space, progress=False, **settings)
+    return TIPSWrapper(
+        linear_env(B), NoFeedback(2), space, progress=False, **{"error_constant": 0.1, **settings}
+    )
 
 
 def state_teleop(**settings: Any) -> StateTeleopWrapper:

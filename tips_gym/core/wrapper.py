@@ -65,10 +65,15 @@ class TIPSWrapper(TeachingWrapper):
         feedback: The :class:`~tips_gym.feedback.FeedbackSource`.
         space: The :class:`FeedbackSpace` the feedback refers to.
         error_constant: ``e``, how far one unit of feedback moves a coordinate (scalar or
-            one per coordinate), or ``"auto"``: three times one step's root mean square
-            change of each coordinate under exploration, sized at the end of the
-            model-learning phase (:data:`~tips_gym.core.model_check.AUTO_ERROR_SCALE`).
-        n_action_samples: ``N_a``, candidates scored per selection (``Discrete``: all).
+            one per coordinate), or ``"auto"`` (default): three times one step's root
+            mean square change of each coordinate under exploration, sized at the end of
+            the model-learning phase (:data:`~tips_gym.core.model_check.AUTO_ERROR_SCALE`).
+            The default is the any-env suite's choice for an env of one's own (docs:
+            "Your own environment"): ``e`` sized from one step's change, not a task's
+            number; the presets give the paper's values (CartPole's 0.1, ...). With a
+            trained ``fdm`` there is no exploration to size it from: give a number.
+        n_action_samples: ``N_a``, candidates scored per selection (``Discrete``: all);
+            10 by default, as on the any-env suite.
         candidate_bounds: Where ``Box`` candidates and exploration actions are drawn: a
             number ``b`` for ``[-b, b]`` or ``(low, high)``; default the action space.
         n_exploration_steps: ``N_e``, random steps of the model-learning phase.
@@ -190,7 +195,7 @@ class TIPSWrapper(TeachingWrapper):
         env: gym.Env[Any, Any],
         feedback: FeedbackSource,
         space: FeedbackSpace,
-        error_constant: float | Sequence[float] = 0.1,
+        error_constant: float | Sequence[float] | str = AUTO,
         n_action_samples: int = 10,
         *,
         candidate_bounds: Bounds = None,

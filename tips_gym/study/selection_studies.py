@@ -373,7 +373,9 @@ def _explorer_wrapper(
     extra: dict[str, Any] | None,
 ) -> TIPSWrapper:
     space = FeedbackSpace.from_indices([0])
-    options = {"n_action_samples": 32, "candidate_bounds": None, **(extra or {})}
+    options = {
+        "error_constant": 0.1, "n_action_samples": 32, "candidate_bounds": None, **(extra or {}),
+    }  # fmt: skip
     return TIPSWrapper(
         env,
         NoFeedback(1),
