@@ -230,6 +230,21 @@ def test_info_tips_has_exactly_the_typed_keys(name: str) -> None:
 
 
 @every_method
+def test_info_has_gym_hils_intervention_keys_beside_tips(name: str) -> None:
+    wrapper = make(name, Scripted(METHODS[name]))
+    obs, _ = wrapper.reset(seed=0)
+    interventions = []
+    for _ in range(12):
+        obs, _, terminated, truncated, info = wrapper.step(wrapper.predict(obs)[0])
+        assert info["is_intervention"] is info["tips"]["substituted"]
+        assert_same(info["teleop_action"], info["tips"]["action"], "teleop_action")
+        interventions.append(info["is_intervention"])
+        if terminated or truncated:
+            obs, _ = wrapper.reset()
+    assert any(interventions) and not all(interventions)
+
+
+@every_method
 def test_the_feedback_names_and_the_source(name: str) -> None:
     source = Scripted(METHODS[name])
     wrapper = make(name, source)

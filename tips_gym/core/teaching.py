@@ -299,7 +299,13 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Ask the source about ``action``, execute the method's choice, learn, report."""
+        """Ask the source about ``action``, execute the method's choice, learn, report.
+
+        Beside ``info["tips"]``, ``info`` has the keys gym-hil and LeRobot's
+        human-in-the-loop tools read: ``"is_intervention"`` (``info["tips"]["substituted"]``:
+        the teacher's correction or the demonstrator replaced the agent's action) and
+        ``"teleop_action"`` (the action executed, ``info["tips"]["action"]``).
+        """
         if not self._episode_open:
             raise RuntimeError("call reset() before step(), and after an episode ends")
         if self._finite_actions and not self.action_space.contains(action):
@@ -327,6 +333,8 @@ class TeachingWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         stats.feedback_steps += tips["substituted"]
         self._observe(obs, h, done)
         info["tips"] = tips
+        info["is_intervention"] = tips["substituted"]  # gym-hil's keys, for LeRobot's tools
+        info["teleop_action"] = tips["action"]
         self._obs, self._info = obs, info
         if done:
             self._end_episode()
