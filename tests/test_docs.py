@@ -6,12 +6,15 @@ The convention, for whoever writes a page:
   ``console`` blocks are code and run; ``text`` (output, file trees, usage lines) and
   ``bibtex`` are not code and never run. A block without a language, or with another
   one, fails the test.
-- A page's code blocks run in order, as one Python script in a fresh temporary folder
-  (``python page.py``, so a page that starts worker processes needs its
-  ``if __name__ == "__main__":`` guard, as a user's script would). A shell block runs
-  there with ``bash -e``; a ``console`` block's commands are its ``$ `` lines, the other
-  lines are output. ``tips-gym``, ``.venv/bin/tips-gym`` and ``python`` are this
-  checkout's (``python -m tips_gym.cli``).
+- Every code block runs alone, as a reader who copies it into a fresh folder would run
+  it: after the page's set-up block (if it declares one, see below) and nothing else.
+  The blocks of a page run in order in one Python process (``python page.py``, so a
+  page that starts worker processes needs its ``if __name__ == "__main__":`` guard, as
+  a user's script would), each in a fresh copy of the folder the set-up block left and
+  in a fresh namespace holding only the set-up block's names. A shell block runs with
+  ``bash -e``; a ``console`` block's commands are its ``$ `` lines, the other lines are
+  output. ``tips-gym``, ``.venv/bin/tips-gym`` and ``python`` are this checkout's
+  (``python -m tips_gym.cli``).
 - An HTML comment on the line before a block changes that, and says why:
 
   - ``<!-- docs-test: skip REASON -->``: not run (it installs, needs a person, or
@@ -20,7 +23,10 @@ The convention, for whoever writes a page:
     commands take too long or need a person; their arguments are parsed by the
     command's parser, nothing runs;
   - ``<!-- docs-test: needs-render -->``: MuJoCo must render offscreen; without it the
-    whole page is skipped, naming the packages to install.
+    whole page is skipped, naming the packages to install;
+  - ``<!-- docs-test: setup -->``: the page's set-up block (one at most; the page says
+    that the blocks after it rely on it): it runs first, once, and every other block
+    starts from its names and the files it made.
 
 A failure names the page, the line of the block (and of the failing line) and the error.
 """
@@ -45,7 +51,7 @@ PAGES = ["README.md", *sorted(str(p.relative_to(ROOT)) for p in (ROOT / "docs").
 PYTHON = {"python", "py"}
 SHELL = {"bash", "sh", "shell", "console"}
 NOT_CODE = {"text", "bibtex"}
-MARKERS = {"skip", "parse-only", "needs-render"}
+MARKERS = {"skip", "parse-only", "needs-render", "setup"}
 #: Words in a page's code that mean it needs a simulator (the ``simulator`` marker).
 SIMULATED = re.compile(r"Reacher|Lunar|Iiwa|Fetch|robosuite|mujoco")
 #: Seconds one page may take.
@@ -163,6 +169,11 @@ def test_the_pages_have_code_blocks() -> None:
 @pytest.mark.parametrize("page", PAGES)
 def test_every_block_follows_the_convention(page: str) -> None:
     found = [problem for block in blocks(page) for problem in problems(block)]
+    setups = [block for block in blocks(page) if block.marker == "setup"]
+    if len(setups) > 1:
+        found.append(f"{page}: one set-up block a page, got {[b.line for b in setups]}")
+    if any(not block.runs for block in setups):
+        found.append(f"{page}: the set-up block must be python or shell code that runs")
     assert not found, "\n".join(found)
 
 
@@ -212,23 +223,71 @@ def _docs_shell(where, first_line, script):
 '''
 
 
-def page_script(page: str) -> tuple[str, dict[int, tuple[Block, int]]]:
-    """The page's runnable blocks as one script, and its line -> (block, page line) map."""
-    lines = _HEADER.splitlines()
-    where: dict[int, tuple[Block, int]] = {}
+def page_script(page: str) -> str:
+    """The page's runnable blocks as one script: the set-up block, then each block alone."""
+    runnable = []
     for block in blocks(page):
         if not block.runs:
             continue
-        lines.append(f"# ---- {block.where}")
         if block.language in PYTHON:
-            for offset, code in enumerate(block.code.splitlines()):
-                lines.append(code)
-                where[len(lines)] = (block, block.line + 1 + offset)
+            code = block.code
         else:
-            script = "\n".join(line or "" for line in shell_lines(block))
-            lines.append(f"_docs_shell({block.where!r}, {block.line + 1}, {script!r})")
-            where[len(lines)] = (block, block.line + 1)
-    return "\n".join(lines) + "\n", where
+            code = "\n".join(line or "" for line in shell_lines(block))
+        runnable.append((block.where, block.line + 1, block.language in PYTHON, code,
+                         block.marker == "setup"))  # fmt: skip
+    runnable.sort(key=lambda b: not b[4])  # the set-up block first
+    return _HEADER + _RUNNER.format(blocks=repr(runnable))
+
+
+_RUNNER = """
+import os as _docs_os
+import shutil as _docs_shutil
+import traceback as _docs_traceback
+
+_DOCS_BLOCKS = {blocks}
+
+
+def _docs_python(where, first_line, code, namespace):
+    try:
+        exec(compile(code, where, "exec"), namespace)
+    except SystemExit:
+        raise
+    except BaseException as exc:
+        frames = [f for f in _docs_traceback.extract_tb(exc.__traceback__) if f.filename == where]
+        line = first_line + frames[-1].lineno - 1 if frames else first_line
+        _docs_traceback.print_exc()
+        error = _docs_traceback.format_exception_only(type(exc), exc)[-1].strip()
+        _docs_sys.stderr.write(f"DOCS-FAIL {{where}}, line {{line}}: {{error}}\\n")
+        _docs_sys.exit(1)
+
+
+def _docs_run():
+    namespace = globals()
+    if __name__ != "__main__":  # a spawned worker importing this script: the names only
+        for where, first_line, python, code, setup in _DOCS_BLOCKS:
+            if python:
+                exec(compile(code, where, "exec"), namespace)
+        return
+    base = _docs_os.getcwd()
+    seeded = dict(namespace)  # before the set-up block: only this script's own names
+    for number, (where, first_line, python, code, setup) in enumerate(_DOCS_BLOCKS):
+        if not setup:  # alone: a fresh copy of the set-up's folder, the set-up's names only
+            folder = f"{{base}}-block{{number}}"
+            _docs_shutil.copytree(base, folder, symlinks=True)
+            _docs_os.chdir(folder)
+            namespace.clear()
+            namespace.update(seeded)
+        if python:
+            _docs_python(where, first_line, code, namespace)
+        else:
+            _docs_shell(where, first_line, code)
+        if setup:
+            seeded = dict(namespace)
+        _docs_os.chdir(base)
+
+
+_docs_run()
+"""
 
 
 def _tools(folder: Path) -> Path:
@@ -245,17 +304,12 @@ def _tools(folder: Path) -> Path:
     return bin_dir
 
 
-def _failure(page: str, script: Path, where: dict[int, tuple[Block, int]], stderr: str) -> str:
+def _failure(page: str, stderr: str) -> str:
     """Where the page failed and with what error, from the script's stderr."""
     fails = [line for line in stderr.splitlines() if line.startswith("DOCS-FAIL ")]
     if fails:
         return fails[-1].removeprefix("DOCS-FAIL ")
-    frames = re.findall(rf'File "{re.escape(str(script))}", line (\d+)', stderr)
     error = (stderr.strip().splitlines() or ["no output"])[-1]
-    for number in reversed(frames):
-        if int(number) in where:
-            block, line = where[int(number)]
-            return f"{block.where}, line {line}: {error}"
     return f"{page}: {error}"
 
 
@@ -273,9 +327,8 @@ def _needs_render(page: str) -> bool:
 
 def run_page(page: str, folder: Path) -> tuple[str, str] | None:
     """Run the page's script in ``folder``; None when it passed, else (where, stderr tail)."""
-    text, where = page_script(page)
     script = folder / (re.sub(r"\W", "_", page) + ".py")
-    script.write_text(text)
+    script.write_text(page_script(page))
     bin_dir = _tools(folder)
     env = {
         **os.environ,
@@ -294,7 +347,7 @@ def run_page(page: str, folder: Path) -> tuple[str, str] | None:
     if done.returncode == 0:
         return None
     tail = textwrap.indent("\n".join(done.stderr.strip().splitlines()[-30:]), "    ")
-    return _failure(page, script, where, done.stderr), tail
+    return _failure(page, done.stderr), tail
 
 
 @pytest.fixture(scope="module")

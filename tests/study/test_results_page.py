@@ -29,6 +29,24 @@ def test_the_page_is_its_data_rendered() -> None:
     )
 
 
+def test_a_generated_page_records_its_commands_as_text_without_test_markers() -> None:
+    text = PAGE.read_text()
+    assert "docs-test:" not in text  # the page is a user's too: no marker of this project's
+    how = text.split("## How it was run", 1)[1]
+    assert how.lstrip().startswith("```text\n$ tips-gym reproduce")
+
+
+def test_a_study_run_from_a_script_records_python_and_the_script(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from tips_gym.study import reproduce
+
+    monkeypatch.setattr("sys.argv", ["st.py", "--fast"])
+    assert reproduce._script_command() == "python st.py --fast"
+    monkeypatch.setattr("sys.argv", ["/usr/bin/tips-gym", "reproduce"])
+    assert reproduce._script_command() == "/usr/bin/tips-gym reproduce"
+
+
 @pytest.mark.slow
 def test_the_pages_numbers_come_from_the_current_code(tmp_path: Path) -> None:
     result = staleness.check(DATA, out=tmp_path)

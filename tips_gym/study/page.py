@@ -143,9 +143,7 @@ def _how_it_was_run(
     return [
         "## How it was run",
         "",
-        # the docs test parses the command rather than rerunning the study (tests/test_docs.py)
-        "<!-- docs-test: parse-only the command that ran the study this page reports -->",
-        "```console",
+        "```text",  # a record of what ran, not a block for a reader to run
         *(f"$ {c}" for c in commands),
         "```",
         "",

@@ -795,6 +795,14 @@ def _finished(out: Path, job: Job) -> dict[str, Any] | None:
     return result if ok else None
 
 
+def _script_command() -> str:
+    """The command line of the calling process: ``python script.py ...`` for a script."""
+    argv = list(sys.argv) or ["python"]
+    if argv[0].endswith(".py"):
+        argv = ["python", *argv]
+    return shlex.join(argv)
+
+
 def _record_session(
     out: Path,
     started: float,
@@ -821,7 +829,7 @@ def _record_session(
             "jobs_run": len(ran),
             "backend": backend,
             "workers": workers,
-            "command": command or shlex.join(sys.argv),
+            "command": command or _script_command(),
             "interrupted": interrupted,
             **({} if nodes is None else {"ray_nodes": nodes}),
         }

@@ -732,8 +732,7 @@ def _page_head(built: dict[str, Any], study: dict[str, Any], command: str) -> li
     lines += [
         "## How it was run",
         "",
-        "<!-- docs-test: parse-only the command that ran the suite this page reports -->",
-        "```console",
+        "```text",  # a record of what ran, not a block for a reader to run
         *(f"$ {c}" for c in dict.fromkeys(s.get("command", "") for s in sessions) if c),
         "```",
         "",
