@@ -1,4 +1,4 @@
-"""The ``tips-gym`` command: teach, replay, evaluate, bench."""
+"""The ``tips-gym`` command: teach, replay, evaluate, plot, export, imitate, bench, ..."""
 
 from __future__ import annotations
 
@@ -109,6 +109,19 @@ def _parser() -> argparse.ArgumentParser:
     )
     teach.add_argument("--preset", metavar="MODULE:FUNCTION", help=PRESET_HELP)
     teach.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="a wrapper setting replacing the preset's, e.g. batch_size=16 or "
+        "fdm_hidden=[64,64] (VALUE as JSON, else as text); repeat for more",
+    )
+    teach.add_argument(
+        "--config",
+        metavar="FILE",
+        help="teach again as a run's config.json (or run folder) records it; ENV_ID, "
+        "other flags and --set change it",
+    )
+    teach.add_argument(
         "--tensorboard",
         metavar="DIR",
         help="also write each episode's metrics as TensorBoard scalars into DIR "
@@ -187,6 +200,24 @@ def _parser() -> argparse.ArgumentParser:
     )
     evaluate.add_argument("--preset", metavar="MODULE:FUNCTION", help=PRESET_HELP)
 
+    plot = sub.add_parser(
+        "plot",
+        help="draw runs side by side: learning curves banded over seeds, feedback rate, "
+        "model error, and a table",
+        description="Draw the runs side by side: runs that differ only in their seed form one "
+        "group, drawn as its mean with a band of one standard deviation: the return per "
+        "episode (and the policy alone where the runs evaluated it), the feedback rate and "
+        "the forward model's error in units of e. Writes the figure, the table beside it "
+        "(same name, .csv) and prints the table.",
+    )
+    plot.add_argument("runs", nargs="+", metavar="RUN", help="run folders")
+    plot.add_argument(
+        "--out",
+        default="compare.png",
+        help="the figure, its format by the suffix (.png, .svg, .pdf; default compare.png); "
+        "the table is written beside it as .csv",
+    )
+
     export = sub.add_parser(
         "export",
         help="write a run's policy as TorchScript or ONNX (--policy), or its recorded "
@@ -253,6 +284,11 @@ def _parser() -> argparse.ArgumentParser:
         "--eval-episodes", type=int, default=10, help="evaluation episodes (default 10)"
     )
     imitate.add_argument("--quiet", action="store_true", help="no progress bars")
+    imitate.add_argument(
+        "--tensorboard",
+        metavar="DIR",
+        help="GAIL: also write PPO's and the discriminator's scalars into a subfolder of DIR",
+    )
 
     bench = sub.add_parser(
         "bench",
@@ -377,6 +413,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "export" and not (args.minari or args.policy):
         parser.error("export needs --policy FILE, --minari NAME or both")
+    if args.command == "imitate" and args.tensorboard and args.method != "gail":
+        parser.error("imitate --tensorboard is for --method gail (BC writes training.csv)")
     _single_thread()
     try:
         _load_preset(args)
@@ -388,6 +426,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _evaluate(args)
         if args.command == "export":
             return _export(args)
+        if args.command == "plot":
+            return _plot(args)
         if args.command == "imitate":
             return _imitate(args)
         if args.command == "reproduce":
@@ -425,8 +465,11 @@ def _one_line(exc: BaseException) -> str:
 
 def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from tips_gym import runs
+    from tips_gym.cli.settings import rerun_arguments
 
-    mode = _feedback_mode(parser, args)
+    base: dict[str, Any] = {} if args.resume else rerun_arguments(parser, args)  # --config, --set
+    recorded = "teacher" in base and args.feedback is None and args.teacher is None
+    mode = "teacher" if recorded else _feedback_mode(parser, args)
     if args.resume:
         given = [
             name
@@ -439,6 +482,8 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                 "eval_episodes",
                 "method",
                 "labels",
+                "set",
+                "config",
             )
             if getattr(args, name) is not None
         ]
@@ -463,26 +508,35 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             tensorboard=args.tensorboard,
         )
     else:
-        if not args.env_id:
-            parser.error("teach needs ENV_ID (or --resume RUN)")
-        source, window = _person(args, args.env_id, mode, args.method or "tips")
+        env_id = args.env_id or base.get("env_id")
+        if not env_id:
+            parser.error("teach needs ENV_ID (or --resume RUN, or --config FILE)")
+        method = args.method or base.get("method", "tips")
+        source, window = _person(args, env_id, mode, method)
+        named: dict[str, Any] = {
+            key: getattr(args, key)
+            for key in ("episodes", "seed", "eval_episodes", "teacher_model")
+            if getattr(args, key) is not None
+        }
+        chosen: dict[str, Any] = {
+            "episodes": 10, "seed": 0, "eval_episodes": 0, "teacher_model": "oracle",
+        }  # fmt: skip
+        chosen.update({k: base[k] for k in chosen if k in base}, **named)
+        teacher = args.teacher or base.get("teacher", "non_expert")
         run = runs.teach(
-            args.env_id,
-            teacher=mode if source is not None else _teacher_noise(args),
-            episodes=10 if args.episodes is None else args.episodes,
-            seed=0 if args.seed is None else args.seed,
+            env_id,
+            teacher=mode if source is not None else _teacher_noise(args, teacher),
             out=args.out,
-            eval_episodes=args.eval_episodes or 0,
             feedback=source,
             window=window,
-            method=args.method or "tips",
+            method=method,
             quiet=args.quiet,
+            overrides=_credit(base.get("overrides"), args.no_credit_assignment),
             preset=args.preset,
             tensorboard=args.tensorboard,
-            teacher_model=args.teacher_model or "oracle",
-            overrides={"credit_assignment": False} if args.no_credit_assignment else None,
             practice=args.practice,
             label_share=args.labels,
+            **chosen,
         )
     if window is not None:
         _report_window(window.summary())
@@ -490,14 +544,20 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     return 0
 
 
-def _teacher_noise(args: argparse.Namespace) -> Any:
-    """The simulated teacher's noise: the preset's name, or with ``--reaction-time`` its model.
+def _credit(overrides: Any, off: bool) -> Any:
+    """The run's overrides, with ``credit_assignment`` off for ``--no-credit-assignment``."""
+    return {**(overrides or {}), "credit_assignment": False} if off else overrides
+
+
+def _teacher_noise(args: argparse.Namespace, name: Any) -> Any:
+    """The simulated teacher's noise ``name``; with ``--reaction-time``, one that is late.
+
+    ``name`` is a preset's or a run's own (``--config``).
 
     Raises:
         ValueError: A ``--reaction-time`` that is not ``MEAN`` or ``MEAN,SPREAD`` seconds.
 
     """
-    name = args.teacher or "non_expert"
     if args.reaction_time is None:
         return name
     import dataclasses
@@ -620,9 +680,10 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     result = runs.evaluate(args.run, episodes=args.episodes, seed=args.seed)
     low, high = result["return_range"]
+    taught = result["teaching_episodes"]
     print(
-        f"{result['env_id']} after {result['teaching_episodes']} teaching episodes, "
-        f"{args.episodes} evaluation episodes:\n"
+        f"{result['env_id']} after {taught} teaching episode{'' if taught == 1 else 's'}, "
+        f"{args.episodes} evaluation episode{'' if args.episodes == 1 else 's'}:\n"
         f"  return {result['return_mean']:.1f} ± {result['return_std']:.1f} (mean ± std)\n"
         f"  normalised return {result['normalised_return']:.3f} (range {low:g} to {high:g})"
     )
@@ -631,6 +692,15 @@ def _evaluate(args: argparse.Namespace) -> int:
             f"  success rate {100 * result['success_rate']:.0f}% "
             f"({sum(result['successes'])} of {args.episodes} episodes)"
         )
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from tips_gym.runs.compare import compare_runs, format_table
+
+    done = compare_runs(args.runs, args.out)
+    print(format_table(done.rows))
+    print(f"figure: {done.figure}\ntable: {done.table}")
     return 0
 
 
@@ -815,7 +885,10 @@ def _imitate(args: argparse.Namespace) -> int:
     else:
         from tips_gym.baselines.gail import train_gail
 
-        result = train_gail(dataset, args.env, total_timesteps=args.timesteps, **common).result
+        result = train_gail(
+            dataset, args.env, total_timesteps=args.timesteps, tensorboard=args.tensorboard,
+            **common,
+        ).result  # fmt: skip
     print(
         f"{args.method} on {result['episodes_used']} of {result['episodes_in_dataset']} episodes "
         f"({result['steps_used']} steps), {args.eval_episodes} evaluation episodes: return "

@@ -65,10 +65,15 @@ class TIPSWrapper(TeachingWrapper):
         feedback: The :class:`~tips_gym.feedback.FeedbackSource`.
         space: The :class:`FeedbackSpace` the feedback refers to.
         error_constant: ``e``, how far one unit of feedback moves a coordinate (scalar or
-            one per coordinate), or ``"auto"``: three times one step's root mean square
-            change of each coordinate under exploration, sized at the end of the
-            model-learning phase (:data:`~tips_gym.core.model_check.AUTO_ERROR_SCALE`).
-        n_action_samples: ``N_a``, candidates scored per selection (``Discrete``: all).
+            one per coordinate), or ``"auto"`` (default): three times one step's root
+            mean square change of each coordinate under exploration, sized at the end of
+            the model-learning phase (:data:`~tips_gym.core.model_check.AUTO_ERROR_SCALE`).
+            The default is the any-env suite's choice for an env of one's own (docs:
+            "Your own environment"): ``e`` sized from one step's change, not a task's
+            number; the presets give the paper's values (CartPole's 0.1, ...). With a
+            trained ``fdm`` there is no exploration to size it from: give a number.
+        n_action_samples: ``N_a``, candidates scored per selection (``Discrete``: all);
+            10 by default, as on the any-env suite.
         candidate_bounds: Where ``Box`` candidates and exploration actions are drawn: a
             number ``b`` for ``[-b, b]`` or ``(low, high)``; default the action space.
         n_exploration_steps: ``N_e``, random steps of the model-learning phase.
@@ -199,7 +204,7 @@ class TIPSWrapper(TeachingWrapper):
         env: gym.Env[Any, Any],
         feedback: FeedbackSource,
         space: FeedbackSpace,
-        error_constant: float | Sequence[float] = 0.1,
+        error_constant: float | Sequence[float] | str = AUTO,
         n_action_samples: int = 10,
         *,
         candidate_bounds: Bounds = None,
@@ -438,6 +443,7 @@ class TIPSWrapper(TeachingWrapper):
         :meth:`_observe`: the same updates in the same order, but the env's step does not
         share the interpreter with them.
         """
+        self._input.stepped()
         realiser = self._realiser
         self._skip = h is None
         self._selected = False
@@ -861,10 +867,11 @@ class PredictInput:
 
     A flat vector (from ``FlattenObservation`` outside the wrapper) is taken back to the
     observation space's form. An observation of another shape is refused. During an
-    episode, an observation whose values differ from the last one the wrapper returned
-    gets one warning: an observation wrapper outside TIPSWrapper (``NormalizeObservation``)
-    hands ``predict`` values the policy was not trained on. (Between episodes, e.g. on a
-    separate evaluation env, any observation of the right shape is taken silently.)
+    episode, a ``step`` whose last ``predict`` got values other than those the wrapper
+    last returned gets one warning (:meth:`stepped`): an observation wrapper outside
+    TIPSWrapper (``NormalizeObservation``) hands ``predict`` values the policy was not
+    trained on. Predictions that no step follows (an evaluation on another env, between
+    episodes or during one) are taken silently.
     """
 
     def __init__(self, observation_space: spaces.Space[Any]) -> None:
@@ -872,9 +879,11 @@ class PredictInput:
         self.size = spaces.flatdim(observation_space)
         self.shape = observation_space.shape if isinstance(observation_space, spaces.Box) else None
         self.warned = False
+        self.other = False  # whether the last prediction was of another observation
 
     def __call__(self, obs: Any, last: Any) -> Any:
-        """``obs`` in the observation space's form (refused or warned about, see above)."""
+        """``obs`` in the observation space's form (refused, or noted for :meth:`stepped`)."""
+        self.other = False
         if obs is last or isinstance(obs, Mapping):
             return obs
         arr = np.asarray(obs)
@@ -885,17 +894,23 @@ class PredictInput:
                     f"observations are {self.space} (or flattened, shape ({self.size},))"
                 )
             arr = spaces.unflatten(self.space, arr)
-        if last is not None and not self.warned and not _same(self.space, arr, last):
-            self.warned = True
-            warnings.warn(
-                "TIPSWrapper.predict() got an observation other than the one its last step "
-                "or reset returned. A wrapper outside TIPSWrapper that changes observations "
-                "(e.g. NormalizeObservation) hands predict values the policy was not trained "
-                "on: put such wrappers inside, TIPSWrapper(NormalizeObservation(env), ...)",
-                RuntimeWarning,
-                stacklevel=3,
-            )
+        self.other = last is not None and not self.warned and not _same(self.space, arr, last)
         return arr
+
+    def stepped(self) -> None:
+        """A step of the episode: warn once if its prediction was of another observation."""
+        if not self.other:
+            return
+        self.other, self.warned = False, True
+        warnings.warn(
+            "TIPSWrapper.step() follows a predict() of an observation other than the one its "
+            "last step or reset returned. A wrapper outside TIPSWrapper that changes "
+            "observations (e.g. NormalizeObservation) hands predict values the policy was "
+            "not trained on: put such wrappers inside, TIPSWrapper(NormalizeObservation(env), "
+            "...)",
+            RuntimeWarning,
+            stacklevel=4,  # stepped, _act, step, its caller
+        )
 
 
 def _same(space: spaces.Space[Any], obs: Any, last: Any) -> bool:
