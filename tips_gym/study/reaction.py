@@ -418,7 +418,9 @@ def _plot(summary: Sequence[dict[str, Any]], path: Path) -> None:
                     hi = [r["auc_20_high"] for r in line]
                     if all(math.isfinite(v) for v in lo + hi):
                         ax.fill_between(x, lo, hi, color=colours[method], alpha=0.12)
-            ax.set_title(f"{task}, {pace} pace")
+            fps = presets.people_fps(task) if pace == "people" else presets.get(task).fps
+            where = "pace for people" if pace == "people" else "control rate"
+            ax.set_title(f"{task}, {where} ({fps:g} steps/s)")
             ax.set_xlabel("teacher's mean reaction time (ms)")
             ax.set_ylabel("AUC20 (normalised return)")
             ax.grid(alpha=0.3)
