@@ -42,7 +42,7 @@ def test_a_run_records_its_preset_and_evaluate_needs_the_same_preset_given(
     assert len(err) == 1 and f"--preset {ENTRY}" in err[0], err
     assert ENV_ID not in presets.names()  # the run's record loaded nothing
     assert main(["evaluate", str(pendulum_run), "--episodes", "1", "--preset", ENTRY]) == 0
-    assert "Pendulum-v1 after 1 teaching episodes" in capsys.readouterr().out
+    assert "Pendulum-v1 after 1 teaching episode," in capsys.readouterr().out
     forget_presets_of_elsewhere()
     with pytest.raises(ValueError, match=r"tips_gym\.presets\.load"):
         runs.load_run(pendulum_run / "checkpoint.pt")  # the checkpoint alone neither
