@@ -27,8 +27,9 @@ pytestmark = [
 ]
 
 #: Teaching episodes, and the seconds after which the person ends one (Space) once the
-#: pole stays up: enough for the policy to learn, few enough for CI (about 2-3 minutes).
-EPISODES = 6
+#: pole stays up: enough for the policy to learn, few enough for CI (about 3-4 minutes).
+#: With 6, a clean-clone run in which the last episode fell left the policy at 455.
+EPISODES = 8
 EPISODE_SECONDS = 30.0
 
 
