@@ -26,19 +26,21 @@ pytestmark = [
     ),
 ]
 
-#: Teaching episodes, and the seconds after which the person ends one (Space) once the
-#: pole stays up: enough for the policy to learn, few enough for CI (about 3-4 minutes).
-#: With 6, a clean-clone run in which the last episode fell left the policy at 455.
+#: Teaching episodes, each run to its end (500 steps, 50 s at the pace for people, once
+#: the pole stays up): the policy alone is judged over 500 steps, so it is taught over
+#: 500. With episodes ended at 30 s (Space, 305 steps), a clean-clone run of the suite
+#: balanced every taught episode and the policy alone then scored 314.
 EPISODES = 8
-EPISODE_SECONDS = 30.0
+EPISODE_SECONDS = None
 
 
 def test_a_person_who_sees_only_pixels_teaches_cartpole_to_balance(tmp_path: Path) -> None:
     run = tmp_path / "person"
     with x11.xvfb() as display:
         lesson = person_x11.teach(
-            run, display, EPISODES, "--countdown", "1", episode_seconds=EPISODE_SECONDS
-        )
+            run, display, EPISODES, "--countdown", "1",
+            episode_seconds=EPISODE_SECONDS, timeout=600,
+        )  # fmt: skip
     assert lesson.returncode == 0, lesson.output
     trace = [json.loads(line) for line in (run / TRACE).read_text().splitlines()]
     paces = [e["fps"] for e in trace if e["event"] == "pace"]
