@@ -108,3 +108,40 @@ def test_the_report_runs_nothing_and_refuses_running_options(
     assert main(["reproduce", "--suite", "reaction", "--report", str(out), "--seeds", "3"]) == 2
     assert "--seeds" in capsys.readouterr().err
     assert main(["reproduce", "--reaction-times", "0.3", "--report", str(out)]) == 2
+
+
+
+def _taught_at_half(job: dict, folder: str) -> dict:
+    """A worker that teaches nothing: every job it runs ends at an AUC20 of 0.5."""
+    result = {"name": ReactionJob.from_dict(job).name, "job": job, "status": "ok",
+              "auc_20": 0.5, "final_normalised_return": 0.5, "feedback_rate": 0.1,
+              "wall_seconds": 1.0}  # fmt: skip
+    Path(folder).mkdir(parents=True, exist_ok=True)
+    (Path(folder) / rp.RESULT).write_text(json.dumps(result))
+    return result
+
+
+def test_the_study_grows_by_another_grid_and_keeps_what_it_holds(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = _study(tmp_path, {"zero": [0.8, 0.9, 1.0], "credit": [0.7, 0.9, 0.8],
+                            "none": [0.1, 0.2, 0.3]})  # fmt: skip
+    monkeypatch.setattr(reaction, "_worker", _taught_at_half)
+    more = reaction.plan(tasks=["CartPole-v1"], methods=["tips"], reaction_times=[0, 0.3],
+                         paces=["people"], seeds=4)  # fmt: skip
+    reaction.run(more, out, progress=False)
+    planned = json.loads((out / rp.PLAN).read_text())["jobs"]
+    assert len(planned) == 3 * 3 + 1 + 4 * 2  # the control-rate arms are kept
+    built = reaction.build(out)
+    assert all(r["status"] == "ok" for r in built["rows"])
+    ran = sorted(f"{r['pace']}-{r['reaction_time']}-{r['seed']}" for r in built["rows"]
+                 if r["auc_20"] == 0.5)  # fmt: skip
+    # Seeds 0-2 at zero delay were done; run: seed 3 at zero delay, 0-3 at a person's pace.
+    assert ran == sorted(["control-0.0-3"] + [f"people-0.3-{s}" for s in range(4)] * 2)
+    assert not [r for r in built["rows"] if r["pace"] == "people" and not r["reaction_time"]]
+    cells = {(r["pace"], r["reaction_time"], r["credit"]): r["n"] for r in built["summary"]}
+    assert cells["control", 0.3, False] == 3 and cells["people", 0.3, False] == 4
+    assert cells["control", 0.0, True] == 4  # zero delay: one arm for both paces
+    changed = [ReactionJob("CartPole-v1", "tips", 0, 0.3, "people", episodes=5)]
+    with pytest.raises(ValueError, match="different study"):
+        reaction.run(changed, out, progress=False)

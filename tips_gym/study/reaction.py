@@ -155,6 +155,9 @@ def plan(
 ) -> list[ReactionJob]:
     """Every arm with seeds ``0 .. seeds - 1``; a reaction time of 0 has no credit arm.
 
+    Without a delay the pace changes nothing a job computes, so the zero-delay arm is
+    one job per task, method and seed, named at the control rate whatever ``paces`` holds.
+
     Raises:
         ValueError: An unknown task, method or pace, a reaction time outside [0, 2] s,
             fewer than one seed, or an empty list.
@@ -180,7 +183,8 @@ def plan(
                     for rt in reaction_times:
                         for credit in (True,) if not rt else (True, False):
                             jobs.append(ReactionJob(
-                                env_id, method, seed, float(rt), pace, credit,
+                                env_id, method, seed, float(rt), pace if rt else "control",
+                                credit,
                                 eval_episodes=extra.get("eval_episodes",
                                                         rp.DEFAULT_EVAL_EPISODES.get(env_id, 5)),
                                 overrides=over,
@@ -263,11 +267,28 @@ def run(
     progress: bool = True,
     command: str | None = None,
 ) -> list[dict[str, Any]]:
-    """Run the jobs into the study folder ``out`` (resumable, as the paper's study)."""
+    """Run the jobs into the study folder ``out`` (resumable, as the paper's study).
+
+    The suite's jobs are independent arms, so a study grows by any grid: the jobs of
+    ``out``'s plan that ``jobs`` does not name stay in it (run if unfinished), and a job
+    named again must keep its settings (else the folder is refused as another study).
+    One folder can so hold 10 seeds at a person's pace beside 5 at the control rate.
+    """
     return rp.reproduce(
-        cast(Any, list(jobs)), out, workers=workers, progress=progress, command=command,
-        check=False, worker=_worker,
+        cast(Any, _with_planned(list(jobs), Path(out))), out, workers=workers,
+        progress=progress, command=command, check=False, worker=_worker,
     )  # fmt: skip
+
+
+def _with_planned(jobs: list[ReactionJob], out: Path) -> list[ReactionJob]:
+    """The jobs of ``out``'s reaction plan that ``jobs`` does not name, then ``jobs``."""
+    try:
+        planned = json.loads((out / rp.PLAN).read_text()).get("jobs") or []
+        earlier = [ReactionJob.from_dict(j) for j in planned if j.get("suite") == "reaction"]
+    except (OSError, ValueError, TypeError, AttributeError):
+        return jobs  # a new folder, or one that the study's own check refuses
+    names = {job.name for job in jobs}
+    return [job for job in earlier if job.name not in names] + jobs
 
 
 # ------------------------------------------------------------------------------ the report
