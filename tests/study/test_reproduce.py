@@ -125,7 +125,7 @@ def test_quick_study_writes_every_job_and_the_tidy_tables(quick_study: dict[str,
     assert [(c["teacher_model"], c["env_id"]) for c in claims if c["claim"] == "(i)"] == [
         (m, e) for m in ("oracle", "fair") for e in QUICK_ENVS
     ]
-    assert all(c["holds"] in ("yes", "no", "n/a") for c in claims)
+    assert all(c["holds"] in report.VERDICTS for c in claims)
 
     columns, paired = read_csv(out / "paired.csv")
     assert columns == report.PAIRED_COLUMNS
@@ -563,31 +563,47 @@ def row(method: str, env_id: str, seed: int, final: float | None, auc: float | N
     }  # fmt: skip
 
 
-def test_claims_follow_the_done_when_rules() -> None:
+def test_claims_are_judged_by_their_paired_intervals() -> None:
     cart, lunar = "CartPole-v1", "LunarLanderContinuous-v3"
-    summary = [
-        row("tips", cart, 0, 1.0, 0.6), row("tips", cart, 1, 0.8, 0.5),
-        row("dcoach", cart, 0, 1.0, 0.4), row("dcoach", cart, 1, 1.0, 0.5),
-        row("teleop-action", cart, 0, 0.95), row("teleop-action", cart, 1, 0.85),
-        row("bc", cart, 0, None), row("bc", cart, 1, None),
-        row("tips", lunar, 0, 0.5, 0.1), row("tips", lunar, 1, 0.7, 0.2),
-        row("dcoach", lunar, 0, 0.7, 0.3), row("dcoach", lunar, 1, 0.7, 0.4),
-        row("teleop-action", lunar, 0, 0.2), row("teleop-action", lunar, 1, 0.2),
-        row("bc", lunar, 0, 0.9), row("bc", lunar, 1, None),
-    ]  # fmt: skip
+    tips_auc, dcoach_auc = [0.6, 0.5, 0.7, 0.55], [0.4, 0.35, 0.5, 0.4]  # TIPS ahead on each
+    summary = [row("tips", cart, s, 1.0, a) for s, a in enumerate(tips_auc)]
+    summary += [row("dcoach", cart, s, 1.0, a) for s, a in enumerate(dcoach_auc)]
+    summary += [row("teleop-action", cart, s, v) for s, v in enumerate([1.1, 0.9, 1.0, 0.95])]
+    summary += [row("bc", cart, s, None) for s in range(4)]
+    summary += [row("tips", lunar, s, v, 0.1) for s, v in enumerate([0.70, 0.72, 0.69, 0.71])]
+    summary += [row("dcoach", lunar, s, v, 0.3) for s, v in enumerate([0.71, 0.70, 0.70, 0.72])]
+    summary += [row("teleop-action", lunar, s, 0.2) for s in range(4)]
+    summary += [row("bc", lunar, s, v) for s, v in enumerate([0.9, None, None, None])]
     claims = {(c["env_id"], c["method"]): c for c in report.claims(summary)}
     first = claims[(cart, "dcoach")]
-    assert first["measure"] == "auc_20" and first["holds"] == "yes"
-    assert first["tips_mean"] == pytest.approx(0.55) and first["tips_se"] == pytest.approx(0.05)
-    assert claims[(cart, "teleop-action")]["holds"] == "yes"  # 0.9 >= 0.9
+    assert first["measure"] == "auc_20" and first["holds"] == "yes" and first["n"] == 4
+    assert first["difference"] == pytest.approx(0.175) and first["low"] > 0
+    assert first["tips_mean"] == pytest.approx(0.5875)
+    # Means 1.0 against 0.9875: above on the mean, but the interval holds 0.
+    assert claims[(cart, "teleop-action")]["holds"] == "not separated"
     assert claims[(cart, "bc")]["holds"] == "n/a"  # no successful demonstrations
     lander = claims[(lunar, "dcoach")]
-    assert lander["measure"] == "final" and lander["margin"] == pytest.approx(0.1)
-    assert lander["holds"] == "yes"  # 0.6 >= 0.7 - 0.1
-    assert claims[(lunar, "bc")]["other_n"] == 1 and claims[(lunar, "bc")]["holds"] == "no"
+    assert lander["measure"] == "final" and lander["margin"] == report.EQUIVALENCE_MARGIN
+    assert lander["holds"] == "yes"  # within +-0.1 of D-COACH on every seed
+    assert claims[(lunar, "teleop-action")]["holds"] == "yes"
+    assert claims[(lunar, "bc")]["other_n"] == 1 and claims[(lunar, "bc")]["holds"] == "n/a"
     text = report.format_claims(report.claims(summary))
-    assert "AUC₂₀: TIPS > D-COACH" in text and "n/a" in text
+    assert "AUC₂₀: TIPS > D-COACH" in text and "TIPS ≈ D-COACH (± 0.1)" in text
+    assert "+0.175 [" in text and "not separated" in text
     assert report.mean_se([1.0, None, float("nan")]) == (1.0, None, 1)
+
+
+@pytest.mark.parametrize(
+    ("low", "high", "margin", "verdict"),
+    [(0.01, 0.2, None, "yes"), (-0.2, -0.01, None, "no"), (-0.03, 0.05, None, "not separated"),
+     (None, None, None, "n/a"), (float("nan"), float("nan"), None, "n/a"),
+     (-0.05, 0.08, 0.1, "yes"), (-0.3, -0.15, 0.1, "no"), (0.12, 0.3, 0.1, "no"),
+     (-0.15, 0.02, 0.1, "not shown")],
+)  # fmt: skip
+def test_one_rule_judges_every_claim(
+    low: float | None, high: float | None, margin: float | None, verdict: str
+) -> None:
+    assert report.judge(low, high, margin) == verdict
 
 
 def test_interrupted_jobs_leave_no_stale_outputs(tmp_path: Path) -> None:

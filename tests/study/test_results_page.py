@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from tips_gym.study import page as results_page
-from tips_gym.study import staleness
+from tips_gym.study import report, staleness
 
 pytestmark = pytest.mark.simulator
 
@@ -27,6 +27,18 @@ def test_the_page_is_its_data_rendered() -> None:
         "docs/results.md is not what its data renders: regenerate it with the command on "
         "the page instead of editing it"
     )
+
+
+def test_the_claims_table_is_what_the_summary_gives() -> None:
+    summary = results_page._read(DATA / "summary.csv")
+    fresh = report.claims(summary)
+    committed = results_page._read(DATA / "claims.csv")
+    assert len(committed) == len(fresh)
+    for old, new in zip(committed, fresh, strict=True):
+        assert old["holds"] == new["holds"], (old, new)
+        for key in ("difference", "low", "high"):
+            assert float(old[key]) == pytest.approx(new[key], abs=1e-5), key
+    assert all(r["holds"] != "yes" or float(r["low"]) > 0 or r["margin"] for r in committed)
 
 
 def test_a_generated_page_records_its_commands_as_text_without_test_markers() -> None:

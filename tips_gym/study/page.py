@@ -32,14 +32,19 @@ PAGE_JSON = "page.json"
 
 MODEL_TITLES = {
     "oracle": "Oracle teachers (upper bounds)",
-    "fair": "Fair teachers (equal knowledge)",
+    "fair": "Fair teachers (one noise model, unequal knowledge)",
 }
 MODEL_TEXT = {
     "oracle": "The oracles answer from the expert's own next state or action: what a person "
     "cannot see. They bound what each method can get from its feedback.",
-    "fair": "The fair teachers know only where the state should go and answer through the "
-    "interface of their method; the action teacher maps the intention to action keys "
-    "through an imperfect internal model (see [Simulated teachers](teachers.md)).",
+    "fair": "The fair teachers share the noise model and know where the state should go; "
+    "each answers through the interface of its method. They do not know the same: the "
+    "action teacher maps the intention to action keys through an internal model that is "
+    "the expert itself on CartPole, carries the expert's damping term on Reacher and is "
+    "the expert's law at 0.75 gain on LunarLander, while the state teacher answers "
+    "whenever the state is off, also on steps where the agent's action already moves it "
+    "the right way. Read these rows as a comparison of two interfaces with teachers of "
+    "unequal knowledge (see [Simulated teachers](teachers.md)).",
 }
 
 
@@ -212,8 +217,10 @@ def _model_section(
         {**r, "tips_n": int(r["tips_n"] or 0), "other_n": int(r["other_n"] or 0)}
         for r in report.of_model(tables["claims.csv"], model)
     ]
-    claim_rows = [{**r, **_floats(r, ("tips_mean", "tips_se", "other_mean", "other_se",
-                                      "margin"))} for r in claim_rows]  # fmt: skip
+    claim_rows = [{**r, "n": int(r.get("n") or 0),
+                   **_floats(r, ("tips_mean", "tips_se", "other_mean", "other_se", "margin",
+                                 "difference", "low", "high"))}
+                  for r in claim_rows]  # fmt: skip
     title = MODEL_TITLES.get(model, f"Teacher model `{model}`")
     lines = [
         f"## {title}",
@@ -237,16 +244,34 @@ def _model_section(
     lines += [
         "### The paper's claims",
         "",
-        "(i) CartPole and Reacher: TIPS's AUC₂₀ is above D-COACH's; LunarLander: TIPS's "
-        "final normalised return is at least D-COACH's minus one standard error of the "
-        "difference of the means. (ii) Every task: TIPS's final normalised return is at "
-        "least that of tele-operation in action space, BC and GAIL (tele-operation in "
-        "state space is reported beside it). `n/a`: one side has no value.",
+        "(i) CartPole and Reacher: TIPS's AUC₂₀ is above D-COACH's; LunarLander, where the "
+        "paper reports the two as similar: TIPS's final normalised return is equivalent to "
+        f"D-COACH's within ± {report.EQUIVALENCE_MARGIN:g}. (ii) Every task: TIPS's final "
+        "normalised return is above that of tele-operation in action space, BC and GAIL "
+        "(tele-operation in state space is reported beside it). One rule judges every "
+        "claim, on the 95 % interval of TIPS minus the other method over the seeds both "
+        "have: *yes* when the interval lies on the claim's side of 0, *no* when it lies on "
+        "the other, *not separated* when it holds 0; an equivalence claim is *yes* when "
+        "the interval lies within the margin, *no* when wholly outside it, *not shown* "
+        "when it crosses an edge. `n/a`: one side has no value. "
+        + _comparison_count(claim_rows),
         "",
         report.format_claims(claim_rows, markdown=True) if claim_rows else "No claim applies.",
         "",
     ]
     return lines + _effort_section(report.of_model(tables["effort.csv"], model))
+
+
+def _comparison_count(claim_rows: Sequence[dict[str, Any]]) -> str:
+    """How many intervals the claims table reads, and what that means at 95 % each."""
+    n = sum(r["holds"] != "n/a" for r in claim_rows)
+    if not n:
+        return ""
+    return (
+        f"The table reads {n} interval{'s' if n != 1 else ''}, each at 95 % with no "
+        "correction for their number: about one in twenty would miss its true difference "
+        "by chance."
+    )
 
 
 def _floats(row: dict[str, Any], keys: Sequence[str]) -> dict[str, float | None]:
@@ -276,8 +301,11 @@ def _paired_section(rows: list[dict[str, str]]) -> list[str]:
     return [
         "### TIPS minus D-COACH, seed by seed",
         "",
-        "Seed k of both methods meets the same episodes and the same teacher noise; the "
-        "interval is Student's t over the per-seed differences.",
+        "Seed k of both methods starts from the same environment seeds and the same "
+        "seed of the teacher's noise; once the two runs act differently they visit other "
+        "states, and the teacher's noise is no longer drawn at the same steps, so a pair "
+        "shares its start, not its noise. The interval is Student's t over the per-seed "
+        "differences.",
         "",
         report.format_table(header, body, markdown=True),
         "",

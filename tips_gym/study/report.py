@@ -37,8 +37,10 @@ __all__ = [
     "CLAIM_COLUMNS",
     "EFFORT_COLUMNS",
     "EPISODE_COLUMNS",
+    "EQUIVALENCE_MARGIN",
     "PAIRED_COLUMNS",
     "SUMMARY_COLUMNS",
+    "VERDICTS",
     "as_float",
     "build",
     "cell",
@@ -48,6 +50,7 @@ __all__ = [
     "format_claims",
     "format_summary",
     "format_table",
+    "judge",
     "mean_se",
     "of_model",
     "paired",
@@ -66,7 +69,8 @@ SUMMARY_COLUMNS = [
 ]  # fmt: skip
 CLAIM_COLUMNS = [
     "env_id", "claim", "measure", "tips_mean", "tips_se", "tips_n", "method",
-    "other_mean", "other_se", "other_n", "margin", "holds", "teacher_model",
+    "other_mean", "other_se", "other_n", "difference", "low", "high", "n", "margin",
+    "holds", "teacher_model",
 ]  # fmt: skip
 PAIRED_COLUMNS = [
     "teacher_model", "env_id", "measure", "tips_mean", "dcoach_mean", "difference", "low",
@@ -261,13 +265,15 @@ def claims(summary: list[dict[str, Any]]) -> list[dict[str, Any]]:
 def claims_of(summary: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """The paper's claims per task, from the summary rows of one teacher model.
 
-    (i) CartPole and Reacher: TIPS's AUC over the first 20 episodes is above D-COACH's;
-    other tasks (LunarLander): TIPS's final normalised return is at least D-COACH's
-    minus one standard error of the difference of the two means
-    (``sqrt(se_TIPS² + se_D-COACH²)``). (ii) Every task: TIPS's final normalised return
-    is at least tele-operation's (action space), BC's and GAIL's; tele-operation in
-    state space is reported beside it. ``holds`` is ``yes``, ``no``, or ``n/a`` when a
-    side has no value (e.g. BC without a successful demonstration).
+    Each claim is judged by one rule, on the paired difference TIPS minus the other
+    method over the seeds both have (a 95 % Student-t interval, :func:`judge`):
+
+    - (i) CartPole and Reacher: TIPS's AUC over the first 20 episodes is above
+      D-COACH's; other tasks (LunarLander, where the paper reports the two as similar):
+      TIPS's final normalised return is equivalent to D-COACH's within
+      :data:`EQUIVALENCE_MARGIN`.
+    - (ii) Every task: TIPS's final normalised return is above tele-operation's (action
+      space), BC's and GAIL's; tele-operation in state space is reported beside it.
     """
     final, auc = _group(summary, "final_normalised_return"), _group(summary, "auc_20")
     envs = list(dict.fromkeys(row["env_id"] for row in summary))
@@ -278,36 +284,58 @@ def claims_of(summary: list[dict[str, Any]]) -> list[dict[str, Any]]:
             continue
         if "dcoach" in methods:
             if env_id in AUC_TASKS:
-                rows.append(_claim(env_id, "(i)", "auc_20", auc, "dcoach", strict=True))
+                rows.append(_claim(summary, env_id, "(i)", "auc_20", auc, "dcoach"))
             else:
-                rows.append(_claim(env_id, "(i)", "final", final, "dcoach", margin=True))
+                rows.append(_claim(summary, env_id, "(i)", "final", final, "dcoach",
+                                   margin=EQUIVALENCE_MARGIN))  # fmt: skip
         for other in (*FINAL_RIVALS, *REPORTED):
             if other in methods:
                 label = "(ii)" if other in FINAL_RIVALS else "reported"
-                rows.append(_claim(env_id, label, "final", final, other))
+                rows.append(_claim(summary, env_id, label, "final", final, other))
     return rows
 
 
+#: The margin of an equivalence claim, in normalised return: "similar" means the paired
+#: interval of the difference lies within +-0.1 (a tenth of the task's return range).
+EQUIVALENCE_MARGIN = 0.1
+#: The verdicts of a claim (:func:`judge`).
+VERDICTS = ("yes", "no", "not separated", "not shown", "n/a")
+
+
+def judge(low: float | None, high: float | None, margin: float | None = None) -> str:
+    """A claim's verdict from the interval ``[low, high]`` of TIPS minus the other.
+
+    A claim that TIPS is above: ``yes`` when the interval lies above 0, ``no`` when it
+    lies below, ``not separated`` when it holds 0. An equivalence claim (``margin``):
+    ``yes`` when the interval lies within ``+-margin``, ``no`` when it lies wholly
+    outside, ``not shown`` when it crosses an edge. ``n/a``: no interval (a side
+    without values, or fewer than two paired seeds).
+    """
+    if low is None or high is None or not (math.isfinite(low) and math.isfinite(high)):
+        return "n/a"
+    if margin is None:
+        return "yes" if low > 0 else "no" if high < 0 else "not separated"
+    if -margin < low and high < margin:
+        return "yes"
+    return "no" if high < -margin or low > margin else "not shown"
+
+
 def _claim(
+    summary: list[dict[str, Any]],
     env_id: str,
     claim: str,
     measure: str,
     table: dict[tuple[str, str], tuple[float | None, float | None, int]],
     other: str,
-    strict: bool = False,
-    margin: bool = False,
+    margin: float | None = None,
 ) -> dict[str, Any]:
     t_mean, t_se, t_n = table.get((env_id, "tips"), (None, None, 0))
     o_mean, o_se, o_n = table.get((env_id, other), (None, None, 0))
-    slack = 0.0
-    if margin:
-        slack = math.sqrt((t_se or 0.0) ** 2 + (o_se or 0.0) ** 2)
-    if t_mean is None or o_mean is None:
-        holds = "n/a"
-    elif strict:
-        holds = "yes" if t_mean > o_mean else "no"
-    else:
-        holds = "yes" if t_mean >= o_mean - slack else "no"
+    key = "auc_20" if measure == "auc_20" else "final_normalised_return"
+    arms = [[r for r in summary if (r["env_id"], r["method"]) == (env_id, m)]
+            for m in (other, "tips")]  # fmt: skip
+    diff = paired_difference(*(_by_seed(arm, key) for arm in arms))
+    low, high = (None, None) if diff is None else (diff.low, diff.high)
     return {
         "env_id": env_id,
         "claim": claim,
@@ -319,18 +347,21 @@ def _claim(
         "other_mean": o_mean,
         "other_se": o_se,
         "other_n": o_n,
-        "margin": slack if margin else None,
-        "holds": holds,
+        "difference": None if diff is None else diff.mean,
+        "low": low,
+        "high": high,
+        "n": 0 if diff is None else diff.n,
+        "margin": margin,
+        "holds": judge(low, high, margin),
     }
 
 
 def _claim_text(row: dict[str, Any]) -> str:
     other = LABELS.get(row["method"], row["method"])
-    if row["measure"] == "auc_20":
-        return f"AUC₂₀: TIPS > {other}"
+    what = "AUC₂₀" if row["measure"] == "auc_20" else "final"
     if row["margin"] is not None:
-        return f"final: TIPS ≥ {other} − 1 s.e."
-    return f"final: TIPS ≥ {other}"
+        return f"{what}: TIPS ≈ {other} (± {row['margin']:g})"
+    return f"{what}: TIPS > {other}"
 
 
 def paired(summary: list[dict[str, Any]], confidence: float = 0.95) -> list[dict[str, Any]]:
@@ -493,6 +524,14 @@ def _fmt(mean: float | None, se: float | None, n: int, digits: int = 2) -> str:
     return text + ("" if n >= 2 or n == 0 else " (n=1)")
 
 
+def _interval(diff: float | None, low: float | None, high: float | None) -> str:
+    if diff is None:
+        return "—"
+    if low is None or high is None or not (math.isfinite(low) and math.isfinite(high)):
+        return f"{diff:+.3f}"
+    return f"{diff:+.3f} [{low:+.3f}, {high:+.3f}]"
+
+
 def format_table(header: list[str], rows: list[list[str]], markdown: bool) -> str:
     """A Markdown table, or aligned plain text."""
     if markdown:
@@ -522,7 +561,8 @@ def format_summary(summary: list[dict[str, Any]], markdown: bool = False) -> str
 
 def format_claims(claim_rows: list[dict[str, Any]], markdown: bool = False) -> str:
     """The claims table: task, claim, TIPS, the other method, whether it holds."""
-    header = ["task", "claim", "comparison", "TIPS", "other", "holds"]
+    header = ["task", "claim", "comparison", "TIPS", "other", "TIPS − other [95 %]",
+              "seeds", "holds"]  # fmt: skip
     rows = [
         [
             SHORT.get(r["env_id"], r["env_id"]),
@@ -530,6 +570,8 @@ def format_claims(claim_rows: list[dict[str, Any]], markdown: bool = False) -> s
             _claim_text(r),
             _fmt(r["tips_mean"], r["tips_se"], r["tips_n"]),
             _fmt(r["other_mean"], r["other_se"], r["other_n"]),
+            _interval(r.get("difference"), r.get("low"), r.get("high")),
+            str(r.get("n") or 0),
             r["holds"],
         ]
         for r in claim_rows
