@@ -332,9 +332,11 @@ def _claim(
     t_mean, t_se, t_n = table.get((env_id, "tips"), (None, None, 0))
     o_mean, o_se, o_n = table.get((env_id, other), (None, None, 0))
     key = "auc_20" if measure == "auc_20" else "final_normalised_return"
-    arms = [[r for r in summary if (r["env_id"], r["method"]) == (env_id, m)]
-            for m in (other, "tips")]  # fmt: skip
-    diff = paired_difference(*(_by_seed(arm, key) for arm in arms))
+    theirs, ours = (
+        _by_seed([r for r in summary if (r["env_id"], r["method"]) == (env_id, m)], key)
+        for m in (other, "tips")
+    )
+    diff = paired_difference(theirs, ours)
     low, high = (None, None) if diff is None else (diff.low, diff.high)
     return {
         "env_id": env_id,
