@@ -21,6 +21,7 @@ from tips_gym.methods import registry as methods
 from tips_gym.methods.dcoach import DCOACHWrapper
 from tips_gym.methods.teleoperation import ActionTeleopWrapper, StateTeleopWrapper
 from tips_gym.tasks import fair
+from tips_gym.tasks import intention as intended
 from tips_gym.tasks.registry import Preset, get, load, names, origin, register, require
 
 __all__ = [
@@ -52,19 +53,27 @@ EnvWrapper = Callable[[gym.Env[Any, Any]], gym.Env[Any, Any]]
 
 
 #: The simulated teachers: ``oracle`` (the expert's own answer, an upper bound:
-#: :mod:`tips_gym.feedback.teachers`) and ``fair`` (knows only where the state should go,
-#: as a person does: :mod:`tips_gym.feedback.fair`).
-TEACHER_MODELS = ("oracle", "fair")
+#: :mod:`tips_gym.feedback.teachers`), ``fair`` (knows only where the state should go,
+#: as a person does: :mod:`tips_gym.feedback.fair`) and ``intention`` (one intention,
+#: two interfaces, an action-space model of declared competence:
+#: :mod:`tips_gym.feedback.intention`; ``intention-<c>`` names the competence ``c``).
+TEACHER_MODELS = ("oracle", "fair", "intention")
 #: The methods whose simulated teacher has a fair model (the action demonstrator of
 #: tele-operation in action space, and so BC and GAIL, has only the oracle).
 FAIR_METHODS = ("tips", "dcoach", "teleop-state")
 
 
 def check_teacher_model(model: str) -> str:
-    """``model`` if it is one of :data:`TEACHER_MODELS`, else a ValueError naming them."""
-    if model not in TEACHER_MODELS:
+    """``model`` if it is one of :data:`TEACHER_MODELS` (or ``intention-<c>``, c in [0, 1]).
+
+    Raises:
+        ValueError: Any other model, naming the accepted ones.
+
+    """
+    if model not in TEACHER_MODELS and intended.competence_of(model) is None:
         raise ValueError(
-            f"unknown teacher model {model!r}; choose from {', '.join(TEACHER_MODELS)}"
+            f"unknown teacher model {model!r}; choose from {', '.join(TEACHER_MODELS)} "
+            "(intention-<c> for a competence c in [0, 1], e.g. intention-0.5)"
         )
     return model
 
@@ -98,11 +107,15 @@ def make_teacher(
     """The task's simulated state-space teacher on ``env``.
 
     ``model="oracle"``: an expert with look-ahead (``StateTeacher``, or the preset's own
-    teacher); ``model="fair"``: :func:`tips_gym.tasks.fair.fair_state_teacher`.
+    teacher); ``model="fair"``: :func:`tips_gym.tasks.fair.fair_state_teacher`;
+    ``model="intention"`` (any competence):
+    :func:`tips_gym.tasks.intention.intention_state_teacher`.
     """
     noise = paced(noise, env_id)
     if check_teacher_model(model) == "fair":
         return fair.fair_state_teacher(env, env_id, noise, seed=seed)
+    if intended.competence_of(model) is not None:
+        return intended.intention_state_teacher(env, env_id, noise, seed=seed)
     preset = get(env_id)
     if preset.teacher is not None:
         return preset.teacher(env, noise, seed)
@@ -131,11 +144,16 @@ def make_action_teacher(
     the preset's ``action_threshold``; for CartPole's two actions, +1 asks for the push
     to the right (action 1) and -1 for the push to the left (action 0). The fair one
     (``model="fair"``, :func:`tips_gym.tasks.fair.fair_action_teacher`) maps the state
-    teacher's intention to action keys through an internal model.
+    teacher's intention to action keys through an internal model;
+    ``model="intention-<c>"`` (:func:`tips_gym.tasks.intention.intention_action_teacher`)
+    through a mental model of competence ``c`` (``intention`` alone: 1).
     """
     noise = paced(noise, env_id)
     if check_teacher_model(model) == "fair":
         return fair.fair_action_teacher(env, env_id, noise, seed=seed)
+    competence = intended.competence_of(model)
+    if competence is not None:
+        return intended.intention_action_teacher(env, env_id, competence, noise, seed=seed)
     preset = get(env_id)
     box = env.action_space if isinstance(env.action_space, gym.spaces.Box) else None
     return ActionTeacher(
@@ -172,7 +190,7 @@ def make_wrapper(
         env_kwargs: More keyword arguments of ``gym.make`` (e.g. ``{"character": "S"}``).
         wrap_env: Wraps the env under the TIPS wrapper, after the simulated teacher is
             built on the bare env (a run puts its trajectory recorder there).
-        teacher_model: ``"oracle"`` or ``"fair"`` (:data:`TEACHER_MODELS`).
+        teacher_model: ``"oracle"``, ``"fair"`` or ``"intention[-<c>]"`` (:data:`TEACHER_MODELS`).
         **overrides: Replace preset wrapper settings.
 
     """
@@ -210,7 +228,7 @@ def make_dcoach(
         feedback: Another source with one coordinate per action dimension.
         render_mode: Passed to ``gym.make``.
         wrap_env: Wraps the env under the D-COACH wrapper, after the teacher is built.
-        teacher_model: ``"oracle"`` or ``"fair"`` (:data:`TEACHER_MODELS`).
+        teacher_model: ``"oracle"``, ``"fair"`` or ``"intention[-<c>]"`` (:data:`TEACHER_MODELS`).
         **overrides: Replace D-COACH settings.
 
     """

@@ -426,10 +426,13 @@ def _questionnaire(value: dict[str, Any]) -> Questionnaire:
 
 def _simulated(value: dict[str, Any]) -> Simulated:
     model = value.get("teacher_model", "fair")
-    if model not in presets.TEACHER_MODELS:
+    try:
+        presets.check_teacher_model(model)
+    except ValueError:
         raise ProtocolError(
-            f"simulated.teacher_model must be one of {list(presets.TEACHER_MODELS)}, got {model!r}"
-        )
+            f"simulated.teacher_model must be one of {list(presets.TEACHER_MODELS)} or "
+            f"intention-<c> with c in [0, 1], got {model!r}"
+        ) from None
     noise = value.get("noise", Simulated().noise)
     if not isinstance(noise, dict):
         raise ProtocolError("simulated.noise must be a table of NoiseModel fields")

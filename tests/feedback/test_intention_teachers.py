@@ -1,0 +1,275 @@
+"""Intention teachers: one intention, two interfaces, the same inputs, the same noise."""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import fields
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from tips_gym import presets
+from tips_gym.feedback.intention import (
+    ExpertIntention,
+    IntentionActionTeacher,
+    IntentionStateTeacher,
+    MentalModel,
+    Moment,
+)
+from tips_gym.feedback.teachers import NoiseModel
+from tips_gym.study.teacher_check import check_task
+from tips_gym.tasks import intention as intended
+from tips_gym.tasks.experts import CartPoleExpert, LunarLanderExpert, ReacherExpert
+
+EXPERTS = (CartPoleExpert, ReacherExpert, LunarLanderExpert)
+
+
+class Recording:
+    """An intention that records every call the interfaces make of it."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner, self.calls, self.moments = inner, [], []
+
+    def moment(self, obs: Any, action: Any) -> Moment:
+        self.calls.append("moment")
+        moment = self.inner.moment(obs, action)
+        self.moments.append(moment)
+        return moment
+
+    def outcomes(self, actions: Any) -> np.ndarray:
+        self.calls.append("outcomes")
+        return self.inner.outcomes(actions)
+
+
+class AlwaysOff:
+    """Every proposal lands 1.0 below the target on every coordinate."""
+
+    def __init__(self, k: int = 2) -> None:
+        self.k = k
+
+    def moment(self, obs: Any, action: Any) -> Moment:
+        return Moment(obs, action, np.zeros(self.k), np.ones(self.k), np.zeros(self.k))
+
+    def outcomes(self, actions: Any) -> np.ndarray:
+        return np.asarray(actions, dtype=np.float64)[:, : self.k]
+
+
+def _both(env: gym.Env[Any, Any], env_id: str, competence: float, noise: Any = "expert"):
+    state = presets.make_teacher(env, env_id, noise, seed=3, model="intention")
+    action = presets.make_action_teacher(
+        env, env_id, noise, seed=3, model=intended.intention_model(competence)
+    )
+    return state, action
+
+
+def _reachable(root: Any, skip: Any) -> list[Any]:
+    """Every object reachable from ``root``'s attributes, not entering ``skip``."""
+    seen, stack, found = {id(skip)}, [root], []
+    while stack:
+        obj = stack.pop()
+        if id(obj) in seen:
+            continue
+        seen.add(id(obj))
+        found.append(obj)
+        if isinstance(obj, dict):
+            stack.extend(obj.values())
+        elif isinstance(obj, list | tuple | set):
+            stack.extend(obj)
+        elif hasattr(obj, "__dict__") and not isinstance(obj, type):
+            stack.extend(vars(obj).values())
+    return found
+
+
+def test_the_interfaces_take_an_intention_and_no_expert():
+    for cls in (IntentionStateTeacher, IntentionActionTeacher):
+        names = set(inspect.signature(cls.__init__).parameters)
+        assert "intention" in names
+        assert not names & {"expert", "gain", "gains", "lookahead", "env"}
+    assert [f.name for f in fields(Moment)] == ["obs", "action", "now", "target", "outcome"]
+
+
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "TIPS/ReacherFixedTarget-v0"])
+def test_no_expert_is_reachable_from_an_interface_but_through_its_intention(env_id):
+    env = presets.get(env_id).make_env(None)
+    env.reset(seed=0)
+    for teacher in _both(env, env_id, 0.5):
+        found = _reachable(teacher, skip=teacher.intention)
+        assert not [o for o in found if isinstance(o, EXPERTS)]
+        assert isinstance(teacher.intention, ExpertIntention)
+        public = {n for n in vars(teacher.intention) if not n.startswith("_")}
+        assert public == {"space"}  # the expert and the look-ahead are the intention's own
+
+
+@pytest.mark.parametrize("competence", [0.0, 0.5, 1.0])
+def test_both_interfaces_receive_the_same_moments_and_only_the_model_asks_the_dynamics(
+    competence,
+):
+    env = gym.make("CartPole-v1")
+    obs, info = env.reset(seed=1)
+    state, action = _both(env, "CartPole-v1", competence)
+    state.intention, action.intention = Recording(state.intention), Recording(action.intention)
+    state.reset(obs, info)
+    action.reset(obs, info)
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        proposal = int(rng.integers(2))
+        state(obs, proposal, {})
+        action(obs, proposal, {})
+        obs, _, terminated, truncated, _ = env.step(CartPoleExpert(env)(obs))
+        if terminated or truncated:
+            break
+    assert len(state.intention.moments) == len(action.intention.moments) > 0
+    for a, b in zip(state.intention.moments, action.intention.moments, strict=True):
+        assert a.action == b.action
+        for name in ("now", "target", "outcome"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    assert set(state.intention.calls) == {"moment"}
+    expected = {"moment"} if competence == 0.0 else {"moment", "outcomes"}
+    assert set(action.intention.calls) == expected
+
+
+def test_the_state_interface_answers_only_where_the_agents_outcome_is_off():
+    env = gym.make("CartPole-v1")
+    obs, info = env.reset(seed=0)
+    expert = CartPoleExpert(env)
+    state, _ = _both(env, "CartPole-v1", 1.0)
+    state.reset(obs, info)
+    silent = wrong = 0
+    for _ in range(60):
+        best = expert(obs)
+        assert not state(obs, best, {}).any()
+        moment = state.intention.moment(obs, 1 - best)
+        h = state(obs, 1 - best, {})
+        if abs(moment.error[0]) > intended.state_threshold("CartPole-v1"):
+            assert h.tolist() == [int(np.sign(moment.error[0]))]
+            wrong += 1
+        else:
+            assert not h.any()
+            silent += 1
+        obs, *_ = env.step(best)
+    assert wrong > 30
+
+
+def test_the_cartpole_action_interface_below_competence_one_is_not_the_expert():
+    rows = {r["competence"]: r for r in check_task("CartPole-v1", (0.0, 0.5, 1.0), steps=80)}
+    assert rows[1.0]["identical"] == 1.0 and rows[1.0]["action_sign"] == 1.0
+    for c in (0.0, 0.5):
+        assert rows[c]["identical"] < 0.6  # differs from the expert on over 40 % of states
+    for row in rows.values():
+        assert row["state_at_expert"] == row["action_at_expert"] == 0.0
+        assert row["state_sign"] == 1.0
+        assert row["state_feedback"] > 0.3
+
+
+def test_paired_interfaces_meet_the_same_gate_at_the_same_episode_and_step():
+    noise = NoiseModel(feedback_probability=0.5, wrong_sign_probability=0.2)
+    state = IntentionStateTeacher(AlwaysOff(), threshold=0.1, noise=noise, seed=5, k=2)
+    model = MentalModel(1.0, lambda m, a: np.zeros((len(a), 2)), candidates=[[1.0, 1.0]], scale=1)
+    action = IntentionActionTeacher(
+        AlwaysOff(), model, outcome_threshold=0.1, threshold=0.1, noise=noise, seed=5,
+        action_space=gym.spaces.Box(-1, 1, (2,)),
+    )  # fmt: skip
+    zero = np.zeros(2)
+    state.reset(None, {})
+    action.reset(None, {})
+    for _ in range(7):  # the action run's first episode is longer
+        state(None, zero, {})
+    for _ in range(31):
+        action(None, zero, {})
+    state.reset(None, {})
+    action.reset(None, {})
+    given_s = [state(None, zero, {}) for _ in range(200)]
+    given_a = [action(None, zero, {}) for _ in range(200)]
+    assert [h.any() for h in given_s] == [h.any() for h in given_a]
+    assert 60 < sum(h.any() for h in given_s) < 140
+    flips_s = [(h == -1) for h in given_s]  # the target is above: -1 is a wrong sign
+    flips_a = [(h == -1) for h in given_a]
+    assert all((a == b).all() for a, b in zip(flips_s, flips_a, strict=True))
+
+
+def test_paired_interfaces_answer_with_the_same_reaction_times():
+    noise = NoiseModel(reaction_time=0.3, reaction_spread=0.1, step_seconds=0.1)
+    state = IntentionStateTeacher(AlwaysOff(1), threshold=0.1, noise=noise, seed=2, k=1)
+    model = MentalModel(1.0, lambda m, a: np.zeros((len(a), 1)), candidates=[[1.0]], scale=1)
+    action = IntentionActionTeacher(
+        AlwaysOff(1), model, outcome_threshold=0.1, threshold=0.1, noise=noise, seed=2,
+        action_space=gym.spaces.Box(-1, 1, (1,)),
+    )  # fmt: skip
+    state.reset(None, {})
+    action.reset(None, {})
+    arrived_s = [int(state(None, np.zeros(1), {})[0]) for _ in range(30)]
+    arrived_a = [int(action(None, np.zeros(1), {})[0]) for _ in range(30)]
+    assert arrived_s[:2] == [0, 0]  # 0.3 s at 0.1 s a step: nothing in the first steps
+    assert arrived_s == arrived_a
+    assert state.late_feedback() and len(state.late_feedback()) == 0  # taken once
+
+
+def test_a_resumed_interface_meets_the_noise_it_would_have():
+    noise = NoiseModel(feedback_probability=0.5)
+
+    def run(resume_after: int | None) -> list[int]:
+        teacher = IntentionStateTeacher(AlwaysOff(1), threshold=0.1, noise=noise, seed=9, k=1)
+        out = []
+        for episode in range(3):
+            if episode == resume_after:
+                saved = teacher.state_dict()
+                teacher = IntentionStateTeacher(
+                    AlwaysOff(1), threshold=0.1, noise=noise, seed=9, k=1
+                )
+                teacher.load_state_dict(saved)
+            teacher.reset(None, {})
+            out += [int(teacher(None, np.zeros(1), {})[0]) for _ in range(20)]
+        return out
+
+    assert run(None) == run(2)
+
+
+def test_the_mental_model_blends_the_two_judgements():
+    true = lambda actions: np.asarray(actions, dtype=np.float64)[:, :1] * -1.0  # noqa: E731
+
+    def naive(moment, actions):
+        return moment.outcome + (np.asarray(actions, np.float64) - moment.action)[:, :1]
+
+    candidates = np.linspace(-1, 1, 201)[:, None]
+    moment = Moment(None, np.zeros(1), np.zeros(1), np.array([0.5]), np.zeros(1))
+    believed = [
+        float(MentalModel(c, naive, candidates=candidates, scale=1.0).believe(moment, true)[0])
+        for c in (0.0, 0.25, 0.5, 0.75, 1.0)
+    ]
+    assert believed[0] == pytest.approx(0.5) and believed[-1] == pytest.approx(-0.5)
+    assert believed == sorted(believed, reverse=True)  # from the naive to the true inverse
+    assert believed[2] == pytest.approx(0.0)  # equal weights of opposite beliefs
+
+
+def test_a_zero_competence_model_never_asks_the_dynamics():
+    def boom(actions):
+        raise AssertionError("the naive model knows no dynamics")
+
+    model = MentalModel(0.0, lambda m, a: np.zeros((len(a), 1)), candidates=[0, 1], scale=1)
+    moment = Moment(None, 1, np.zeros(1), np.zeros(1), np.zeros(1))
+    assert model.believe(moment, boom) == 1  # a tie: the agent's action stays
+
+
+@pytest.mark.parametrize(
+    ("model", "competence"),
+    [("intention", 1.0), ("intention-0", 0.0), ("intention-0.25", 0.25), ("fair", None)],
+)
+def test_teacher_model_names_carry_the_competence(model, competence):
+    assert intended.competence_of(model) == competence
+    assert presets.check_teacher_model(model) == model
+
+
+@pytest.mark.parametrize("model", ["intention-1.5", "intention-x", "intentions"])
+def test_other_intention_names_are_refused(model):
+    with pytest.raises(ValueError, match="competence|unknown teacher model"):
+        presets.check_teacher_model(model)
+
+
+def test_a_competence_outside_zero_one_is_refused():
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        intended.mental_model("CartPole-v1", 1.2)
+    with pytest.raises(ValueError, match="no intention teachers"):
+        intended.mental_model("Pendulum-v1", 0.5)
+    assert intended.intention_model(0.5) == "intention-0.5"
