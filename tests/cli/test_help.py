@@ -17,6 +17,7 @@ from tips_gym.runs.window import WindowStats, summary_line
 ROOT = Path(__file__).resolve().parents[2]
 SUBCOMMANDS = (
     "teach", "replay", "evaluate", "export", "imitate", "bench", "reproduce", "options", "plot",
+    "teachers",
 )  # fmt: skip
 
 

@@ -61,10 +61,19 @@ def _parser() -> argparse.ArgumentParser:
     )
     teach.add_argument(
         "--teacher-model",
-        choices=("oracle", "fair"),
+        choices=("oracle", "fair", "intention"),
         default=None,
-        help="the simulated teacher: oracle (the expert's own answer, default) or fair "
-        "(knows only where the state should go, as a person does)",
+        help="the simulated teacher: oracle (the expert's own answer, default), fair "
+        "(knows only where the state should go, as a person does) or intention (one "
+        "intention, a state and an action interface; see --competence)",
+    )
+    teach.add_argument(
+        "--competence",
+        type=float,
+        default=None,
+        metavar="C",
+        help="with --teacher-model intention: the action interface's model, 0 (naive) to "
+        "1 (the exact inverse of the dynamics; default)",
     )
     teach.add_argument(
         "--reaction-time",
@@ -401,6 +410,9 @@ def _parser() -> argparse.ArgumentParser:
     from tips_gym.cli.user_study import add_parser as add_study
 
     add_study(sub)
+    from tips_gym.cli.teachers import add_parser as add_teachers
+
+    add_teachers(sub)
     return parser
 
 
@@ -442,6 +454,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from tips_gym.cli.user_study import main as user_study
 
             return user_study(args)
+        if args.command == "teachers":
+            from tips_gym.cli.teachers import main as teachers
+
+            return teachers(args)
         return _bench(args)
     except KeyboardInterrupt:
         print("tips-gym: interrupted", file=sys.stderr)
@@ -456,6 +472,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"tips-gym: error: {_one_line(exc)}", file=sys.stderr)  # an unknown env id, ...
         return 2
+
+
+def _teacher_model(parser: argparse.ArgumentParser, model: str, competence: Any) -> str:
+    """The teacher model with ``--competence`` folded in: ``intention-<c>``."""
+    from tips_gym.tasks.intention import INTENTION, competence_of, intention_model
+
+    if competence is not None and competence_of(model) is None:
+        parser.error("--competence is for --teacher-model intention")
+    if model == INTENTION or competence is not None:
+        if competence is not None and not 0.0 <= competence <= 1.0:
+            parser.error(f"--competence must be in [0, 1], got {competence}")
+        return intention_model(1.0 if competence is None else float(competence))
+    return model
 
 
 def _one_line(exc: BaseException) -> str:
@@ -478,6 +507,7 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                 "out",
                 "teacher",
                 "teacher_model",
+                "competence",
                 "seed",
                 "eval_episodes",
                 "method",
@@ -522,6 +552,7 @@ def _teach(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             "episodes": 10, "seed": 0, "eval_episodes": 0, "teacher_model": "oracle",
         }  # fmt: skip
         chosen.update({k: base[k] for k in chosen if k in base}, **named)
+        chosen["teacher_model"] = _teacher_model(parser, chosen["teacher_model"], args.competence)
         teacher = args.teacher or base.get("teacher", "non_expert")
         run = runs.teach(
             env_id,
