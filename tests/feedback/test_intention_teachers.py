@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import csv
 import inspect
+import json
 from dataclasses import fields
 from typing import Any
 
@@ -10,7 +12,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from tips_gym import presets
+from tips_gym import presets, runs
 from tips_gym.feedback.intention import (
     ExpertIntention,
     IntentionActionTeacher,
@@ -19,6 +21,7 @@ from tips_gym.feedback.intention import (
     Moment,
 )
 from tips_gym.feedback.teachers import NoiseModel
+from tips_gym.study.competence import competent
 from tips_gym.study.teacher_check import check_task
 from tips_gym.tasks import intention as intended
 from tips_gym.tasks.experts import CartPoleExpert, LunarLanderExpert, ReacherExpert
@@ -263,7 +266,7 @@ def test_teacher_model_names_carry_the_competence(model, competence):
 
 @pytest.mark.parametrize("model", ["intention-1.5", "intention-x", "intentions"])
 def test_other_intention_names_are_refused(model):
-    with pytest.raises(ValueError, match="competence|unknown teacher model"):
+    with pytest.raises(ValueError, match=r"competence|unknown teacher model"):
         presets.check_teacher_model(model)
 
 
@@ -273,3 +276,27 @@ def test_a_competence_outside_zero_one_is_refused():
     with pytest.raises(ValueError, match="no intention teachers"):
         intended.mental_model("Pendulum-v1", 0.5)
     assert intended.intention_model(0.5) == "intention-0.5"
+
+
+@pytest.mark.parametrize(("kind", "model"), [("state", "intention"), ("action", "intention-1")])
+def test_an_agent_that_obeys_the_cartpole_interfaces_at_full_competence_balances(kind, model):
+    assert competent("CartPole-v1", kind, model, "expert", episodes=2) == [True, True]
+
+
+def test_an_agent_that_obeys_the_naive_cartpole_model_drops_the_pole():
+    assert competent("CartPole-v1", "action", "intention-0", "expert", episodes=2) == [False] * 2
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["tips", "dcoach"])
+def test_the_full_competence_interfaces_teach_cartpole(method, tmp_path):
+    run = runs.teach(
+        "CartPole-v1", teacher="expert", episodes=6, seed=0, eval_episodes=2, method=method,
+        teacher_model="intention-1", out=tmp_path / method, quiet=True, figure=False,
+    )  # fmt: skip
+    with open(run / "metrics.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    evals = [float(r["eval_return_mean"]) for r in rows]
+    assert len(evals) == 6
+    assert min(evals[-3:]) >= 475, evals  # the policy alone balances for its last 3 episodes
+    assert json.loads((run / "config.json").read_text())["teacher_model"] == "intention-1"

@@ -272,7 +272,9 @@ class _IntentionInterface(_NoisyTeacher):
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
             raise TypeError(f"seed must be None or an int, got {seed!r}")
         self.intention = intention
-        self.seed = int(np.random.SeedSequence().generate_state(1)[0]) if seed is None else int(seed)
+        if seed is None:
+            seed = int(np.random.SeedSequence().generate_state(1)[0])
+        self.seed = int(seed)
         self.episode = -1  # the episode judged now (reset starts the next)
         self._t = 0  # the step of the episode judged next
 

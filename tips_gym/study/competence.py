@@ -1,6 +1,7 @@
 """Whether a simulated teacher is competent: an agent that only obeys it reaches the goal.
 
-:func:`competent` builds a task's teacher, oracle or fair, state or action space, runs
+:func:`competent` builds a task's teacher (oracle, fair or intention; state or action
+space), runs
 :func:`~tips_gym.feedback.competence.obey` with the preset's error constants and says
 per episode whether the task's goal (:data:`~tips_gym.tasks.fair.GOALS`) was reached.
 A teacher that fails is not fit for a study.
@@ -17,6 +18,7 @@ from tips_gym.feedback.competence import obey
 from tips_gym.feedback.teachers import NoiseModel
 from tips_gym.presets import get, make_action_teacher, make_teacher
 from tips_gym.tasks.fair import GOALS
+from tips_gym.tasks.intention import competence_of
 
 __all__ = ["FAILS", "KINDS", "STATE_METHODS", "TEACHERS", "competent", "fails", "kind_of"]
 
@@ -66,9 +68,10 @@ def competent(
             ``e`` and candidate bounds; without feedback the agent idles, or holds its
             last action where the actions are Discrete) or ``"action"`` (``a + e·h`` with
             D-COACH's ``e``; without feedback the agent holds its last action).
-        teacher: ``"fair"`` (:mod:`tips_gym.tasks.fair`) or ``"oracle"`` (the presets'
+        teacher: ``"fair"`` (:mod:`tips_gym.tasks.fair`), ``"oracle"`` (the presets'
             :func:`~tips_gym.presets.make_teacher` and
-            :func:`~tips_gym.presets.make_action_teacher`).
+            :func:`~tips_gym.presets.make_action_teacher`) or ``"intention-<c>"``
+            (:mod:`tips_gym.tasks.intention`, competence ``c``).
         noise: The teacher's noise preset or model.
         episodes: Episodes, seeded ``seed, seed + 1, ...``.
         seed: The first episode's seed.
@@ -78,8 +81,8 @@ def competent(
         raise ValueError(f"no competence goal for {env_id!r}; accepted are {sorted(GOALS)}")
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
-    if teacher not in TEACHERS:
-        raise ValueError(f"teacher must be one of {TEACHERS}, got {teacher!r}")
+    if teacher not in TEACHERS and competence_of(teacher) is None:
+        raise ValueError(f"teacher must be one of {TEACHERS} or intention[-<c>], got {teacher!r}")
     preset, env = get(env_id), gym.make(env_id)
     try:
         source = _teacher(env, env_id, kind, teacher, noise)
