@@ -6,6 +6,7 @@ import csv
 import inspect
 import json
 from dataclasses import fields
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -22,7 +23,7 @@ from tips_gym.feedback.intention import (
 )
 from tips_gym.feedback.teachers import NoiseModel
 from tips_gym.study.competence import competent
-from tips_gym.study.teacher_check import check_task
+from tips_gym.study.teacher_check import COMPETENCES, check_task, format_rows
 from tips_gym.tasks import intention as intended
 from tips_gym.tasks.experts import CartPoleExpert, LunarLanderExpert, ReacherExpert
 
@@ -300,3 +301,10 @@ def test_the_full_competence_interfaces_teach_cartpole(method, tmp_path):
     assert len(evals) == 6
     assert min(evals[-3:]) >= 475, evals  # the policy alone balances for its last 3 episodes
     assert json.loads((run / "config.json").read_text())["teacher_model"] == "intention-1"
+
+
+def test_the_teachers_page_quotes_the_cartpole_check_as_it_runs_now():
+    page = (Path(__file__).resolve().parents[2] / "docs" / "teachers.md").read_text()
+    quoted = [line for line in page.splitlines() if line.startswith("CartPole-v1 ")]
+    fresh = format_rows(check_task("CartPole-v1", COMPETENCES, steps=200, seed=0), header=False)
+    assert quoted == fresh, "rerun `tips-gym teachers --check` and quote it in docs/teachers.md"
