@@ -75,6 +75,11 @@ def _with(old: str, new: str) -> str:
     return GOOD.replace(old, new)
 
 
+def test_a_protocol_may_choose_the_intention_teacher_with_a_competence() -> None:
+    text = _with('teacher_model = "oracle"', 'teacher_model = "intention-0.5"')
+    assert protocol.parse(text).simulated.teacher_model == "intention-0.5"
+
+
 @pytest.mark.parametrize(
     ("text", "message"),
     [
@@ -92,6 +97,7 @@ def _with(old: str, new: str) -> str:
         (_with('name = "dcoach"', 'name = "tips"'), "condition names must differ"),
         (_with("points = 5", "points = 1"), r"likert\[0\]"),
         (_with('teacher_model = "oracle"', 'teacher_model = "human"'), "teacher_model"),
+        (_with('teacher_model = "oracle"', 'teacher_model = "intention-2"'), "teacher_model"),
         (_with("delay = [0, 2]", "delay = [2, 0]"), "delay must be"),
         (_with("delay = [0, 2]", "lag = 1"), "unknown field 'lag'"),
         (_with("[0.2, 0.9]", "[0.2, 1.5]"), "probability"),
