@@ -308,3 +308,16 @@ def test_the_teachers_page_quotes_the_cartpole_check_as_it_runs_now():
     quoted = [line for line in page.splitlines() if line.startswith("CartPole-v1 ")]
     fresh = format_rows(check_task("CartPole-v1", COMPETENCES, steps=200, seed=0), header=False)
     assert quoted == fresh, "rerun `tips-gym teachers --check` and quote it in docs/teachers.md"
+
+
+@pytest.mark.parametrize(
+    ("method", "overrides"),
+    [("tips", {"n_exploration_steps": 100}), ("dcoach", {"n_normalisation_steps": 100})],
+)
+def test_a_resumed_intention_run_continues_as_an_uninterrupted_one(method, overrides, tmp_path):
+    common = {"teacher": "non_expert", "seed": 4, "method": method, "quiet": True,
+              "teacher_model": "intention-1", "figure": False, "overrides": overrides}  # fmt: skip
+    straight = runs.teach("CartPole-v1", episodes=2, out=tmp_path / "a", **common)
+    split = runs.teach("CartPole-v1", episodes=1, out=tmp_path / "b", **common)
+    runs.resume(split, episodes=2, quiet=True)
+    assert (split / "feedback.jsonl").read_text() == (straight / "feedback.jsonl").read_text()
