@@ -10,7 +10,9 @@ at each competence asked. Per task and competence it reports:
   the expert's (within the preset's ``action_threshold`` on every dimension), and
   ``correlation``, their Pearson correlation (mean over action dimensions);
 - ``state_sign``: of the state interface's non-zero answers, the share that agree with
-  ``sign(g(s*') - g(s'))`` (the expert's next coordinates minus the agent's);
+  ``sign(g(s*') - g(s'))`` (the expert's next coordinates minus the agent's), and
+  ``state_from_now`` the share that agree with ``sign(g(s*') - g(s))``, the way from the
+  current state, as TIPS reads an answer (``g(s) + h e``);
 - ``action_sign``: of the action interface's non-zero answers, the share that agree with
   ``sign(a* - a)``;
 - ``state_feedback``, ``action_feedback``: the share of steps with any feedback;
@@ -39,7 +41,8 @@ COMPETENCES = (0.0, 0.25, 0.5, 0.75, 1.0)
 #: The columns of a row.
 COLUMNS = (
     "env_id", "competence", "steps", "identical", "correlation", "state_sign",
-    "action_sign", "state_feedback", "action_feedback", "state_at_expert", "action_at_expert",
+    "state_from_now", "action_sign", "state_feedback", "action_feedback", "state_at_expert",
+    "action_at_expert",
 )  # fmt: skip
 #: The share of steps at which the run takes a random action instead of the expert's.
 STRAY = 0.2
@@ -94,7 +97,7 @@ def check_task(
     every = [state, *actions.values(), state_x, *actions_x.values()]
     space, threshold = preset.space(), float(preset.action_threshold)
     record: dict[Any, Any] = {
-        "state": [], "state_truth": [], "state_x": 0, "expert": [],
+        "state": [], "state_truth": [], "state_now": [], "state_x": 0, "expert": [],
         **{c: {"believed": [], "h": [], "truth": [], "x": 0} for c in competences},
     }  # fmt: skip
     obs, info = env.reset(seed=seed)
@@ -123,6 +126,7 @@ def _judge(
     ahead = state.intention.outcomes([best, proposal])
     record["state"].append(h)
     record["state_truth"].append(np.sign(ahead[0] - ahead[1]).astype(np.int8))
+    record["state_now"].append(np.sign(ahead[0] - moment.now).astype(np.int8))
     record["state_x"] += int(state_x(obs, best, {}).any())
     a_star, a = np.asarray(best, np.float64).ravel(), np.asarray(proposal, np.float64).ravel()
     record["expert"].append(a_star)
@@ -146,6 +150,7 @@ def _row(
         "identical": float(np.mean(np.all(np.abs(believed - expert) <= threshold, axis=1))),
         "correlation": _correlation(believed, expert),
         "state_sign": _agree(record["state"], record["state_truth"]),
+        "state_from_now": _agree(record["state"], record["state_now"]),
         "action_sign": _agree(entry["h"], entry["truth"]),
         "state_feedback": float(np.mean([h.any() for h in record["state"]])),
         "action_feedback": float(np.mean([h.any() for h in entry["h"]])),
@@ -183,13 +188,15 @@ def format_rows(rows: Sequence[dict[str, Any]], header: bool = True) -> list[str
     if header:
         lines.append(
             f"{'task':28} {'c':>4} {'believed=a*':>11} {'corr':>5} {'state sign':>10} "
-            f"{'action sign':>11} {'feedback state/action':>21} {'at a*: state/action':>19}"
+            f"{'from now':>8} {'action sign':>11} {'feedback state/action':>21} "
+            f"{'at a*: state/action':>19}"
         )
     for r in rows:
         corr = "    -" if np.isnan(r["correlation"]) else f"{r['correlation']:+.2f}"
         lines.append(
             f"{r['env_id']:28} {r['competence']:4g} {_percent(r['identical']):>11} {corr:>5} "
-            f"{_percent(r['state_sign']):>10} {_percent(r['action_sign']):>11} "
+            f"{_percent(r['state_sign']):>10} {_percent(r['state_from_now']):>8} "
+            f"{_percent(r['action_sign']):>11} "
             f"{_percent(r['state_feedback']) + ' / ' + _percent(r['action_feedback']):>21} "
             f"{_percent(r['state_at_expert']) + ' / ' + _percent(r['action_at_expert']):>19}"
         )
