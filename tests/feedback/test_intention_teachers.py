@@ -321,3 +321,9 @@ def test_a_resumed_intention_run_continues_as_an_uninterrupted_one(method, overr
     split = runs.teach("CartPole-v1", episodes=1, out=tmp_path / "b", **common)
     runs.resume(split, episodes=2, quiet=True)
     assert (split / "feedback.jsonl").read_text() == (straight / "feedback.jsonl").read_text()
+
+
+@pytest.mark.parametrize(("seed", "error"), [(-1, ValueError), (1.5, TypeError), (True, TypeError)])
+def test_a_seed_that_cannot_key_the_noise_is_refused(seed, error):
+    with pytest.raises(error, match="seed must be None or an int >= 0"):
+        IntentionStateTeacher(AlwaysOff(1), threshold=0.1, noise="expert", seed=seed, k=1)

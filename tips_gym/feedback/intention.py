@@ -268,9 +268,11 @@ class _IntentionInterface(_NoisyTeacher):
             raise TypeError(
                 f"intention must have moment(obs, action) and outcomes(actions), got {intention!r}"
             )
-        super().__init__(_no_expert, threshold, noise, seed, k=k)
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
-            raise TypeError(f"seed must be None or an int, got {seed!r}")
+            raise TypeError(f"seed must be None or an int >= 0, got {seed!r}")
+        if seed is not None and seed < 0:
+            raise ValueError(f"seed must be None or an int >= 0, got {seed!r}")
+        super().__init__(_no_expert, threshold, noise, seed, k=k)
         self.intention = intention
         if seed is None:
             seed = int(np.random.SeedSequence().generate_state(1)[0])
