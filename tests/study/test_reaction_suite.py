@@ -44,10 +44,10 @@ def test_a_job_refuses_what_the_suite_does_not_measure(fields: dict, match: str)
         ReactionJob(**{**base, **fields})
 
 
-def _study(tmp_path: Path, aucs: dict[str, list[float]]) -> Path:
+def _study(tmp_path: Path, aucs: dict[str, list[float]], pace: str = "control") -> Path:
     """A study folder whose jobs finished with the given AUC20 per arm and seed."""
     jobs = reaction.plan(tasks=["CartPole-v1"], methods=["tips"], reaction_times=[0, 0.3],
-                         paces=["control"], seeds=3)  # fmt: skip
+                         paces=[pace], seeds=3)  # fmt: skip
     out = tmp_path / "study"
     out.mkdir()
     (out / rp.PLAN).write_text(json.dumps({"jobs": [j.to_dict() for j in jobs]}))
@@ -76,6 +76,15 @@ def test_the_comparisons_pair_the_arms_seed_by_seed(tmp_path: Path) -> None:
     assert kept["difference"] == pytest.approx(-0.1)
     assert (out / "figures" / reaction.FIGURE).stat().st_size > 0
     assert (out / "comparisons.csv").read_text().count("\n") == 1 + 4
+
+
+def test_zero_delay_is_compared_with_a_person_s_pace_alone(tmp_path: Path) -> None:
+    out = _study(tmp_path, {"zero": [0.8, 0.9, 1.0], "credit": [0.7, 0.9, 0.8],
+                            "none": [0.1, 0.2, 0.3]}, pace="people")  # fmt: skip
+    kept = [r for r in reaction.build(out)["comparisons"]
+            if (r["comparison"], r["measure"]) == ("kept", "auc_20")]  # fmt: skip
+    assert len(kept) == 1 and kept[0]["pace"] == "people" and kept[0]["n"] == 3
+    assert kept[0]["kept"] == pytest.approx(0.8 / 0.9)
 
 
 def test_a_missing_job_is_listed_not_counted(tmp_path: Path) -> None:
@@ -139,6 +148,8 @@ def test_the_study_grows_by_another_grid_and_keeps_what_it_holds(
     # Seeds 0-2 at zero delay were done; run: seed 3 at zero delay, 0-3 at a person's pace.
     assert ran == sorted(["control-0.0-3"] + [f"people-0.3-{s}" for s in range(4)] * 2)
     assert not [r for r in built["rows"] if r["pace"] == "people" and not r["reaction_time"]]
+    kept = [r for r in built["comparisons"] if r["comparison"] == "kept"]
+    assert {(r["pace"], r["n"]) for r in kept} == {("control", 3), ("people", 4)}
     cells = {(r["pace"], r["reaction_time"], r["credit"]): r["n"] for r in built["summary"]}
     assert cells["control", 0.3, False] == 3 and cells["people", 0.3, False] == 4
     assert cells["control", 0.0, True] == 4  # zero delay: one arm for both paces

@@ -372,10 +372,8 @@ def _comparisons(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     out = []
     arms = sorted({_cell(r)[:4] for r in rows if r["reaction_time"]})
     for env_id, method, pace, rt in arms:
-        zero = next(
-            ((e, m, p, 0.0, True) for e, m, p, _, _ in map(_cell, rows)
-             if (e, m) == (env_id, method) and _ == 0.0), None,
-        )  # fmt: skip
+        zero = next((cell for cell in map(_cell, rows)
+                     if cell[:2] == (env_id, method) and cell[3] == 0.0), None)  # fmt: skip
         pairs = [("credit", (env_id, method, pace, rt, False), (env_id, method, pace, rt, True))]
         if zero is not None:
             pairs.append(("kept", zero, (env_id, method, pace, rt, True)))
