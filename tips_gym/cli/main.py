@@ -166,6 +166,22 @@ def _parser() -> argparse.ArgumentParser:
     window.add_argument(
         "--window-size", default="960x560", metavar="WxH", help="window size (default 960x560)"
     )
+    window.add_argument(
+        "--ui",
+        choices=("window", "web"),
+        default="window",
+        help="where the person teaches: a pygame window (default) or a web page served "
+        "by this command (prints its URL; needs the web extra: pip install tips_gym[web])",
+    )
+    window.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="with --ui web: the address to listen on (default 127.0.0.1, this machine "
+        "only; another one is reachable from the network, see docs/web.md)",
+    )
+    window.add_argument(
+        "--port", type=int, default=0, help="with --ui web: the port (default 0: a free one)"
+    )
 
     replay = sub.add_parser(
         "replay",
@@ -589,6 +605,16 @@ def _feedback_mode(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
         parser.error(
             f"--teacher names a simulated teacher; drop it to teach with the {args.feedback}"
         )
+    web = getattr(args, "ui", "window") == "web"
+    if web and args.teacher is not None:
+        parser.error("--ui web is for a person at the page; drop --teacher")
+    if web and args.feedback not in (None, "keyboard"):
+        parser.error(
+            f"--ui web takes the page's keys: use --feedback keyboard (a gamepad on the "
+            f"browser's machine presses the same keys), got --feedback {args.feedback}"
+        )
+    if web:
+        return "keyboard"
     if args.feedback is not None:
         if args.feedback != "teacher" and not _has_display():
             if os.environ.get("SDL_VIDEODRIVER") not in ("dummy", "offscreen"):
@@ -644,8 +670,24 @@ def _person(args: argparse.Namespace, env_id: str, mode: str, method: str) -> tu
         countdown=0.0 if args.no_countdown else args.countdown,
         size=_size(args.window_size),
         title=f"tips_gym: teaching {env_id} ({mode})",
+        **_web(args),
     )
     return source, window
+
+
+def _web(args: argparse.Namespace) -> dict[str, Any]:
+    """The teaching window's class and options for ``--ui web``; nothing for the window."""
+    if getattr(args, "ui", "window") != "web":
+        if args.host != "127.0.0.1" or args.port != 0:
+            raise ValueError("--host and --port are for --ui web (the browser's page)")
+        return {}
+    try:
+        from tips_gym.runs.web.page import WebTeachingWindow
+    except ImportError as exc:
+        raise ValueError(
+            f"--ui web needs the web extra ({exc.name} is missing): pip install 'tips_gym[web]'"
+        ) from None
+    return {"kind": WebTeachingWindow, "host": args.host, "port": args.port}
 
 
 def _size(text: str) -> tuple[int, int]:

@@ -299,7 +299,12 @@ class KeyboardFeedback(InteractiveSource):
         self._tapped: dict[int, int] = {}  # coordinate -> sign of its latest press
 
     def handle(self, event: Any) -> bool:
-        """Take a pygame event; True when it was one of this source's keys."""
+        """Take a pygame event; True when it was one of this source's keys.
+
+        A key-down event may carry ``pressed_at``, the :func:`time.perf_counter` time
+        the key was pressed (a browser's key, which travelled to the window first); the
+        latency is counted from there.
+        """
         import pygame
 
         if event.type == pygame.WINDOWFOCUSLOST:
@@ -319,8 +324,9 @@ class KeyboardFeedback(InteractiveSource):
             self._held.add(code)
             index, sign = self._codes[code]
             self._tapped[index] = sign
-            if self._pressed_at is None:
-                self._pressed_at = time.perf_counter()
+            if self._pressed_at is None:  # a web page's key carries when it was pressed
+                now = time.perf_counter()
+                self._pressed_at = min(getattr(event, "pressed_at", now), now)
         else:
             self._held.discard(code)
         return True

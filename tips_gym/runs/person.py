@@ -87,21 +87,27 @@ def teaching_window(
     countdown: float = 3.0,
     size: tuple[int, int] = (960, 560),
     title: str | None = None,
+    kind: type[TeachingWindow] = TeachingWindow,
+    **options: Any,
 ) -> TeachingWindow:
     """A teaching window for ``source`` at the task's pace for people (or ``fps``).
 
     The pace is the preset's ``people_fps``; the window shows the preset's scene (the
     keys in the task's words, arrows at the anchor) when the source's keys are the
     task's feedback coordinates (TIPS, state tele-operation), not action dimensions.
+    ``kind`` is the window's class (the browser's,
+    :class:`~tips_gym.runs.web.page.WebTeachingWindow`, takes ``host`` and ``port`` in
+    ``options``).
     """
     preset = presets.get(env_id)
     names = tuple(row[0] for row in source.legend())
     scene = preset.scene if names == tuple(preset.space().names) else None
-    return TeachingWindow(
+    return kind(
         source,
         fps=fps if fps is not None else preset.people_fps,
         countdown=countdown,
         size=size,
         title=title or f"tips_gym: teaching {env_id}",
         scene=scene,
+        **options,
     )

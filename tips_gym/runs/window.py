@@ -252,7 +252,7 @@ class TeachingWindow:
         import pygame
 
         self.open()
-        for event in pygame.event.get():
+        for event in self._events():
             if event.type == pygame.QUIT:
                 self._quit()
             elif event.type == pygame.KEYDOWN and event.key in self._window_keys():
@@ -268,6 +268,18 @@ class TeachingWindow:
                         **self._where(),
                     }
                 )
+
+    def _events(self) -> list[Any]:
+        """The pygame events that arrived since the last pump (a web page's: its keys)."""
+        import pygame
+
+        return list(pygame.event.get())
+
+    def _present(self) -> None:
+        """Show what was drawn on the screen surface."""
+        import pygame
+
+        pygame.display.flip()
 
     def _window_keys(self) -> dict[int, Callable[[], object]]:
         import pygame
@@ -423,7 +435,7 @@ class TeachingWindow:
         if self.quit:
             screen.blit(self._font(24).render("quitting once the model is learnt", True, _WARN),
                         (40, y + 50))  # fmt: skip
-        pygame.display.flip()
+        self._present()
 
     # ------------------------------------------------------------------ episodes
     def run_episode(
@@ -596,7 +608,7 @@ class TeachingWindow:
             box = text.get_rect(center=(area[0] // 2, area[1] // 2))
             pygame.draw.rect(screen, _BACKGROUND, box.inflate(30, 14))
             screen.blit(text, box)
-        pygame.display.flip()
+        self._present()
         now = time.perf_counter()
         if self._last_flip is not None and not (self.paused or self._counting):
             self.stats.periods.append(now - self._last_flip)

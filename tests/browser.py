@@ -1,0 +1,215 @@
+"""Teach through the web page in a real headless Chromium, driven by Selenium.
+
+Used by ``tests/runs/test_web_browser.py``; also a measuring tool::
+
+    python tests/browser.py CartPole-v1 --fps 50
+
+prints the key-to-action latency that ``session.jsonl`` recorded for keys pressed in
+the browser (from the browser's key event, the network included).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import queue
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+TIPS_GYM = str(Path(sys.executable).with_name("tips-gym"))
+CHROMIUM = "/usr/bin/chromium"
+CHROMEDRIVER = "/usr/bin/chromedriver"
+#: Why browser tests skip where the browser is absent.
+MISSING = "needs the Debian packages chromium and chromium-driver (apt-get install)"
+#: Without these Chromium waits on network look-ups on a machine without internet.
+FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--window-size=1100,800",
+)
+
+
+def available() -> bool:
+    """Whether Chromium, its driver and Selenium are installed."""
+    try:
+        import selenium  # noqa: F401
+    except ImportError:
+        return False
+    driver = shutil.which("chromedriver") or os.path.exists(CHROMEDRIVER)
+    return os.path.exists(CHROMIUM) and bool(driver)
+
+
+@contextlib.contextmanager
+def chromium() -> Iterator[Any]:
+    """A headless Chromium with a fresh profile, as a Selenium driver."""
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    with tempfile.TemporaryDirectory(prefix="tips-chromium-") as profile:
+        options = webdriver.ChromeOptions()
+        options.binary_location = CHROMIUM
+        for flag in (*FLAGS, f"--user-data-dir={profile}"):
+            options.add_argument(flag)
+        driver = webdriver.Chrome(service=Service(shutil.which("chromedriver") or CHROMEDRIVER),
+                                  options=options)  # fmt: skip
+        try:
+            yield driver
+        finally:
+            driver.quit()
+
+
+@dataclass
+class Session:
+    """A ``tips-gym teach --ui web`` process, its URL and its output so far."""
+
+    run: Path
+    process: subprocess.Popen[str]
+    url: str = ""
+    lines: list[str] = field(default_factory=list)
+    _queue: queue.Queue[str] = field(default_factory=queue.Queue)
+
+    def read(self, timeout: float) -> None:
+        """Collect the process's output lines for up to ``timeout`` seconds (until the URL)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not self.url:
+            try:
+                line = self._queue.get(timeout=0.1)
+            except queue.Empty:
+                if self.process.poll() is not None:
+                    break
+                continue
+            self.lines.append(line)
+            if "teach in a browser at " in line:
+                self.url = line.split("teach in a browser at ", 1)[1].strip()
+        if not self.url:
+            raise RuntimeError("tips-gym printed no URL:\n" + "".join(self.lines))
+
+    def output(self, timeout: float = 120.0) -> str:
+        """Wait for the process to end; all it printed."""
+        self.process.wait(timeout=timeout)
+        time.sleep(0.2)
+        while not self._queue.empty():
+            self.lines.append(self._queue.get())
+        return "".join(self.lines)
+
+    def trace(self) -> list[dict[str, Any]]:
+        path = self.run / "session.jsonl"
+        if not path.exists():
+            return []
+        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+    def wait_for(self, event: str, timeout: float = 120.0, **match: Any) -> dict[str, Any]:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for entry in self.trace():
+                if entry["event"] == event and all(entry.get(k) == v for k, v in match.items()):
+                    return entry
+            if self.process.poll() is not None:
+                raise RuntimeError(f"tips-gym exited ({self.process.returncode}) before {event}")
+            time.sleep(0.05)
+        raise TimeoutError(f"no {event} {match} in {self.run / 'session.jsonl'}")
+
+
+def start(run: Path, env_id: str, *extra: str) -> Session:
+    """Run ``tips-gym teach ENV_ID --ui web`` into ``run``; return once it printed its URL."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
+    env.pop("DISPLAY", None)
+    argv = [TIPS_GYM, "teach", env_id, "--ui", "web", "--out", str(run), "--quiet", *extra]
+    process = subprocess.Popen(
+        argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    session = Session(run, process)
+    assert process.stdout is not None
+    stdout = process.stdout
+
+    def pump() -> None:
+        for line in stdout:
+            session._queue.put(line)
+
+    threading.Thread(target=pump, daemon=True).start()
+    session.read(timeout=120)
+    return session
+
+
+def frames(driver: Any) -> int:
+    """How many frames the page has shown."""
+    return int(driver.find_element("id", "frame").get_attribute("data-frames") or 0)
+
+
+def page_state(driver: Any) -> str:
+    """The page's connection state: connecting, connected, lost, stalled, refused, ended."""
+    return str(driver.find_element("id", "status").get_attribute("data-state"))
+
+
+def wait_until(condition: Any, timeout: float = 30.0, what: str = "") -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if condition():
+            return
+        time.sleep(0.05)
+    raise TimeoutError(f"timed out waiting for {what or condition}")
+
+
+def hold(driver: Any, key: str, seconds: float) -> None:
+    """Hold ``key`` (a Selenium ``Keys`` value) for ``seconds`` on the page."""
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    ActionChains(driver).key_down(key).perform()
+    time.sleep(seconds)
+    ActionChains(driver).key_up(key).perform()
+
+
+def key_latencies(trace: list[dict[str, Any]]) -> list[float]:
+    """Milliseconds from each browser key-down to the action it changed (``session.jsonl``)."""
+    return [e["latency_ms"] for e in trace if e["event"] == "feedback"]
+
+
+def main() -> None:
+    from selenium.webdriver.common.keys import Keys
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("env_id")
+    parser.add_argument("--fps", type=float, default=50.0)
+    parser.add_argument("--presses", type=int, default=12)
+    parser.add_argument("--out", default="runs/web-latency")
+    args = parser.parse_args()
+    run = Path(args.out)
+    if run.exists():
+        shutil.rmtree(run)
+    session = start(run, args.env_id, "--episodes", "1000", "--no-countdown", "--fps",
+                    str(args.fps))  # fmt: skip
+    with chromium() as driver:
+        driver.get(session.url)
+        session.wait_for("episode", episode=0, timeout=300)
+        for i in range(args.presses):
+            time.sleep(0.15)
+            hold(driver, Keys.ARROW_RIGHT if i % 2 else Keys.ARROW_LEFT, 0.1)
+        hold(driver, Keys.ESCAPE, 0.05)
+        print(session.output())
+    values = key_latencies(session.trace())
+    period = 1000 / args.fps
+    print(
+        f"key-to-action latency (network included) median {statistics.median(values):.1f} ms, "
+        f"max {max(values):.1f} ms over {len(values)} presses; one period {period:.1f} ms"
+    )
+
+
+if __name__ == "__main__":
+    main()
