@@ -397,7 +397,7 @@ class _Teacher:
 
     async def _ping(self) -> None:
         link = self.link
-        while True:
+        while not link.ended:
             rtt = link.round_trip()
             async with self._out:
                 await self.websocket.send_json({

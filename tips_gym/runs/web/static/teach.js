@@ -123,6 +123,7 @@
       return;
     }
     const message = JSON.parse(event.data);
+    if (finished) return;
     if (message.type === "ping") {
       send({ type: "pong", s: message.s, b: clock() });
       roundTrip = message.rtt_ms;
