@@ -71,6 +71,7 @@ nav:
   - Concepts: concepts.md
   - Simulated teachers: teachers.md
   - Teaching with the keyboard: keyboard.md
+  - Teaching from a browser: web.md
   - Tasks:
       - iiwa fishing: tasks/fishing.md
       - iiwa laser drawing: tasks/laser-drawing.md

@@ -3,9 +3,11 @@
 Used by ``tests/runs/test_web_browser.py``; also a measuring tool::
 
     python tests/browser.py CartPole-v1 --fps 50
+    python tests/browser.py CartPole-v1 --fps 10 --screenshot docs/images/web-page.png
 
 prints the key-to-action latency that ``session.jsonl`` recorded for keys pressed in
-the browser (from the browser's key event, the network included).
+the browser (from the browser's key event, the network included); ``--screenshot``
+also saves the page while a key is held.
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ FLAGS = (
     "--disable-background-networking",
     "--disable-component-update",
     "--disable-sync",
-    "--window-size=1100,800",
+    "--window-size=1000,720",
 )
 
 
@@ -176,6 +178,19 @@ def hold(driver: Any, key: str, seconds: float) -> None:
     ActionChains(driver).key_up(key).perform()
 
 
+def screenshot(driver: Any, key: str, path: Path) -> None:
+    """Save the page as PNG while ``key`` is held (the overlay shows what it asks)."""
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    wait_until(lambda: page_state(driver) == "connected", 30, "the connection")
+    ActionChains(driver).key_down(key).perform()
+    shown = frames(driver)
+    wait_until(lambda: frames(driver) >= shown + 3, 30, "frames with the key held")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    driver.save_screenshot(str(path))
+    ActionChains(driver).key_up(key).perform()
+
+
 def key_latencies(trace: list[dict[str, Any]]) -> list[float]:
     """Milliseconds from each browser key-down to the action it changed (``session.jsonl``)."""
     return [e["latency_ms"] for e in trace if e["event"] == "feedback"]
@@ -189,6 +204,7 @@ def main() -> None:
     parser.add_argument("--fps", type=float, default=50.0)
     parser.add_argument("--presses", type=int, default=12)
     parser.add_argument("--out", default="runs/web-latency")
+    parser.add_argument("--screenshot", metavar="PNG", help="save the page with a key held")
     args = parser.parse_args()
     run = Path(args.out)
     if run.exists():
@@ -198,6 +214,8 @@ def main() -> None:
     with chromium() as driver:
         driver.get(session.url)
         session.wait_for("episode", episode=0, timeout=300)
+        if args.screenshot:
+            screenshot(driver, Keys.ARROW_RIGHT, Path(args.screenshot))
         for i in range(args.presses):
             time.sleep(0.15)
             hold(driver, Keys.ARROW_RIGHT if i % 2 else Keys.ARROW_LEFT, 0.1)
