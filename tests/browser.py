@@ -156,7 +156,7 @@ def frames(driver: Any) -> int:
 
 
 def page_state(driver: Any) -> str:
-    """The page's connection state: connecting, connected, lost, stalled, refused, ended."""
+    """The page's state: connecting, connected, busy, lost, stalled, refused or ended."""
     return str(driver.find_element("id", "status").get_attribute("data-state"))
 
 

@@ -87,8 +87,9 @@ def test_a_lost_page_pauses_the_session_and_the_token_holder_resumes_it(tmp_path
             )
             assert opened == "refused"
             other.get(session.url)
-            browser.wait_until(lambda: browser.page_state(other) == "refused", 30)
+            browser.wait_until(lambda: browser.page_state(other) == "busy", 30)
             assert "Another teacher" in other.find_element("id", "status").text
+            other.get("about:blank")  # it would take the session over once the first leaves
 
             # The server stops answering (SIGSTOP): the page says the session is paused.
             session.process.send_signal(signal.SIGSTOP)

@@ -251,3 +251,23 @@ def test_the_web_window_refuses_a_source_without_keys() -> None:
 
     with pytest.raises(ValueError, match="--feedback keyboard"):
         WebTeachingWindow(GamepadFeedback(["x", "z"], joystick=Stick()), announce=print)
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["--ui", "web", "--teacher", "expert"], "drop --teacher"),
+        (["--ui", "web", "--feedback", "gamepad"], "use --feedback keyboard"),
+        (["--host", "0.0.0.0"], "--host and --port are for --ui web"),
+        (["--feedback", "teacher", "--port", "8765"], "--host and --port are for --ui web"),
+    ],
+)
+def test_web_flags_that_do_not_fit_are_usage_errors(
+    argv: list[str], says: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tips_gym.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["teach", "CartPole-v1", *argv, "--quiet"])
+    assert exc.value.code == 2
+    assert says in capsys.readouterr().err

@@ -606,6 +606,8 @@ def _feedback_mode(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
             f"--teacher names a simulated teacher; drop it to teach with the {args.feedback}"
         )
     web = getattr(args, "ui", "window") == "web"
+    if not web and (args.host != "127.0.0.1" or args.port != 0):
+        parser.error("--host and --port are for --ui web (the page a browser teaches in)")
     if web and args.teacher is not None:
         parser.error("--ui web is for a person at the page; drop --teacher")
     if web and args.feedback not in (None, "keyboard"):
@@ -678,8 +680,6 @@ def _person(args: argparse.Namespace, env_id: str, mode: str, method: str) -> tu
 def _web(args: argparse.Namespace) -> dict[str, Any]:
     """The teaching window's class and options for ``--ui web``; nothing for the window."""
     if getattr(args, "ui", "window") != "web":
-        if args.host != "127.0.0.1" or args.port != 0:
-            raise ValueError("--host and --port are for --ui web (the browser's page)")
         return {}
     try:
         from tips_gym.runs.web.page import WebTeachingWindow

@@ -139,7 +139,6 @@
   }
 
   const REFUSALS = {
-    4409: "Another teacher is connected to this session.",
     1007: "The server did not understand this page.",
     1009: "The page sent a message that was too long.",
     4429: "The page sent too many messages.",
@@ -154,6 +153,11 @@
     socket.onclose = (event) => {
       socket = null;
       if (finished) return;
+      if (event.code === 4409) {  // the teacher's own page may still be leaving: try again
+        say("busy", "Another teacher is connected to this session; trying again…");
+        setTimeout(connect, 2000);
+        return;
+      }
       if (REFUSALS[event.code]) {
         finished = true;
         say("refused", REFUSALS[event.code]);
