@@ -271,3 +271,17 @@ def test_web_flags_that_do_not_fit_are_usage_errors(
         main(["teach", "CartPole-v1", *argv, "--quiet"])
     assert exc.value.code == 2
     assert says in capsys.readouterr().err
+
+
+def test_a_key_that_carries_when_it_was_pressed_is_timed_from_then() -> None:
+    import pygame
+
+    keyboard = KeyboardFeedback(["x"])
+    pressed = time.perf_counter() - 0.05
+    keyboard.handle(pygame.event.Event(pygame.KEYDOWN, key=pygame.K_RIGHT, pressed_at=pressed))
+    assert keyboard(None, 0, {}).tolist() == [1]
+    assert keyboard.latencies[0] >= 0.05
+    later = KeyboardFeedback(["x"])  # a time in the future (a clock off) counts from now
+    later.handle(pygame.event.Event(pygame.KEYDOWN, key=pygame.K_LEFT, pressed_at=1e12))
+    assert later(None, 0, {}).tolist() == [-1]
+    assert 0 <= later.latencies[0] < 0.05

@@ -233,6 +233,16 @@ class InteractiveSource:
         if self._pressed_at is not None:
             self._pressed_at = time.perf_counter()
 
+    def _note_press(self, event: Any) -> None:
+        """Start the latency clock at a press, unless a press is already waiting.
+
+        A web page's key event carries ``pressed_at``, when the browser saw it (on
+        :func:`time.perf_counter`'s clock), so that the latency includes the network.
+        """
+        if self._pressed_at is None:
+            now = time.perf_counter()
+            self._pressed_at = min(getattr(event, "pressed_at", now), now)
+
     def _note_feedback(self, h: np.ndarray) -> None:
         """Record how long ago the input that produced the first feedback arrived."""
         if self._pressed_at is not None and h.any():
@@ -301,9 +311,7 @@ class KeyboardFeedback(InteractiveSource):
     def handle(self, event: Any) -> bool:
         """Take a pygame event; True when it was one of this source's keys.
 
-        A key-down event may carry ``pressed_at``, the :func:`time.perf_counter` time
-        the key was pressed (a browser's key, which travelled to the window first); the
-        latency is counted from there.
+        A key-down event may carry ``pressed_at`` (see :meth:`InteractiveSource._note_press`).
         """
         import pygame
 
@@ -324,9 +332,7 @@ class KeyboardFeedback(InteractiveSource):
             self._held.add(code)
             index, sign = self._codes[code]
             self._tapped[index] = sign
-            if self._pressed_at is None:  # a web page's key carries when it was pressed
-                now = time.perf_counter()
-                self._pressed_at = min(getattr(event, "pressed_at", now), now)
+            self._note_press(event)
         else:
             self._held.discard(code)
         return True

@@ -12,7 +12,6 @@
 
 from __future__ import annotations
 
-import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -129,8 +128,8 @@ class KeyboardTeleop(_Teleop, InteractiveSource):
 
         if self._feedback is not None:
             used = self._feedback.handle(event)
-            if used and event.type == pygame.KEYDOWN and self._pressed_at is None:
-                self._pressed_at = time.perf_counter()
+            if used and event.type == pygame.KEYDOWN:
+                self._note_press(event)
             return used
         code = getattr(event, "key", None)
         if code not in self._codes or event.type not in (pygame.KEYDOWN, pygame.KEYUP):
@@ -139,8 +138,7 @@ class KeyboardTeleop(_Teleop, InteractiveSource):
             self._held.remove(code)
         if event.type == pygame.KEYDOWN:
             self._held.append(code)
-            if self._pressed_at is None:
-                self._pressed_at = time.perf_counter()
+            self._note_press(event)
         return True
 
     def __call__(self, obs: Any) -> Any:
