@@ -177,10 +177,15 @@ def test_frames_go_to_the_teacher_newest_first_as_jpeg() -> None:
             if message.get("bytes"):
                 break
         assert message["bytes"][:2] == b"\xff\xd8"  # JPEG
+        assert not link.wants_frame()  # until the page has shown it
+        websocket.send_json({"type": "shown"})
+        time.sleep(0.1)
         assert link.wants_frame()
         link.end()
-        kinds = [websocket.receive_json()["type"] for _ in range(3)]
-    assert "end" in kinds
+        kinds = [websocket.receive_json()["type"]]
+        while kinds[-1] == "ping" and len(kinds) < 10:  # a ping may still be on its way
+            kinds.append(websocket.receive_json()["type"])
+    assert kinds[-1] == "end"
 
 
 def test_the_limits_are_checked() -> None:

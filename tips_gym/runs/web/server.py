@@ -8,8 +8,10 @@ show, whether a teacher is connected and heard from, and the measured round trip
 
 What a browser can do: fetch the page (with the token), open one WebSocket (with the
 token, one at a time) and send small JSON messages (a key name from the session's key
-map going down or up, "focus lost", the answer to a ping), at a bounded rate. Nothing it
-sends names a file or reaches code: a key name outside the key map is dropped.
+map going down or up, "focus lost", "frame shown", the answer to a ping), at a bounded
+rate. Nothing it sends names a file or reaches code: a key name outside the key map is
+dropped. A frame goes to the page once it has shown the one before, so a slow browser
+gets the newest frame, never a queue of old ones.
 """
 
 from __future__ import annotations
@@ -155,7 +157,7 @@ class TeacherLink:
                 return out
 
     def wants_frame(self) -> bool:
-        """Whether a frame would be sent now (a teacher is connected and none is on its way)."""
+        """Whether a frame would be sent now: a teacher is connected and showed the last."""
         return self._live is not None and not self._sending
 
     def publish(self, rgb: bytes, size: tuple[int, int]) -> None:
@@ -225,6 +227,9 @@ class TeacherLink:
         if kind == "blur":
             self._inbox.put(PageEvent("blur"))
             return True
+        if kind == "shown":
+            self.sent()
+            return True
         if kind == "key":
             return self._key(message, now)
         return False
@@ -264,7 +269,7 @@ class TeacherLink:
             return self._frame
 
     def sent(self) -> None:
-        """The latest frame went out; the next may come."""
+        """The page showed the latest frame; the next may come."""
         self._sending = False
 
 
@@ -389,7 +394,8 @@ class _Teacher:
                 data = await asyncio.to_thread(_jpeg, frame[1], frame[2])
                 async with self._out:
                     await self.websocket.send_bytes(data)
-                link.sent()
+                # The next frame goes once the page says it showed this one ("shown"):
+                # a slow browser gets fewer frames, never a queue of old ones.
             if link.ended:
                 async with self._out:
                     await self.websocket.send_json({"type": "end"})

@@ -110,7 +110,10 @@
     const url = URL.createObjectURL(blob);
     const old = shown;
     shown = url;
-    frame.onload = () => { if (old) URL.revokeObjectURL(old); };
+    frame.onload = () => {
+      if (old) URL.revokeObjectURL(old);
+      send({ type: "shown" });  // ready for the next frame
+    };
     frame.src = url;
     frames += 1;
     frame.dataset.frames = String(frames);
