@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
-from tips_gym import _deprecated
-from tips_gym import tasks as _tasks  # noqa: F401  (registers the TIPS/... ids and presets)
-from tips_gym.core.spaces import FeedbackSpace
-from tips_gym.core.version import __version__
-from tips_gym.core.wrapper import TIPSWrapper
+from tips_gym import numerics as _numerics
+
+_numerics.apply()  # before torch and NumPy load: TIPS_GYM_NUMERICS=pinned fixes their kernels
+
+from tips_gym import _deprecated  # noqa: E402
+from tips_gym import tasks as _tasks  # noqa: E402, F401  (registers the TIPS/... ids and presets)
+from tips_gym.core.spaces import FeedbackSpace  # noqa: E402
+from tips_gym.core.version import __version__  # noqa: E402
+from tips_gym.core.wrapper import TIPSWrapper  # noqa: E402
 
 __all__ = ["FeedbackSpace", "TIPSWrapper", "__version__"]
 

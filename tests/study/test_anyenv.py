@@ -7,9 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rerun import explain, rerun
 
 from tips_gym.core.change import one_step_change
-from tips_gym.study import anyenv, provenance
+from tips_gym.study import anyenv
 from tips_gym.study.anyenv_rules import SUITE, make
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -92,24 +93,23 @@ def test_the_docs_table_is_the_committed_data() -> None:
 
 
 def test_a_committed_run_is_what_the_code_gives() -> None:
+    # rerun with the numerics the suite recorded (see tests/rerun.py)
     record = json.loads((DATA / "suite.json").read_text())
-    if not provenance.same_fingerprint(record["fingerprint"], provenance.fingerprint()):
-        pytest.skip("the suite's data came from another CPU or library build")
     committed = next(
         r for r in anyenv.read_rows(DATA / "runs.csv")
         if r["env_id"] == "MountainCar-v0" and r["seed"] == 0.0
     )  # fmt: skip
-    row = anyenv.run_one("MountainCar-v0", 0, episodes=int(committed["episodes"]))
-    assert row["calibrated_scale"] == committed["calibrated_scale"]  # e chosen as then
-    assert row["policy"] == committed["policy"]
-    assert row["feedback_steps"] == committed["feedback_steps"]
+    row = rerun(record["fingerprint"], f"{__name__}:run_one", "MountainCar-v0", 0,
+                int(committed["episodes"]), None)  # fmt: skip
+    why = explain(record["fingerprint"], record["command"])
+    assert row["calibrated_scale"] == committed["calibrated_scale"], why  # e chosen as then
+    assert row["policy"] == committed["policy"], why
+    assert row["feedback_steps"] == committed["feedback_steps"], why
 
 
 def test_the_keep_exploring_measurement_is_what_the_setting_gives() -> None:
     folder = DATA / "measurements" / "keep-exploring"
     record = json.loads((folder / "suite.json").read_text())
-    if not provenance.same_fingerprint(record["fingerprint"], provenance.fingerprint()):
-        pytest.skip("the measurement came from another CPU or library build")
     assert '{"keep_exploring": true}' in record["command"]
     rows = {(r["env_id"], r["seed"]): r for r in anyenv.read_rows(DATA / "runs.csv")}
     explored = next(
@@ -117,9 +117,23 @@ def test_the_keep_exploring_measurement_is_what_the_setting_gives() -> None:
         if r["env_id"] == "MountainCar-v0" and r["seed"] == 5.0
     )  # fmt: skip
     assert explored["policy"] != rows[("MountainCar-v0", 5.0)]["policy"]  # a run it changes
-    row = anyenv.run_one("MountainCar-v0", 5, settings={"keep_exploring": True})
-    assert row["policy"] == explored["policy"]
-    assert row["feedback_steps"] == explored["feedback_steps"]
+    row = rerun(record["fingerprint"], f"{__name__}:run_one", "MountainCar-v0", 5, None,
+                {"keep_exploring": True})  # fmt: skip
+    why = explain(record["fingerprint"], record["command"])
+    assert row["policy"] == explored["policy"], why
+    assert row["feedback_steps"] == explored["feedback_steps"], why
+
+
+def run_one(env_id: str, seed: int, episodes: int | None, settings: dict | None) -> dict:
+    """:func:`anyenv.run_one`'s chosen scale, policy return and feedback steps, as JSON."""
+    kwargs = {"episodes": episodes} if episodes is not None else {}
+    row = anyenv.run_one(env_id, seed, settings=settings, **kwargs)
+    scale = row["calibrated_scale"]
+    return {
+        "calibrated_scale": None if scale is None else float(scale),
+        "policy": float(row["policy"]),
+        "feedback_steps": int(row["feedback_steps"]),
+    }
 
 
 def test_the_suite_passes_its_error_scale_to_every_run() -> None:

@@ -10,9 +10,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import pytest
+from rerun import explain, rerun
 
-from tips_gym.study import provenance, reaction
+from tips_gym.study import reaction
 from tips_gym.study import reproduce as rp
 from tips_gym.study.reaction import ReactionJob
 
@@ -30,13 +30,23 @@ def test_the_committed_page_is_built_from_the_committed_data(tmp_path: Path) -> 
 
 
 def test_a_recorded_job_is_what_the_code_gives(tmp_path: Path) -> None:
+    # rerun with the numerics the study recorded (see tests/rerun.py)
     study = json.loads((DATA / rp.STUDY).read_text())
-    if not provenance.same_fingerprint(study["fingerprint"], provenance.fingerprint()):
-        pytest.skip("the study's data came from another CPU or library build")
     job = ReactionJob("CartPole-v1", "dcoach", 0, 0.2, "control", credit=False)
     committed = json.loads((rp.job_folder(DATA, job) / rp.RESULT).read_text())  # type: ignore[arg-type]
     assert committed["job"] == job.to_dict()
-    again = reaction.run_job(job, tmp_path / "job")
+    again = rerun(study["fingerprint"], f"{__name__}:run_job", job.to_dict(), str(tmp_path / "job"))
     assert again["status"] == "ok", again.get("error")
-    for measure in ("auc_20", "final_normalised_return", "feedback_rate"):
-        assert again[measure] == committed[measure], measure
+    why = explain(study["fingerprint"], PAGE.read_text().split("`")[1])
+    for measure in MEASURES:
+        assert again[measure] == committed[measure], f"{measure}: {why}"
+
+
+#: The recorded numbers the rerun must give.
+MEASURES = ("auc_20", "final_normalised_return", "feedback_rate")
+
+
+def run_job(job: dict, folder: str) -> dict:
+    """Run a reaction job from its dictionary; its status, error and :data:`MEASURES`."""
+    result = reaction.run_job(ReactionJob.from_dict(job), Path(folder))
+    return {k: result.get(k) for k in ("status", "error", *MEASURES)}

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from tips_gym import presets
+from tips_gym import numerics, presets
 from tips_gym.core.atomic import write_json
 from tips_gym.core.checkpoint import CheckpointError, load_checkpoint
 from tips_gym.core.config import SEED
@@ -248,6 +248,8 @@ def _teach(
             "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         }
         config.update(_preset_origin(env_id))
+        if numerics.requested():
+            config["numerics"] = numerics.state()
         if noise is not None and feedback is None:
             config["noise"] = dataclasses.asdict(noise)
         if replay_of is not None:

@@ -3,10 +3,15 @@
 A results page says which commit it describes; a digest of the package's source pins
 the code itself (a commit can carry uncommitted edits). The fingerprint names what
 decides a run's floating-point results: the CPU model and its instruction set, the
-Python and library builds. Two machines with the same fingerprint give the same numbers
-to the last digit; on a chaotic task (LunarLander) two machines that differ in the last
-bit of one operation diverge after a few episodes, so across fingerprints only what
-comes before chaos can be compared (:mod:`tips_gym.study.staleness`).
+Python and library builds, and which kernels the numerical libraries use
+(:func:`tips_gym.numerics.state`). Two machines with the same fingerprint give the same
+numbers to the last digit; on a chaotic task (LunarLander) two machines that differ in
+the last bit of one operation diverge after a few episodes, so across fingerprints only
+what comes before chaos can be compared (:mod:`tips_gym.study.staleness`).
+
+A study run with pinned numerics (``TIPS_GYM_NUMERICS=pinned``, :mod:`tips_gym.numerics`)
+does not depend on the CPU's instruction set: two pinned fingerprints are the same when
+the architecture, Python, the C library and the :data:`LIBRARIES`' versions are.
 """
 
 from __future__ import annotations
@@ -19,7 +24,9 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
-__all__ = ["LIBRARIES", "commit", "fingerprint", "same_fingerprint", "source_digest"]
+from tips_gym import numerics
+
+__all__ = ["LIBRARIES", "commit", "fingerprint", "pinned", "same_fingerprint", "source_digest"]
 
 #: The distributions whose builds decide a study's floating-point results.
 LIBRARIES = ("torch", "numpy", "scipy", "gymnasium", "box2d", "mujoco", "robosuite")
@@ -82,11 +89,28 @@ def fingerprint() -> dict[str, Any]:
         "cpu_flags": hashlib.sha256(" ".join(sorted(flags.split())).encode()).hexdigest()[:16],
         "machine": platform.machine(),
         "python": platform.python_version(),
+        "libc": " ".join(platform.libc_ver()).strip() or None,
         "libraries": versions,
+        "numerics": numerics.state(),
     }
 
 
+def pinned(record: dict[str, Any] | None) -> bool:
+    """Whether a fingerprint was taken with pinned numerics in use."""
+    return bool(record) and bool((record.get("numerics") or {}).get("pinned"))  # type: ignore[union-attr]
+
+
 def same_fingerprint(a: dict[str, Any] | None, b: dict[str, Any] | None) -> bool:
-    """Whether two fingerprints name the same CPU, flags, Python and library builds."""
-    keys = ("cpu", "cpu_flags", "machine", "python", "libraries")
-    return bool(a) and bool(b) and all(a.get(k) == b.get(k) for k in keys)  # type: ignore[union-attr]
+    """Whether two fingerprints give the same numbers.
+
+    Two pinned fingerprints (:func:`pinned`) are the same when the architecture, Python,
+    the C library and the library versions are; any other pair needs the same CPU model
+    and flags as well.
+    """
+    if not (a and b):
+        return False
+    if pinned(a) and pinned(b):
+        keys: tuple[str, ...] = ("machine", "python", "libc", "libraries")
+    else:
+        keys = ("cpu", "cpu_flags", "machine", "python", "libraries")
+    return all(a.get(k) == b.get(k) for k in keys)

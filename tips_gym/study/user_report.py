@@ -200,14 +200,28 @@ def copy_inputs(
             target.parent.mkdir(parents=True, exist_ok=True)
             atomic.write_bytes(target, path.read_bytes())
             written.append(target)
+    fingerprint = provenance.fingerprint()
+    # the blocks ran in other processes: their numerics are what their configs recorded
+    ran = [_recorded_numerics(folder / block["path"]) for folder, data in people
+           for block in data["blocks"]]  # fmt: skip
+    fingerprint["numerics"] = ran[0] if ran and all(n == ran[0] for n in ran) else None
     record = {
         "command": command,
         **provenance.commit(),
         "source_digest": provenance.source_digest(),
-        "fingerprint": provenance.fingerprint(),
+        "fingerprint": fingerprint,
     }
     atomic.write_json(dest / STUDY_JSON, record)
     return [*written, dest / STUDY_JSON]
+
+
+def _recorded_numerics(run: Path) -> dict[str, Any] | None:
+    """The ``numerics`` a block's ``config.json`` recorded (``None``: none, or no config)."""
+    try:
+        config = json.loads((run / "config.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return config.get("numerics") if isinstance(config, dict) else None
 
 
 # ------------------------------------------------------------------------------ reading
