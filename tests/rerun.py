@@ -1,9 +1,9 @@
 """Rerun a recorded job in a fresh interpreter whose numerics are those of the record.
 
 The test process has loaded torch and NumPy with whatever kernels this CPU offers, so a
-job recorded with pinned numerics (:mod:`tips_gym.numerics`) is rerun in a subprocess
-that pins them before they load. A job recorded without them is rerun in a subprocess
-with the pinning variables removed: the CPU's own choice, as it was recorded.
+job recorded with pinned numerics (:mod:`tips_gym.core.numerics`) is rerun in a
+subprocess that pins them before they load. A job recorded without them is rerun in a
+subprocess with the pinning variables removed: the CPU's own choice, as it was recorded.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from tips_gym import numerics
+from tips_gym.core import numerics
 from tips_gym.study import provenance
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,7 +24,7 @@ MARK = "@@rerun-result@@ "
 CODE = f"""
 import importlib, json, sys
 import tips_gym  # first: pinned numerics are set before torch and NumPy load
-from tips_gym import numerics
+from tips_gym.core import numerics
 module, function = sys.argv[1].split(":")
 result = getattr(importlib.import_module(module), function)(*json.loads(sys.argv[2]))
 print({MARK!r} + json.dumps({{"result": result, "numerics": numerics.state()}}))

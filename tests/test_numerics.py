@@ -9,14 +9,14 @@ import subprocess
 import sys
 from pathlib import Path
 
-from tips_gym import numerics
+from tips_gym.core import numerics
 from tips_gym.study import provenance
 
 ROOT = Path(__file__).resolve().parents[1]
 #: A small training whose weights change with the last bit of torch's or MKL's kernels.
 TRAIN = """
 import tips_gym, hashlib, json, torch
-from tips_gym import numerics
+from tips_gym.core import numerics
 torch.manual_seed(0)
 net = torch.nn.Sequential(torch.nn.Linear(4, 16), torch.nn.Tanh(), torch.nn.Linear(16, 16),
                           torch.nn.Tanh(), torch.nn.Linear(16, 2))

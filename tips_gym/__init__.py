@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from tips_gym import numerics as _numerics
+from tips_gym.core import numerics as _numerics
 
 _numerics.apply()  # before torch and NumPy load: TIPS_GYM_NUMERICS=pinned fixes their kernels
 

@@ -17,7 +17,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from tips_gym import numerics, presets
+from tips_gym import presets
+from tips_gym.core import numerics
 from tips_gym.core.atomic import write_json
 from tips_gym.core.checkpoint import CheckpointError, load_checkpoint
 from tips_gym.core.config import SEED

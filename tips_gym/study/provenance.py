@@ -4,14 +4,15 @@ A results page says which commit it describes; a digest of the package's source 
 the code itself (a commit can carry uncommitted edits). The fingerprint names what
 decides a run's floating-point results: the CPU model and its instruction set, the
 Python and library builds, and which kernels the numerical libraries use
-(:func:`tips_gym.numerics.state`). Two machines with the same fingerprint give the same
-numbers to the last digit; on a chaotic task (LunarLander) two machines that differ in
-the last bit of one operation diverge after a few episodes, so across fingerprints only
-what comes before chaos can be compared (:mod:`tips_gym.study.staleness`).
+(:func:`tips_gym.core.numerics.state`). Two machines with the same fingerprint give the
+same numbers to the last digit; on a chaotic task (LunarLander) two machines that differ
+in the last bit of one operation diverge after a few episodes, so across fingerprints
+only what comes before chaos can be compared (:mod:`tips_gym.study.staleness`).
 
-A study run with pinned numerics (``TIPS_GYM_NUMERICS=pinned``, :mod:`tips_gym.numerics`)
-does not depend on the CPU's instruction set: two pinned fingerprints are the same when
-the architecture, Python, the C library and the :data:`LIBRARIES`' versions are.
+A study run with pinned numerics (``TIPS_GYM_NUMERICS=pinned``,
+:mod:`tips_gym.core.numerics`) does not depend on the CPU's instruction set: two pinned
+fingerprints are the same when the architecture, Python, the C library and the
+:data:`LIBRARIES`' versions are.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
-from tips_gym import numerics
+from tips_gym.core import numerics
 
 __all__ = ["LIBRARIES", "commit", "fingerprint", "pinned", "same_fingerprint", "source_digest"]
 

@@ -87,7 +87,7 @@ def apply() -> None:
         raise RuntimeError(
             f"{VARIABLE}={PINNED} asks for pinned numerics, but {' and '.join(loaded)} "
             f"loaded before tips_gym without {sorted(unset)}: import tips_gym first, or "
-            "set tips_gym.numerics.SETTINGS in the environment yourself"
+            "set tips_gym.core.numerics.SETTINGS in the environment yourself"
         )
     os.environ.update(SETTINGS)
 
