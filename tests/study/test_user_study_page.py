@@ -3,16 +3,20 @@
 ``docs/data/user-study-simulated/study/`` holds the files the report read (copied by
 ``tips-gym study report --copy-inputs``); ``report/`` is the report built from them.
 A report built again from the data must match the committed one, and two of its blocks
-taught again with today's code must give the same episodes and evaluation.
+taught again with today's code must give the same episodes and evaluation. The study
+runs with pinned numerics (:mod:`tips_gym.core.numerics`), so the blocks reproduce on
+any CPU: they are rerun in a subprocess that pins them too.
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import tempfile
 from pathlib import Path
 
 import pytest
+from rerun import explain, rerun
 
 from tips_gym import runs
 from tips_gym.feedback.teachers import NoiseModel
@@ -34,31 +38,41 @@ def test_the_committed_report_is_built_from_the_committed_data(tmp_path: Path) -
 
 
 @pytest.mark.parametrize("block", ["CartPole-v1/tips", "CartPole-v1/dcoach"])
-def test_the_committed_blocks_are_what_the_code_gives(tmp_path: Path, block: str) -> None:
+def test_the_committed_blocks_are_what_the_code_gives(block: str) -> None:
+    # rerun with the numerics the study recorded; pinned numerics reproduce on any CPU
     record = json.loads((STUDY / user_report.STUDY_JSON).read_text())
-    if not provenance.same_fingerprint(record["fingerprint"], provenance.fingerprint()):
-        pytest.skip("the study's data came from another CPU or library build")
+    assert provenance.pinned(record["fingerprint"]), "the study was not run with pinned numerics"
+    differences, again = rerun(record["fingerprint"], f"{__name__}:teach_block", block)
+    committed = json.loads((STUDY / "S01" / block / session.EVALUATION).read_text())
+    why = explain(record["fingerprint"], "tips-gym study run examples/studies/simulated.toml ...")
+    assert differences == [], f"{differences[:3]}: {why}"
+    assert again == committed, why
+
+
+def teach_block(block: str) -> tuple[list[str], dict[str, object]]:
+    """Teach participant S01's ``block`` again from its config: metric differences, evaluation."""
     folder = STUDY / "S01" / block
     config = json.loads((folder / "config.json").read_text())
-    run = runs.teach(
-        config["env_id"],
-        teacher=NoiseModel(**config["noise"]),
-        teacher_model=config["teacher_model"],
-        episodes=config["episodes"],
-        seed=config["seed"],
-        method=config["method"],
-        overrides=config["overrides"],
-        out=tmp_path / "run",
-        quiet=True,
-    )
-    expected = MetricsFile.read(folder / "metrics.csv")
-    assert runs.compare_metrics(expected, MetricsFile.read(run / "metrics.csv")) == []
-    committed = json.loads((folder / session.EVALUATION).read_text())
-    again = session.evaluation(
-        run, config["env_id"], config["method"], committed["episodes"],
-        session.EVALUATION_SEED + config["seed"],
-    )  # fmt: skip
-    assert again == committed
+    with tempfile.TemporaryDirectory() as tmp:
+        run = runs.teach(
+            config["env_id"],
+            teacher=NoiseModel(**config["noise"]),
+            teacher_model=config["teacher_model"],
+            episodes=config["episodes"],
+            seed=config["seed"],
+            method=config["method"],
+            overrides=config["overrides"],
+            out=Path(tmp) / "run",
+            quiet=True,
+        )
+        expected = MetricsFile.read(folder / "metrics.csv")
+        differences = runs.compare_metrics(expected, MetricsFile.read(run / "metrics.csv"))
+        committed = json.loads((folder / session.EVALUATION).read_text())
+        again = session.evaluation(
+            run, config["env_id"], config["method"], committed["episodes"],
+            session.EVALUATION_SEED + config["seed"],
+        )  # fmt: skip
+    return differences, again
 
 
 def test_the_medians_quoted_on_the_user_study_page_are_the_reports() -> None:
