@@ -37,7 +37,7 @@ def test_a_recorded_job_is_what_the_code_gives(tmp_path: Path) -> None:
     assert committed["job"] == job.to_dict()
     again = rerun(study["fingerprint"], f"{__name__}:run_job", job.to_dict(), str(tmp_path / "job"))
     assert again["status"] == "ok", again.get("error")
-    why = explain(study["fingerprint"], PAGE.read_text().split("`")[1])
+    why = explain(study["fingerprint"], PAGE.read_text().split("`")[3])  # the run command
     for measure in MEASURES:
         assert again[measure] == committed[measure], f"{measure}: {why}"
 
