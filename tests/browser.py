@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
 import queue
 import shutil
@@ -28,6 +27,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import x11
 
 TIPS_GYM = str(Path(sys.executable).with_name("tips-gym"))
 CHROMIUM = "/usr/bin/chromium"
@@ -112,21 +113,10 @@ class Session:
         return "".join(self.lines)
 
     def trace(self) -> list[dict[str, Any]]:
-        path = self.run / "session.jsonl"
-        if not path.exists():
-            return []
-        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        return x11.read_trace(self.run)
 
     def wait_for(self, event: str, timeout: float = 120.0, **match: Any) -> dict[str, Any]:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            for entry in self.trace():
-                if entry["event"] == event and all(entry.get(k) == v for k, v in match.items()):
-                    return entry
-            if self.process.poll() is not None:
-                raise RuntimeError(f"tips-gym exited ({self.process.returncode}) before {event}")
-            time.sleep(0.05)
-        raise TimeoutError(f"no {event} {match} in {self.run / 'session.jsonl'}")
+        return x11.wait_for(self.run, self.process, event, timeout, **match)
 
 
 def start(run: Path, env_id: str, *extra: str) -> Session:

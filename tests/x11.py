@@ -70,21 +70,10 @@ class Session:
     delivered: list[float] = field(default_factory=list)
 
     def trace(self) -> list[dict[str, Any]]:
-        path = self.run / "session.jsonl"
-        if not path.exists():
-            return []
-        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        return read_trace(self.run)
 
     def wait_for(self, event: str, timeout: float = 120.0, **match: Any) -> dict[str, Any]:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            for entry in self.trace():
-                if entry["event"] == event and all(entry.get(k) == v for k, v in match.items()):
-                    return entry
-            if self.process.poll() is not None:
-                raise RuntimeError(f"tips-gym exited ({self.process.returncode}) before {event}")
-            time.sleep(0.05)
-        raise TimeoutError(f"no {event} {match} in {self.run / 'session.jsonl'}")
+        return wait_for(self.run, self.process, event, timeout, **match)
 
     def xdotool(self, *args: str) -> None:
         subprocess.run(["xdotool", *args], check=True, env=self._env(), timeout=30)
@@ -104,6 +93,29 @@ class Session:
 
     def _env(self) -> dict[str, str]:
         return {**os.environ, "DISPLAY": self.display}
+
+
+def read_trace(run: Path) -> list[dict[str, Any]]:
+    """The entries of ``run``'s ``session.jsonl`` so far."""
+    path = run / "session.jsonl"
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def wait_for(
+    run: Path, process: subprocess.Popen[str], event: str, timeout: float = 120.0, **match: Any
+) -> dict[str, Any]:
+    """The first ``event`` entry of ``run``'s trace with the ``match`` fields, once written."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        for entry in read_trace(run):
+            if entry["event"] == event and all(entry.get(k) == v for k, v in match.items()):
+                return entry
+        if process.poll() is not None:
+            raise RuntimeError(f"tips-gym exited ({process.returncode}) before {event}")
+        time.sleep(0.05)
+    raise TimeoutError(f"no {event} {match} in {run / 'session.jsonl'}")
 
 
 def start(run: Path, display: str, env_id: str, *extra: str) -> Session:

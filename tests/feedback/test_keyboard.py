@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pygame
 import pytest
+from fake_joystick import Stick
 from gymnasium import spaces
 
 from tips_gym.core.protocol import Control
@@ -24,24 +25,6 @@ def down(key: int) -> pygame.event.Event:
 
 def up(key: int) -> pygame.event.Event:
     return pygame.event.Event(pygame.KEYUP, key=key)
-
-
-class Stick:
-    def __init__(self, axes: list[float], hat: tuple[int, int] | None = None) -> None:
-        self.axes, self.hat = axes, hat
-
-    def get_numaxes(self) -> int:
-        return len(self.axes)
-
-    def get_axis(self, i: int) -> float:
-        return self.axes[i]
-
-    def get_numhats(self) -> int:
-        return 0 if self.hat is None else 1
-
-    def get_hat(self, i: int) -> tuple[int, int]:
-        assert self.hat is not None
-        return self.hat
 
 
 # ---------------------------------------------------------------------- bindings

@@ -9,6 +9,7 @@ import urllib.error
 import urllib.request
 
 import pytest
+from fake_joystick import Stick
 
 pytest.importorskip("starlette", reason="needs the web extra: pip install 'tips_gym[web]'")
 
@@ -239,23 +240,10 @@ def test_the_web_window_pauses_without_a_page_and_takes_its_keys() -> None:
 
 
 def test_the_web_window_refuses_a_source_without_keys() -> None:
-    class Stick:
-        def get_numaxes(self) -> int:
-            return 2
-
-        def get_axis(self, i: int) -> float:
-            return 0.0
-
-        def get_numhats(self) -> int:
-            return 0
-
-        def get_hat(self, i: int) -> tuple[int, int]:
-            return (0, 0)
-
     from tips_gym.feedback.gamepad import GamepadFeedback
 
     with pytest.raises(ValueError, match="--feedback keyboard"):
-        WebTeachingWindow(GamepadFeedback(["x", "z"], joystick=Stick()), announce=print)
+        WebTeachingWindow(GamepadFeedback(["x", "z"], joystick=Stick([0.0, 0.0])), announce=print)
 
 
 @pytest.mark.parametrize(

@@ -11,6 +11,7 @@ import numpy as np
 import pygame
 import pytest
 import torch
+from fake_joystick import Stick
 from windows import Schedule, ScheduledWindow, key
 
 from tips_gym import presets, runs
@@ -51,20 +52,7 @@ def test_the_keyboard_and_gamepad_declare_a_persons_reaction_time_and_the_pace()
     slow = ReactionTime(mean=0.6, spread=0.05)
     assert KeyboardFeedback(["x"], reaction_time=slow).reaction_time == slow
 
-    class Stick:
-        def get_numaxes(self) -> int:
-            return 1
-
-        def get_axis(self, i: int) -> float:
-            return 0.0
-
-        def get_numhats(self) -> int:
-            return 0
-
-        def get_hat(self, i: int) -> tuple[int, int]:
-            return (0, 0)
-
-    assert GamepadFeedback(["x"], joystick=Stick(), reaction_time=slow).reaction_time == slow
+    assert GamepadFeedback(["x"], joystick=Stick([0.0]), reaction_time=slow).reaction_time == slow
     with pytest.raises(TypeError, match="ReactionTime"):
         KeyboardFeedback(["x"], reaction_time=0.4)  # type: ignore[arg-type]
 

@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from tips_gym.cli.report_folder import given, report_folder
 from tips_gym.core.folder_lock import folder_lock
 from tips_gym.study import reaction
 from tips_gym.study.reproduce import parse_list
@@ -44,18 +45,13 @@ def check_paper_arguments(args: Any) -> None:
 
 def main(args: Any, argv: Sequence[str] | None = None) -> int:
     """Run (or with ``--report`` rebuild) the reaction suite; 0 ok, 1 a job failed."""
-    given = lambda names: ["--" + n.replace("_", "-") for n in names  # noqa: E731
-                           if getattr(args, n, None) is not None]  # fmt: skip
-    other = given(_PAPER_ONLY)
+    other = given(args, _PAPER_ONLY)
     if other:
         raise ValueError(
             f"--suite reaction has its own teacher and backend; drop {', '.join(other)}"
         )
     if args.report is not None:
-        running = given(_RUNNING) + (["--quick"] if args.quick else [])
-        if running:
-            raise ValueError(f"--report DIR runs nothing; drop {', '.join(running)}")
-        out = Path(args.report)
+        out = report_folder(args, _RUNNING)
     else:
         out = _run(args, argv)
     built = reaction.build(out)

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from tips_gym.cli import reaction as reaction_cli
+from tips_gym.cli.report_folder import report_folder
 from tips_gym.cli.robots import add_arguments as add_robot_arguments
 from tips_gym.cli.robots import check_paper_arguments
 from tips_gym.cli.robots import main as robots_main
@@ -26,6 +27,11 @@ from tips_gym.study.reproduce import (
 )
 
 __all__ = ["add_parser", "main"]
+
+
+#: Options of the paper's study that choose what runs (refused with ``--report``).
+_RUNNING = ("envs", "methods", "teacher", "teacher_models", "seeds", "workers", "out",
+            "backend", "address")  # fmt: skip
 
 
 def add_parser(sub: Any) -> Any:
@@ -139,15 +145,7 @@ def main(args: Any, argv: Sequence[str] | None = None) -> int:
         return robots_main(args, argv)
     check_paper_arguments(args)
     if args.report is not None:
-        given = [
-            "--" + name.replace("_", "-")
-            for name in ("envs", "methods", "teacher", "teacher_models", "seeds", "workers",
-                         "out", "backend", "address")
-            if getattr(args, name) is not None
-        ] + (["--quick"] if args.quick else []) + _sharing(args)  # fmt: skip
-        if given:
-            raise ValueError(f"--report DIR runs nothing; drop {', '.join(given)}")
-        out = Path(args.report)
+        out = report_folder(args, _RUNNING, more=_sharing(args))
     else:
         jobs = plan(
             envs=parse_list(args.envs, ENVS),

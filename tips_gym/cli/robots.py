@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from tips_gym.cli.report_folder import given, report_folder
 from tips_gym.core.folder_lock import folder_lock
 from tips_gym.study import robots
 from tips_gym.study.reproduce import parse_list
@@ -47,15 +48,11 @@ def check_paper_arguments(args: Any) -> None:
 
 def main(args: Any, argv: Sequence[str] | None = None) -> int:
     """Run (or with ``--report`` rebuild) the robot suite; 0 ok, 1 a job failed."""
-    given = lambda names: ["--" + n for n in names if getattr(args, n) is not None]  # noqa: E731
-    paper = given(_PAPER_ONLY)
+    paper = given(args, _PAPER_ONLY)
     if paper:
         raise ValueError(f"--suite robots runs its own tasks; drop {', '.join(paper)}")
     if args.report is not None:
-        running = given(_RUNNING) + (["--quick"] if args.quick else [])
-        if running:
-            raise ValueError(f"--report DIR runs nothing; drop {', '.join(running)}")
-        out = Path(args.report)
+        out = report_folder(args, _RUNNING)
     else:
         out = _run(args, argv)
     built = robots.build(out)
