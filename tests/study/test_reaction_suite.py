@@ -156,3 +156,13 @@ def test_the_study_grows_by_another_grid_and_keeps_what_it_holds(
     changed = [ReactionJob("CartPole-v1", "tips", 0, 0.3, "people", episodes=5)]
     with pytest.raises(ValueError, match="different study"):
         reaction.run(changed, out, progress=False)
+
+
+def test_a_job_s_projected_cost_is_its_task_s_and_method_s_and_scales_with_episodes() -> None:
+    jobs = reaction.plan(seeds=1)
+    assert {(j.env_id, j.method) for j in jobs} <= set(reaction.COST)
+    tips = ReactionJob("CartPole-v1", "tips", 0, 0.3, "people")
+    dcoach = ReactionJob("CartPole-v1", "dcoach", 0, 0.3, "people")
+    assert tips.cost() > dcoach.cost()
+    half = ReactionJob("CartPole-v1", "tips", 0, 0.3, "people", episodes=10)
+    assert half.cost() == pytest.approx(tips.cost() / 2)

@@ -60,8 +60,14 @@ SPREAD = 0.25
 PACES = ("people", "control")
 EPISODES = 20
 QUICK = {"episodes": 2, "eval_episodes": 1, "final_eval_episodes": 2, "exploration": 200}
-#: CPU seconds of one job, roughly (for the order and the projection).
-COST = {CARTPOLE: 120.0, REACHER: 150.0}
+#: Seconds of one 20-episode job per task and method (for the order and the projection):
+#: the medians of the study in ``docs/data/reaction``, on 2 cores running 2 workers.
+COST = {
+    (CARTPOLE, "tips"): 95.0,
+    (CARTPOLE, "dcoach"): 50.0,
+    (REACHER, "tips"): 52.0,
+    (REACHER, "dcoach"): 30.0,
+}
 
 
 @dataclass(frozen=True)
@@ -142,7 +148,7 @@ class ReactionJob:
 
     def cost(self) -> float:
         """The projected CPU seconds of the job."""
-        return COST[self.env_id] * self.episodes / EPISODES
+        return COST[self.env_id, self.method] * self.episodes / EPISODES
 
 
 def plan(
