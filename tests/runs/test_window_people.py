@@ -19,6 +19,7 @@ from tips_gym.core.checkpoint import load_checkpoint
 from tips_gym.core.credit import PERSON, ReactionTime
 from tips_gym.feedback.gamepad import GamepadFeedback
 from tips_gym.feedback.keyboard import KeyboardFeedback
+from tips_gym.feedback.replay import ReplayFeedback
 from tips_gym.runs.folder import read_metrics
 from tips_gym.runs.overlay import ASKED, EXECUTED, LINGER
 from tips_gym.runs.person import teaching_window
@@ -282,3 +283,41 @@ def test_a_session_whose_pace_changed_replays_exactly(tmp_path: Path) -> None:
     assert '"seconds"' in (run / runs.LOG).read_text()  # the log keeps the pace changes
     _, differences = runs.replay(run, quiet=True)
     assert differences == []
+
+
+def test_a_persons_labels_are_checked_shown_behind_tab_and_leave_the_run_as_it_was(
+    tmp_path: Path,
+) -> None:
+    schedule: Schedule = {
+        (0, 1): [key(pygame.KEYDOWN, pygame.K_LEFT)],
+        (0, 6): [key(pygame.KEYUP, pygame.K_LEFT)],
+        (1, 2): [key(pygame.KEYDOWN, pygame.K_RIGHT)],
+        (1, 5): [key(pygame.KEYUP, pygame.K_RIGHT)],
+    }
+    small = {"n_exploration_steps": 300, "fdm_initial_updates": 200}
+    source = KeyboardFeedback(presets.get(CARTPOLE).space().names)
+    window = ScheduledWindow(schedule, source=source, fps=240, countdown=0)
+    run = runs.teach(
+        CARTPOLE, teacher="keyboard", episodes=2, seed=3, out=tmp_path / "run", feedback=source,
+        window=window, quiet=True, overrides=small, label_share=1.0, figure=False,
+    )  # fmt: skip
+    rows = (run / "labels.csv").read_text().splitlines()
+    assert rows[0] == "episode,label_steps,label_agreement,label_excess_error_e"
+    steps = [int(row.split(",")[1]) for row in rows[1:]]
+    assert len(steps) == 2 and all(n > 0 for n in steps)  # every step a key was held
+    window.details = True
+    shown = [line for line, _, _ in window._hud_lines() if line.startswith("label agreement")]
+    assert len(shown) == 1 and shown[0].endswith(f"% ({steps[-1]} checked)")
+    _, differences = runs.replay(run, quiet=True)
+    assert differences == []  # the checks changed nothing the run computed
+    replayer = ReplayFeedback(run / runs.LOG, first_episode=2)  # episode 2: no keys
+    runs.resume(run, episodes=3, feedback=replayer, quiet=True)
+    assert len((run / "labels.csv").read_text().splitlines()) == 4  # resumed, still checked
+
+
+def test_the_hud_has_no_label_line_where_the_run_does_not_check_labels() -> None:
+    source = KeyboardFeedback(presets.get(CARTPOLE).space().names)
+    window = TeachingWindow(source, countdown=0)
+    window.details = True
+    window.after_episode(None, {"episode": 0, "return": 9.0}, float, evaluate=False)
+    assert not any(line.startswith("label") for line, _, _ in window._hud_lines())

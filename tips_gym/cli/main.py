@@ -113,8 +113,8 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         metavar="SHARE",
         help="check this share (0 < SHARE <= 1) of the feedback steps for label quality "
-        "through the task's exact look-ahead; per episode in labels.csv (TIPS with a "
-        "simulated teacher)",
+        "through the task's exact look-ahead; per episode in labels.csv and, in a window, "
+        "behind Tab (TIPS; a simulated teacher or a person's keys)",
     )
     teach.add_argument("--preset", metavar="MODULE:FUNCTION", help=PRESET_HELP)
     teach.add_argument(

@@ -32,6 +32,7 @@ __all__ = [
     "check_label_share",
     "label_columns",
     "lookahead_for",
+    "probe_source",
     "probe_teacher",
     "probed_wrapper",
 ]
@@ -42,23 +43,24 @@ LABEL_COLUMNS = ("label_steps", "label_agreement", "label_excess_error_e")
 LABELS_FILE = "labels.csv"
 
 
-def check_label_share(share: Any, method: str, feedback: Any) -> None:
-    """Refuse a label share outside ``(0, 1]``, or one for a run that cannot be checked.
+def check_label_share(share: Any, method: str, feedback: Any = None) -> None:
+    """Refuse a label share outside ``(0, 1]``, or one for a method other than TIPS.
+
+    Any feedback source can be checked: a simulated teacher, or a person's keyboard or
+    gamepad (the agreement needs only the task's look-ahead, not an expert).
 
     Raises:
-        ValueError: A bad share, a method other than TIPS, or a feedback source of
-            one's own (a person: no expert, no look-ahead at hand).
+        ValueError: A bad share, or a method other than TIPS.
 
     """
     if share is None:
         return
     if isinstance(share, bool) or not isinstance(share, int | float) or not 0 < share <= 1:
         raise ValueError(f"label_share must be a number in (0, 1], got {share!r}")
-    if method != "tips" or feedback is not None:
+    if method != "tips":
         raise ValueError(
-            "label quality is checked for TIPS taught by a simulated teacher (method "
-            f"'tips', no feedback source of one's own); got method {method!r}"
-            + ("" if feedback is None else f" with feedback {type(feedback).__name__}")
+            "label quality is checked for TIPS, whose labels come from its forward model; "
+            f"got method {method!r}"
         )
 
 
@@ -86,6 +88,7 @@ def probed_wrapper(
     render_mode: str | None = None,
     wrap_env: Callable[[gym.Env[Any, Any]], gym.Env[Any, Any]] | None = None,
     teacher_model: str = "oracle",
+    source: FeedbackSource | None = None,
     **overrides: Any,
 ) -> TIPSWrapper:
     """:func:`~tips_gym.presets.make_wrapper` with the teacher inside a label probe.
@@ -94,7 +97,9 @@ def probed_wrapper(
     most ``limit``, with the agreement ``tolerance`` and at most ``max_candidates``
     candidates through the look-ahead (see :class:`~tips_gym.feedback.labels.LabelCheck`).
     The label distances use the task's expert and its action-space teacher (the same
-    noise and seed as the state teacher's) with D-COACH's error constant.
+    noise and seed as the state teacher's) with D-COACH's error constant. With
+    ``source`` (a person's keyboard or gamepad, a feedback source of one's own) that
+    source is probed instead of a simulated teacher (:func:`probe_source`).
 
     Raises:
         ValueError: An unknown env id, bad probe settings, or a task without an expert.
@@ -103,11 +108,14 @@ def probed_wrapper(
     """
     preset = presets.get(env_id)
     env = preset.make_env(render_mode)
-    source = presets.make_teacher(env, env_id, teacher, seed=seed + 7919, model=teacher_model)
-    probe = probe_teacher(
-        source, env, env_id, teacher, seed, share, limit=limit, tolerance=tolerance,
-        max_candidates=max_candidates,
-    )  # fmt: skip
+    check = {"limit": limit, "tolerance": tolerance, "max_candidates": max_candidates}
+    if source is None:
+        teacher_source = presets.make_teacher(
+            env, env_id, teacher, seed=seed + 7919, model=teacher_model
+        )
+        probe = probe_teacher(teacher_source, env, env_id, teacher, seed, share, **check)
+    else:
+        probe = probe_source(source, env, env_id, seed, share, **check)
     inner = env if wrap_env is None else wrap_env(env)
     kwargs = {**preset.wrapper, **overrides}
     wrapper = TIPSWrapper(inner, probe, preset.space(), seed=seed, **kwargs)
@@ -138,6 +146,28 @@ def probe_teacher(
         expert=presets.make_expert(env, env_id), action_teacher=action_teacher,
         dcoach_error=preset.dcoach_error_constant, **check,
     )  # fmt: skip
+
+
+def probe_source(
+    source: FeedbackSource,
+    env: gym.Env[Any, Any],
+    env_id: str,
+    seed: int,
+    share: float = 1.0,
+    **check: Any,
+) -> LabelProbe:
+    """A feedback source of one's own (a person's keys) on ``env`` inside a label probe.
+
+    The agreement needs only the task's look-ahead; TIPS's label is also compared with
+    the task's expert where the preset has one (D-COACH's label, which needs an
+    action-space teacher at the same state, is not). ``check`` as for
+    :func:`probe_teacher`.
+    """
+    preset = presets.get(env_id)
+    expert = None if preset.expert is None else presets.make_expert(env, env_id)
+    return LabelProbe(
+        source, lookahead_for(env, env_id), share=share, seed=seed, expert=expert, **check
+    )
 
 
 class LabelsFile:

@@ -60,6 +60,7 @@ from tips_gym.runs.labels import (
     LabelsFile,
     check_label_share,
     label_columns,
+    probe_source,
     probe_teacher,
     probed_wrapper,
 )
@@ -151,9 +152,10 @@ def teach(
         label_share: Check this share of the feedback steps, in ``(0, 1]``, for label
             quality (:mod:`tips_gym.runs.labels`): whether the FDM chose what the true
             dynamics would, through the task's exact look-ahead. Each episode's
-            agreement goes to ``labels.csv``, its episode line and the episode
-            callbacks' row. TIPS with a simulated teacher only; ``None``: off. Recorded
-            in ``config.json``; :func:`resume` keeps checking.
+            agreement goes to ``labels.csv``, its episode line, the episode
+            callbacks' row and the window's model readings (Tab). TIPS only, with a
+            simulated teacher or a person's ``feedback``; ``None``: off. Recorded in
+            ``config.json``; :func:`resume` keeps checking.
 
     Returns:
         The run folder. Every finished episode is also recorded in
@@ -427,7 +429,7 @@ def _resumed_wrapper(
     teacher = config_noise(config)
     make = (method, env_id, teacher, config["seed"], feedback, render_mode, quiet)
     model = str(config.get("teacher_model", "oracle"))  # 0.1.0 runs: the oracle
-    share = config.get("label_share") if feedback is None else None
+    share = config.get("label_share")
     if saved is None:
         return _make_wrapper(*make, overrides, model, share)
     feedback_state = saved.get("run", {}).get("feedback_state")
@@ -446,6 +448,8 @@ def _resumed_wrapper(
             feedback.load_state_dict(feedback_state)  # type: ignore[attr-defined]
         if share is not None:
             feedback = probe_teacher(feedback, env, env_id, teacher, config["seed"], share)
+    elif share is not None:
+        feedback = probe_source(feedback, env, env_id, config["seed"], share)
     wrapper = spec.wrapper.load(
         run / CHECKPOINT,
         TrajectoryRecorder(env),
@@ -783,13 +787,14 @@ def _make_wrapper(
 
     A :class:`~tips_gym.data.demonstrations.TrajectoryRecorder` goes directly on the env,
     under the method's wrapper. With ``label_share`` (TIPS, a simulated teacher) the
-    teacher is inside a label probe (:func:`tips_gym.runs.labels.probed_wrapper`).
+    teacher (or the person's ``feedback``) is inside a label probe
+    (:func:`tips_gym.runs.labels.probed_wrapper`).
     """
     if label_share is not None:
         return probed_wrapper(
             env_id, teacher, seed=seed, share=label_share, render_mode=render_mode,
             wrap_env=TrajectoryRecorder, teacher_model=teacher_model, progress=not quiet,
-            **(overrides or {}),
+            source=feedback, **(overrides or {}),
         )  # fmt: skip
     common: dict[str, Any] = {
         "seed": seed,

@@ -545,6 +545,8 @@ class TeachingWindow:
             model_error_e=row.get("model_error_e"),
             policy_loss=row.get("policy_loss"),
             last_return=row.get("return"),
+            label_agreement=row.get("label_agreement"),
+            label_steps=row.get("label_steps"),
         )
         while evaluate and self.evaluating and not self.quit:
             self._evaluate_once(wrapper, row["episode"], normalise)
@@ -646,6 +648,7 @@ class TeachingWindow:
                 (f"FDM loss {_number(hud.get('fdm_loss'))}", _DIM, 20),
                 (_model_line(hud), _model_colour(hud), 20),
                 (f"policy loss {_number(hud.get('policy_loss'))}", _DIM, 20),
+                *_label_lines(hud),
                 (f"held {self._held_fps():.0f} frames/s", _DIM, 20),
             ]
         asked = self.overlay.asked() if self.overlay.showing else []
@@ -722,6 +725,16 @@ def paces(trace: Sequence[dict[str, Any]]) -> list[tuple[int, int, float]]:
 def _key_words(words: str, key: str) -> str:
     """``"up [w]"``; just ``"left"`` when the key is the word (the arrow keys)."""
     return words if words == key else f"{words} [{key}]"
+
+
+def _label_lines(hud: dict[str, Any]) -> list[tuple[str, tuple[int, int, int], int]]:
+    """The last episode's label quality, where the run checks it (``teach --labels``)."""
+    steps, agreement = hud.get("label_steps"), hud.get("label_agreement")
+    if steps is None:
+        return []
+    if agreement is None:
+        return [(f"label agreement - ({steps} checked)", _DIM, 20)]
+    return [(f"label agreement {100 * agreement:.0f}% ({steps} checked)", _DIM, 20)]
 
 
 def _model_line(hud: dict[str, Any]) -> str:
