@@ -128,6 +128,8 @@ def test_keys_outside_the_key_map_never_arrive() -> None:
         (json.dumps({"type": "run", "code": "print(1)"}), 1007),
         (json.dumps({"type": "key", "key": "right", "down": "yes", "t": 1.0}), 1007),
         (json.dumps({"type": "pong", "s": "now", "b": 1.0}), 1007),
+        (json.dumps({"type": "click", "x": 1.5, "y": 0.5}), 1007),  # off the frame
+        (json.dumps({"type": "click", "x": "left", "y": 0.5}), 1007),
     ],
 )
 def test_a_page_breaking_the_message_rules_is_closed(message: str, code: int) -> None:

@@ -38,6 +38,23 @@ def add_parser(sub: Any) -> Any:
         "--workers", type=int, default=1, help="--simulate: participants at once (default 1)"
     )
     run.add_argument("--quiet", action="store_true", help="no progress bars")
+    run.add_argument(
+        "--ui",
+        choices=("window", "web"),
+        default="window",
+        help="--participant: where the session is shown, a pygame window (default) or one "
+        "web page served by this command for the whole session (prints its URL; needs the "
+        "web extra: pip install tips_gym[web])",
+    )
+    run.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="with --ui web: the address to listen on (default 127.0.0.1, this machine "
+        "only; another one is reachable from the network, see docs/web.md)",
+    )
+    run.add_argument(
+        "--port", type=int, default=0, help="with --ui web: the port (default 0: a free one)"
+    )
     report = verbs.add_parser("report", help="write a study's report page and figures")
     report.add_argument("dir", help="the study folder (studies/<name>)")
     report.add_argument("--out", default=None, help="where the report goes (default DIR/report)")
@@ -73,6 +90,7 @@ def main(args: Any) -> int:
         return 0
     from tips_gym.study import session
 
+    _check_ui(args)
     if args.simulate is not None:
         folders = session.simulate(
             args.protocol, args.simulate, root=args.root, resume=args.resume,
@@ -80,11 +98,20 @@ def main(args: Any) -> int:
         )  # fmt: skip
         print(f"{len(folders)} simulated participants in {folders[0].parent}")
         return 0
+    if args.ui == "web":
+        return _participant_web(args)
     _check_display()
+    return _participant(args)
+
+
+def _participant(args: Any, **shown: Any) -> int:
+    """Run the participant's session (``shown``: where it is shown); its exit status."""
+    from tips_gym.study import session
+
     try:
         folder = session.run_participant(
             args.protocol, args.participant, root=args.root, resume=args.resume,
-            quiet=args.quiet,
+            quiet=args.quiet, **shown,
         )  # fmt: skip
     except session.Paused as stop:
         print(
@@ -96,6 +123,37 @@ def main(args: Any) -> int:
         return PAUSED
     print(f"participant folder: {folder}")
     return 0
+
+
+def _check_ui(args: Any) -> None:
+    """Refuse ``--ui web`` for simulated participants, ``--host``/``--port`` without it."""
+    if args.ui == "web" and args.simulate is not None:
+        raise ValueError("--ui web shows a person's session; simulated participants have none")
+    if args.ui != "web" and (args.host != "127.0.0.1" or args.port != 0):
+        raise ValueError("--host and --port are for --ui web (the page the session is shown in)")
+
+
+def _participant_web(args: Any) -> int:
+    """The participant's session in one web page, served for the whole session."""
+    try:
+        from tips_gym.runs.web.display import WebDisplay
+    except ImportError as exc:
+        raise ValueError(
+            f"--ui web needs the web extra ({exc.name} is missing): pip install 'tips_gym[web]'"
+        ) from None
+    from tips_gym.study.protocol import load
+    from tips_gym.study.session import check_start
+
+    protocol = load(args.protocol)  # refusals come before the page is served
+    check_start(protocol, args.root, args.participant, resume=args.resume, simulated=False)
+    if protocol.device != "keyboard":
+        raise ValueError(
+            f"--ui web takes the page's keys: the protocol's [window] input must be keyboard "
+            f"(a gamepad at the browser presses keys through the page), got {protocol.device!r}"
+        )
+    display = WebDisplay(host=args.host, port=args.port, title=f"tips_gym: {protocol.name}")
+    with display:
+        return _participant(args, display=display, window_options=display.window_options())
 
 
 def _check_display() -> None:

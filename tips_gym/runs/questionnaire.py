@@ -12,11 +12,15 @@ Home/End set the ends, a click on the scale sets the nearest step (on a Likert i
 the keys 1 to 9 too); Enter or Down goes on once the page is answered, Up or Backspace
 goes back. On a comparison Left or 1, Right or 2 (or a click on a box) chooses and goes
 on. Esc or closing the window stops; what was answered is kept.
+
+Given a :class:`~tips_gym.runs.screens.Display` (a web page), the same pages are drawn
+on its surface and answered with its events: the answers file is the same.
 """
 
 from __future__ import annotations
 
 import datetime
+import functools
 import json
 import math
 import os
@@ -26,6 +30,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from tips_gym.core.atomic import atomic_file, write_json
+from tips_gym.runs.screens import Display
 from tips_gym.runs.tlx import (
     PAIRS,
     STEP,
@@ -42,10 +47,15 @@ from tips_gym.runs.window import PALETTE
 if TYPE_CHECKING:
     import pygame
 
-__all__ = ["SCREEN", "Layout", "Page", "Questionnaire", "save_screenshot"]
+__all__ = ["KEYS", "SCREEN", "Layout", "Page", "Questionnaire", "save_screenshot"]
 
 #: The ``screen`` of the trace entries a questionnaire writes.
 SCREEN = "questionnaire"
+#: The keys a questionnaire reads (pygame's names).
+KEYS = (
+    "left", "right", "up", "down", "home", "end", "return", "enter", "backspace", "escape",
+    *(str(n) for n in range(1, 10)), *(f"keypad {n}" for n in range(1, 10)),
+)  # fmt: skip
 Rect = tuple[int, int, int, int]
 
 _BACKGROUND, _TEXT, _DIM, _ACCENT, _WARN = PALETTE  # the teaching window's colours
@@ -153,6 +163,8 @@ class Questionnaire:
             opens (``{"event": "window", "id": ..., "size": [w, h]}``).
         events: Returns pygame's next events (tests script them); waits for them by
             default.
+        display: Where the pages are shown (``None``: pygame's window); its events are
+            the questionnaire's unless ``events`` is given.
 
     Example:
         >>> items = [LikertItem("confidence", "I could show the robot what I wanted.")]
@@ -175,6 +187,7 @@ class Questionnaire:
         title: str = "Questionnaire",
         trace: Callable[[dict[str, Any]], None] | None = None,
         events: Callable[[], Iterable[Any]] | None = None,
+        display: Display | None = None,
     ) -> None:
         self.items = tuple(_item(i) for i in items)
         ids = [item.id for item in self.items]
@@ -192,7 +205,9 @@ class Questionnaire:
         self.pages = self._make_pages(seed)
         self._order = {frozenset(p.pair): i for i, p in enumerate(self.pages) if p.kind == "pair"}
         self._trace = trace
-        self._events = events or _wait_for_events
+        self._display = display
+        shown = _wait_for_events if display is None else functools.partial(display.events, 0.25)
+        self._events = events or shown
         self._fonts: dict[int, Any] = {}
         self._answers: Answers = empty_answers()
         self._index = 0
@@ -260,6 +275,9 @@ class Questionnaire:
 
     def _open(self) -> bool:
         """Open the window, or take over the one open at this size; True when opened."""
+        if self._display is not None:
+            self._surface, self._repeat = self._display.surface(self.size), None
+            return False
         os.environ.setdefault("SDL_FRAMEBUFFER_ACCELERATION", "0")  # see runs/window.py
         import pygame
 
@@ -280,7 +298,8 @@ class Questionnaire:
     def _close(self, owner: bool) -> None:
         import pygame
 
-        pygame.key.set_repeat(*self._repeat)
+        if self._repeat is not None:
+            pygame.key.set_repeat(*self._repeat)
         self._surface = None
         if owner:
             pygame.display.quit()
@@ -295,7 +314,10 @@ class Questionnaire:
 
         while True:
             self._draw(self._surface, self._index, self._answers)
-            pygame.display.flip()
+            if self._display is None:
+                pygame.display.flip()
+            else:
+                self._display.present(self._surface)
             for event in self._events():
                 outcome = self._handle(event)
                 if outcome is not None:

@@ -3,6 +3,11 @@
 :func:`show` draws a title, wrapped paragraphs and the keys that go on, in the teaching
 window's colours, and waits for one of those keys. Esc or closing the window answers
 ``None``, so the caller can stop and keep what was done.
+
+A :class:`Display` draws them somewhere else than pygame's window (a web page,
+:class:`~tips_gym.runs.web.display.WebDisplay`): the screens and the questionnaire draw
+on its surface, show it with its ``present`` and read its events, so that the same code
+asks the same questions wherever they are shown.
 """
 
 from __future__ import annotations
@@ -10,14 +15,27 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, Protocol
 
 from tips_gym.runs.window import PALETTE
 
-__all__ = ["close_display", "keys_text", "open_display", "show", "wrap"]
+__all__ = ["Display", "close_display", "keys_text", "open_display", "show", "wrap"]
 
 _BACKGROUND, _TEXT, _DIM, _ACCENT, _ = PALETTE
 _MARGIN = 40
+
+
+class Display(Protocol):
+    """Where screens are shown instead of pygame's window, and where their events come from."""
+
+    def surface(self, size: tuple[int, int]) -> Any:
+        """A pygame surface of ``size`` to draw a screen on."""
+
+    def present(self, surface: Any) -> None:
+        """Show what was drawn on ``surface``."""
+
+    def events(self, wait: float = 0.0) -> list[Any]:
+        """The pygame events since the last call, waiting up to ``wait`` seconds for one."""
 
 
 def wrap(text: str, fits: Callable[[str], bool]) -> list[str]:
@@ -46,6 +64,7 @@ def show(
     trace: Callable[[dict[str, Any]], None] | None = None,
     name: str = "screen",
     timeout: float | None = None,
+    display: Display | None = None,
 ) -> str | None:
     """Show a screen until one of ``keys`` is pressed; the answer is that key's name.
 
@@ -60,6 +79,8 @@ def show(
             ``{"event": "screen", "screen": name}`` when the screen is shown.
         name: The screen's name in the trace.
         timeout: Seconds after which the first key is the answer (``None``: wait).
+        display: Where the screen is shown (``None``: pygame's window, see
+            :func:`open_display`).
 
     Returns:
         The key's name, or ``None`` after Esc or closing the window.
@@ -67,13 +88,17 @@ def show(
     """
     import pygame
 
-    screen = open_display(size, caption, trace)
+    screen = open_display(size, caption, trace) if display is None else display.surface(size)
     if trace is not None:
         trace({"event": "screen", "screen": name})
     _draw(screen, title, body, keys)
+    if display is None:
+        pygame.display.flip()
+    else:
+        display.present(screen)
     end = None if timeout is None else time.monotonic() + timeout
     while end is None or time.monotonic() < end:
-        for event in pygame.event.get():
+        for event in pygame.event.get() if display is None else display.events():
             if event.type == pygame.QUIT:
                 return None
             if event.type == pygame.KEYDOWN:
@@ -135,7 +160,6 @@ def _draw(screen: Any, title: str, body: str, keys: Mapping[str, str]) -> None:
         y += 32
     footer = "    ".join(f"{_label(k)}: {what}" for k, what in keys.items()) + "    Esc: stop"
     screen.blit(small.render(footer, True, _DIM), (_MARGIN, height - _MARGIN - 10))
-    pygame.display.flip()
 
 
 def _fits(font: Any, width: int) -> Callable[[str], bool]:

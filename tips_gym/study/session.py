@@ -11,6 +11,10 @@ any point (Esc, a crash, power loss) resumes where it stopped (``resume=True``):
 interrupted run continues from its last finished episode, an interrupted questionnaire
 from its last answer.
 
+A person's session is shown in one pygame window, or in any other
+:class:`~tips_gym.runs.screens.Display` (``display``: a web page, with the teaching
+windows drawn into it through ``window_options``).
+
 A simulated participant (``simulated=True``) is a simulated teacher with noise
 parameters drawn for that participant from the protocol's ``[simulated]`` ranges; it
 goes through the same phases without screens or questionnaire. :func:`simulate` runs
@@ -24,9 +28,9 @@ import json
 import os
 import re
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from multiprocessing import get_context
 from pathlib import Path
@@ -43,7 +47,7 @@ from tips_gym.runs.evaluation import evaluate
 from tips_gym.runs.folder import CONFIG, METRICS_FILE, MetricsFile, slug
 from tips_gym.runs.person import input_source, teaching_window
 from tips_gym.runs.questionnaire import Questionnaire
-from tips_gym.runs.screens import close_display, keys_text, open_display, show
+from tips_gym.runs.screens import Display, close_display, keys_text, open_display, show
 from tips_gym.runs.teaching import resume as resume_run
 from tips_gym.runs.teaching import teach
 from tips_gym.study import counterbalance
@@ -280,6 +284,8 @@ class _Session:
     echo: Callable[[str], None]
     size: tuple[int, int] = (960, 560)
     block: str | None = None  # the block being run, named in every trace entry
+    display: Display | None = None  # None: pygame's window
+    window: dict[str, Any] = field(default_factory=dict)  # the teaching windows' options
 
     def save(self) -> None:
         atomic.write_json(self.folder / PARTICIPANT, self.state)
@@ -298,6 +304,7 @@ class _Session:
             trace=self.trace,
             name=name,
             caption=f"tips_gym: {self.protocol.name}",
+            display=self.display,
         )
         if answer is None:
             raise Paused(name)
@@ -317,6 +324,8 @@ def run_participant(
     simulated: bool = False,
     quiet: bool = False,
     echo: Callable[[str], None] | None = None,
+    display: Display | None = None,
+    window_options: Mapping[str, Any] | None = None,
 ) -> Path:
     """Walk ``participant`` through the protocol (see the module's docstring).
 
@@ -328,6 +337,11 @@ def run_participant(
         simulated: A simulated participant instead of a person in the window.
         quiet: No progress bars.
         echo: Where progress lines go (default ``print``).
+        display: Where the screens and the questionnaire are shown (default: one pygame
+            window for the whole session).
+        window_options: Passed to every teaching window
+            (:func:`~tips_gym.runs.person.teaching_window`), e.g. a web display's
+            :meth:`~tips_gym.runs.web.display.WebDisplay.window_options`.
 
     Returns:
         The participant's folder.
@@ -338,20 +352,24 @@ def run_participant(
             resumed and never started), a simulated participant resumed as a person.
 
     """
+    if simulated and (display is not None or window_options):
+        raise ValueError("a simulated participant has no screens: drop display and window_options")
     protocol = protocol if isinstance(protocol, Protocol) else load(protocol)
     check_start(protocol, root, participant, resume=resume, simulated=simulated)
     record = assign(protocol, root, participant)
     folder = study_folder(protocol, root) / participant
     with folder_lock(folder, operation="study"):
         state = _state(protocol, folder, participant, record, resume=resume, simulated=simulated)
-        session = _Session(protocol, folder, state, not simulated, quiet, echo or print)
+        session = _Session(protocol, folder, state, not simulated, quiet, echo or print,
+                           display=display, window=dict(window_options or {}))  # fmt: skip
         session.save()
-        if session.person:  # one window for the whole session
+        window = session.person and display is None
+        if window:  # one window for the whole session
             open_display(session.size, f"tips_gym: {protocol.name}", session.trace)
         try:
             _walk(session)
         finally:
-            if session.person:
+            if window:
                 close_display()
     return folder
 
@@ -485,6 +503,7 @@ def _run(
             countdown=session.protocol.countdown,
             size=session.size,
             title=f"tips_gym: {condition.name} on {block['task']}",
+            **session.window,
         )
     common: dict[str, Any] = {
         "feedback": source,
@@ -587,6 +606,7 @@ def _questionnaire(session: _Session, block: dict[str, Any]) -> str:
         size=session.size,
         trace=session.trace,
         title=f"tips_gym: {session.protocol.name}",
+        display=session.display,
     )
     answers = asking.ask(session.folder / block["path"] / QUESTIONNAIRE)
     if answers is None:

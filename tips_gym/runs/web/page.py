@@ -6,20 +6,22 @@ from the page (its keyboard, and a gamepad through the browser's Gamepad API, pr
 the same keys). Everything else is the window's own: the pace, the HUD and the overlay,
 the window keys, practice, evaluation, the feedback log and ``session.jsonl``. The server
 owns the pace; while no page is connected, or the connection is stalled, the session is
-paused and the keys held are released.
+paused and the keys held are released. A participant's session of a user study hands
+every teaching window the page it already serves (``server``), so the participant keeps
+one address from the consent to the questionnaire.
 """
 
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from tips_gym.feedback.keyboard import RESERVED_KEYS, key_code
-from tips_gym.runs.web.server import Limits, PageServer, TeacherLink
+from tips_gym.runs.web.server import Limits, PageEvent, PageServer, TeacherLink
 from tips_gym.runs.window import TRACE, TeachingWindow
 
-__all__ = ["LOCAL_HOSTS", "WebTeachingWindow"]
+__all__ = ["LOCAL_HOSTS", "WebTeachingWindow", "pygame_events", "warn_if_reachable"]
 
 #: Addresses that only this machine reaches.
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
@@ -37,6 +39,9 @@ class WebTeachingWindow(TeachingWindow):
         limits: The page's message rules and the stall time (:class:`Limits`).
         announce: Called once with the page's URL (the token included) when the server
             starts; default: printed to standard output.
+        server: A page already served (a study session's): the window draws into it and
+            leaves it running when it closes; ``host``, ``port``, ``limits`` and
+            ``announce`` are then the server's owner's.
         **options: The window's options (``fps``, ``countdown``, ``size``, ``scene``, ...).
 
     Example:
@@ -56,6 +61,7 @@ class WebTeachingWindow(TeachingWindow):
         port: int = 0,
         limits: Limits | None = None,
         announce: Callable[[str], object] | None = None,
+        server: PageServer | None = None,
         **options: Any,
     ) -> None:
         if not isinstance(host, str) or not host:
@@ -63,13 +69,17 @@ class WebTeachingWindow(TeachingWindow):
         self._user_paused = False
         super().__init__(source, **options)
         keys = _page_keys(source)
-        self.link = TeacherLink(
-            keys, limits, hello={"keys": [list(row) for row in source.legend()],
-                                 "title": self.title, "fps": self.fps},
-        )  # fmt: skip
-        self._codes = {name: key_code(name) for name in keys}
-        self._server = PageServer(self.link, host, port)
-        self.host, self.port = host, self._server.port
+        hello = {"keys": [list(row) for row in source.legend()], "title": self.title,
+                 "fps": self.fps}  # fmt: skip
+        self._owns_server = server is None
+        if server is None:
+            server = PageServer(TeacherLink(keys, limits, hello=hello), host, port)
+        else:
+            server.link.allow(keys)
+            server.link.greet(**hello, help=None)  # the page's own help on teaching
+        self.link = server.link
+        self._server = server
+        self.host, self.port = server.host, server.port
         self.url = self._server.url
         self._announce = announce or _print
         self._online = False
@@ -100,15 +110,10 @@ class WebTeachingWindow(TeachingWindow):
         pygame.font.init()
         self._screen = pygame.Surface(self.size)
         self._owns_display = False
-        self._server.start()
-        if self.host not in LOCAL_HOSTS:
-            print(
-                f"tips-gym: the teaching page listens on {self.host}:{self.port}, reachable "
-                "from other machines; anyone with the URL can teach. Serve it behind TLS "
-                "(docs/web.md).",
-                file=sys.stderr,
-            )
-        self._announce(self.url)
+        if self._owns_server:
+            self._server.start()
+            warn_if_reachable(self.host, self.port)
+            self._announce(self.url)
         if self.run is not None:
             self._trace = (self.run / TRACE).open("a", buffering=1)
             self._write({"event": "window", "ui": "web", "host": self.host, "port": self.port,
@@ -116,9 +121,10 @@ class WebTeachingWindow(TeachingWindow):
             self._write_pace()
 
     def close(self) -> None:
-        """Write the summary, tell the page the session ended and stop the server."""
+        """Write the summary, tell the page the session ended and stop the server (its own)."""
         super().close()
-        self._server.stop()
+        if self._owns_server:
+            self._server.stop()
 
     def summary(self) -> dict[str, Any]:
         """The window's summary and the page's median round trip (``None``: never connected)."""
@@ -130,14 +136,8 @@ class WebTeachingWindow(TeachingWindow):
         import pygame
 
         online = self.link.connected()
-        events = []
-        for event in self.link.events():
-            if event.kind == "blur":
-                events.append(pygame.event.Event(pygame.WINDOWFOCUSLOST))
-            else:
-                kind = pygame.KEYDOWN if event.down else pygame.KEYUP
-                events.append(pygame.event.Event(kind, key=self._codes[event.key],
-                                                 pressed_at=event.at))  # fmt: skip
+        keys = [event for event in self.link.events() if event.kind != "click"]
+        events = pygame_events(keys, self.size)
         if online != self._online:
             self._online = online
             if not online:
@@ -154,6 +154,38 @@ class WebTeachingWindow(TeachingWindow):
             import pygame
 
             self.link.publish(pygame.image.tobytes(self._screen, "RGB"), self.size)
+
+
+def pygame_events(events: Iterable[PageEvent], size: tuple[int, int]) -> list[Any]:
+    """A page's events as pygame's: keys (with when they were pressed), a lost focus, clicks.
+
+    A click is the left button going down and up at its pixel in a frame of ``size``.
+    """
+    import pygame
+
+    out = []
+    for event in events:
+        if event.kind == "blur":
+            out.append(pygame.event.Event(pygame.WINDOWFOCUSLOST))
+        elif event.kind == "click":
+            width, height = size
+            pos = (min(int(event.x * width), width - 1), min(int(event.y * height), height - 1))
+            out += [pygame.event.Event(kind, pos=pos, button=1)
+                    for kind in (pygame.MOUSEBUTTONDOWN, pygame.MOUSEBUTTONUP)]  # fmt: skip
+        else:
+            kind = pygame.KEYDOWN if event.down else pygame.KEYUP
+            out.append(pygame.event.Event(kind, key=key_code(event.key), pressed_at=event.at))
+    return out
+
+
+def warn_if_reachable(host: str, port: int) -> None:
+    """Warn on standard error when the page listens where other machines reach it."""
+    if host not in LOCAL_HOSTS:
+        print(
+            f"tips-gym: the teaching page listens on {host}:{port}, reachable from other "
+            "machines; anyone with the URL can teach. Serve it behind TLS (docs/web.md).",
+            file=sys.stderr,
+        )
 
 
 def _page_keys(source: Any) -> list[str]:

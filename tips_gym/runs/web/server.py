@@ -8,10 +8,10 @@ show, whether a teacher is connected and heard from, and the measured round trip
 
 What a browser can do: fetch the page (with the token), open one WebSocket (with the
 token, one at a time) and send small JSON messages (a key name from the session's key
-map going down or up, "focus lost", "frame shown", the answer to a ping), at a bounded
-rate. Nothing it sends names a file or reaches code: a key name outside the key map is
-dropped. A frame goes to the page once it has shown the one before, so a slow browser
-gets the newest frame, never a queue of old ones.
+map going down or up, a click at a place in the frame, "focus lost", "frame shown", the
+answer to a ping), at a bounded rate. Nothing it sends names a file or reaches code: a
+key name outside the key map is dropped. A frame goes to the page once it has shown the
+one before, so a slow browser gets the newest frame, never a queue of old ones.
 """
 
 from __future__ import annotations
@@ -94,12 +94,18 @@ class Limits:
 
 
 class PageEvent(NamedTuple):
-    """What a page sent: a key going ``down`` or up (pressed at ``at``), or ``blur``."""
+    """What a page sent: a key going ``down`` or up (pressed at ``at``), ``blur``, or a click.
+
+    A ``click`` is at ``(x, y)``, fractions of the frame's width and height from its top
+    left.
+    """
 
     kind: str
     key: str = ""
     down: bool = False
     at: float = 0.0
+    x: float = 0.0
+    y: float = 0.0
 
 
 class TeacherLink:
@@ -123,6 +129,7 @@ class TeacherLink:
         self.keys = frozenset(keys)
         self.limits = limits or Limits()
         self.hello = {"type": "hello", **(hello or {})}
+        self.greeted = 0  # the hello's version: a new one goes to the page at once
         self.rtts: deque[float] = deque(maxlen=40)
         self.state = ""
         self.ended = False
@@ -147,9 +154,24 @@ class TeacherLink:
             live = self._live is not None
         return live and time.perf_counter() - self._heard < self.limits.stall_seconds
 
-    def events(self) -> list[PageEvent]:
-        """The page's events since the last call."""
+    def allow(self, keys: Collection[str]) -> None:
+        """Let the page press ``keys`` too (a session's next teaching window has its own)."""
+        self.keys = self.keys | frozenset(keys)
+
+    def greet(self, **fields: Any) -> None:
+        """Change what the page is told (its key map, its title) and tell it now."""
+        self.hello = {**self.hello, **fields}
+        self.greeted += 1
+        self._poke()
+
+    def events(self, wait: float = 0.0) -> list[PageEvent]:
+        """The page's events since the last call, waiting up to ``wait`` seconds for one."""
         out = []
+        if wait > 0:
+            try:
+                out.append(self._inbox.get(timeout=wait))
+            except queue.Empty:
+                return out
         while True:
             try:
                 out.append(self._inbox.get_nowait())
@@ -232,6 +254,8 @@ class TeacherLink:
             return True
         if kind == "key":
             return self._key(message, now)
+        if kind == "click":
+            return self._click(message)
         return False
 
     def _pong(self, message: dict[str, Any], now: float) -> bool:
@@ -249,6 +273,13 @@ class TeacherLink:
             return False
         if key in self.keys:
             self._inbox.put(PageEvent("key", key, down, self._local(pressed, now)))
+        return True
+
+    def _click(self, message: dict[str, Any]) -> bool:
+        x, y = message.get("x"), message.get("y")
+        if not (_finite(x) and _finite(y) and 0 <= x <= 1 and 0 <= y <= 1):
+            return False
+        self._inbox.put(PageEvent("click", x=float(x), y=float(y)))
         return True
 
     def _local(self, browser_ms: float, now: float) -> float:
@@ -325,6 +356,7 @@ class _Teacher:
         self._filled = time.perf_counter()
         self._wake = asyncio.Event()
         self._out = asyncio.Lock()  # one message at a time on the socket
+        self._greeted = 0  # the version of the hello the page has
 
     async def run(self) -> None:
         link, websocket = self.link, self.websocket
@@ -341,6 +373,7 @@ class _Teacher:
                 await stalled.close(1001, "replaced by a new connection")
         tasks: list[asyncio.Task[None]] = []
         try:
+            self._greeted = link.greeted
             await websocket.send_json(link.hello)
             tasks = [asyncio.create_task(self._send()), asyncio.create_task(self._ping())]
             await self._receive()
@@ -388,6 +421,10 @@ class _Teacher:
         while True:
             await self._wake.wait()
             self._wake.clear()
+            if link.greeted != self._greeted:
+                self._greeted = link.greeted
+                async with self._out:
+                    await self.websocket.send_json(link.hello)
             frame = link.frame()
             if frame is not None and frame[0] != last:
                 last = frame[0]

@@ -1,13 +1,17 @@
-// The teaching page: shows the session's frames, sends keys (and a gamepad's, as keys),
-// answers the server's pings so that it can measure the round trip and the clock offset.
+// The teaching page: shows the session's frames, sends keys (and a gamepad's, as keys)
+// and clicks on the frame (where, as fractions of its size), answers the server's pings
+// so that it can measure the round trip and the clock offset.
 "use strict";
 (() => {
   const token = new URLSearchParams(location.search).get("token") || "";
   const frame = document.getElementById("frame");
   const status = document.getElementById("status");
+  const help = document.getElementById("help");
+  const teachingHelp = help.textContent;
   const NAMES = {
     ArrowLeft: "left", ArrowRight: "right", ArrowUp: "up", ArrowDown: "down",
     " ": "space", Escape: "escape", Tab: "tab", Backspace: "backspace", Enter: "return",
+    Home: "home", End: "end",
   };
   const NUMPAD = { Subtract: "keypad -", Add: "keypad +" };
   const DEAD_ZONE = 0.5;
@@ -63,6 +67,19 @@
     event.preventDefault();
     held.delete(key);
     press(key, false, event.timeStamp);
+  });
+
+  frame.addEventListener("mousedown", (event) => {
+    if (event.button !== 0) return;
+    const box = frame.getBoundingClientRect();
+    if (box.width <= 0 || box.height <= 0) return;
+    const within = (value) => Math.min(Math.max(value, 0), 1);
+    event.preventDefault();
+    send({
+      type: "click",
+      x: within((event.clientX - box.left) / box.width),
+      y: within((event.clientY - box.top) / box.height),
+    });
   });
 
   function letGo() {
@@ -135,6 +152,7 @@
     } else if (message.type === "hello") {
       keyMap = message.keys;
       document.title = message.title;
+      help.textContent = typeof message.help === "string" ? message.help : teachingHelp;
     } else if (message.type === "end") {
       finished = true;
       say("ended", "The session has ended; the run is saved. You may close this page.");
