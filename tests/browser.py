@@ -1,6 +1,7 @@
 """Teach through the web page in a real headless Chromium, driven by Selenium.
 
-Used by ``tests/runs/test_web_browser.py``; also a measuring tool::
+Used by ``tests/runs/test_web_browser.py`` and ``tests/study/test_user_study_web.py``;
+also a measuring tool::
 
     python tests/browser.py CartPole-v1 --fps 50
     python tests/browser.py CartPole-v1 --fps 10 --screenshot docs/images/web-page.png
@@ -30,9 +31,13 @@ from typing import Any
 
 import x11
 
+from tips_gym.study.protocol import load
+
 TIPS_GYM = str(Path(sys.executable).with_name("tips-gym"))
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
+#: What tips-gym prints before the page's URL.
+_URL = " in a browser at "
 #: Why browser tests skip where the browser is absent.
 MISSING = "needs the Debian packages chromium and chromium-driver (apt-get install)"
 #: Without these Chromium waits on network look-ups on a machine without internet.
@@ -80,7 +85,8 @@ def chromium() -> Iterator[Any]:
 
 @dataclass
 class Session:
-    """A ``tips-gym teach --ui web`` process, its URL and its output so far."""
+    """A ``tips-gym teach --ui web`` (or ``study run --ui web``) process, its URL and its
+    output so far; ``run`` is the folder whose ``session.jsonl`` it writes."""
 
     run: Path
     process: subprocess.Popen[str]
@@ -99,8 +105,8 @@ class Session:
                     break
                 continue
             self.lines.append(line)
-            if "teach in a browser at " in line:
-                self.url = line.split("teach in a browser at ", 1)[1].strip()
+            if _URL in line:
+                self.url = line.split(_URL, 1)[1].strip()
         if not self.url:
             raise RuntimeError("tips-gym printed no URL:\n" + "".join(self.lines))
 
@@ -121,9 +127,24 @@ class Session:
 
 def start(run: Path, env_id: str, *extra: str) -> Session:
     """Run ``tips-gym teach ENV_ID --ui web`` into ``run``; return once it printed its URL."""
+    return _launch(run, ["teach", env_id, "--ui", "web", "--out", str(run), "--quiet", *extra])
+
+
+def start_study(protocol: Path, root: Path, participant: str, *extra: str) -> Session:
+    """Run ``tips-gym study run PROTOCOL --participant ID --ui web``; once it printed its URL.
+
+    The session's ``run`` is the participant's folder, ``ROOT/<study name>/<ID>``.
+    """
+    argv = ["study", "run", str(protocol), "--participant", participant, "--root", str(root),
+            "--ui", "web", "--quiet", *extra]  # fmt: skip
+    study = load(protocol).name
+    return _launch(root / study / participant, argv)
+
+
+def _launch(run: Path, arguments: list[str]) -> Session:
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
     env.pop("DISPLAY", None)
-    argv = [TIPS_GYM, "teach", env_id, "--ui", "web", "--out", str(run), "--quiet", *extra]
+    argv = [TIPS_GYM, *arguments]
     process = subprocess.Popen(
         argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
     )
@@ -157,6 +178,14 @@ def wait_until(condition: Any, timeout: float = 30.0, what: str = "") -> None:
             return
         time.sleep(0.05)
     raise TimeoutError(f"timed out waiting for {what or condition}")
+
+
+def tap(driver: Any, *keys: str) -> None:
+    """Press and release each key (a Selenium ``Keys`` value or a character) on the page."""
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    for key in keys:
+        ActionChains(driver).key_down(key).key_up(key).perform()
 
 
 def hold(driver: Any, key: str, seconds: float) -> None:

@@ -1,0 +1,121 @@
+"""End to end: a participant's whole session in headless Chromium (`study run --ui web`).
+
+Consent, instructions, a TIPS block taught with held keys, the result screen and the
+questionnaire (the six NASA-TLX ratings, the 15 comparisons, a Likert item, the summary)
+answered by keys in the browser, then ``study report`` reads the answers.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import browser
+import pytest
+import x11
+
+from tips_gym.runs import tlx
+from tips_gym.study import session, user_report
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(not browser.available(), reason=browser.MISSING),
+]
+
+PROTOCOL = """
+name = "web"
+tasks = ["CartPole-v1"]
+consent = "Press Y to agree."
+
+[window]
+countdown = 0
+
+[evaluation]
+episodes = 1
+
+[questionnaire]
+tlx = true
+weighting = true
+[[questionnaire.likert]]
+id = "understood"
+text = "I understood what my keys did."
+points = 5
+
+[[conditions]]
+name = "tips"
+method = "tips"
+episodes = 1
+fps = 10
+overrides = { n_exploration_steps = 100 }
+"""
+
+
+def _screen(participant: browser.Session, name: str, **match: Any) -> None:
+    participant.wait_for("screen", timeout=180, screen=name, **match)
+
+
+def _answer_questionnaire(driver: Any, participant: browser.Session) -> None:
+    from selenium.webdriver.common.keys import Keys
+
+    for index, key in enumerate(tlx.KEYS):  # 50, 55, ... by Right presses; Enter goes on
+        _screen(participant, "questionnaire", page=f"tlx/{key}")
+        browser.tap(driver, *[Keys.ARROW_RIGHT] * (1 + index), Keys.ENTER)
+    for n in range(tlx.PAIRS):  # Left, then 1 and 2 in turn
+        _screen(participant, "questionnaire", page=f"pair/{n}")
+        browser.tap(driver, (Keys.ARROW_LEFT, "1", "2")[n % 3])
+    _screen(participant, "questionnaire", page="likert/understood")
+    browser.tap(driver, Keys.END, Keys.HOME, "4", Keys.ENTER)
+    _screen(participant, "questionnaire", page="summary")
+    browser.tap(driver, Keys.ENTER)
+
+
+def test_a_participant_passes_consent_teaches_and_answers_the_questionnaire_in_chromium(
+    tmp_path: Path,
+) -> None:
+    from selenium.webdriver.common.keys import Keys
+
+    protocol, root = tmp_path / "web.toml", tmp_path / "studies"
+    protocol.write_text(PROTOCOL)
+    participant = browser.start_study(protocol, root, "P01")
+    run = participant.run / "tips"
+    with browser.chromium() as driver:
+        driver.get(participant.url)
+        _screen(participant, "consent")
+        browser.wait_until(lambda: browser.frames(driver) >= 1, 60, "the consent in the page")
+        browser.tap(driver, "y")
+        _screen(participant, "instructions")
+        browser.tap(driver, Keys.ENTER)
+        x11.wait_for(run, participant.process, "episode", timeout=300, episode=0)
+        x11.wait_for(run, participant.process, "connection", connected=True)
+        browser.hold(driver, Keys.ARROW_RIGHT, 0.5)
+        browser.hold(driver, Keys.ARROW_LEFT, 0.5)
+        browser.tap(driver, Keys.SPACE)  # the episode ends
+        _screen(participant, "result")
+        browser.tap(driver, Keys.ENTER)
+        _answer_questionnaire(driver, participant)
+        _screen(participant, "end")
+        browser.tap(driver, Keys.ENTER)
+        output = participant.output(timeout=120)
+        browser.wait_until(lambda: browser.page_state(driver) == "ended", 10, "the end")
+    assert participant.process.returncode == 0, output
+
+    taught = [e for e in x11.read_trace(run) if e["event"] == "key"]
+    assert ("right", True) in [(e["key"], e["down"]) for e in taught]  # held in the page
+    state = json.loads((participant.run / session.PARTICIPANT).read_text())
+    assert state["consent"] is not None and state["blocks"][0]["phase"] == "done"
+    answers = json.loads((run / session.QUESTIONNAIRE).read_text())
+    assert tlx.check_answers(answers, [tlx.LikertItem.from_dict(ITEM)]) == answers
+    assert answers["complete"] and answers["finished"]
+    assert answers["tlx"]["ratings"] == {k: 50 + 5 * i for i, k in enumerate(tlx.KEYS)}
+    assert len(answers["tlx"]["pairs"]) == tlx.PAIRS
+    assert sum(answers["tlx"]["weights"].values()) == tlx.PAIRS
+    assert answers["likert"] == {"understood": 4}
+
+    built = user_report.build(root / "web")
+    assert built["participants"] == 1 and built["incomplete"] == 0
+    page = Path(built["page"]).read_text()
+    assert f"{sum(50 + 5 * i for i in range(6)) / 6:.1f}" in page  # the raw TLX
+
+
+ITEM = {"id": "understood", "text": "I understood what my keys did.", "points": 5}
