@@ -245,3 +245,29 @@ def test_the_questionnaire_waits_for_a_page_that_connects_late(
         _press(late, "3", "return", "return")
         asking.join(timeout=10)
     assert result and result[0]["likert"] == {"ok": 3}
+
+
+def test_a_gamepad_protocol_is_refused_before_the_page_is_served(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tips_gym.cli import main
+
+    protocol = tmp_path / "pad.toml"
+    protocol.write_text(
+        'name = "pad"\ntasks = ["CartPole-v1"]\n[window]\ninput = "gamepad"\n'
+        '[[conditions]]\nname = "tips"\nmethod = "tips"\nepisodes = 1\n'
+    )
+    root = tmp_path / "studies"
+    code = main(["study", "run", str(protocol), "--participant", "P01", "--root", str(root),
+                 "--ui", "web"])  # fmt: skip
+    assert code == 2
+    out, err = capsys.readouterr()
+    assert "[window] input must be keyboard" in err and "in a browser at" not in out
+    assert not root.exists()
+
+
+def test_a_simulated_participant_takes_no_display(tmp_path: Path) -> None:
+    from tips_gym.study.session import run_participant
+
+    with pytest.raises(ValueError, match="simulated participant has no screens"):
+        run_participant(tmp_path / "p.toml", "S01", simulated=True, window_options={"a": 1})
