@@ -46,7 +46,7 @@ points = 5
 name = "tips"
 method = "tips"
 episodes = 1
-fps = 10
+fps = 5
 overrides = { n_exploration_steps = 100 }
 """
 
