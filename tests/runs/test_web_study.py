@@ -271,3 +271,16 @@ def test_a_simulated_participant_takes_no_display(tmp_path: Path) -> None:
 
     with pytest.raises(ValueError, match="simulated participant has no screens"):
         run_participant(tmp_path / "p.toml", "S01", simulated=True, window_options={"a": 1})
+
+
+def test_a_questionnaire_stopped_in_the_page_resumes_at_its_first_unanswered_page(
+    tmp_path: Path, display: WebDisplay, page: ClientConnection
+) -> None:
+    path, trace = tmp_path / "q.json", list[dict[str, Any]]()
+    _press(page, "right", "return", "end", "escape")  # mental 50, physical 100, then Esc
+    assert Questionnaire(ITEMS, display=display).ask(path) is None
+    assert json.loads(path.read_text())["tlx"]["ratings"] == {"mental": 50, "physical": 100}
+    _press(page, "escape")
+    asking = Questionnaire(ITEMS, display=display, trace=trace.append)
+    assert asking.ask(path) is None
+    assert [e["page"] for e in trace if e["event"] == "screen"] == ["tlx/temporal"]
