@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from tips_gym import presets, runs
+from tips_gym.feedback.competence import obey
 from tips_gym.feedback.intention import (
     ExpertIntention,
     IntentionActionTeacher,
@@ -21,11 +22,13 @@ from tips_gym.feedback.intention import (
     MentalModel,
     Moment,
 )
+from tips_gym.feedback.lookahead import SimulatorLookahead
 from tips_gym.feedback.teachers import NoiseModel
 from tips_gym.study.competence import competent
 from tips_gym.study.teacher_check import COMPETENCES, check_task, format_rows
 from tips_gym.tasks import intention as intended
 from tips_gym.tasks.experts import CartPoleExpert, LunarLanderExpert, ReacherExpert
+from tips_gym.tasks.fair import GOALS
 
 EXPERTS = (CartPoleExpert, ReacherExpert, LunarLanderExpert)
 
@@ -91,7 +94,8 @@ def test_the_interfaces_take_an_intention_and_no_expert():
         names = set(inspect.signature(cls.__init__).parameters)
         assert "intention" in names
         assert not names & {"expert", "gain", "gains", "lookahead", "env"}
-    assert [f.name for f in fields(Moment)] == ["obs", "action", "now", "target", "outcome"]
+    names = [f.name for f in fields(Moment)]
+    assert names == ["obs", "action", "now", "target", "outcome", "ahead"]
 
 
 @pytest.mark.parametrize("env_id", ["CartPole-v1", "TIPS/ReacherFixedTarget-v0"])
@@ -103,7 +107,7 @@ def test_no_expert_is_reachable_from_an_interface_but_through_its_intention(env_
         assert not [o for o in found if isinstance(o, EXPERTS)]
         assert isinstance(teacher.intention, ExpertIntention)
         public = {n for n in vars(teacher.intention) if not n.startswith("_")}
-        assert public == {"space"}  # the expert and the look-ahead are the intention's own
+        assert public == {"space", "horizon"}  # the expert and the look-ahead are its own
 
 
 @pytest.mark.parametrize("competence", [0.0, 0.5, 1.0])
@@ -327,3 +331,78 @@ def test_a_resumed_intention_run_continues_as_an_uninterrupted_one(method, overr
 def test_a_seed_that_cannot_key_the_noise_is_refused(seed, error):
     with pytest.raises(error, match="seed must be None or an int >= 0"):
         IntentionStateTeacher(AlwaysOff(1), threshold=0.1, noise="expert", seed=seed, k=1)
+
+
+class Ahead:
+    """A moment one below the target on the first coordinate, with a point further ahead."""
+
+    def moment(self, obs: Any, action: Any) -> Moment:
+        outcome = np.array([float(action), 0.0])  # the proposal moves the first coordinate
+        target, ahead = np.array([1.0, 0.0]), np.array([3.0, -2.0])
+        return Moment(obs, action, np.zeros(2), target, outcome, ahead)
+
+    def outcomes(self, actions: Any) -> np.ndarray:
+        raise AssertionError("the state interface needs no dynamics")
+
+
+def test_with_a_horizon_the_state_interface_points_ahead_only_where_the_outcome_is_off():
+    teacher = IntentionStateTeacher(Ahead(), threshold=0.1, noise="expert", seed=0, k=2)
+    teacher.reset(None, {})
+    # off on the first coordinate only: it points to ahead (3 - 0), the second stays silent
+    assert teacher(None, 0, {}).tolist() == [1, 0]
+    assert teacher.difference(Ahead().moment(None, 0)).tolist() == [3.0, 0.0]
+    assert not teacher(None, 1, {}).any()  # the outcome is the target: silent, ahead or not
+
+
+def test_an_intention_s_horizon_is_checked_and_needs_a_rollout():
+    env = gym.make("CartPole-v1")
+    env.reset(seed=0)
+    space = presets.get("CartPole-v1").space()
+    expert = CartPoleExpert(env)
+    for bad in (0, True, 1.5):
+        with pytest.raises(ValueError, match="horizon must be an int >= 1"):
+            ExpertIntention(expert, SimulatorLookahead(env), space, horizon=bad)
+    with pytest.raises(TypeError, match="needs a look-ahead with rollout"):
+        ExpertIntention(expert, lambda action: None, space, horizon=5)
+
+
+@pytest.mark.parametrize("env_id", ["TIPS/ReacherFixedTarget-v0", "LunarLanderContinuous-v3"])
+def test_the_intention_looks_ahead_where_the_expert_would_be_and_leaves_the_env(env_id):
+    # the env's own expert steps after the moment reach its ``ahead``: the look-ahead
+    # neither stepped nor disturbed the env
+    env = presets.get(env_id).make_env(None)
+    obs, _ = env.reset(seed=1)
+    intention = intended.intention_of(env, env_id)
+    assert intention.horizon == intended.LOOK_AHEAD
+    moment = intention.moment(obs, env.action_space.sample())
+    expert = presets.make_expert(env, env_id)
+    for _ in range(intended.LOOK_AHEAD):  # the expert's own steps, on the env itself
+        obs, *_ = env.step(expert(obs))
+    truth = presets.get(env_id).space()(np.asarray(obs)[None])[0]
+    assert moment.ahead == pytest.approx(np.asarray(truth, np.float64), abs=1e-4)
+    assert intended.intention_of(gym.make("CartPole-v1"), "CartPole-v1").horizon == 1
+
+
+def test_reacher_s_state_interface_is_competent_with_its_horizon_and_not_without():
+    def obeyed(horizon: int) -> list[bool]:
+        env_id = "TIPS/ReacherFixedTarget-v0"
+        preset, env = presets.get(env_id), gym.make(env_id)
+        intention = ExpertIntention(
+            presets.make_expert(env, env_id), SimulatorLookahead(env), preset.space(), horizon
+        )
+        teacher = IntentionStateTeacher(
+            intention, threshold=intended.state_threshold(env_id), noise="expert", seed=0, k=2
+        )
+        runs_ = obey(
+            env, teacher, kind="state", error_constant=preset.wrapper["error_constant"],
+            space=preset.space(), candidate_bounds=preset.wrapper["candidate_bounds"],
+            silent="hold", episodes=3, seed=0,
+        )  # fmt: skip
+        return [GOALS[env_id](run) for run in runs_]
+
+    assert obeyed(intended.LOOK_AHEAD) == [True] * 3
+    assert obeyed(1) == [False] * 3  # one step of the fingertip: bang-bang, never settles
+    assert competent("TIPS/ReacherFixedTarget-v0", "state", "intention", "expert", episodes=2) == [
+        True,
+        True,
+    ]

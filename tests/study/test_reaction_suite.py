@@ -119,7 +119,6 @@ def test_the_report_runs_nothing_and_refuses_running_options(
     assert main(["reproduce", "--reaction-times", "0.3", "--report", str(out)]) == 2
 
 
-
 def _taught_at_half(job: dict, folder: str) -> dict:
     """A worker that teaches nothing: every job it runs ends at an AUC20 of 0.5."""
     result = {"name": ReactionJob.from_dict(job).name, "job": job, "status": "ok",

@@ -11,7 +11,9 @@ built on that split:
   dynamics;
 - :class:`IntentionStateTeacher` (for TIPS) answers ``sign(target - outcome)`` on the
   coordinates where the outcome is off by more than the threshold: it is silent
-  where the agent already does the right thing;
+  where the agent already does the right thing (with an intention that looks
+  ``horizon`` steps ahead, on those coordinates it points from the outcome to where
+  the intention has them then, ``sign(ahead - outcome)``);
 - :class:`IntentionActionTeacher` (for D-COACH) answers on the same steps (the
   outcome is off), with ``sign(a_believed - a)``, where ``a_believed`` is the action its
   declared :class:`MentalModel` says realises the target: at competence 1 the exact
@@ -65,6 +67,8 @@ class Moment:
         now: The feedback coordinates ``g(s)`` now, shape ``(k,)``.
         target: Where they should go next (the intention), shape ``(k,)``.
         outcome: Where the agent's action takes them, ``g(s')``, shape ``(k,)``.
+        ahead: Where the intention has them ``horizon`` steps ahead, shape ``(k,)``;
+            ``None`` for an intention of one step (``target``).
 
     """
 
@@ -73,6 +77,7 @@ class Moment:
     now: np.ndarray
     target: np.ndarray
     outcome: np.ndarray
+    ahead: np.ndarray | None = None
 
     @property
     def error(self) -> np.ndarray:
@@ -95,12 +100,18 @@ class ExpertIntention:
     """The intention ``g(s*')``: where the expert's action takes the coordinates next.
 
     The expert and the look-ahead stay inside: a teacher built on this intention sees
-    the target and the outcomes, never the expert's action.
+    the target and the outcomes, never the expert's action. With ``horizon = H > 1``
+    the moment also holds ``ahead``, where the expert would have the coordinates ``H``
+    steps from now (the expert rolled ``H`` steps through the look-ahead): where one
+    step barely moves them (a fingertip carried by the arm's momentum), the way to go
+    shows over a longer stretch, as a person watching the task sees it.
 
     Args:
         expert: ``obs -> action``, an expert of the task.
-        lookahead: ``action -> next observation``, leaving the env as it was.
+        lookahead: ``action -> next observation``, leaving the env as it was; with
+            ``horizon > 1`` it also needs ``rollout(policy, obs, steps)``.
         space: The feedback coordinates ``g``.
+        horizon: The steps ``ahead`` looks; 1: no ``ahead``.
 
     Example:
         >>> import gymnasium as gym
@@ -116,12 +127,26 @@ class ExpertIntention:
 
     """
 
-    def __init__(self, expert: Callable[[Any], Any], lookahead: Lookahead, space: FeedbackSpace):
+    def __init__(
+        self,
+        expert: Callable[[Any], Any],
+        lookahead: Lookahead,
+        space: FeedbackSpace,
+        horizon: int = 1,
+    ) -> None:
         if not callable(expert) or not callable(lookahead):
             raise TypeError("expert and lookahead must be callables")
         if not isinstance(space, FeedbackSpace):
             raise TypeError(f"space must be a tips_gym.FeedbackSpace, got {space!r}")
+        if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1:
+            raise ValueError(f"horizon must be an int >= 1, got {horizon!r}")
+        if horizon > 1 and not callable(getattr(lookahead, "rollout", None)):
+            raise TypeError(
+                f"horizon={horizon} needs a look-ahead with rollout(policy, obs, steps), "
+                f"got {type(lookahead).__name__}"
+            )
         self._expert, self._lookahead, self.space = expert, lookahead, space
+        self.horizon = int(horizon)
 
     def moment(self, obs: Any, action: Any) -> Moment:
         """Target and outcome at ``obs``; one look-ahead when the agent acts as the expert."""
@@ -131,7 +156,11 @@ class ExpertIntention:
             outcome = target.copy()
         else:
             outcome = self._coordinates(self._lookahead(action))
-        return Moment(obs, action, self._coordinates(obs), target, outcome)
+        ahead = None
+        if self.horizon > 1:
+            rolled = self._lookahead.rollout(self._expert, obs, self.horizon)  # type: ignore[attr-defined]
+            ahead = self._coordinates(rolled)
+        return Moment(obs, action, self._coordinates(obs), target, outcome, ahead)
 
     def outcomes(self, actions: Sequence[Any]) -> np.ndarray:
         """The true ``g(s')`` after each action, by the look-ahead."""
@@ -359,8 +388,17 @@ class IntentionStateTeacher(_IntentionInterface):
         super().__init__(intention, threshold, noise, seed, k)
 
     def difference(self, moment: Moment) -> np.ndarray:
-        """``target - outcome``."""
-        return np.asarray(moment.error, dtype=np.float64).ravel()
+        """``target - outcome``; with ``ahead``, ``ahead - outcome`` where that is off.
+
+        With a horizon the outcome is judged as before (off where ``target - outcome``
+        exceeds the threshold), and the answer points where the coordinates should be
+        ``horizon`` steps from now, from where the agent's action takes them.
+        """
+        error = np.asarray(moment.error, dtype=np.float64).ravel()
+        if moment.ahead is None:
+            return error
+        toward = np.asarray(moment.ahead, dtype=np.float64).ravel() - moment.outcome.ravel()
+        return np.where(np.abs(error) > self._threshold, toward, 0.0)
 
 
 class IntentionActionTeacher(_IntentionInterface):

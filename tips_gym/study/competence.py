@@ -51,6 +51,18 @@ def _teacher(env: gym.Env[Any, Any], env_id: str, kind: str, teacher: str, noise
     return make(env, env_id, noise, seed=0, model=teacher)
 
 
+def _silent(env: gym.Env[Any, Any], teacher: str) -> str:
+    """What an obeying agent does on a silent step: ``"hold"`` its action or ``"idle"``.
+
+    An intention teacher's silence means "your action is right" (it answers only where
+    the outcome is off), so the agent keeps it; the others' means "the state is right",
+    so a Box agent idles.
+    """
+    if competence_of(teacher) is not None or not isinstance(env.action_space, spaces.Box):
+        return "hold"
+    return "idle"
+
+
 def competent(
     env_id: str,
     kind: str,
@@ -66,7 +78,8 @@ def competent(
         env_id: A task of :data:`~tips_gym.tasks.fair.GOALS`.
         kind: ``"state"`` (realised through the preset's look-ahead, with the preset's
             ``e`` and candidate bounds; without feedback the agent idles, or holds its
-            last action where the actions are Discrete) or ``"action"`` (``a + e·h`` with
+            last action where the actions are Discrete or the teacher is an intention
+            teacher, silent where the agent's action is right) or ``"action"`` (``a + e·h`` with
             D-COACH's ``e``; without feedback the agent holds its last action).
         teacher: ``"fair"`` (:mod:`tips_gym.tasks.fair`), ``"oracle"`` (the presets'
             :func:`~tips_gym.presets.make_teacher` and
@@ -95,7 +108,7 @@ def competent(
                 space=preset.space(),
                 lookahead=None if preset.lookahead is None else preset.lookahead(env),
                 candidate_bounds=preset.wrapper.get("candidate_bounds"),
-                silent="idle" if isinstance(env.action_space, spaces.Box) else "hold",
+                silent=_silent(env, teacher),
                 episodes=episodes,
                 seed=seed,
             )

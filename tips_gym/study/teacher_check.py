@@ -12,7 +12,9 @@ at each competence asked. Per task and competence it reports:
 - ``state_sign``: of the state interface's non-zero answers, the share that agree with
   ``sign(g(s*') - g(s'))`` (the expert's next coordinates minus the agent's), and
   ``state_from_now`` the share that agree with ``sign(g(s*') - g(s))``, the way from the
-  current state, as TIPS reads an answer (``g(s) + h e``);
+  current state, as TIPS reads an answer (``g(s) + h e``); where the intention looks
+  ahead (``horizon`` steps, Reacher and LunarLander), ``s*'`` is the expert's state that
+  many steps from now;
 - ``action_sign``: of the action interface's non-zero answers, the share that agree with
   ``sign(a* - a)``;
 - ``state_feedback``, ``action_feedback``: the share of steps with any feedback;
@@ -126,7 +128,8 @@ def _judge(
     ahead = state.intention.outcomes([best, proposal])
     record["state"].append(h)
     record["state_truth"].append(np.sign(ahead[0] - ahead[1]).astype(np.int8))
-    record["state_now"].append(np.sign(ahead[0] - moment.now).astype(np.int8))
+    goal = ahead[0] if moment.ahead is None else moment.ahead  # the intention's horizon
+    record["state_now"].append(np.sign(goal - moment.now).astype(np.int8))
     record["state_x"] += int(state_x(obs, best, {}).any())
     a_star, a = np.asarray(best, np.float64).ravel(), np.asarray(proposal, np.float64).ravel()
     record["expert"].append(a_star)

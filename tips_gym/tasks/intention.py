@@ -4,8 +4,12 @@ Every task's intention is the expert's one-step outcome, ``g(s*')``, through the
 exact look-ahead (CartPole by copying its state, Reacher by MuJoCo's state save and
 restore, LunarLander by its twin); both interfaces of
 :mod:`tips_gym.feedback.intention` judge the agent's proposed action by its outcome
-``g(s')`` against it. The action interface's naive model, the belief of a person who
-knows the actions' labels and nothing of the dynamics, is per task:
+``g(s')`` against it. On Reacher and LunarLander, where one step barely moves the
+coordinates, the state interface's answer points where the expert would have them
+half a second ahead (:data:`LOOK_AHEAD` steps); on CartPole one push changes the
+tip's velocity within the step, and the answer is the next step's. The action
+interface's naive model, the belief of a person who knows the actions' labels and
+nothing of the dynamics, is per task:
 
 - CartPole-v1 (action 0 "push left", 1 "push right"; coordinate: the pole tip's
   velocity): "the tip goes the way the cart is pushed", ``f0 = g + e * (+1 right,
@@ -53,6 +57,7 @@ from tips_gym.tasks.registry import get
 __all__ = [
     "INTENTION",
     "INTENTION_TASKS",
+    "LOOK_AHEAD",
     "IntentionTask",
     "competence_of",
     "intention_action_teacher",
@@ -99,6 +104,8 @@ class IntentionTask:
         affine: The one-step outcome is affine in the action
             (:class:`~tips_gym.feedback.intention.MentalModel`'s ``affine``).
         naive_words: The naive model in words.
+        horizon: The steps the intention looks ahead for the state interface's answer
+            (:class:`~tips_gym.feedback.intention.ExpertIntention`'s ``horizon``).
 
     """
 
@@ -106,7 +113,13 @@ class IntentionTask:
     candidates: np.ndarray
     affine: bool
     naive_words: str
+    horizon: int = 1
 
+
+#: The steps (0.5 s at 50 Hz) the intention looks ahead where one step barely moves the
+#: coordinates as asked: Reacher's fingertip and the lander's velocities (the Reacher
+#: state-space oracle's horizon, :data:`tips_gym.tasks.reacher.ORACLE_HORIZON`).
+LOOK_AHEAD = 25
 
 #: The lander's candidate throttles: three settings of each engine are off (main at most
 #: 0, side within 0.5), so that the model's tie between them goes to the agent's action.
@@ -123,12 +136,14 @@ INTENTION_TASKS: dict[str, IntentionTask] = {
         _grid(np.linspace(-1, 1, 41), np.linspace(-1, 1, 41)),
         True,
         "the torques move the tip like a joystick (first along x, second along y)",
+        LOOK_AHEAD,
     ),
     "LunarLanderContinuous-v3": IntentionTask(
         _engines_naive,
         _grid(_MAIN, _SIDE),
         False,
         "the main engine lifts and the side engines turn, in proportion to the throttle",
+        LOOK_AHEAD,
     ),
 }
 
@@ -167,13 +182,18 @@ def intention_model(competence: float) -> str:
 
 
 def intention_of(env: gym.Env[Any, Any], env_id: str) -> ExpertIntention:
-    """The task's intention on ``env``: the expert's one-step outcome by its look-ahead."""
+    """The task's intention on ``env``: the expert's outcome by its look-ahead.
+
+    Its ``target`` is the expert's next step; on Reacher and LunarLander its ``ahead``
+    is where the expert would have the coordinates :data:`LOOK_AHEAD` steps from now.
+    """
     _task(env_id)
     preset = get(env_id)
     if preset.expert is None:
         raise ValueError(f"the preset of {env_id!r} has no expert to build an intention on")
     lookahead = SimulatorLookahead(env) if preset.lookahead is None else preset.lookahead(env)
-    return ExpertIntention(preset.expert(env), lookahead, preset.space())
+    horizon = INTENTION_TASKS[env_id].horizon
+    return ExpertIntention(preset.expert(env), lookahead, preset.space(), horizon=horizon)
 
 
 def _error_constant(env_id: str) -> float:

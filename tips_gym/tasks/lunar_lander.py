@@ -106,6 +106,25 @@ class LunarLanderLookahead:
 
     def __call__(self, action: Any) -> np.ndarray:
         """Return the observation the env would reach with ``action``; the env is unchanged."""
+        return np.asarray(self._synced().step(action)[0])
+
+    def rollout(self, policy: Callable[[Any], Any], obs: Any, steps: int) -> np.ndarray:
+        """The observation after ``steps`` steps of ``policy`` from ``obs``; the env is unchanged.
+
+        ``obs`` is the env's current observation; the twin is stepped ``steps`` times
+        with ``policy`` of its last observation, and stops early where it terminates.
+        """
+        if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 1:
+            raise ValueError(f"steps must be an int >= 1, got {steps!r}")
+        twin = self._synced()
+        for _ in range(int(steps)):
+            obs, _, terminated, _, _ = twin.step(policy(obs))
+            if terminated:
+                break
+        return np.asarray(obs)
+
+    def _synced(self) -> LunarLander:
+        """The twin, set to the env's state now."""
         real, twin = self._real, self._twin
         if real.lander is None:
             raise RuntimeError("the env has no lander yet; call env.reset() before a look-ahead")
@@ -120,7 +139,7 @@ class LunarLanderLookahead:
         if real.enable_wind:
             twin.wind_idx, twin.torque_idx = real.wind_idx, real.torque_idx
         twin.np_random.bit_generator.state = real.np_random.bit_generator.state
-        return np.asarray(twin.step(action)[0])
+        return twin
 
     def _copy_terrain(self) -> None:
         real, twin = self._real, self._twin
