@@ -4,6 +4,7 @@ client presses the keys and clicks, the pygame code answers as in its window."""
 from __future__ import annotations
 
 import json
+import math
 import socket
 import threading
 import time
@@ -20,9 +21,9 @@ from websockets.sync.client import ClientConnection, connect
 
 from tips_gym.feedback.keyboard import KeyboardFeedback, key_code
 from tips_gym.runs import tlx
-from tips_gym.runs.questionnaire import Questionnaire
+from tips_gym.runs.questionnaire import REPEAT, Questionnaire
 from tips_gym.runs.screens import show
-from tips_gym.runs.web.display import WebDisplay
+from tips_gym.runs.web.display import KeyRepeat, WebDisplay
 from tips_gym.runs.web.page import WebTeachingWindow, pygame_events
 from tips_gym.runs.web.server import PageEvent
 
@@ -284,3 +285,49 @@ def test_a_questionnaire_stopped_in_the_page_resumes_at_its_first_unanswered_pag
     asking = Questionnaire(ITEMS, display=display, trace=trace.append)
     assert asking.ask(path) is None
     assert [e["page"] for e in trace if e["event"] == "screen"] == ["tlx/temporal"]
+
+
+def _pygame_repeats(held: float) -> int:
+    """How many repeats ``pygame.key.set_repeat(*REPEAT)`` makes for a key held ``held`` s."""
+    delay, interval = (ms / 1000 for ms in REPEAT)
+    return 0 if held < delay else 1 + math.floor((held - delay) / interval + 1e-9)
+
+
+def test_a_key_held_for_a_second_repeats_as_pygames_repeat_and_a_pressed_one_does_not() -> None:
+    repeat = KeyRepeat()
+    repeat.set(*REPEAT)
+    held = [PageEvent("key", "right", True, 5.0), PageEvent("key", "right", False, 6.0)]
+    downs = [e for e in repeat.feed(held, now=7.0) if e.kind == "key" and e.down]
+    assert len(downs) == 1 + _pygame_repeats(1.0) == 14
+    assert [round(e.at - 5, 3) for e in downs[:3]] == [0, 0.4, 0.45]
+    tapped = [PageEvent("key", "left", True, 7.0), PageEvent("key", "left", False, 7.1)]
+    assert len(repeat.feed(tapped, now=9.0)) == 2  # the press and its release, no repeat
+    repeat.feed([PageEvent("key", "up", True, 9.0), PageEvent("blur")], now=9.0)
+    assert repeat.feed([], now=11.0) == []  # a lost focus lets go of the held keys
+    repeat.feed([PageEvent("key", "down", True, 11.0)], now=11.0)
+    assert repeat.set() == REPEAT and repeat.feed([], now=13.0) == []  # held before: none
+
+
+def _answer_a_ping(page: ClientConnection) -> None:
+    """Answer the server's next ping, so that it knows the page's clock."""
+    while True:
+        message = page.recv(timeout=10)
+        if isinstance(message, str) and (ping := json.loads(message))["type"] == "ping":
+            page.send(json.dumps({"type": "pong", "s": ping["s"], "b": 1000 * time.time()}))
+            return
+
+
+def test_a_key_held_in_the_page_moves_a_questionnaire_scale_on_as_in_the_window(
+    tmp_path: Path, display: WebDisplay, page: ClientConnection
+) -> None:
+    _answer_a_ping(page)
+    time.sleep(0.2)  # the pong is in before the keys
+    pressed = 1000 * time.time()
+    page.send(json.dumps({"type": "key", "key": "right", "down": True, "t": pressed}))
+    time.sleep(0.7)  # the release's time (the page's clock) is past when it arrives
+    page.send(json.dumps({"type": "key", "key": "right", "down": False, "t": pressed + 620}))
+    _press(page, "return", "right", "right", "escape")  # then one step a press
+    assert Questionnaire(ITEMS, display=display).ask(tmp_path / "q.json") is None
+    ratings = json.loads((tmp_path / "q.json").read_text())["tlx"]["ratings"]
+    assert ratings == {"mental": 50 + tlx.STEP * _pygame_repeats(0.62), "physical": 55}
+    assert display.set_repeat() == (0, 0)  # the questionnaire put the setting back

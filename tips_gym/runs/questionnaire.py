@@ -47,7 +47,7 @@ from tips_gym.runs.window import PALETTE
 if TYPE_CHECKING:
     import pygame
 
-__all__ = ["KEYS", "SCREEN", "Layout", "Page", "Questionnaire", "save_screenshot"]
+__all__ = ["KEYS", "REPEAT", "SCREEN", "Layout", "Page", "Questionnaire", "save_screenshot"]
 
 #: The ``screen`` of the trace entries a questionnaire writes.
 SCREEN = "questionnaire"
@@ -56,6 +56,9 @@ KEYS = (
     "left", "right", "up", "down", "home", "end", "return", "enter", "backspace", "escape",
     *(str(n) for n in range(1, 10)), *(f"keypad {n}" for n in range(1, 10)),
 )  # fmt: skip
+#: How a held key repeats on the questionnaire: after 400 ms, then every 50 ms (the
+#: ``delay`` and ``interval`` of ``pygame.key.set_repeat``).
+REPEAT = (400, 50)
 Rect = tuple[int, int, int, int]
 
 _BACKGROUND, _TEXT, _DIM, _ACCENT, _WARN = PALETTE  # the teaching window's colours
@@ -276,7 +279,8 @@ class Questionnaire:
     def _open(self) -> bool:
         """Open the window, or take over the one open at this size; True when opened."""
         if self._display is not None:
-            self._surface, self._repeat = self._display.surface(self.size), None
+            self._surface = self._display.surface(self.size)
+            self._repeat = self._display.set_repeat(*REPEAT)
             return False
         os.environ.setdefault("SDL_FRAMEBUFFER_ACCELERATION", "0")  # see runs/window.py
         import pygame
@@ -290,7 +294,7 @@ class Questionnaire:
             pygame.display.set_caption(self.title)
         self._surface = surface
         self._repeat = pygame.key.get_repeat()
-        pygame.key.set_repeat(400, 50)
+        pygame.key.set_repeat(*REPEAT)
         window = pygame.display.get_wm_info().get("window")
         self._emit({"event": "window", "id": window, "size": list(self.size)})
         return owner
@@ -298,7 +302,9 @@ class Questionnaire:
     def _close(self, owner: bool) -> None:
         import pygame
 
-        if self._repeat is not None:
+        if self._display is not None:
+            self._display.set_repeat(*self._repeat)
+        else:
             pygame.key.set_repeat(*self._repeat)
         self._surface = None
         if owner:

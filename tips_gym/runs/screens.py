@@ -37,6 +37,12 @@ class Display(Protocol):
     def events(self, wait: float = 0.0) -> list[Any]:
         """The pygame events since the last call, waiting up to ``wait`` seconds for one."""
 
+    def set_repeat(self, delay: int = 0, interval: int = 0) -> tuple[int, int]:
+        """Repeat a held key's key-down as ``pygame.key.set_repeat`` does; the old setting.
+
+        ``delay`` and ``interval`` are milliseconds; 0 (the default) repeats no key.
+        """
+
 
 def wrap(text: str, fits: Callable[[str], bool]) -> list[str]:
     """``text``'s paragraphs broken into lines that ``fits``; blank lines kept."""

@@ -12,14 +12,16 @@ consent to the last questionnaire.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+import time
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from tips_gym.runs.questionnaire import KEYS as QUESTIONNAIRE_KEYS
 from tips_gym.runs.web.page import WebTeachingWindow, pygame_events, warn_if_reachable
-from tips_gym.runs.web.server import Limits, PageServer, TeacherLink
+from tips_gym.runs.web.server import Limits, PageEvent, PageServer, TeacherLink
 
-__all__ = ["SCREEN_KEYS", "WebDisplay"]
+__all__ = ["SCREEN_KEYS", "KeyRepeat", "WebDisplay"]
 
 #: The keys the page may press before a teaching window adds its own: the screens' keys
 #: (a consent's Y and N, Enter, Esc) and the questionnaire's.
@@ -30,6 +32,73 @@ _HELP = (
     "screen; on the questionnaire a click on the scale or a box answers too. While this "
     "page is closed or its connection is lost, the session waits."
 )
+
+
+class KeyRepeat:
+    """Repeated key-downs for the page's held keys, as ``pygame.key.set_repeat`` makes them.
+
+    The page sends one key-down per press (it drops the browser's own repeats), so a
+    key held on a screen that repeats (the questionnaire's scales) is repeated here: a
+    key-down ``delay`` seconds after the press, then one every ``interval``, until its
+    key-up or a lost focus. A key pressed before :meth:`set` is not repeated. Times are
+    ``time.perf_counter``'s, as the page's events have them.
+
+    Example:
+        >>> repeat = KeyRepeat()
+        >>> repeat.set(400, 50)
+        (0, 0)
+        >>> events = repeat.feed([PageEvent("key", "right", True, at=10.0)], now=10.5)
+        >>> [round(event.at - 10, 2) for event in events]
+        [0.0, 0.4, 0.45, 0.5]
+
+    """
+
+    def __init__(self) -> None:
+        self._setting = (0, 0)
+        self._due: dict[str, tuple[float, int]] = {}  # a held key's first repeat, repeats so far
+
+    def set(self, delay: int = 0, interval: int = 0) -> tuple[int, int]:
+        """Repeat after ``delay`` ms, then every ``interval`` ms (0: no repeat); the old setting."""
+        if delay < 0 or interval < 0:
+            raise ValueError(f"the repeat's delay and interval must be >= 0, got {delay}, {interval}")
+        old, self._setting = self._setting, (int(delay), int(interval or delay))
+        self._due.clear()
+        return old
+
+    def wait(self, now: float) -> float:
+        """Seconds from ``now`` to the next repeat (``math.inf``: none is due)."""
+        return max(0.0, min(map(self._next, self._due.values())) - now) if self._due else math.inf
+
+    def feed(self, events: Iterable[PageEvent], now: float) -> list[PageEvent]:
+        """``events`` with the repeats due among them and up to ``now``, in time order."""
+        out: list[PageEvent] = []
+        for event in events:
+            if event.kind == "key":
+                out += self._repeats(event.at)
+            out.append(event)
+            self._track(event)
+        return out + self._repeats(now)
+
+    def _track(self, event: PageEvent) -> None:
+        if event.kind == "blur":
+            self._due.clear()
+        elif event.kind == "key" and event.down and self._setting[0] > 0:
+            self._due[event.key] = (event.at + self._setting[0] / 1000, 0)
+        elif event.kind == "key":
+            self._due.pop(event.key, None)
+
+    def _next(self, due: tuple[float, int]) -> float:
+        first, done = due
+        return first + done * self._setting[1] / 1000
+
+    def _repeats(self, until: float) -> list[PageEvent]:
+        out = []
+        for key, (first, done) in self._due.items():
+            while (at := self._next((first, done))) <= until:
+                out.append(PageEvent("key", key, True, at))
+                done += 1
+            self._due[key] = (first, done)
+        return sorted(out, key=lambda event: event.at)
 
 
 class WebDisplay:
@@ -72,6 +141,7 @@ class WebDisplay:
         self.title = title
         self._size = (1, 1)
         self._shown: bytes | None = None
+        self._repeat = KeyRepeat()
         self._started = self._stopped = False
 
     def start(self) -> None:
@@ -119,9 +189,19 @@ class WebDisplay:
             self.link.publish(rgb, surface.get_size())
 
     def events(self, wait: float = 0.0) -> list[Any]:
-        """The page's keys and clicks as pygame events (clicks at the surface's pixels)."""
+        """The page's keys and clicks as pygame events (clicks at the surface's pixels).
+
+        A held key's repeats (:meth:`set_repeat`) come as key-downs; the wait ends at
+        the next one.
+        """
         self.link.state = _WAITING
-        return pygame_events(self.link.events(wait), self._size)
+        wait = min(wait, self._repeat.wait(time.perf_counter()))
+        page = self._repeat.feed(self.link.events(wait), time.perf_counter())
+        return pygame_events(page, self._size)
+
+    def set_repeat(self, delay: int = 0, interval: int = 0) -> tuple[int, int]:
+        """Repeat a held key's key-down as ``pygame.key.set_repeat`` does (:class:`KeyRepeat`)."""
+        return self._repeat.set(delay, interval)
 
     def window_options(self) -> dict[str, Any]:
         """What a teaching window takes to draw into this page (for ``teaching_window``)."""
