@@ -331,3 +331,43 @@ def test_a_key_held_in_the_page_moves_a_questionnaire_scale_on_as_in_the_window(
     ratings = json.loads((tmp_path / "q.json").read_text())["tlx"]["ratings"]
     assert ratings == {"mental": 50 + tlx.STEP * _pygame_repeats(0.62), "physical": 55}
     assert display.set_repeat() == (0, 0)  # the questionnaire put the setting back
+
+
+def _socket_url(display: WebDisplay) -> str:
+    return display.url.replace("http://", "ws://").replace("/?token=", "/socket?token=")
+
+
+def _traced_until(display: WebDisplay, trace: list[dict[str, Any]], entry: dict[str, Any]) -> None:
+    """Read the page's events (as a waiting screen does) until ``trace`` ends with ``entry``."""
+    end = time.monotonic() + 10
+    while not (trace and entry.items() <= trace[-1].items()):
+        assert time.monotonic() < end, f"no {entry} in {trace}"
+        display.events(0.05)
+
+
+def test_the_participants_trace_gets_the_page_its_connection_and_the_screens_shown(
+    display: WebDisplay,
+) -> None:
+    trace: list[dict[str, Any]] = []
+    display.record(trace.append)
+    keys = {"y": "I agree"}
+    with connect(_socket_url(display), max_size=None) as page:
+        _answer_a_ping(page)
+        _answer_a_ping(page)  # the second ping carries the round trip measured on the first
+        _press(page, "y")
+        assert show("Consent", "", keys, display=display, trace=trace.append, name="consent")
+    _traced_until(display, trace, {"event": "connection", "connected": False})
+    with connect(_socket_url(display), max_size=None) as page:
+        _press(page, "y")
+        assert show("Again", "", keys, display=display, trace=trace.append, name="again")
+    window = {"event": "window", "ui": "web", "host": "127.0.0.1", "port": display.port,
+              "size": list(SIZE)}  # fmt: skip
+    assert [e for e in trace if e["event"] != "connection"] == [
+        window, {"event": "screen", "screen": "consent"}, {"event": "screen", "screen": "again"}
+    ]  # one window: the second screen has the first's size
+    connections = [e for e in trace if e["event"] == "connection"]
+    assert [e["connected"] for e in connections] == [True, False, True]  # connected, lost, back
+    assert connections[1]["round_trip_ms"] > 0
+    display.record(None)
+    show("After", "", {"return": "go on"}, display=display, timeout=0.1)
+    assert len(trace) == 6  # no longer recorded

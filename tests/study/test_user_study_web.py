@@ -100,6 +100,11 @@ def test_a_participant_passes_consent_teaches_and_answers_the_questionnaire_in_c
         browser.wait_until(lambda: browser.page_state(driver) == "ended", 10, "the end")
     assert participant.process.returncode == 0, output
 
+    traced = x11.read_trace(participant.run)  # the participant's own trace: the screens'
+    assert [e["ui"] for e in traced if e["event"] == "window"] == ["web"]
+    assert [e["connected"] for e in traced if e["event"] == "connection"][:1] == [True]
+    shown = [e["screen"] for e in traced if e["event"] == "screen"]
+    assert shown[:2] == ["consent", "instructions"] and shown[-1] == "end"
     taught = [e for e in x11.read_trace(run) if e["event"] == "key"]
     assert ("right", True) in [(e["key"], e["down"]) for e in taught]  # held in the page
     state = json.loads((participant.run / session.PARTICIPANT).read_text())

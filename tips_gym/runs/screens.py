@@ -37,6 +37,12 @@ class Display(Protocol):
     def events(self, wait: float = 0.0) -> list[Any]:
         """The pygame events since the last call, waiting up to ``wait`` seconds for one."""
 
+    def record(self, trace: Callable[[dict[str, Any]], None] | None) -> None:
+        """Write what happens to the display itself to ``trace`` (``None``: stop).
+
+        A pygame window's is its ``{"event": "window"}``; a web page's, its connection.
+        """
+
     def set_repeat(self, delay: int = 0, interval: int = 0) -> tuple[int, int]:
         """Repeat a held key's key-down as ``pygame.key.set_repeat`` does; the old setting.
 

@@ -366,11 +366,15 @@ def run_participant(
         window = session.person and display is None
         if window:  # one window for the whole session
             open_display(session.size, f"tips_gym: {protocol.name}", session.trace)
+        elif display is not None:
+            display.record(session.trace)  # its page's connection, in the session's trace
         try:
             _walk(session)
         finally:
             if window:
                 close_display()
+            elif display is not None:
+                display.record(None)
     return folder
 
 

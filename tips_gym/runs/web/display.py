@@ -142,6 +142,9 @@ class WebDisplay:
         self._size = (1, 1)
         self._shown: bytes | None = None
         self._repeat = KeyRepeat()
+        self._trace: Callable[[dict[str, Any]], None] | None = None
+        self._traced: tuple[int, int] | None = None  # the size of the last window entry
+        self._online = False  # the connection, as last traced
         self._started = self._stopped = False
 
     def start(self) -> None:
@@ -177,6 +180,7 @@ class WebDisplay:
         if self.link.hello.get("help") != _HELP:  # after a teaching window: its keys are over
             self.link.greet(keys=[], help=_HELP, title=self.title)
         self._size, self._shown = (int(size[0]), int(size[1])), None
+        self._trace_window()
         return pygame.Surface(self._size)
 
     def present(self, surface: Any) -> None:
@@ -195,6 +199,7 @@ class WebDisplay:
         the next one.
         """
         self.link.state = _WAITING
+        self._trace_connection()
         wait = min(wait, self._repeat.wait(time.perf_counter()))
         page = self._repeat.feed(self.link.events(wait), time.perf_counter())
         return pygame_events(page, self._size)
@@ -202,6 +207,31 @@ class WebDisplay:
     def set_repeat(self, delay: int = 0, interval: int = 0) -> tuple[int, int]:
         """Repeat a held key's key-down as ``pygame.key.set_repeat`` does (:class:`KeyRepeat`)."""
         return self._repeat.set(delay, interval)
+
+    def record(self, trace: Callable[[dict[str, Any]], None] | None) -> None:
+        """Write the page to ``trace`` (``None``: stop), as a teaching window writes its own.
+
+        ``{"event": "window", "ui": "web", "host", "port", "size"}`` when a screen of a
+        new size is drawn, and ``{"event": "connection", "connected", "round_trip_ms"}``
+        when a screen finds the page connected, lost (or stalled) or back.
+        """
+        self._trace, self._traced = trace, None
+
+    def _trace_window(self) -> None:
+        if self._trace is not None and self._traced != self._size:
+            self._traced = self._size
+            self._trace({"event": "window", "ui": "web", "host": self.host, "port": self.port,
+                         "size": list(self._size)})  # fmt: skip
+
+    def _trace_connection(self) -> None:
+        online = self.link.connected()
+        if online == self._online:
+            return
+        self._online = online
+        if self._trace is not None:
+            rtt = self.link.round_trip()
+            self._trace({"event": "connection", "connected": online,
+                         "round_trip_ms": None if rtt is None else 1000 * rtt})  # fmt: skip
 
     def window_options(self) -> dict[str, Any]:
         """What a teaching window takes to draw into this page (for ``teaching_window``)."""
