@@ -75,6 +75,7 @@ def chromium() -> Iterator[Any]:
         options.binary_location = CHROMIUM
         for flag in (*FLAGS, f"--user-data-dir={profile}"):
             options.add_argument(flag)
+        options.set_capability("goog:loggingPrefs", {"browser": "ALL"})  # for console()
         driver = webdriver.Chrome(service=Service(shutil.which("chromedriver") or CHROMEDRIVER),
                                   options=options)  # fmt: skip
         try:
@@ -169,6 +170,16 @@ def frames(driver: Any) -> int:
 def page_state(driver: Any) -> str:
     """The page's state: connecting, connected, busy, lost, stalled, refused or ended."""
     return str(driver.find_element("id", "status").get_attribute("data-state"))
+
+
+def console(driver: Any) -> list[str]:
+    """The messages the page's console got since the last call (CSP violations among them)."""
+    return [str(entry["message"]) for entry in driver.get_log("browser")]
+
+
+def policy_violations(driver: Any) -> list[str]:
+    """The console's messages since the last call that say the page broke its CSP."""
+    return [message for message in console(driver) if "Content Security Policy" in message]
 
 
 def wait_until(condition: Any, timeout: float = 30.0, what: str = "") -> None:

@@ -30,6 +30,9 @@ def test_held_arrow_keys_in_chromium_teach_cartpole_and_the_run_replays(tmp_path
     with browser.chromium() as driver:
         driver.get(session.url)
         browser.wait_until(lambda: browser.frames(driver) > 3, 120, "frames in the page")
+        assert browser.policy_violations(driver) == []  # no inline style or script
+        background = "return getComputedStyle(document.body).backgroundColor"
+        assert driver.execute_script(background) == "rgb(24, 26, 31)"  # teach.css applied
         session.wait_for("episode", episode=0, timeout=300)
         session.wait_for("connection", connected=True)
         time.sleep(1.2)  # the countdown

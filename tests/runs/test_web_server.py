@@ -280,3 +280,15 @@ def test_a_key_that_carries_when_it_was_pressed_is_timed_from_then() -> None:
     later.handle(pygame.event.Event(pygame.KEYDOWN, key=pygame.K_LEFT, pressed_at=1e12))
     assert later(None, 0, {}).tolist() == [-1]
     assert 0 <= later.latencies[0] < 0.05
+
+
+def test_the_pages_policy_allows_no_inline_style_or_script_and_its_style_is_a_file() -> None:
+    link, client = _client()
+    page = client.get("/?token=" + link.token)
+    policy = page.headers["content-security-policy"]
+    assert "'unsafe-inline'" not in policy and "style-src 'self';" in policy
+    assert "<style" not in page.text and " style=" not in page.text
+    assert '<link rel="stylesheet" href="teach.css">' in page.text
+    style = client.get("/teach.css")
+    assert style.headers["content-type"].startswith("text/css")
+    assert "#status" in style.text and style.headers["content-security-policy"] == policy

@@ -98,6 +98,7 @@ def test_a_participant_passes_consent_teaches_and_answers_the_questionnaire_in_c
         browser.tap(driver, Keys.ENTER)
         output = participant.output(timeout=120)
         browser.wait_until(lambda: browser.page_state(driver) == "ended", 10, "the end")
+        assert browser.policy_violations(driver) == []  # from the consent to the end
     assert participant.process.returncode == 0, output
 
     traced = x11.read_trace(participant.run)  # the participant's own trace: the screens'

@@ -56,8 +56,8 @@ _HEADERS = {
     "Referrer-Policy": "no-referrer",
     "X-Frame-Options": "DENY",
     "X-Content-Type-Options": "nosniff",
-    "Content-Security-Policy": "default-src 'self'; img-src 'self' blob:; style-src 'self' "
-    "'unsafe-inline'; connect-src 'self'; frame-ancestors 'none'",
+    "Content-Security-Policy": "default-src 'self'; img-src 'self' blob:; style-src 'self'; "
+    "connect-src 'self'; frame-ancestors 'none'",
 }
 
 
@@ -319,8 +319,8 @@ def _static(name: str) -> bytes:
 
 
 def make_app(link: TeacherLink) -> Starlette:
-    """The Starlette app: the page at ``/?token=...``, its script, its WebSocket."""
-    page, script = _static("teach.html"), _static("teach.js")
+    """The Starlette app: the page at ``/?token=...``, its script and style, its WebSocket."""
+    page, script, style = _static("teach.html"), _static("teach.js"), _static("teach.css")
 
     async def serve_page(request: Request) -> Response:
         if not link.token_ok(request.query_params.get("token")):
@@ -334,6 +334,9 @@ def make_app(link: TeacherLink) -> Starlette:
     async def serve_script(request: Request) -> Response:
         return Response(script, media_type="text/javascript", headers=_HEADERS)
 
+    async def serve_style(request: Request) -> Response:
+        return Response(style, media_type="text/css", headers=_HEADERS)
+
     async def serve_socket(websocket: WebSocket) -> None:
         await _Teacher(link, websocket).run()
 
@@ -341,6 +344,7 @@ def make_app(link: TeacherLink) -> Starlette:
         routes=[
             Route("/", serve_page),
             Route("/teach.js", serve_script),
+            Route("/teach.css", serve_style),
             WebSocketRoute("/socket", serve_socket),
         ]
     )
