@@ -5,10 +5,12 @@ also a measuring tool::
 
     python tests/browser.py CartPole-v1 --fps 50
     python tests/browser.py CartPole-v1 --fps 10 --screenshot docs/images/web-page.png
+    python tests/browser.py --questionnaire docs/images/web-questionnaire.png
 
 prints the key-to-action latency that ``session.jsonl`` recorded for keys pressed in
 the browser (from the browser's key event, the network included); ``--screenshot``
-also saves the page while a key is held.
+also saves the page while a key is held, ``--questionnaire`` only saves the page
+showing a questionnaire.
 """
 
 from __future__ import annotations
@@ -172,6 +174,45 @@ def page_state(driver: Any) -> str:
     return str(driver.find_element("id", "status").get_attribute("data-state"))
 
 
+@contextlib.contextmanager
+def questionnaire(answers: Path) -> Iterator[str]:
+    """A questionnaire (the TLX and one Likert item) asked in a page this process serves.
+
+    Yields the page's URL; the questionnaire saves to ``answers``. Esc on the page stops
+    it; leaving the block waits for that.
+    """
+    from tips_gym.runs import tlx
+    from tips_gym.runs.questionnaire import Questionnaire
+    from tips_gym.runs.web.display import WebDisplay
+
+    item = tlx.LikertItem("understood", "I understood what my keys did.", points=5)
+    with WebDisplay(announce=lambda url: None, title="tips_gym: questionnaire") as display:
+        asking = Questionnaire([item], display=display)
+        thread = threading.Thread(target=asking.ask, args=(answers,), daemon=True)
+        thread.start()
+        yield display.url
+        thread.join(timeout=30)
+        assert not thread.is_alive(), "the questionnaire did not stop"
+
+
+def questionnaire_screenshot(path: Path) -> None:
+    """Save the page showing the questionnaire's first rating, moved on by a held Right."""
+    from selenium.webdriver.common.keys import Keys
+
+    with tempfile.TemporaryDirectory(prefix="tips-questionnaire-") as folder:
+        with questionnaire(Path(folder) / "questionnaire.json") as url, chromium() as driver:
+            driver.set_window_size(1000, 860)  # the whole frame and the help below it
+            driver.get(url)
+            wait_until(lambda: page_state(driver) == "connected", 30, "the connection")
+            hold(driver, Keys.ARROW_RIGHT, 0.5)
+            shown = frames(driver)
+            time.sleep(1.0)  # the last rating's frame, and a ping with the round trip
+            wait_until(lambda: frames(driver) >= shown, 10, "the rating's frame")
+            path.parent.mkdir(parents=True, exist_ok=True)
+            driver.save_screenshot(str(path))
+            tap(driver, Keys.ESCAPE)
+
+
 def console(driver: Any) -> list[str]:
     """The messages the page's console got since the last call (CSP violations among them)."""
     return [str(entry["message"]) for entry in driver.get_log("browser")]
@@ -230,12 +271,17 @@ def main() -> None:
     from selenium.webdriver.common.keys import Keys
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("env_id")
+    parser.add_argument("env_id", nargs="?", default="CartPole-v1")
     parser.add_argument("--fps", type=float, default=50.0)
     parser.add_argument("--presses", type=int, default=12)
     parser.add_argument("--out", default="runs/web-latency")
     parser.add_argument("--screenshot", metavar="PNG", help="save the page with a key held")
+    parser.add_argument("--questionnaire", metavar="PNG",
+                        help="only save the page showing the questionnaire")  # fmt: skip
     args = parser.parse_args()
+    if args.questionnaire:
+        questionnaire_screenshot(Path(args.questionnaire))
+        return
     run = Path(args.out)
     if run.exists():
         shutil.rmtree(run)

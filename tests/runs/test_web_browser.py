@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import signal
 import statistics
 import subprocess
@@ -168,3 +169,18 @@ def _connection(session: browser.Session, connected: bool, *, after: float) -> d
                     return entry
         time.sleep(0.05)
     raise TimeoutError(f"no connection entry with connected={connected} after {after}")
+
+
+def test_a_key_held_on_the_questionnaire_in_chromium_moves_the_scale_on(tmp_path: Path) -> None:
+    from selenium.webdriver.common.keys import Keys
+
+    answers = tmp_path / "questionnaire.json"
+    with browser.questionnaire(answers) as url, browser.chromium() as driver:
+        driver.get(url)
+        browser.wait_until(lambda: browser.page_state(driver) == "connected", 30, "connected")
+        browser.hold(driver, Keys.ARROW_RIGHT, 0.6)  # the press and its repeats
+        browser.tap(driver, Keys.ENTER, Keys.ARROW_RIGHT, Keys.ESCAPE)  # a press: one step
+        assert browser.policy_violations(driver) == []
+    ratings = json.loads(answers.read_text())["tlx"]["ratings"]
+    assert ratings["physical"] == 50  # a tap sets the middle, no repeat
+    assert 50 + 5 * 4 <= ratings["mental"] <= 100  # 0.4 s, then a step every 0.05 s
