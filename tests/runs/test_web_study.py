@@ -363,7 +363,9 @@ def test_the_participants_trace_gets_the_page_its_connection_and_the_screens_sho
     window = {"event": "window", "ui": "web", "host": "127.0.0.1", "port": display.port,
               "size": list(SIZE)}  # fmt: skip
     assert [e for e in trace if e["event"] != "connection"] == [
-        window, {"event": "screen", "screen": "consent"}, {"event": "screen", "screen": "again"}
+        window,
+        {"event": "screen", "screen": "consent"},
+        {"event": "screen", "screen": "again"},
     ]  # one window: the second screen has the first's size
     connections = [e for e in trace if e["event"] == "connection"]
     assert [e["connected"] for e in connections] == [True, False, True]  # connected, lost, back

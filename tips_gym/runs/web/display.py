@@ -60,7 +60,7 @@ class KeyRepeat:
     def set(self, delay: int = 0, interval: int = 0) -> tuple[int, int]:
         """Repeat after ``delay`` ms, then every ``interval`` ms (0: no repeat); the old setting."""
         if delay < 0 or interval < 0:
-            raise ValueError(f"the repeat's delay and interval must be >= 0, got {delay}, {interval}")
+            raise ValueError(f"a repeat's delay and interval are >= 0 ms, got {delay}, {interval}")
         old, self._setting = self._setting, (int(delay), int(interval or delay))
         self._due.clear()
         return old
