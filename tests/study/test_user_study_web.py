@@ -8,6 +8,8 @@ answered by keys in the browser, then ``study report`` reads the answers.
 from __future__ import annotations
 
 import json
+import signal
+import time
 from pathlib import Path
 from typing import Any
 
@@ -51,22 +53,49 @@ overrides = { n_exploration_steps = 100 }
 """
 
 
-def _screen(participant: browser.Session, name: str, **match: Any) -> None:
-    participant.wait_for("screen", timeout=180, screen=name, **match)
+def _screen(participant: browser.Session, name: str, after: int = 0, **match: Any) -> None:
+    """Wait for the screen ``name``, shown after the trace's first ``after`` entries."""
+    end = time.monotonic() + 180
+    want = {"event": "screen", "screen": name, **match}
+    while not any(want.items() <= e.items() for e in participant.trace()[after:]):
+        assert participant.process.poll() is None, f"tips-gym exited before {want}"
+        assert time.monotonic() < end, f"no {want} in {participant.run}"
+        time.sleep(0.05)
 
 
-def _answer_questionnaire(driver: Any, participant: browser.Session) -> None:
+def _answer_questionnaire(
+    driver: Any, participant: browser.Session, start: int = 0, after: int = 0
+) -> None:
     from selenium.webdriver.common.keys import Keys
 
-    for index, key in enumerate(tlx.KEYS):  # 50, 55, ... by Right presses; Enter goes on
-        _screen(participant, "questionnaire", page=f"tlx/{key}")
+    for index, key in enumerate(tlx.KEYS[start:], start):  # 50, 55, ... by Right presses
+        _screen(participant, "questionnaire", after, page=f"tlx/{key}")
         browser.tap(driver, *[Keys.ARROW_RIGHT] * (1 + index), Keys.ENTER)
     for n in range(tlx.PAIRS):  # Left, then 1 and 2 in turn
-        _screen(participant, "questionnaire", page=f"pair/{n}")
+        _screen(participant, "questionnaire", after, page=f"pair/{n}")
         browser.tap(driver, (Keys.ARROW_LEFT, "1", "2")[n % 3])
-    _screen(participant, "questionnaire", page="likert/understood")
+    _screen(participant, "questionnaire", after, page="likert/understood")
     browser.tap(driver, Keys.END, Keys.HOME, "4", Keys.ENTER)
-    _screen(participant, "questionnaire", page="summary")
+    _screen(participant, "questionnaire", after, page="summary")
+    browser.tap(driver, Keys.ENTER)
+
+
+def _teach_one_episode(driver: Any, participant: browser.Session) -> None:
+    """From the consent to the block's questionnaire, with Right held in the episode."""
+    from selenium.webdriver.common.keys import Keys
+
+    run = participant.run / "tips"
+    _screen(participant, "consent")
+    browser.wait_until(lambda: browser.frames(driver) >= 1, 60, "the consent in the page")
+    browser.tap(driver, "y")
+    _screen(participant, "instructions")
+    browser.tap(driver, Keys.ENTER)
+    x11.wait_for(run, participant.process, "episode", timeout=300, episode=0)
+    x11.wait_for(run, participant.process, "connection", connected=True)
+    browser.hold(driver, Keys.ARROW_RIGHT, 0.5)
+    browser.hold(driver, Keys.ARROW_LEFT, 0.5)
+    browser.tap(driver, Keys.SPACE)  # the episode ends
+    _screen(participant, "result")
     browser.tap(driver, Keys.ENTER)
 
 
@@ -81,18 +110,7 @@ def test_a_participant_passes_consent_teaches_and_answers_the_questionnaire_in_c
     run = participant.run / "tips"
     with browser.chromium() as driver:
         driver.get(participant.url)
-        _screen(participant, "consent")
-        browser.wait_until(lambda: browser.frames(driver) >= 1, 60, "the consent in the page")
-        browser.tap(driver, "y")
-        _screen(participant, "instructions")
-        browser.tap(driver, Keys.ENTER)
-        x11.wait_for(run, participant.process, "episode", timeout=300, episode=0)
-        x11.wait_for(run, participant.process, "connection", connected=True)
-        browser.hold(driver, Keys.ARROW_RIGHT, 0.5)
-        browser.hold(driver, Keys.ARROW_LEFT, 0.5)
-        browser.tap(driver, Keys.SPACE)  # the episode ends
-        _screen(participant, "result")
-        browser.tap(driver, Keys.ENTER)
+        _teach_one_episode(driver, participant)
         _answer_questionnaire(driver, participant)
         _screen(participant, "end")
         browser.tap(driver, Keys.ENTER)
@@ -125,3 +143,49 @@ def test_a_participant_passes_consent_teaches_and_answers_the_questionnaire_in_c
 
 
 ITEM = {"id": "understood", "text": "I understood what my keys did.", "points": 5}
+
+
+def test_a_web_session_killed_on_the_questionnaire_resumes_at_its_first_unanswered_page(
+    tmp_path: Path,
+) -> None:
+    from selenium.webdriver.common.keys import Keys
+
+    protocol, root = tmp_path / "web.toml", tmp_path / "studies"
+    protocol.write_text(PROTOCOL)
+    first = browser.start_study(protocol, root, "P01")
+    answers = first.run / "tips" / session.QUESTIONNAIRE
+    with browser.chromium() as driver:
+        driver.get(first.url)
+        _teach_one_episode(driver, first)
+        for index, key in enumerate(tlx.KEYS[:2]):  # two answers, then the session is killed
+            _screen(first, "questionnaire", page=f"tlx/{key}")
+            browser.tap(driver, *[Keys.ARROW_RIGHT] * (1 + index), Keys.ENTER)
+        _screen(first, "questionnaire", page=f"tlx/{tlx.KEYS[2]}")
+        first.process.send_signal(signal.SIGTERM)
+        first.process.wait(timeout=30)
+        browser.wait_until(lambda: browser.page_state(driver) == "lost", 10, "the page lost")
+    assert json.loads(answers.read_text())["tlx"]["ratings"] == {"mental": 50, "physical": 55}
+
+    before = len(first.trace())
+    again = browser.start_study(protocol, root, "P01", "--resume")
+    assert again.url != first.url  # a new token
+    with browser.chromium() as driver:
+        driver.get(again.url)
+        _answer_questionnaire(driver, again, start=2, after=before)
+        _screen(again, "end", before)
+        browser.tap(driver, Keys.ENTER)
+        output = again.output(timeout=120)
+    assert again.process.returncode == 0, output
+
+    resumed = again.trace()[before:]
+    shown = [(e["screen"], e.get("page")) for e in resumed if e["event"] == "screen"]
+    assert shown[0] == ("questionnaire", "tlx/temporal")  # no consent, no teaching again
+    assert ("instructions", None) not in shown and ("consent", None) not in shown
+    assert [e["ui"] for e in resumed if e["event"] == "window"] == ["web"]
+    saved = json.loads(answers.read_text())
+    assert saved["complete"] and saved["finished"]
+    assert saved["tlx"]["ratings"] == {k: 50 + 5 * i for i, k in enumerate(tlx.KEYS)}
+    state = json.loads((again.run / session.PARTICIPANT).read_text())
+    assert state["blocks"][0]["phase"] == "done"
+    episodes = [e for e in x11.read_trace(again.run / "tips") if e["event"] == "episode"]
+    assert [e["episode"] for e in episodes] == [0]  # the block was not taught twice
