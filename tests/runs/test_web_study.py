@@ -373,3 +373,8 @@ def test_the_participants_trace_gets_the_page_its_connection_and_the_screens_sho
     display.record(None)
     show("After", "", {"return": "go on"}, display=display, timeout=0.1)
     assert len(trace) == 6  # no longer recorded
+    display.record(trace.append)  # a session resumed with the page away
+    show("Later", "", {"return": "go on"}, display=display, timeout=0.1)
+    assert [(e["event"], e.get("connected")) for e in trace[6:]] == [
+        ("window", None), ("connection", False)
+    ]  # fmt: skip

@@ -144,7 +144,7 @@ class WebDisplay:
         self._repeat = KeyRepeat()
         self._trace: Callable[[dict[str, Any]], None] | None = None
         self._traced: tuple[int, int] | None = None  # the size of the last window entry
-        self._online = False  # the connection, as last traced
+        self._online: bool | None = None  # the connection, as last traced
         self._started = self._stopped = False
 
     def start(self) -> None:
@@ -213,9 +213,10 @@ class WebDisplay:
 
         ``{"event": "window", "ui": "web", "host", "port", "size"}`` when a screen of a
         new size is drawn, and ``{"event": "connection", "connected", "round_trip_ms"}``
-        when a screen finds the page connected, lost (or stalled) or back.
+        when a screen finds the page connected, lost (or stalled) or back (the first
+        screen after this call writes both, the page connected or not).
         """
-        self._trace, self._traced = trace, None
+        self._trace, self._traced, self._online = trace, None, None
 
     def _trace_window(self) -> None:
         if self._trace is not None and self._traced != self._size:
