@@ -7,6 +7,7 @@ answered by keys in the browser, then ``study report`` reads the answers.
 
 from __future__ import annotations
 
+import itertools
 import json
 import signal
 import time
@@ -121,7 +122,9 @@ def test_a_participant_passes_consent_teaches_and_answers_the_questionnaire_in_c
 
     traced = x11.read_trace(participant.run)  # the participant's own trace: the screens'
     assert [e["ui"] for e in traced if e["event"] == "window"] == ["web"]
-    assert [e["connected"] for e in traced if e["event"] == "connection"][:1] == [True]
+    connected = [e["connected"] for e in traced if e["event"] == "connection"]
+    assert True in connected  # the first screen may come before the page connects
+    assert all(a != b for a, b in itertools.pairwise(connected))  # changes only
     shown = [e["screen"] for e in traced if e["event"] == "screen"]
     assert shown[:2] == ["consent", "instructions"] and shown[-1] == "end"
     taught = [e for e in x11.read_trace(run) if e["event"] == "key"]
