@@ -184,3 +184,34 @@ def test_a_key_held_on_the_questionnaire_in_chromium_moves_the_scale_on(tmp_path
     ratings = json.loads(answers.read_text())["tlx"]["ratings"]
     assert ratings["physical"] == 50  # a tap sets the middle, no repeat
     assert 50 + 5 * 4 <= ratings["mental"] <= 100  # 0.4 s, then a step every 0.05 s
+
+
+#: A gamepad for the page's Gamepad API: its left stick's x axis is set from the test.
+_FAKE_PAD = """
+window.fakePad = {connected: true, axes: [0, 0], buttons: []};
+Object.defineProperty(navigator, "getGamepads", {value: () => [window.fakePad]});
+"""
+
+
+def test_a_gamepad_stick_at_the_browser_presses_the_coordinate_s_keys(tmp_path: Path) -> None:
+    from selenium.webdriver.common.keys import Keys
+
+    run = tmp_path / "web"
+    session = browser.start(run, "CartPole-v1", "--episodes", "1000", "--fps", "10",
+                            "--no-countdown")  # fmt: skip
+    with browser.chromium() as driver:
+        driver.get(session.url)
+        driver.execute_script(_FAKE_PAD)
+        session.wait_for("episode", episode=0, timeout=300)
+        browser.wait_until(lambda: browser.page_state(driver) == "connected", 30)
+        for x in (0.9, 0.0, 0.1, -0.9, 0.0):  # right, let go, inside the dead zone, left
+            driver.execute_script(f"window.fakePad.axes = [{x}, 0];")
+            time.sleep(0.5)
+        browser.hold(driver, Keys.ESCAPE, 0.05)
+        output = session.output()
+    assert session.process.returncode == 0, output
+    keys = [(e["key"], e["down"]) for e in session.trace() if e["event"] == "key"]
+    assert keys == [("right", True), ("right", False), ("left", True), ("left", False)]
+    log = read_log(run / runs.LOG)
+    given = [int(h[0]) for steps in log["episodes"].values() for h, _ in steps.values() if h.any()]
+    assert 1 in given and -1 in given  # both ways reached the feedback log
