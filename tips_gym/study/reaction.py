@@ -17,23 +17,19 @@ job), ``summary.csv``, ``comparisons.csv`` and the figure; :func:`write_page` th
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import shutil
-import time
-import traceback
 from collections.abc import Sequence
-from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, cast
 
-from tips_gym import presets, runs
+from tips_gym import presets
 from tips_gym.core import atomic
 from tips_gym.feedback.teachers import NOISE_PRESETS, NoiseModel
-from tips_gym.runs.folder import METRICS_FILE, read_metrics
 from tips_gym.study import reproduce as rp
+from tips_gym.study import suite
 from tips_gym.study.paired import paired_difference
 from tips_gym.study.robots import interval
 
@@ -59,7 +55,8 @@ SPREAD = 0.25
 #: ``people``: the task's pace for people (``presets.people_fps``); ``control``: its rate.
 PACES = ("people", "control")
 EPISODES = 20
-QUICK = {"episodes": 2, "eval_episodes": 1, "final_eval_episodes": 2, "exploration": 200}
+QUICK = suite.QUICK
+SUITE = "reaction"
 #: Seconds of one 20-episode job per task and method (for the order and the projection):
 #: the medians of the study in ``docs/data/reaction``, on 2 cores running 2 workers.
 COST = {
@@ -139,7 +136,7 @@ class ReactionJob:
 
     def to_dict(self) -> dict[str, Any]:
         """The job as plain JSON types (with ``suite: reaction``)."""
-        return {"suite": "reaction", **json.loads(json.dumps(asdict(self)))}
+        return {"suite": SUITE, **json.loads(json.dumps(asdict(self)))}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ReactionJob:
@@ -184,7 +181,7 @@ def plan(
     for seed in range(1 if quick else seeds):
         for env_id in tasks:
             for method in methods:
-                over = _quick_overrides(method, env_id) if quick else {}
+                over = suite.quick_overrides(method) if quick else {}
                 for pace in paces:
                     for rt in reaction_times:
                         for credit in (True,) if not rt else (True, False):
@@ -211,54 +208,17 @@ def _unique(jobs: list[ReactionJob]) -> list[ReactionJob]:
     return kept
 
 
-def _quick_overrides(method: str, env_id: str) -> dict[str, Any]:
-    if method == "tips":
-        return {"n_exploration_steps": QUICK["exploration"], "fdm_initial_updates": 100}
-    return {"n_normalisation_steps": QUICK["exploration"]}
-
-
 # ------------------------------------------------------------------------------ one job
 
 
 def run_job(job: ReactionJob, out_dir: str | Path) -> dict[str, Any]:
     """Teach and evaluate ``job`` into ``out_dir``; its ``result.json`` (never raises)."""
-    folder = Path(out_dir).absolute()
-    if folder.exists():
-        shutil.rmtree(folder)
-    folder.mkdir(parents=True)
-    start = time.perf_counter()
-    result: dict[str, Any] = {
-        "name": job.name, "job": job.to_dict(), "status": "ok", "error": None,
-        "env_id": job.env_id, "method": job.method,
-    }  # fmt: skip
-    try:
-        with (folder / rp.LOG).open("w") as log, redirect_stdout(log), redirect_stderr(log):
-            result.update(_teach_and_evaluate(job, folder / "run"))
-    except Exception as exc:
-        result.update(
-            status="failed", error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc()
-        )
-    result["wall_seconds"] = time.perf_counter() - start
-    atomic.write_json(folder / rp.RESULT, rp._finite(result), default=str)
-    return result
 
+    def teach(run: Path) -> dict[str, Any]:
+        overrides = {**job.overrides, "credit_assignment": job.credit}
+        return suite.teach_and_evaluate(job, run, job.noise(), "fair", overrides)
 
-def _teach_and_evaluate(job: ReactionJob, run: Path) -> dict[str, Any]:
-    overrides = {**job.overrides, "credit_assignment": job.credit}
-    path = runs.teach(
-        job.env_id, method=job.method, teacher=job.noise(), teacher_model="fair",
-        episodes=job.episodes, seed=job.seed, out=run, eval_episodes=job.eval_episodes,
-        quiet=True, overrides=overrides, figure=False,
-    )  # fmt: skip
-    rows, _ = read_metrics(path / METRICS_FILE)
-    curve = [float(r["eval_normalised_return"]) for r in rows]
-    final = runs.evaluate(path, episodes=job.final_eval_episodes, seed=rp.FINAL_EVAL_SEED)
-    return {
-        "auc_20": sum(curve) / len(curve),
-        "final_normalised_return": final["normalised_return"],
-        "final_return": final["return_mean"],
-        "feedback_rate": sum(float(r["feedback_rate"]) for r in rows) / len(rows),
-    }
+    return suite.run_in_folder(job, out_dir, teach)
 
 
 def _worker(job: dict[str, Any], folder: str) -> dict[str, Any]:
@@ -281,20 +241,9 @@ def run(
     One folder can so hold 10 seeds at a person's pace beside 5 at the control rate.
     """
     return rp.reproduce(
-        cast(Any, _with_planned(list(jobs), Path(out))), out, workers=workers,
-        progress=progress, command=command, check=False, worker=_worker,
+        cast(Any, suite.with_planned(list(jobs), Path(out), SUITE, ReactionJob.from_dict)), out,
+        workers=workers, progress=progress, command=command, check=False, worker=_worker,
     )  # fmt: skip
-
-
-def _with_planned(jobs: list[ReactionJob], out: Path) -> list[ReactionJob]:
-    """The jobs of ``out``'s reaction plan that ``jobs`` does not name, then ``jobs``."""
-    try:
-        planned = json.loads((out / rp.PLAN).read_text()).get("jobs") or []
-        earlier = [ReactionJob.from_dict(j) for j in planned if j.get("suite") == "reaction"]
-    except (OSError, ValueError, TypeError, AttributeError):
-        return jobs  # a new folder, or one that the study's own check refuses
-    names = {job.name for job in jobs}
-    return [job for job in earlier if job.name not in names] + jobs
 
 
 # ------------------------------------------------------------------------------ the report
@@ -311,31 +260,19 @@ FIGURE = "reaction-time.png"
 def build(out: str | Path) -> dict[str, Any]:
     """Read every job of the study folder ``out``; write the CSVs and the figure."""
     out = Path(out)
-    plan_path = out / rp.PLAN
-    if not plan_path.is_file():
-        raise ValueError(f"{out} is not a study folder: it has no {rp.PLAN}")
-    data = json.loads(plan_path.read_text()).get("jobs") or []
-    if not data or any(j.get("suite") != "reaction" for j in data):
-        raise ValueError(f"{out} holds no reaction-time suite (its {rp.PLAN} has other jobs)")
-    rows = [_job_row(out, ReactionJob.from_dict(j)) for j in data]
+    rows = [_job_row(out, job) for job in suite.planned(out, SUITE, ReactionJob.from_dict)]
     summary = _summary(rows)
     comparisons = _comparisons(rows)
-    _csv(out / "reaction.csv", rows, JOB_COLUMNS)
-    _csv(out / "summary.csv", summary, SUMMARY_COLUMNS)
-    _csv(out / "comparisons.csv", comparisons, COMPARISON_COLUMNS)
+    suite.write_csv(out / "reaction.csv", rows, JOB_COLUMNS)
+    suite.write_csv(out / "summary.csv", summary, SUMMARY_COLUMNS)
+    suite.write_csv(out / "comparisons.csv", comparisons, COMPARISON_COLUMNS)
     (out / "figures").mkdir(exist_ok=True)
     _plot(summary, out / "figures" / FIGURE)
     return {"rows": rows, "summary": summary, "comparisons": comparisons}
 
 
 def _job_row(out: Path, job: ReactionJob) -> dict[str, Any]:
-    path = rp.job_folder(out, cast(Any, job)) / rp.RESULT
-    try:
-        result = json.loads(path.read_text())
-    except (OSError, ValueError):
-        result = {"status": "missing"}
-    if result.get("job") not in (None, job.to_dict()):
-        result = {"status": "missing"}
+    result = suite.read_result(out, job)
     row = {"env_id": job.env_id, "method": job.method, "pace": job.pace,
            "reaction_time": job.reaction_time, "credit": job.credit, "seed": job.seed}  # fmt: skip
     row.update({k: result.get(k) for k in JOB_COLUMNS if k not in row})
@@ -401,16 +338,6 @@ def _comparisons(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def _csv(path: Path, rows: Sequence[dict[str, Any]], columns: list[str]) -> None:
-    def cell(value: Any) -> Any:
-        return "" if value is None or (isinstance(value, float) and math.isnan(value)) else value
-
-    with path.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=columns, extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows({k: cell(r.get(k)) for k in columns} for r in rows)
-
-
 def _plot(summary: Sequence[dict[str, Any]], path: Path) -> None:
     import matplotlib
 
@@ -455,30 +382,8 @@ def _plot(summary: Sequence[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
-#: What :func:`copy_inputs` keeps of a job: enough to build the report again.
-KEPT = (rp.RESULT, "run/config.json", "run/metrics.csv")
-
-
-def copy_inputs(out: str | Path, data: str | Path) -> Path:
-    """Copy what :func:`build` reads (the plan, each job's result, config and metrics).
-
-    The copy is a study folder of its own: ``build(data)`` gives the same report
-    without the runs' checkpoints and logs.
-    """
-    out, data = Path(out), Path(data)
-    if data.exists():
-        shutil.rmtree(data)
-    data.mkdir(parents=True)
-    for name in (rp.PLAN, rp.STUDY):
-        if (out / name).exists():
-            shutil.copyfile(out / name, data / name)
-    for folder in sorted((out / "jobs").glob("*/*")):
-        for name in KEPT:
-            if (folder / name).exists():
-                target = data / folder.relative_to(out) / name
-                target.parent.mkdir(parents=True, exist_ok=True)
-                shutil.copyfile(folder / name, target)
-    return data
+#: Copies what :func:`build` reads beside the page (:func:`tips_gym.study.suite.copy_inputs`).
+copy_inputs = suite.copy_inputs
 
 
 def write_page(out: str | Path, page: str | Path, command: str) -> Path:
