@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from tips_gym.cli import competence as competence_cli
 from tips_gym.cli import reaction as reaction_cli
 from tips_gym.cli.report_folder import report_folder
 from tips_gym.cli.robots import add_arguments as add_robot_arguments
@@ -106,6 +107,7 @@ def add_parser(sub: Any) -> Any:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     add_robot_arguments(parser)
     reaction_cli.add_arguments(parser)
+    competence_cli.add_arguments(parser)
     return parser
 
 
@@ -114,7 +116,7 @@ def _verify(args: Any) -> int:
     given = [
         "--" + name.replace("_", "-")
         for name in ("envs", "methods", "teacher", "teacher_models", "seeds", "workers", "out",
-                     "backend", "address", "report", "page")
+                     "backend", "address", "report", "page", "competences", "data")
         if getattr(args, name) is not None
     ]  # fmt: skip
     given += ["--quick"] if args.quick else []
@@ -138,6 +140,9 @@ def main(args: Any, argv: Sequence[str] | None = None) -> int:
         return _verify(args)
     if args.jobs is not None:
         raise ValueError("--jobs names the jobs --verify reruns; add --verify DATA")
+    if args.suite == "competence":
+        return competence_cli.main(args, argv)
+    competence_cli.check_paper_arguments(args)
     if args.suite == "reaction":
         return reaction_cli.main(args, argv)
     reaction_cli.check_paper_arguments(args)

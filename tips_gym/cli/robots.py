@@ -16,7 +16,7 @@ from tips_gym.study.reproduce import parse_list
 
 __all__ = ["SUITES", "add_arguments", "check_paper_arguments", "main"]
 
-SUITES = ("paper", "robots", "reaction")
+SUITES = ("paper", "robots", "reaction", "competence")
 #: Options of the paper's study that the robot suite has no use for.
 _PAPER_ONLY = ("envs", "methods")
 #: Options that choose what runs (refused with ``--report``).
@@ -31,7 +31,9 @@ def add_arguments(parser: Any) -> None:
         "laser drawing (80 episodes, every character) with TIPS, 3 seeds; with --quick a "
         "reduced run (1 seed, 20 episodes, characters L and S); reaction: TIPS and D-COACH "
         "on CartPole and Reacher against the teacher's reaction time, with and without "
-        "credit assignment, 10 seeds",
+        "credit assignment, 10 seeds; competence: TIPS (the intention's state interface) "
+        "against D-COACH (its action interface) at each competence of the action "
+        "interface's mental model, on CartPole, Reacher and LunarLander, 10 seeds",
     )  # fmt: skip
     parser.add_argument(
         "--characters", nargs="+", metavar="CHAR",
