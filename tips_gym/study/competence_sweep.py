@@ -53,18 +53,18 @@ EPISODES = 20
 #: The teacher noise of every job: the paper study's ``non_expert``.
 NOISE = "non_expert"
 MEASURES = ("auc_20", "final_normalised_return")
-#: Projected seconds of one 20-episode job per task and method, on 2 cores running 2
-#: workers: the medians of the fair-teacher jobs in ``docs/data/results``, plus on
-#: LunarLander the intention's look-ahead (the expert's twin run 25 steps ahead at every
-#: step: about 3.3 s more a teaching episode, measured on 2 episodes). An estimate, not
-#: a measurement of this suite.
+#: Projected seconds of one 20-episode job per task and method: seed 0 of each, run one
+#: at a time on 2 shared cores (CartPole TIPS 50 s, D-COACH 87 s at competence 1 and 5 s
+#: at 0, where the action interface never answers, so 21 s over the five competences;
+#: Reacher TIPS 66 s, D-COACH 24 s at 1; LunarLander D-COACH 71 s at 0.5, TIPS estimated
+#: from it and the longer model-learning phase). An estimate, not a timed sweep.
 COST = {
-    (CARTPOLE, "tips"): 35.0,
-    (CARTPOLE, "dcoach"): 17.0,
-    (REACHER, "tips"): 15.0,
-    (REACHER, "dcoach"): 9.0,
+    (CARTPOLE, "tips"): 50.0,
+    (CARTPOLE, "dcoach"): 21.0,
+    (REACHER, "tips"): 66.0,
+    (REACHER, "dcoach"): 24.0,
     (LANDER, "tips"): 100.0,
-    (LANDER, "dcoach"): 80.0,
+    (LANDER, "dcoach"): 71.0,
 }
 
 
