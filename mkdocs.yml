@@ -86,6 +86,7 @@ nav:
       - TIPS's options: options.md
       - Robot validations: robots.md
       - Reaction time: reaction-time.md
+      - The competence sweep: competence.md
       - Running a user study: user-study.md
       - "Simulated user study: report": data/user-study-simulated/report/report.md
   - Command line: cli.md
