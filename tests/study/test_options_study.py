@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -14,9 +16,10 @@ from tips_gym.study.options import (
     check,
     compare,
     job_folder,
-    render_page,
+    label_agreement,
 )
 from tips_gym.study.options import _todo as todo
+from tips_gym.study.options_page import page_from_data, read_commands, render_page, write_outputs
 from tips_gym.tasks.fair import fair_state_teacher
 
 REACHER, CARTPOLE = "TIPS/ReacherFixedTarget-v0", "CartPole-v1"
@@ -84,10 +87,63 @@ def test_the_comparison_is_the_paired_difference_over_seeds() -> None:
     assert auc["difference"] == pytest.approx(np.mean([0.1 + 0.01 * s for s in range(4)]))
     assert auc["low"] < auc["difference"] < auc["high"]
     assert (final["better"], final["worse"]) == (0, 2)
-    page = render_page(rows, "tips-gym options --options velocity")
+    page = render_page(rows, ["tips-gym options --options velocity"])
     assert "| velocity | fair | TIPS/ReacherFixedTarget-v0 | AUC20 | 4 |" in page
     assert "Deviations from the paper and from the authors' code" in page
     assert "tips-gym options --options velocity" in page
+
+
+def test_the_ensemble_and_the_horizons_change_only_their_setting() -> None:
+    plan = arms(["ensemble", "horizon-5"])
+    assert [a.task for a in plan["ensemble"]] == ["LunarLanderContinuous-v3", REACHER, CARTPOLE]
+    assert {a.name for a in plan["ensemble"]} == {"fdm_members=5"}
+    assert plan["horizon-5"] == [Arm(REACHER, REACHER, {"horizon": 5})]
+
+
+def test_the_agreement_is_weighted_by_the_checked_steps(tmp_path) -> None:
+    assert label_agreement(tmp_path) is None  # no labels.csv: not checked
+    (tmp_path / "labels.csv").write_text(
+        "episode,label_steps,label_agreement,label_excess_error_e\n"
+        "0,3,1.0,0.0\n1,0,,\n2,1,0.0,0.5\n"
+    )
+    assert label_agreement(tmp_path) == pytest.approx(0.75)
+
+
+def test_an_agreement_is_compared_only_where_both_arms_have_one() -> None:
+    base, on = Arm(REACHER, REACHER), arms(["horizon-5"])["horizon-5"][0]
+    old = [_result(base, s, 0.1, 0.2) for s in range(3)]
+    new = [{**_result(on, s, 0.3, 0.4), "label_agreement": 0.5} for s in range(3)]
+    assert [r["measure"] for r in compare(old + new, ["horizon-5"])] == ["AUC20", "final"]
+    for r in old:
+        r["label_agreement"] = 0.25 + 0.01 * r["seed"]
+    agreement = compare(old + new, ["horizon-5"])[-1]
+    assert (agreement["measure"], agreement["n"], agreement["better"]) == ("agreement", 3, 3)
+    assert agreement["baseline"] == pytest.approx(0.26)
+
+
+def test_a_merge_keeps_the_old_rows_and_replaces_those_measured_again(tmp_path) -> None:
+    base, velocity = Arm(REACHER, REACHER), arms(["velocity"])["velocity"][0]
+    old = [_result(a, s, 0.1, 0.2) for a in (base, velocity) for s in range(2)]
+    write_outputs(old, compare(old, ["velocity"]), tmp_path, None, "first")
+    on = arms(["horizon-5"])["horizon-5"][0]
+    new = [{**_result(a, s, 0.5, 0.6), "label_agreement": 0.5} for a in (base, on) for s in (1, 2)]
+    page = tmp_path / "options.md"
+    write_outputs(new, compare(new, ["horizon-5"]), tmp_path, page, "second", merge=True)
+    assert read_commands(tmp_path) == ["first", "second"]
+    text = page.read_text()
+    assert "| velocity | fair |" in text and "| horizon-5 | fair |" in text
+    assert "first\nsecond\n```" in text and text == page_from_data(tmp_path)
+    seeds = (tmp_path / "seeds.csv").read_text().splitlines()
+    assert seeds[0].endswith("label_agreement")
+    assert len(seeds) == 1 + 7  # 4 old and 4 new rows, one of them measured again
+    assert "fair,TIPS/ReacherFixedTarget-v0,baseline,1,0.5,0.6,,0.5" in seeds
+    assert "fair,TIPS/ReacherFixedTarget-v0,baseline,0,0.1,0.2,," in seeds
+
+
+def test_the_options_page_is_the_one_its_data_gives() -> None:
+    """docs/options.md is rebuilt from docs/data/options: edited by hand, or stale, it fails."""
+    root = Path(__file__).resolve().parents[2]
+    assert (root / "docs/options.md").read_text() == page_from_data(root / "docs/data/options")
 
 
 def test_folders_differ_by_teacher_arm_task_and_seed(tmp_path) -> None:

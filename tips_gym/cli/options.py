@@ -16,8 +16,8 @@ from tips_gym.study.options import (
     compare,
     finished_results,
     measure,
-    write_outputs,
 )
+from tips_gym.study.options_page import write_outputs
 from tips_gym.study.reproduce import parse_list
 
 __all__ = ["add_parser", "main"]
@@ -50,6 +50,10 @@ def add_parser(sub: Any) -> Any:
         "--data", default=None, help="where seeds.csv and differences.csv go (default: --out)"
     )
     parser.add_argument("--page", default=None, help="also write this Markdown page")
+    parser.add_argument(
+        "--merge", action="store_true",
+        help="keep the rows in --data that this call does not measure (the page shows both)",
+    )  # fmt: skip
     parser.add_argument(
         "--quick", action="store_true",
         help="2 episodes after 200 exploration steps: a smoke test, not a result",
@@ -85,11 +89,12 @@ def main(args: Any, argv: Sequence[str] | None = None) -> int:
     rows = compare(results, options)
     for r in rows:
         print(
-            f"{r['option']:12} {r['teacher_model']:6} {r['task']:28} {r['measure']:5} "
+            f"{r['option']:12} {r['teacher_model']:6} {r['task']:28} {r['measure']:9} "
             f"{r['baseline']:.3f} -> {r['with_option']:.3f}: {r['difference']:+.3f} "
             f"[{r['low']:+.3f}, {r['high']:+.3f}] better {r['better']}/{r['n']}"
         )
-    for path in write_outputs(results, rows, args.data or out, args.page, command):
+    data = args.data or out
+    for path in write_outputs(results, rows, data, args.page, command, merge=args.merge):
         print(f"wrote {path}")
     failed = [r for r in results if r.get("status") != "ok"]
     if failed:

@@ -6,6 +6,9 @@ preset as it is) and each option's arm on the same tasks with the same seeds, an
 :func:`paired_difference` compares them seed by seed: AUC20 (the mean policy-alone
 normalised return over the 20 teaching episodes) and the final normalised return.
 
+The seeds' and the differences' CSV files and the page are written by
+:mod:`tips_gym.study.options_page`.
+
 Folders: ``<out>/<teacher model>/<arm>/<env>/seed<k>/`` holds the run and a
 ``result.json``; a job whose ``result.json`` says ``ok`` is not run again, so the same
 call continues after Ctrl-C. Arms with the same task and settings are run once and
@@ -32,6 +35,7 @@ from tips_gym import presets, runs
 from tips_gym.core import atomic
 from tips_gym.core.parent_watch import exit_with_parent
 from tips_gym.runs.folder import METRICS_FILE, read_metrics
+from tips_gym.runs.labels import LABELS_FILE
 from tips_gym.study.paired import PairedDifference, paired_difference
 from tips_gym.study.reproduce import DEFAULT_EVAL_EPISODES, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED
 from tips_gym.tasks.fair import VELOCITY_ID, fair_state_teacher
@@ -46,16 +50,23 @@ __all__ = [
     "check",
     "compare",
     "finished_results",
+    "label_agreement",
     "measure",
     "run_arm",
-    "write_outputs",
 ]
 
 CARTPOLE, REACHER, LUNAR = "CartPole-v1", "TIPS/ReacherFixedTarget-v0", "LunarLanderContinuous-v3"
 #: The simulated teachers an option is measured with (see :mod:`tips_gym.tasks.fair`).
 TEACHER_MODELS = ("fair", "oracle")
-#: The compared measures: result key -> label.
-MEASURES = {"auc_20": "AUC20", "final_normalised_return": "final"}
+#: The compared measures: result key -> label (``agreement``: the label agreement, the
+#: share of checked feedback steps where the FDM chose what the true dynamics would).
+MEASURES = {"auc_20": "AUC20", "final_normalised_return": "final", "label_agreement": "agreement"}
+#: The share of each run's feedback steps checked for label quality (``label_share``).
+LABEL_SHARE = 0.1
+#: The FDM ensemble's size of the ``ensemble`` option.
+ENSEMBLE = 5
+#: The horizons measured on Reacher's fingertip position (``horizon-<H>``).
+HORIZONS = (3, 5, 10)
 #: Teaching episodes of every arm (the study's).
 EPISODES = 20
 #: The fair teacher's HOLD band on Reacher: 2 cm from the target in x and y.
@@ -163,6 +174,28 @@ def _raw(task: str) -> Arm:
     return Arm(task, task, {"normalise": False})
 
 
+def _ensemble(task: str) -> Arm:
+    return Arm(task, task, {"fdm_members": ENSEMBLE})
+
+
+def _horizon(steps: int) -> Callable[[str], Arm]:
+    return lambda task: Arm(task, task, {"horizon": steps})
+
+
+def _horizon_option(steps: int) -> Option:
+    return Option(
+        f"horizon-{steps}",
+        f"the FDM rolled {steps} steps holding each candidate (`horizon={steps}`)",
+        (REACHER,),
+        _horizon(steps),
+        deviation="The paper scores each candidate by the FDM's one-step prediction; "
+        "one torque step barely moves Reacher's fingertip. The option rolls the FDM "
+        f"{steps} steps with the candidate held (a person holding a key) and scores "
+        "where that ends; the agreement checks it against the true dynamics' choice over "
+        "the same held steps.",
+    )
+
+
 #: The options, by name: the measured gains first, then the authors' code's differences.
 OPTIONS: dict[str, Option] = {
     o.name: o
@@ -249,6 +282,18 @@ OPTIONS: dict[str, Option] = {
             "authors' networks see raw states (and their FDM predicts the next state, "
             "not its change).",
         ),
+        Option(
+            "ensemble",
+            f"an ensemble of {ENSEMBLE} FDMs, the candidate scored by their mean "
+            f"(`fdm_members={ENSEMBLE}`)",
+            (LUNAR, REACHER, CARTPOLE),
+            _ensemble,
+            deviation="The paper learns one FDM. The option learns "
+            f"{ENSEMBLE} (each from its own initialisation, on its own bootstrap batches) "
+            "and scores each "
+            "candidate by their mean prediction.",
+        ),
+        *(_horizon_option(steps) for steps in HORIZONS),
     )
 }
 
@@ -324,8 +369,9 @@ def _teach_and_evaluate(
     overrides = dict(arm.overrides)
     if quick:
         overrides.update(n_exploration_steps=200, fdm_initial_updates=100)
-    kwargs: dict[str, Any] = {}
-    if arm.hold is not None:
+    kwargs: dict[str, Any] = {"label_share": LABEL_SHARE}
+    if arm.hold is not None:  # a teacher of the study's own: no label check
+        kwargs.pop("label_share")
         kwargs["feedback"] = fair_state_teacher(
             presets.get(arm.env_id).make_env(), arm.env_id, "non_expert", seed + 7919,
             hold=arm.hold,
@@ -345,7 +391,25 @@ def _teach_and_evaluate(
         "auc_20": sum(curve) / len(curve),
         "final_normalised_return": final["normalised_return"],
         "feedback_rate": sum(float(r["feedback_rate"]) for r in rows) / len(rows),
+        "label_agreement": label_agreement(path),
     }
+
+
+def label_agreement(run: Path) -> float | None:
+    """The share of ``run``'s checked feedback steps where the FDM chose as the physics would.
+
+    The episodes' agreements weighted by their checked steps (``labels.csv``); ``None``
+    without a checked step.
+    """
+    try:
+        with (run / LABELS_FILE).open(newline="") as handle:
+            rows = [r for r in csv.DictReader(handle) if r["label_agreement"]]
+    except OSError:
+        return None
+    steps = sum(int(r["label_steps"]) for r in rows)
+    if not steps:
+        return None
+    return sum(int(r["label_steps"]) * float(r["label_agreement"]) for r in rows) / steps
 
 
 def _worker(arm: dict[str, Any], seed: int, teacher_model: str, folder: str, quick: bool) -> Any:
@@ -478,7 +542,7 @@ def compare(results: Sequence[dict[str, Any]], options: Sequence[str]) -> list[d
         for key in MEASURES:
             by.setdefault((r["teacher_model"], arm.name + "|" + arm.task, key), {})[
                 int(r["seed"])
-            ] = r[key]
+            ] = r.get(key)
     rows = []
     for model in TEACHER_MODELS:
         for name, group in arms(options).items():
@@ -503,107 +567,11 @@ def _row(
     on: dict[int, float | None],
     diff: PairedDifference,
 ) -> dict[str, Any]:
-    seeds = sorted(set(base) & set(on))
-    mean = lambda d: sum(float(d[s] or 0.0) for s in seeds) / len(seeds)  # noqa: E731
+    seeds = [s for s in sorted(set(base) & set(on)) if base[s] is not None and on[s] is not None]
+    mean = lambda d: sum(float(d[s]) for s in seeds) / len(seeds)  # noqa: E731
     return {
         "option": option, "teacher_model": model, "task": arm.task, "arm": arm.name,
         "measure": label, "n": diff.n, "baseline": mean(base), "with_option": mean(on),
         "difference": diff.mean, "low": diff.low, "high": diff.high,
         "better": diff.better, "worse": diff.worse,
     }  # fmt: skip
-
-
-def write_outputs(
-    results: Sequence[dict[str, Any]],
-    rows: Sequence[dict[str, Any]],
-    data: str | os.PathLike[str],
-    page: str | os.PathLike[str] | None,
-    command: str,
-) -> list[Path]:
-    """Write ``seeds.csv`` and ``differences.csv`` into ``data``, and the page; the paths."""
-    data = Path(data)
-    data.mkdir(parents=True, exist_ok=True)
-    seeds = sorted(
-        (_seed_row(r) for r in results if r.get("status") == "ok"),
-        key=lambda r: (r["teacher_model"], r["task"], r["arm"], r["seed"]),
-    )
-    written = [_csv(data / "seeds.csv", seeds), _csv(data / "differences.csv", list(rows))]
-    if page is not None:
-        path = Path(page)
-        atomic.write_text(path, render_page(rows, command))
-        written.append(path)
-    return written
-
-
-def _seed_row(r: dict[str, Any]) -> dict[str, Any]:
-    return {
-        "teacher_model": r["teacher_model"], "task": r["arm"]["task"],
-        "arm": Arm(**r["arm"]).name, "seed": r["seed"], "auc_20": r["auc_20"],
-        "final_normalised_return": r["final_normalised_return"],
-        "feedback_rate": r.get("feedback_rate"),
-    }  # fmt: skip
-
-
-def _csv(path: Path, rows: list[dict[str, Any]]) -> Path:
-    with atomic.atomic_file(path, "w", newline="") as handle:
-        if rows:
-            writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
-    return path
-
-
-def render_page(rows: Sequence[dict[str, Any]], command: str) -> str:
-    """The Markdown page of the measured options (``docs/options.md``)."""
-    lines = [
-        "# TIPS's options, measured",
-        "",
-        "<!-- Generated by `tips-gym options`; edit tips_gym/study/options.py instead. -->",
-        "",
-        "Each option below is off by default: the presets keep the paper's rule. Every",
-        "option was measured against the preset as it is (the *baseline*) with the same",
-        "seeds, so each seed's difference removes what the seed itself contributes",
-        "(`tips_gym.study.paired.paired_difference`: mean, 95 % Student-t interval, seeds",
-        "better / worse). **AUC20** is the mean policy-alone normalised return over the 20",
-        "teaching episodes, **final** the normalised return of the final policy over 10",
-        "evaluation episodes. The teachers are the simulated ones of",
-        "[Simulated teachers](teachers.md): *fair* (knows only where the state should go)",
-        "or *oracle*.",
-        "",
-        "Reproduce with:",
-        "",
-        "<!-- docs-test: parse-only the command that measured this page's options -->",
-        "```bash",
-        command,
-        "```",
-        "",
-        "| option | teacher | task | measure | n | baseline | with option | difference [95 % CI]"
-        " | better / worse |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['option']} | {r['teacher_model']} | {r['task']} | {r['measure']} | {r['n']} "
-            f"| {r['baseline']:.3f} | {r['with_option']:.3f} | {r['difference']:+.3f} "
-            f"[{r['low']:+.3f}, {r['high']:+.3f}] | {r['better']} / {r['worse']} |"
-        )
-    lines += ["", "## The options", ""]
-    for option in OPTIONS.values():
-        lines.append(f"- **{option.name}**: {option.title}.")
-    lines += ["", "## Deviations from the paper and from the authors' code", ""]
-    for option in OPTIONS.values():
-        lines.append(f"- **{option.name}** (off by default). {option.deviation} "
-                     f"Measured: {_effect(rows, option.name)}")  # fmt: skip
-    return "\n".join(lines) + "\n"
-
-
-def _effect(rows: Sequence[dict[str, Any]], option: str) -> str:
-    found = [r for r in rows if r["option"] == option]
-    if not found:
-        return f"not yet (`tips-gym options --options {option}` measures it)."
-    parts = [
-        f"{r['measure']} {r['difference']:+.3f} [{r['low']:+.3f}, {r['high']:+.3f}] "
-        f"({r['teacher_model']}, {r['task']}, better on {r['better']} of {r['n']})"
-        for r in found
-    ]
-    return "; ".join(parts) + "."
