@@ -11,6 +11,7 @@ import pytest
 from tips_gym.cli.main import main
 from tips_gym.study import competence_sweep as sweep
 from tips_gym.study import reproduce as rp
+from tips_gym.study.competence_page import BEGIN, END
 from tips_gym.study.competence_sweep import CompetenceJob
 
 CARTPOLE = "CartPole-v1"
@@ -177,7 +178,8 @@ def test_the_report_runs_nothing_and_refuses_running_options(
     ("argv", "message"),
     [(["--competences", "1.5"], "got 1.5"), (["--competences", "high"], "must be numbers"),
      (["--envs", "Pendulum-v1"], "unknown task"), (["--seeds", "0"], "seeds"),
-     (["--methods", "bc"], "--methods"), (["--page", "x.md"], "--page")],
+     (["--methods", "bc"], "--methods"),
+     (["--page", "x.md"], "--page with --suite competence needs --data")],
 )  # fmt: skip
 def test_the_command_refuses_bad_input_before_running(
     argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -223,3 +225,43 @@ def test_a_quick_sweep_on_cartpole_runs_through_the_command(
     assert main([*argv, "--data", str(data)]) == 0  # resumed: nothing runs again
     assert tips.stat().st_mtime_ns == stamp
     assert (data / "competence.csv").exists()
+
+
+_PAGE = f"# The sweep\n\nProse kept as written.\n\n{BEGIN}\nold numbers\n{END}\n\nMore prose.\n"
+
+
+def test_the_page_s_results_section_is_rebuilt_from_the_data_and_its_prose_kept(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, data, page = _study(tmp_path, AUC), tmp_path / "data", tmp_path / "competence.md"
+    page.write_text(_PAGE)
+    argv = ["reproduce", "--suite", "competence", "--report", str(out), "--data", str(data),
+            "--page", str(page)]  # fmt: skip
+    assert main(argv) == 0
+    text = page.read_text()
+    assert text.startswith("# The sweep\n\nProse kept as written.\n") and "More prose." in text
+    assert "old numbers" not in text
+    assert "| CartPole-v1 | 0 | 0.700 | 0.400 | +0.300 [+0.300, +0.300] | 3 | yes |" in text
+    assert "CartPole-v1 AUC20 at c = 0.6" in text  # the crossover, in words
+    assert "](data/competence.png)" in text and (data / sweep.FIGURE).exists()
+    command = f"--report {data / 'competence'} --data {data} --page {page}"
+    assert command in text  # the command that rebuilds it from the data
+    again = main(["reproduce", "--suite", "competence", *command.split()])
+    assert again == 0 and page.read_text() == text  # rebuilt from its data: the same page
+
+
+@pytest.mark.parametrize(
+    ("page", "extra", "message"),
+    [(_PAGE, [], "needs --data"), ("# no markers\n", ["--data", "d"], "must exist and hold"),
+     (_PAGE + BEGIN + "\n", ["--data", "d"], "once each")],
+)  # fmt: skip
+def test_a_page_without_its_markers_or_data_is_refused_before_anything_runs(
+    page: str, extra: list[str], message: str, tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:  # fmt: skip
+    path, out = tmp_path / "page.md", tmp_path / "never"
+    path.write_text(page)
+    argv = ["reproduce", "--suite", "competence", "--out", str(out), "--page", str(path)]
+    assert main([*argv, *extra]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists() and path.read_text() == page

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shlex
 import shutil
 import sys
@@ -13,13 +14,14 @@ from tips_gym.cli.report_folder import given, report_folder
 from tips_gym.core.folder_lock import folder_lock
 from tips_gym.study import competence_sweep as sweep
 from tips_gym.study import suite
+from tips_gym.study.competence_page import BEGIN, END, results_section, write_section
 from tips_gym.study.reproduce import parse_list
 
 __all__ = ["add_arguments", "check_paper_arguments", "main"]
 
 #: Options of the other suites that the competence sweep has no use for.
 _OTHERS = ("teacher", "teacher_models", "methods", "backend", "address", "characters",
-           "reaction_times", "paces", "page")  # fmt: skip
+           "reaction_times", "paces")  # fmt: skip
 #: Options that choose what runs (refused with ``--report``).
 _RUNNING = ("envs", "seeds", "workers", "out", "competences")
 
@@ -52,6 +54,8 @@ def main(args: Any, argv: Sequence[str] | None = None) -> int:
         raise ValueError(
             f"--suite competence has its own methods, teachers and backend; drop {', '.join(other)}"
         )
+    if args.page is not None:
+        _check_page(args)
     out = report_folder(args, _RUNNING) if args.report is not None else _run(args, argv)
     built = sweep.build(out)
     for row in built["comparisons"]:
@@ -65,11 +69,36 @@ def main(args: Any, argv: Sequence[str] | None = None) -> int:
     print(f"\nstudy folder: {out}  (competence.csv, jobs.csv, figures/{sweep.FIGURE})")
     if args.data is not None:
         _write_data(out, Path(args.data))
+    if args.page is not None:
+        _write_page(Path(args.data), Path(args.page))
     bad = [r for r in built["rows"] if r["status"] != "ok"]
     if bad:
         print(f"{len(bad)} job(s) failed or did not finish", file=sys.stderr)
         return 1
     return 0
+
+
+def _check_page(args: Any) -> None:
+    """Refuse ``--page`` without ``--data``, or a page without the results markers."""
+    if args.data is None:
+        raise ValueError("--page with --suite competence needs --data: the page shows that data")
+    page = Path(args.page)
+    text = page.read_text() if page.is_file() else ""
+    if text.count(BEGIN) != 1 or text.count(END) != 1:
+        raise ValueError(
+            f"--page {page}: the page must exist and hold the lines {BEGIN!r} and {END!r} "
+            "once each, where the sweep's results go"
+        )
+
+
+def _write_page(data: Path, page: Path) -> None:
+    """The page's results section, from the sweep's copy in ``data``."""
+    inputs = data / "competence"
+    command = f"tips-gym reproduce --suite competence --report {inputs} --data {data} --page {page}"
+    figure = os.path.relpath(data / sweep.FIGURE, page.parent)
+    section = results_section(sweep.build(inputs), inputs, command, figure)
+    write_section(page, section)
+    print(f"competence page: {page}")
 
 
 def _write_data(out: Path, data: Path) -> None:
