@@ -95,7 +95,7 @@ def test_the_interfaces_take_an_intention_and_no_expert():
         assert "intention" in names
         assert not names & {"expert", "gain", "gains", "lookahead", "env"}
     names = [f.name for f in fields(Moment)]
-    assert names == ["obs", "action", "now", "target", "outcome", "ahead"]
+    assert names == ["obs", "action", "now", "target", "outcome", "ahead", "look"]
 
 
 @pytest.mark.parametrize("env_id", ["CartPole-v1", "TIPS/ReacherFixedTarget-v0"])
@@ -375,12 +375,53 @@ def test_the_intention_looks_ahead_where_the_expert_would_be_and_leaves_the_env(
     intention = intended.intention_of(env, env_id)
     assert intention.horizon == intended.LOOK_AHEAD
     moment = intention.moment(obs, env.action_space.sample())
+    assert moment.ahead is None  # not rolled until an interface asks
+    ahead = moment.looked_ahead()
+    assert moment.ahead is ahead and moment.look is None
     expert = presets.make_expert(env, env_id)
     for _ in range(intended.LOOK_AHEAD):  # the expert's own steps, on the env itself
         obs, *_ = env.step(expert(obs))
     truth = presets.get(env_id).space()(np.asarray(obs)[None])[0]
-    assert moment.ahead == pytest.approx(np.asarray(truth, np.float64), abs=1e-4)
+    assert ahead == pytest.approx(np.asarray(truth, np.float64), abs=1e-4)
     assert intended.intention_of(gym.make("CartPole-v1"), "CartPole-v1").horizon == 1
+
+
+class _CountedRollout:
+    """A look-ahead that counts its rollouts."""
+
+    def __init__(self, lookahead: Any) -> None:
+        self.lookahead, self.rollouts = lookahead, 0
+
+    def __call__(self, action: Any) -> Any:
+        return self.lookahead(action)
+
+    def rollout(self, policy: Any, obs: Any, steps: int) -> Any:
+        self.rollouts += 1
+        return self.lookahead.rollout(policy, obs, steps)
+
+
+def test_only_the_state_interface_rolls_ahead_and_only_where_the_outcome_is_off():
+    env_id = "TIPS/ReacherFixedTarget-v0"
+    preset, env = presets.get(env_id), gym.make(env_id)
+    obs, info = env.reset(seed=0)
+    expert = presets.make_expert(env, env_id)
+    counted = _CountedRollout(SimulatorLookahead(env))
+    intention = ExpertIntention(expert, counted, preset.space(), horizon=5)
+    threshold = intended.state_threshold(env_id)
+    state = IntentionStateTeacher(intention, threshold=threshold, noise="expert", seed=0, k=2)
+    state.reset(obs, info)
+    answered = [state(obs, env.action_space.sample(), {}).any() for _ in range(5)]
+    assert counted.rollouts == sum(answered) > 0  # a rollout for each answer, no more
+    assert not state(obs, expert(obs), {}).any() and counted.rollouts == sum(answered)
+    model = intended.mental_model(env_id, 1.0)
+    action = IntentionActionTeacher(
+        intention, model, outcome_threshold=threshold, threshold=0.0, noise="expert", seed=0,
+        action_space=env.action_space,
+    )  # fmt: skip
+    action.reset(obs, info)
+    before = counted.rollouts
+    assert any(action(obs, env.action_space.sample(), {}).any() for _ in range(5))
+    assert counted.rollouts == before  # the action interface never reads ``ahead``
 
 
 def test_reacher_s_state_interface_is_competent_with_its_horizon_and_not_without():

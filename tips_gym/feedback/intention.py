@@ -31,8 +31,9 @@ the same step of the same episode, whatever the other steps did.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -68,7 +69,11 @@ class Moment:
         target: Where they should go next (the intention), shape ``(k,)``.
         outcome: Where the agent's action takes them, ``g(s')``, shape ``(k,)``.
         ahead: Where the intention has them ``horizon`` steps ahead, shape ``(k,)``;
-            ``None`` for an intention of one step (``target``).
+            ``None`` for an intention of one step (``target``), or until
+            :meth:`looked_ahead` has computed it with ``look``.
+        look: ``() -> ahead``, for an intention that computes ``ahead`` only where an
+            interface reads it (a rollout of ``horizon`` steps costs ``horizon``
+            look-aheads; the action interface never reads it).
 
     """
 
@@ -78,6 +83,14 @@ class Moment:
     target: np.ndarray
     outcome: np.ndarray
     ahead: np.ndarray | None = None
+    look: Callable[[], np.ndarray] | None = field(default=None, repr=False, compare=False)
+
+    def looked_ahead(self) -> np.ndarray | None:
+        """:attr:`ahead`, computed by :attr:`look` the first time it is asked for."""
+        if self.ahead is None and self.look is not None:
+            object.__setattr__(self, "ahead", np.asarray(self.look(), dtype=np.float64))
+            object.__setattr__(self, "look", None)
+        return self.ahead
 
     @property
     def error(self) -> np.ndarray:
@@ -156,11 +169,15 @@ class ExpertIntention:
             outcome = target.copy()
         else:
             outcome = self._coordinates(self._lookahead(action))
-        ahead = None
+        look = None
         if self.horizon > 1:
-            rolled = self._lookahead.rollout(self._expert, obs, self.horizon)  # type: ignore[attr-defined]
-            ahead = self._coordinates(rolled)
-        return Moment(obs, action, self._coordinates(obs), target, outcome, ahead)
+            look = functools.partial(self._ahead, obs)
+        return Moment(obs, action, self._coordinates(obs), target, outcome, look=look)
+
+    def _ahead(self, obs: Any) -> np.ndarray:
+        """``g`` after ``horizon`` expert steps from ``obs`` (the env as it is now)."""
+        rolled = self._lookahead.rollout(self._expert, obs, self.horizon)  # type: ignore[attr-defined]
+        return self._coordinates(rolled)
 
     def outcomes(self, actions: Sequence[Any]) -> np.ndarray:
         """The true ``g(s')`` after each action, by the look-ahead."""
@@ -395,10 +412,14 @@ class IntentionStateTeacher(_IntentionInterface):
         ``horizon`` steps from now, from where the agent's action takes them.
         """
         error = np.asarray(moment.error, dtype=np.float64).ravel()
-        if moment.ahead is None:
+        off = np.abs(error) > self._threshold
+        if not off.any():
+            return np.where(off, error, 0.0)  # silent: no need to look ahead
+        ahead = moment.looked_ahead()
+        if ahead is None:
             return error
-        toward = np.asarray(moment.ahead, dtype=np.float64).ravel() - moment.outcome.ravel()
-        return np.where(np.abs(error) > self._threshold, toward, 0.0)
+        toward = np.asarray(ahead, dtype=np.float64).ravel() - moment.outcome.ravel()
+        return np.where(off, toward, 0.0)
 
 
 class IntentionActionTeacher(_IntentionInterface):

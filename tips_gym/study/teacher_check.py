@@ -128,7 +128,8 @@ def _judge(
     ahead = state.intention.outcomes([best, proposal])
     record["state"].append(h)
     record["state_truth"].append(np.sign(ahead[0] - ahead[1]).astype(np.int8))
-    goal = ahead[0] if moment.ahead is None else moment.ahead  # the intention's horizon
+    goal = moment.looked_ahead()
+    goal = ahead[0] if goal is None else goal  # the intention's horizon
     record["state_now"].append(np.sign(goal - moment.now).astype(np.int8))
     record["state_x"] += int(state_x(obs, best, {}).any())
     a_star, a = np.asarray(best, np.float64).ravel(), np.asarray(proposal, np.float64).ravel()
