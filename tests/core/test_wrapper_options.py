@@ -63,6 +63,12 @@ def steps(env: TIPSWrapper, n: int) -> list[dict]:
         ("exploration_between", "zero"),
         ("selection_norm", "l3"),
         ("normalise", "no"),
+        ("fixed_actions", [[[0, 0], [0.0, 0.0]]]),  # h all 0: no feedback to fix
+        ("fixed_actions", [[[2, 0], [0.0, 0.0]]]),
+        ("fixed_actions", [[[-1, 0], "off"]]),
+        ("fixed_actions", [[[-1, 0], [0.0]], [[-1, 0], [1.0]]]),  # the same h twice
+        ("fixed_actions", [[-1, 0]]),
+        ("policy_updates", 0),
     ],
 )
 def test_bad_option_values_are_refused_by_name(name, value) -> None:
@@ -75,6 +81,52 @@ def test_the_defaults_keep_the_paper_rule() -> None:
     assert (config.zero_targets, config.policy_init_scale, config.full_batches) == ([], 1.0, False)
     assert (config.exploration_period, config.exploration_between) == (1, "hold")
     assert (config.selection_norm, config.normalise) == ("l2", True)
+    assert (config.fixed_actions, config.policy_updates) == ([], 1)
+
+
+def test_a_fixed_h_takes_its_action_at_once_and_as_its_label() -> None:
+    script = [[-1, 0], [1, 0], [-1, 1], [-1, 0]]
+    env = wrapper(ScriptedFeedback(script), fixed_actions=[[[-1, 0], [0.25, -0.5]]])
+    fixed = [0.25, -0.5]
+    infos = steps(env, len(script))
+    for h, info in zip(script, infos, strict=True):
+        assert info["substituted"]
+        if h == [-1, 0]:
+            np.testing.assert_array_equal(info["action"], np.float32(fixed))
+        else:  # other feedback: the model's choice, which realises g + h e
+            assert not np.allclose(info["action"], fixed)
+    stored = env.demonstrations.sampled_rows()["actions"]
+    np.testing.assert_array_equal(stored[[0, 3]], np.float32([fixed, fixed]))
+
+
+@pytest.mark.parametrize(
+    ("pairs", "message"),
+    [
+        ([[[-1], [0.0, 0.0]]], r"h=\[-1\] has 1 entries; the feedback space has 2"),
+        ([[[-1, 0], [0.0, 0.0, 0.0]]], r"not in the action space"),
+        ([[[-1, 0], [5.0, 0.0]]], r"not in the action space"),
+    ],
+)
+def test_a_fixed_action_must_fit_the_spaces(pairs, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        wrapper(ScriptedFeedback([[0, 0]]), fixed_actions=pairs)
+
+
+def test_policy_updates_repeats_each_update_with_a_fresh_batch() -> None:
+    def run(updates: int) -> tuple[list[int], list[float]]:
+        env = wrapper(ScriptedFeedback([[1, 0]]), t_update=3, policy_updates=updates)
+        obs, _ = env.reset(seed=0)
+        counts = []
+        for _ in range(6):
+            obs, *_ = env.step(env.predict(obs)[0])
+            counts.append(env._stats.policy_updates)
+        weights = [float(p.detach().sum()) for p in env.policy.parameters()]
+        return counts, weights
+
+    once, weights_once = run(1)
+    five, weights_five = run(5)
+    assert [5 * n for n in once] == five  # every update five times over
+    assert weights_once != weights_five
 
 
 def test_exploration_period_needs_random_exploration() -> None:

@@ -28,6 +28,8 @@ FIXTURES = Path(__file__).resolve().parent.parent / "fixtures" / "runs-0.1.0"
 #: Settings added after 0.1.0, at their defaults (off: the runs of 0.1.0 are unchanged).
 AFTER_RELEASE: dict[str, Any] = {
     "zero_targets": [],
+    "fixed_actions": [],
+    "policy_updates": 1,
     "policy_init_scale": 1.0,
     "full_batches": False,
     "fdm_updates_per_step": 0,

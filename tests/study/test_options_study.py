@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +10,7 @@ import pytest
 
 from tips_gym import presets
 from tips_gym.cli.main import main
+from tips_gym.core.config import TIPSConfig
 from tips_gym.study.options import (
     OPTIONS,
     Arm,
@@ -25,12 +27,24 @@ from tips_gym.tasks.fair import fair_state_teacher
 REACHER, CARTPOLE = "TIPS/ReacherFixedTarget-v0", "CartPole-v1"
 
 
+def _default(name: str) -> object:
+    value = {f.name: f.default for f in dataclasses.fields(TIPSConfig)}[name]
+    return list(value) if isinstance(value, tuple) else value
+
+
 def test_every_option_changes_something_and_the_baseline_is_shared() -> None:
     plan = arms(list(OPTIONS))
     assert plan["baseline"] == [Arm(t, t) for t in (REACHER, "LunarLanderContinuous-v3", CARTPOLE)]
     for name, group in plan.items():
         if name != "baseline":
             assert all(arm.name != "baseline" and arm != Arm(arm.task, arm.task) for arm in group)
+    for name, group in plan.items():  # an override that the preset already has is no arm
+        for arm in group:
+            if arm.overrides:
+                table = {k: list(v) if isinstance(v, tuple) else v
+                         for k, v in presets.get(arm.task).wrapper.items()}  # fmt: skip
+                preset = {k: table.get(k, _default(k)) for k in arm.overrides}
+                assert preset != arm.overrides, (name, arm.task)
     assert plan["velocity"] == [Arm(REACHER, "TIPS/ReacherFixedTargetVelocity-v0")]
     assert plan["hold"][0].hold is not None and OPTIONS["hold"].teachers == ("fair",)
 

@@ -169,14 +169,21 @@ def test_an_entry_point_that_returns_another_preset_is_refused(
     [
         ("TIPS/ReacherFixedTarget-v0", 10_000, 0.008, 500, {"candidate_bounds": 0.4},
          ["fingertip_x", "fingertip_y"], 0.15),
-        ("LunarLanderContinuous-v3", 20_000, 0.15, 500, {},
-         ["vertical_velocity", "angular_velocity"], 1.0),
+        ("LunarLanderContinuous-v3", 20_000, 0.15, 500, {
+            # the authors' code where the paper is silent (models/tips_lunarlandercont.py)
+            "zero_targets": ["vertical_velocity", "angular_velocity"],
+            "fixed_actions": [[[-1, 0], [-1.0, 0.0]]],  # "down" alone: no engine
+            "policy_updates": 5, "full_batches": True,
+            "exploration_period": 5, "exploration_between": "hold",
+            "selection_norm": "l1", "normalise": False,
+         }, ["vertical_velocity", "angular_velocity"], 1.0),
     ],
 )  # fmt: skip
 def test_continuous_tasks_have_table_1_settings(
     env_id: str, n_e: int, e: float, n_a: int, extra: dict, coordinates: list, dcoach_e: float
 ) -> None:
-    # Table 1, with the candidate bounds and D-COACH's e of the authors' implementation.
+    # Table 1, with the candidate bounds and D-COACH's e of the authors' implementation
+    # (and, for LunarLander, the authors' rules where the paper is silent).
     preset = presets.get(env_id)
     assert preset.wrapper == {
         "error_constant": e,

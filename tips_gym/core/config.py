@@ -147,6 +147,27 @@ def _names(value: Any) -> Any:
     return [str(v) for v in value]
 
 
+def _fixed_actions(value: Any) -> Any:
+    if not isinstance(value, Sequence) or isinstance(value, str):
+        return REFUSED
+    out: list[Any] = []
+    for pair in value:
+        if not isinstance(pair, Sequence) or isinstance(pair, str) or len(pair) != 2:
+            return REFUSED
+        h, action = pair
+        if not isinstance(h, Sequence) or isinstance(h, str) or not any(h):
+            return REFUSED
+        if not all(_is_int(v) and v in (-1, 0, 1) for v in h):
+            return REFUSED
+        raw = [action] if _is_number(action) else action
+        if not isinstance(raw, Sequence) or not raw or not all(_is_number(v) for v in raw):
+            return REFUSED
+        out.append([[int(v) for v in h], [float(v) for v in raw]])
+    if len({tuple(h) for h, _ in out}) != len(out):
+        return REFUSED
+    return out
+
+
 def _number(*, strictly_positive: bool) -> Rule:
     def convert(value: Any) -> Any:
         if not _is_number(value) or not np.isfinite(value):
@@ -197,6 +218,13 @@ DEVICE = Rule("a torch device such as 'cpu'", _device)
 SEED = Rule("an int in [0, 2**63) (or None for a random one)", _seed)
 #: A sequence of distinct non-empty names (of feedback coordinates), stored as a list.
 NAMES = Rule("a sequence of distinct coordinate names", _names)
+#: ``[h, action]`` pairs: feedback ``h`` (-1, 0 or 1 per coordinate, not all 0) that
+#: takes a fixed action (a number or a list of numbers), each ``h`` once; stored as lists.
+FIXED_ACTIONS = Rule(
+    "a sequence of [h, action] pairs, h a list of -1, 0 and 1 (not all 0, each h once) "
+    "and action a number or a list of numbers",
+    _fixed_actions,
+)
 #: True or False.
 FLAG = Rule("True or False", lambda v: v if isinstance(v, bool) else REFUSED)
 #: Checked against the env by the wrapper before the configuration is made; kept as given.
@@ -217,6 +245,7 @@ PositiveNumber = Annotated[float, POSITIVE_NUMBER]
 Device = Annotated[str, DEVICE]
 Names = Annotated[Sequence[str], NAMES]
 Flag = Annotated[bool, FLAG]
+FixedActions = Annotated[Sequence[Any], FIXED_ACTIONS]
 Seed = Annotated[int, SEED]
 Resolved = Annotated[Any, RESOLVED]
 
@@ -364,6 +393,8 @@ class TIPSConfig(Config):
     gradient_steps: PositiveInt = 10
     gradient_step_size: PositiveNumber = 0.1
     zero_targets: Names = ()
+    fixed_actions: FixedActions = ()
+    policy_updates: PositiveInt = 1
     policy_init_scale: PositiveNumber = 1.0
     full_batches: Flag = False
     exploration_period: PositiveInt = 1

@@ -37,6 +37,8 @@ class Imitator:
         full_batches: Batch updates only once D holds ``batch_size`` demonstrations
             (before, a demonstration trains on itself alone and ``t_update`` trains on
             nothing); default a batch of what D holds from the first demonstration.
+        updates: Gradient steps at each update: on the demonstration's pair, on the
+            batch after it and on the batch every ``t_update`` (each batch drawn afresh).
 
     Example:
         >>> from gymnasium import spaces
@@ -66,7 +68,11 @@ class Imitator:
         rng: np.random.Generator,
         lane: Lane | None = None,
         full_batches: bool = False,
+        updates: int = 1,
     ) -> None:
+        if isinstance(updates, bool) or not isinstance(updates, int) or updates < 1:
+            raise ValueError(f"updates must be an int >= 1, got {updates!r}")
+        self._updates = updates
         self._policy = policy
         self._full = batch_size if full_batches else 1
         self.lane = Lane("policy") if lane is None else lane
@@ -89,14 +95,14 @@ class Imitator:
         """Store ``(flat, raw)`` in D and train on it and on a batch of D."""
         self.demonstrations.add(flat, raw)
         self.added += 1
-        pair = DemonstrationBatch(flat[None].copy(), raw[None].copy())
+        pairs = [DemonstrationBatch(flat[None].copy(), raw[None].copy())] * self._updates
         if len(self.demonstrations) < self._full:
-            stats.policy_updates += 1
-            stats.pending.append(self.lane.submit(self._train, stats, pair))
+            stats.policy_updates += len(pairs)
+            stats.pending.append(self.lane.submit(self._train, stats, *pairs))
             return
-        batch = self.demonstrations.sample(self.learner.batch_size, self._rng)
-        stats.policy_updates += 2
-        stats.pending.append(self.lane.submit(self._train, stats, pair, batch))
+        batches = self._batches()
+        stats.policy_updates += len(pairs) + len(batches)
+        stats.pending.append(self.lane.submit(self._train, stats, *pairs, *batches))
 
     def take_back(self, n: int) -> None:
         """Remove the ``n`` newest demonstrations from D (an undo; trained steps stay)."""
@@ -107,9 +113,14 @@ class Imitator:
     def every_t_update(self, total_steps: int, stats: EpisodeStats) -> None:
         """Train on a batch of D when ``total_steps`` is a multiple of ``t_update``."""
         if total_steps % self._t_update == 0 and len(self.demonstrations) >= self._full:
-            batch = self.demonstrations.sample(self.learner.batch_size, self._rng)
-            stats.policy_updates += 1
-            stats.pending.append(self.lane.submit(self._train, stats, batch))
+            batches = self._batches()
+            stats.policy_updates += len(batches)
+            stats.pending.append(self.lane.submit(self._train, stats, *batches))
+
+    def _batches(self) -> list[DemonstrationBatch]:
+        """``updates`` batches of D, each drawn afresh."""
+        size = self.learner.batch_size
+        return [self.demonstrations.sample(size, self._rng) for _ in range(self._updates)]
 
     def _train(self, stats: EpisodeStats, *batches: DemonstrationBatch) -> None:
         """One gradient step per batch, in order; their losses added to ``stats``."""

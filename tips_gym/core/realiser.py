@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import copy
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future
 from typing import Any, NamedTuple
 
@@ -44,7 +44,7 @@ from tips_gym.core.selection import (
 from tips_gym.core.spaces import FeedbackSpace, batch_unflatten
 from tips_gym.core.worker import Lane, resolve, torch_threads
 
-__all__ = ["POLICY_SHARE", "Realiser", "check_fdm", "make_fdm", "zero_mask"]
+__all__ = ["POLICY_SHARE", "Realiser", "check_fdm", "fixed_actions", "make_fdm", "zero_mask"]
 
 #: Between episodes, the share of exploration steps that take the policy's action (the
 #: others the exploration action): the policy goes where teaching went, the exploration
@@ -70,6 +70,45 @@ def zero_mask(space: FeedbackSpace, names: Any) -> np.ndarray | None:
             f"are names from {list(space.names)}"
         )
     return np.array([name in names for name in space.names]) if names else None
+
+
+def fixed_actions(
+    space: FeedbackSpace, codec: ActionCodec, pairs: Any
+) -> dict[tuple[float, ...], np.ndarray]:
+    """The raw action of each feedback ``h`` that takes a fixed action (``fixed_actions``).
+
+    Raises:
+        ValueError: An ``h`` without one entry per feedback coordinate, or an action
+            outside the action space.
+
+    """
+    out = {}
+    for h, action in pairs:
+        if len(h) != space.k:
+            raise ValueError(
+                f"fixed_actions: h={h} has {len(h)} entries; the feedback space has {space.k} "
+                f"coordinates ({list(space.names)})"
+            )
+        value = _fixed_action(codec, action)
+        if value is None:
+            raise ValueError(
+                f"fixed_actions: the action {action} for h={h} is not in the action space "
+                f"{codec.action_space}"
+            )
+        out[tuple(float(v) for v in h)] = codec.to_raw(value)
+    return out
+
+
+def _fixed_action(codec: ActionCodec, action: Sequence[float]) -> Any:
+    """``action`` (a list of numbers) as an env action of the codec's space; ``None``: not one."""
+    space = codec.action_space
+    if codec.discrete:
+        ok = len(action) == 1 and float(action[0]).is_integer() and space.contains(int(action[0]))
+        return int(action[0]) if ok else None
+    value = np.asarray(action, dtype=space.dtype)
+    if value.size != codec.raw_dim or not space.contains(value.reshape(codec.shape)):
+        return None
+    return value.reshape(codec.shape)
 
 
 class Realiser:
@@ -199,6 +238,7 @@ class Realiser:
         self._progress = progress
         self._spread: _Spread | None = None
         self._zero = zero_mask(space, settings.zero_targets)
+        self._fixed = fixed_actions(space, codec, settings.fixed_actions)
         self.report = ModelReport(space.names)
         self.episode_transitions = 0
         self.episode_error: Future[list[float]] | list[float] | None = None
@@ -231,6 +271,8 @@ class Realiser:
         first time the candidates' predictions of a coordinate with feedback do not
         differ, a warning says so. ``flat``: another (past) state to realise from, as
         credit assignment labels one; predictions made ahead are for :attr:`flat` only.
+        An ``h`` of ``fixed_actions`` takes its fixed action (its selection's ``error``
+        is NaN: no model chose it).
         """
         ahead = flat is None
         flat = self.flat if flat is None else flat
@@ -238,6 +280,11 @@ class Realiser:
         desired = self.coordinates(flat[None])[0] + h * self.error
         if self._zero is not None:
             desired[self._zero & (h == 0)] = 0.0
+        fixed = self._fixed.get(tuple(float(v) for v in np.ravel(h))) if self._fixed else None
+        if fixed is not None:
+            if ahead:
+                self._ahead = None  # predictions made ahead are not needed
+            return Selection(fixed.copy(), float("nan"), np.zeros(len(desired))), desired
         reference = None
         if self._proximity and action is not None:
             raw = torch.as_tensor(self.codec.to_raw(action), device=self.device)

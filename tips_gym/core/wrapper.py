@@ -143,6 +143,14 @@ class TIPSWrapper(TeachingWrapper):
             current value, on a step where the teacher gives them no feedback but gives
             another coordinate some: the authors' rule for velocity coordinates ("no
             feedback: stop moving"). Default none: the paper's ``g_des = g(s) + h * e``.
+        fixed_actions: ``[h, action]`` pairs: feedback ``h`` (one entry per coordinate)
+            is realised by this env action instead of the FDM's choice, at the step and
+            at the past states credited with it; the authors' LunarLander takes "down"
+            alone, ``[[-1, 0], [-1.0, 0.0]]``, as engines off. Default none: every
+            feedback is realised by the FDM, as in the paper.
+        policy_updates: Gradient steps at each update: on a demonstration's own pair,
+            on the batch of D after it, and on the batch every ``t_update`` steps
+            (each batch drawn afresh). Default ``1``; the authors' LunarLander takes 5.
         policy_init_scale: The policy's output layer (weights and bias) is multiplied by
             this after initialisation; a small value (``0.01``) starts the policy near
             zero output (the middle of the action box), as the authors' untrained policy.
@@ -241,6 +249,8 @@ class TIPSWrapper(TeachingWrapper):
         gradient_steps: int = 10,
         gradient_step_size: float = 0.1,
         zero_targets: Sequence[str] = (),
+        fixed_actions: Sequence[Any] = (),
+        policy_updates: int = 1,
         policy_init_scale: float = 1.0,
         full_batches: bool = False,
         exploration_period: int = 1,
@@ -287,6 +297,8 @@ class TIPSWrapper(TeachingWrapper):
             gradient_steps=gradient_steps,
             gradient_step_size=gradient_step_size,
             zero_targets=zero_targets,
+            fixed_actions=fixed_actions,
+            policy_updates=policy_updates,
             policy_init_scale=policy_init_scale,
             full_batches=full_batches,
             exploration_period=exploration_period,
@@ -687,6 +699,7 @@ class TIPSModels:
             t_update=settings.t_update,
             rng=rng,
             full_batches=settings.full_batches,
+            updates=settings.policy_updates,
         )
         models = cls(realiser, imitator, observation_space)
         if fdm is not None:

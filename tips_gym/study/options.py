@@ -18,6 +18,7 @@ shared (every option on Reacher is paired with the same baseline runs).
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import os
 import shutil
@@ -33,12 +34,14 @@ from typing import Any
 
 from tips_gym import presets, runs
 from tips_gym.core import atomic
+from tips_gym.core.config import TIPSConfig
 from tips_gym.core.parent_watch import exit_with_parent
 from tips_gym.runs.folder import METRICS_FILE, read_metrics
 from tips_gym.runs.labels import LABELS_FILE
 from tips_gym.study.paired import PairedDifference, paired_difference
 from tips_gym.study.reproduce import DEFAULT_EVAL_EPISODES, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED
 from tips_gym.tasks.fair import VELOCITY_ID, fair_state_teacher
+from tips_gym.tasks.lunar_lander import AUTHORS_RULES
 
 __all__ = [
     "MEASURES",
@@ -131,8 +134,11 @@ def _velocity(task: str) -> Arm:
     return Arm(task, VELOCITY_ID)
 
 
-def _zero_targets(task: str) -> Arm:
-    return Arm(task, task, {"zero_targets": list(presets.get(task).space().names)})
+def _paper_rules(task: str) -> Arm:
+    """The preset without the authors' rules: TIPSConfig's defaults for each of them."""
+    defaults = {f.name: f.default for f in dataclasses.fields(TIPSConfig)}
+    rules = {name: defaults[name] for name in AUTHORS_RULES}
+    return Arm(task, task, {k: list(v) if isinstance(v, tuple) else v for k, v in rules.items()})
 
 
 def _zero_init(task: str) -> Arm:
@@ -147,11 +153,11 @@ def _hold(task: str) -> Arm:
     return Arm(task, task, hold=HOLD_BAND)
 
 
-#: The authors' exploration schedule: a new random action every ``period`` steps and,
-#: between, the neutral action (Reacher: zero torque) or the last one held (LunarLander).
+#: The authors' exploration schedule on Reacher: a new random action every 3rd step and,
+#: between, the neutral action (zero torque). LunarLander's preset has its own
+#: (``AUTHORS_RULES``).
 AUTHORS_EXPLORATION = {
     REACHER: {"exploration_period": 3, "exploration_between": "neutral"},
-    LUNAR: {"exploration_period": 5, "exploration_between": "hold"},
 }
 #: The authors' learning rate, one for the policy and the FDM on every task.
 AUTHORS_LEARNING_RATE = 1e-3
@@ -210,13 +216,17 @@ OPTIONS: dict[str, Option] = {
             "gives feedback on the fingertip velocity, which a torque changes within a step.",
         ),
         Option(
-            "zero-targets",
-            "velocity coordinates without feedback target 0 (`zero_targets`)",
+            "paper-rules",
+            "LunarLander by the paper's text alone, without the authors' rules its preset follows",
             (LUNAR,),
-            _zero_targets,
-            deviation="The paper keeps a coordinate without feedback at its value "
-            "(`g(s) + h e`); the authors' code sets a velocity coordinate without "
-            "feedback to 0. `zero_targets=[...]` names the coordinates that follow it.",
+            _paper_rules,
+            deviation="Where the paper's text is silent the LunarLander preset follows the "
+            "authors' code (`AUTHORS_RULES`): a velocity without feedback targets 0, "
+            "'down' alone fires no engine, five policy steps per update once D holds a "
+            "batch, exploration actions held 5 steps, the L1 norm and raw states. The "
+            "option takes the paper's `g(s) + h e` for every feedback, chosen by the "
+            "model, one policy step per update from the first demonstration, a new "
+            "exploration action every step, the Euclidean norm and standardised inputs.",
         ),
         Option(
             "zero-init",
@@ -247,22 +257,23 @@ OPTIONS: dict[str, Option] = {
         ),
         Option(
             "exploration",
-            "the authors' exploration schedule (Reacher: a random action every 3rd step, "
-            "zero torque between; LunarLander: each held 5 steps)",
-            (REACHER, LUNAR),
+            "the authors' exploration schedule on Reacher: a random action every 3rd "
+            "step, zero torque between",
+            (REACHER,),
             _exploration,
-            deviation="The presets explore with a new random action at every step; the "
-            "authors' Reacher draws one every 3rd step with zero torque between, their "
-            "LunarLander holds each for 5 steps (`exploration_period`, "
-            "`exploration_between`).",
+            deviation="The Reacher preset explores with a new random action at every "
+            "step; the authors' Reacher draws one every 3rd step with zero torque between "
+            "(`exploration_period`, `exploration_between`; the LunarLander preset holds "
+            "each for 5 steps, as the authors' LunarLander).",
         ),
         Option(
             "l1",
             "the L1 selection norm (`selection_norm='l1'`)",
-            (REACHER, LUNAR),
+            (REACHER,),
             _l1,
-            deviation="The presets choose the candidate nearest `g_des` in the Euclidean "
-            "norm; the authors' code uses the sum of absolute differences.",
+            deviation="The Reacher preset chooses the candidate nearest `g_des` in the "
+            "Euclidean norm; the authors' code (and the LunarLander preset) uses the sum "
+            "of absolute differences.",
         ),
         Option(
             "rates",
@@ -275,12 +286,12 @@ OPTIONS: dict[str, Option] = {
         Option(
             "raw-inputs",
             "no input normalisation (`normalise=False`)",
-            (REACHER, LUNAR),
+            (REACHER,),
             _raw,
-            deviation="The presets standardise the FDM's and the policy's input states "
-            "(and the FDM's target state changes) with the exploration's statistics; the "
-            "authors' networks see raw states (and their FDM predicts the next state, "
-            "not its change).",
+            deviation="The Reacher preset standardises the FDM's and the policy's input "
+            "states (and the FDM's target state changes) with the exploration's "
+            "statistics; the authors' networks (and the LunarLander preset's) see raw "
+            "states (their FDM predicts the next state, not its change).",
         ),
         Option(
             "ensemble",

@@ -23,7 +23,7 @@ from tips_gym.tasks.registry import Preset
 from tips_gym.tasks.scene import Anchor, Cue, Scene
 from tips_gym.tasks.table1 import TABLE_1_CONTINUOUS
 
-__all__ = ["LUNAR_LANDER", "LunarLanderLookahead", "preset"]
+__all__ = ["AUTHORS_RULES", "LUNAR_LANDER", "LunarLanderLookahead", "preset"]
 
 
 def _fixture_defs(body: Any) -> list[Any]:
@@ -218,6 +218,24 @@ LUNAR_LANDER_SCENE = Scene(
 #: The heuristic lander acts on corrections above 0.05 (its discrete version's rule).
 _LUNAR_THRESHOLD = 0.05
 
+#: What the authors' LunarLanderContinuous code does where the paper's text is silent
+#: (``models/tips_lunarlandercont.py`` of their release): a velocity without feedback
+#: should be 0; "down" alone fires no engine (main off, side off) instead of asking the
+#: model; every feedback trains five steps on its own pair and five on batches of D,
+#: and every tenth step five on batches, once D holds a batch; the model-learning phase
+#: draws a uniform action every 5th step and holds it; candidates are scored by the sum
+#: of absolute differences; the networks see raw states.
+AUTHORS_RULES: dict[str, Any] = {
+    "zero_targets": ["vertical_velocity", "angular_velocity"],
+    "fixed_actions": [[[-1, 0], [-1.0, 0.0]]],
+    "policy_updates": 5,
+    "full_batches": True,
+    "exploration_period": 5,
+    "exploration_between": "hold",
+    "selection_norm": "l1",
+    "normalise": False,
+}
+
 
 LUNAR_LANDER = Preset(
     env_id="LunarLanderContinuous-v3",
@@ -228,6 +246,7 @@ LUNAR_LANDER = Preset(
         "n_exploration_steps": 20_000,
         "max_exploration_steps": 0,  # the paper's fixed model-learning phase
         **TABLE_1_CONTINUOUS,
+        **AUTHORS_RULES,
     },
     return_range=(-240.0, 285.0),
     expert=_lunar_lander_expert,
@@ -243,7 +262,12 @@ LUNAR_LANDER = Preset(
         "Table 1 of the paper. Feedback on the vertical and the angular velocity "
         "(observation entries 3 and 5): the authors' implementation with Table 1's "
         "e = 0.15, N_a = 500 and N_e = 20000 corrects these, and one step cannot move the "
-        "vertical position or the angle by e. D-COACH's error constant is the authors' 1.0. "
+        "vertical position or the angle by e. Where the paper's text is silent, TIPS "
+        "follows the authors' code (AUTHORS_RULES): a velocity without feedback targets 0, "
+        "'down' alone fires no engine, five policy steps per update once D holds a batch, "
+        "exploration actions held 5 steps, the L1 selection norm and raw states. Table 1's "
+        "learning rate 0.005 is kept (the authors' script: 0.0005). "
+        "D-COACH's error constant is the authors' 1.0. "
         "The state-space teacher follows the heuristic lander's own corrections toward "
         "its hover height and angle (TargetTeacher), with no look-ahead; the preset's "
         "look-ahead (LunarLanderLookahead: Box2D cannot copy a world, so it steps a twin "
