@@ -11,7 +11,7 @@ import pytest
 from tips_gym.cli.main import main
 from tips_gym.study import competence_sweep as sweep
 from tips_gym.study import reproduce as rp
-from tips_gym.study.competence_page import BEGIN, END
+from tips_gym.study.competence_page import BEGIN, END, results_section
 from tips_gym.study.competence_sweep import CompetenceJob
 
 CARTPOLE = "CartPole-v1"
@@ -130,6 +130,35 @@ def test_a_missing_job_is_left_out_of_its_pairs(tmp_path: Path) -> None:
     built = sweep.build(out)
     assert [r["status"] for r in built["rows"]].count("missing") == 1
     assert {r["n"] for r in built["comparisons"]} == {2}
+
+
+def _metrics(folder: Path, signals: list[int], curve: list[float]) -> None:
+    """A run's metrics.csv with these feedback steps and policy-alone returns."""
+    run = folder / "run"
+    run.mkdir()
+    columns = "episode,return,normalised_return,steps,feedback_steps,feedback_rate,fdm_loss," \
+        "policy_loss,demonstrations,skipped_nonfinite,seconds,eval_return_mean," \
+        "eval_return_std,eval_normalised_return"  # fmt: skip
+    lines = [columns] + [
+        f"{i},1,0.1,100,{n},{n / 100},0,0,{n},0,1,1,0,{value}"
+        for i, (n, value) in enumerate(zip(signals, curve, strict=True))
+    ]
+    (run / "metrics.csv").write_text("\n".join(lines) + "\n")
+
+
+def test_effort_counts_signals_per_run_and_up_to_the_threshold(tmp_path: Path) -> None:
+    out = _study(tmp_path, AUC)
+    tips = [CompetenceJob(CARTPOLE, "tips", seed) for seed in range(3)]
+    _metrics(rp.job_folder(out, tips[0]), [10, 20, 30], [0.5, 0.8, 1.0])  # type: ignore[arg-type]
+    _metrics(rp.job_folder(out, tips[1]), [5, 5, 5], [0.1, 0.2, 0.3])  # type: ignore[arg-type]
+    built = sweep.build(out)  # seed 2 has no metrics: left out of the effort
+    row = next(r for r in built["effort"] if r["method"] == "tips")
+    assert (row["n"], row["signals"], row["reached"]) == (2, 37.5, 1)
+    assert (row["episodes_to_threshold"], row["signals_to_threshold"]) == (2, 30)
+    with (out / "effort.csv").open() as handle:
+        assert next(csv.reader(handle)) == sweep.EFFORT_COLUMNS
+    page = results_section(built, out, "cmd", "f.png")
+    assert "| CartPole-v1 | TIPS | — | 38 | 1 / 2 | 2.0 | 30 |" in page
 
 
 def _taught_at_045(job: dict, folder: str) -> dict:

@@ -16,6 +16,7 @@ from typing import Any
 
 from tips_gym.core import atomic
 from tips_gym.study import reproduce as rp
+from tips_gym.study.effort import THRESHOLD
 
 __all__ = ["BEGIN", "END", "results_section", "write_section"]
 
@@ -36,7 +37,36 @@ def results_section(built: dict[str, Any], data: Path, command: str, figure: str
         lines += ["", f"**{name}**, TIPS − D-COACH paired by seed (95 % interval):", ""]
         lines += _table([r for r in comparisons if r["measure"] == measure])
     lines += ["", _crossings(comparisons)]
+    if built.get("effort"):
+        lines += ["", _EFFORT, "", *_effort_table(built["effort"])]
     return "\n".join(lines)
+
+
+_EFFORT = (
+    "**Teacher effort, like with like.** Both interfaces answer only where the "
+    "agent's outcome is off, through the same gate and noise, so a *signal* (a step "
+    "with feedback) counts the same thing for TIPS and D-COACH. Means over seeds; the "
+    "last two columns count up to the first teaching episode after which the policy "
+    f"alone reaches a normalised return of {THRESHOLD:g}, over the seeds that reach it."
+)
+
+
+def _effort_table(rows: Sequence[dict[str, Any]]) -> list[str]:
+    lines = ["| task | method | c | signals (run) | reached | episodes to it | signals to it |",
+             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for r in rows:
+        c = "—" if r["competence"] is None else f"{r['competence']:g}"
+        method = "TIPS" if r["method"] == "tips" else "D-COACH"
+        lines.append(
+            f"| {r['env_id']} | {method} | {c} | {r['signals']:.0f} | {r['reached']} / "
+            f"{r['n']} | {_maybe(r['episodes_to_threshold'], '.1f')} | "
+            f"{_maybe(r['signals_to_threshold'], '.0f')} |"
+        )
+    return lines
+
+
+def _maybe(value: float | None, spec: str) -> str:
+    return "—" if value is None else format(value, spec)
 
 
 def _provenance(data: Path, command: str, rows: Sequence[dict[str, Any]]) -> str:

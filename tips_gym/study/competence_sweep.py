@@ -22,8 +22,10 @@ from pathlib import Path
 from typing import Any, cast
 
 from tips_gym.feedback.teachers import NOISE_PRESETS
+from tips_gym.runs.folder import METRICS_FILE, read_metrics
 from tips_gym.study import reproduce as rp
 from tips_gym.study import suite
+from tips_gym.study.effort import until
 from tips_gym.study.paired import paired_difference
 from tips_gym.study.report import judge
 from tips_gym.tasks.intention import INTENTION, intention_model
@@ -223,15 +225,19 @@ def run(
 COLUMNS = ["env_id", "competence", "measure", "tips_mean", "dcoach_mean", "difference",
            "low", "high", "n", "verdict", "crossover"]  # fmt: skip
 JOB_COLUMNS = ["env_id", "method", "competence", "seed", "status", "auc_20",
-               "final_normalised_return", "feedback_rate", "wall_seconds"]  # fmt: skip
+               "final_normalised_return", "feedback_rate", "wall_seconds", "signals",
+               "episodes_to_threshold", "signals_to_threshold"]  # fmt: skip
+EFFORT_COLUMNS = ["env_id", "method", "competence", "n", "signals", "reached",
+                  "episodes_to_threshold", "signals_to_threshold"]  # fmt: skip
 FIGURE = "competence.png"
 
 
 def build(out: str | Path) -> dict[str, Any]:
     """Read every job of the study folder ``out``; write the CSVs and the figure.
 
-    Returns ``rows`` (one a job) and ``comparisons`` (one per task, competence and
-    measure, as ``competence.csv``).
+    Returns ``rows`` (one a job), ``comparisons`` (one per task, competence and
+    measure, as ``competence.csv``) and ``effort`` (one per task, method and
+    competence, as ``effort.csv``).
 
     Raises:
         ValueError: ``out`` is not a study folder of this suite.
@@ -241,11 +247,13 @@ def build(out: str | Path) -> dict[str, Any]:
     jobs = suite.planned(out, SUITE, CompetenceJob.from_dict)
     rows = [_job_row(out, job) for job in jobs]
     comparisons = _comparisons(rows)
+    effort = _effort(rows)
     suite.write_csv(out / "jobs.csv", rows, JOB_COLUMNS)
     suite.write_csv(out / "competence.csv", comparisons, COLUMNS)
+    suite.write_csv(out / "effort.csv", effort, EFFORT_COLUMNS)
     (out / "figures").mkdir(exist_ok=True)
     _plot(comparisons, out / "figures" / FIGURE)
-    return {"rows": rows, "comparisons": comparisons}
+    return {"rows": rows, "comparisons": comparisons, "effort": effort}
 
 
 def _job_row(out: Path, job: CompetenceJob) -> dict[str, Any]:
@@ -253,7 +261,64 @@ def _job_row(out: Path, job: CompetenceJob) -> dict[str, Any]:
     row = {"env_id": job.env_id, "method": job.method, "competence": job.competence,
            "seed": job.seed}  # fmt: skip
     row.update({k: result.get(k) for k in JOB_COLUMNS if k not in row})
+    row.update(_signals(rp.job_folder(out, job) / "run" / METRICS_FILE))  # type: ignore[arg-type]
     return row
+
+
+def _signals(metrics: Path) -> dict[str, Any]:
+    """Steps with feedback in the run, and up to the policy alone reaching the threshold.
+
+    Both interfaces answer only where the outcome is off, on the same gate, so a
+    signal counts the same thing for TIPS and D-COACH.
+    """
+    try:
+        episodes, _ = read_metrics(metrics)
+    except (OSError, ValueError):
+        return {"signals": None, "episodes_to_threshold": None, "signals_to_threshold": None}
+    effort = [{"feedback_signals": int(e["feedback_steps"]), "key_presses": 0} for e in episodes]
+    curve = [_number(e.get("eval_normalised_return")) for e in episodes]
+    reached = until(effort, curve)
+    return {
+        "signals": sum(e["feedback_signals"] for e in effort),
+        "episodes_to_threshold": reached["episodes"],
+        "signals_to_threshold": reached["feedback_signals"],
+    }
+
+
+def _number(value: Any) -> float | None:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    return number if math.isfinite(number) else None
+
+
+def _effort(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Mean signals per run, and to the threshold over the seeds that reach it."""
+    out = []
+    cells = sorted(
+        {(r["env_id"], r["method"], r["competence"]) for r in rows},
+        key=lambda cell: (TASKS.index(cell[0]) if cell[0] in TASKS else 99, cell[1] != "tips",
+                          -1.0 if cell[2] is None else cell[2]),
+    )  # fmt: skip
+    for env_id, method, c in cells:
+        cell = (env_id, method, c)
+        done = [r for r in rows if (r["env_id"], r["method"], r["competence"]) == cell
+                and r["status"] == "ok" and r.get("signals") is not None]  # fmt: skip
+        if not done:
+            continue
+        hit = [r for r in done if r["episodes_to_threshold"] is not None]
+        out.append({
+            "env_id": env_id, "method": method, "competence": c, "n": len(done),
+            "signals": _mean([r["signals"] for r in done]), "reached": len(hit),
+            "episodes_to_threshold": _mean([r["episodes_to_threshold"] for r in hit]),
+            "signals_to_threshold": _mean([r["signals_to_threshold"] for r in hit]),
+        })  # fmt: skip
+    return out
+
+
+def _mean(values: Sequence[float]) -> float | None:
+    return sum(values) / len(values) if values else None
 
 
 def _by_seed(
