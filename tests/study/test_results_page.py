@@ -4,6 +4,7 @@ matches fresh runs of some of its jobs (:mod:`tips_gym.study.staleness`)."""
 from __future__ import annotations
 
 import csv
+import re
 import shutil
 from pathlib import Path
 
@@ -27,6 +28,23 @@ def test_the_page_is_its_data_rendered() -> None:
         "docs/results.md is not what its data renders: regenerate it with the command on "
         "the page instead of editing it"
     )
+
+
+def test_the_intention_section_is_the_competence_sweep_s_data(tmp_path: Path) -> None:
+    # the section shows each AUC20 row of competence.csv and each row of its effort.csv
+    text = results_page.render(DATA)
+    section = text.split("## Intention teachers")[1].split("\n## ")[0]
+    with (DATA / "competence.csv").open(newline="") as handle:
+        rows = [r for r in csv.DictReader(handle) if r["measure"] == "auc_20"]
+    assert rows and all(f"| {r['env_id']} | {float(r['competence']):g} |" in section for r in rows)
+    with (DATA / "competence" / "effort.csv").open(newline="") as handle:
+        effort = list(csv.DictReader(handle))
+    methods = re.findall(r"^\| [^|]+ \| (?:TIPS|D-COACH) \|", section, flags=re.M)
+    assert effort and len(methods) == len(effort)
+    copy = tmp_path / "data" / "results"
+    shutil.copytree(DATA, copy)
+    (copy / "competence.csv").unlink()
+    assert "## Intention teachers" not in results_page.render(copy)  # no sweep, no section
 
 
 def test_the_claims_table_is_what_the_summary_gives() -> None:

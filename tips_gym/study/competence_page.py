@@ -9,6 +9,7 @@ hand and its numbers only by the command.
 
 from __future__ import annotations
 
+import csv
 import json
 from collections.abc import Sequence
 from pathlib import Path
@@ -18,7 +19,16 @@ from tips_gym.core import atomic
 from tips_gym.study import reproduce as rp
 from tips_gym.study.effort import THRESHOLD
 
-__all__ = ["BEGIN", "END", "results_section", "write_section"]
+__all__ = [
+    "BEGIN",
+    "EFFORT_TEXT",
+    "END",
+    "comparison_table",
+    "effort_table",
+    "read_table",
+    "results_section",
+    "write_section",
+]
 
 BEGIN = "<!-- competence results: generated, do not edit -->"
 END = "<!-- end of competence results -->"
@@ -35,14 +45,14 @@ def results_section(built: dict[str, Any], data: Path, command: str, figure: str
     ]
     for measure, name in _MEASURES.items():
         lines += ["", f"**{name}**, TIPS − D-COACH paired by seed (95 % interval):", ""]
-        lines += _table([r for r in comparisons if r["measure"] == measure])
+        lines += comparison_table([r for r in comparisons if r["measure"] == measure])
     lines += ["", _crossings(comparisons)]
     if built.get("effort"):
-        lines += ["", _EFFORT, "", *_effort_table(built["effort"])]
+        lines += ["", EFFORT_TEXT, "", *effort_table(built["effort"])]
     return "\n".join(lines)
 
 
-_EFFORT = (
+EFFORT_TEXT = (
     "**Teacher effort, like with like.** Both interfaces answer only where the "
     "agent's outcome is off, through the same gate and noise, so a *signal* (a step "
     "with feedback) counts the same thing for TIPS and D-COACH. Means over seeds; the "
@@ -51,7 +61,8 @@ _EFFORT = (
 )
 
 
-def _effort_table(rows: Sequence[dict[str, Any]]) -> list[str]:
+def effort_table(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """Signals per run and to the threshold per task, method and competence, in Markdown."""
     lines = ["| task | method | c | signals (run) | reached | episodes to it | signals to it |",
              "|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in rows:
@@ -63,6 +74,27 @@ def _effort_table(rows: Sequence[dict[str, Any]]) -> list[str]:
             f"{_maybe(r['signals_to_threshold'], '.0f')} |"
         )
     return lines
+
+
+#: Columns read as numbers (empty: ``None``) by :func:`read_table`.
+_NUMBERS = {"competence", "tips_mean", "dcoach_mean", "difference", "low", "high",
+            "signals", "episodes_to_threshold", "signals_to_threshold"}  # fmt: skip
+_COUNTS = {"n", "reached"}
+
+
+def read_table(path: Path) -> list[dict[str, Any]]:
+    """``competence.csv`` or ``effort.csv`` as rows with numbers where the sweep wrote them."""
+    with path.open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+
+    def value(key: str, text: str) -> Any:
+        if key in _COUNTS:
+            return int(text)
+        if key in _NUMBERS:
+            return None if text == "" else float(text)
+        return text
+
+    return [{k: value(k, v) for k, v in row.items()} for row in rows]
 
 
 def _maybe(value: float | None, spec: str) -> str:
@@ -83,7 +115,8 @@ def _provenance(data: Path, command: str, rows: Sequence[dict[str, Any]]) -> str
     )
 
 
-def _table(rows: Sequence[dict[str, Any]]) -> list[str]:
+def comparison_table(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """TIPS, D-COACH and their paired difference per task and competence, in Markdown."""
     lines = ["| task | c | TIPS | D-COACH | TIPS − D-COACH | n | verdict |",
              "|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in rows:

@@ -55,18 +55,19 @@ EPISODES = 20
 #: The teacher noise of every job: the paper study's ``non_expert``.
 NOISE = "non_expert"
 MEASURES = ("auc_20", "final_normalised_return")
-#: Projected seconds of one 20-episode job per task and method: seed 0 of each, run one
-#: at a time on 2 shared cores (CartPole TIPS 50 s, D-COACH 87 s at competence 1 and 5 s
-#: at 0, where the action interface never answers, so 21 s over the five competences;
-#: Reacher TIPS 66 s, D-COACH 24 s at 1; LunarLander D-COACH 71 s at 0.5, TIPS estimated
-#: from it and the longer model-learning phase). An estimate, not a timed sweep.
+#: Projected seconds of one 20-episode job per task and method. CartPole and Reacher:
+#: seed 0 of each, run one at a time on 2 shared cores (CartPole TIPS 50 s, D-COACH 87 s
+#: at competence 1 and 5 s at 0, where the action interface never answers, so 21 s over
+#: the five competences; Reacher TIPS 66 s, D-COACH 24 s at 1). LunarLander: the mean of
+#: the recorded sweep's jobs, two at a time on 2 cores (D-COACH 21 s at 0 to 63 s at 1,
+#: 42 s over the five; TIPS with the authors' rules 90 s). An estimate, not a timing.
 COST = {
     (CARTPOLE, "tips"): 50.0,
     (CARTPOLE, "dcoach"): 21.0,
     (REACHER, "tips"): 66.0,
     (REACHER, "dcoach"): 24.0,
-    (LANDER, "tips"): 100.0,
-    (LANDER, "dcoach"): 71.0,
+    (LANDER, "tips"): 90.0,
+    (LANDER, "dcoach"): 42.0,
 }
 
 

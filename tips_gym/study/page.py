@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from tips_gym.core import atomic
-from tips_gym.study import competence, report
+from tips_gym.study import competence, competence_page, report
 from tips_gym.study import effort as teacher_effort
 from tips_gym.study import reproduce as rp
 
@@ -27,6 +27,8 @@ __all__ = ["DATA", "IMAGES", "render", "write_page"]
 
 #: Where the page's data and figures go, relative to the page's folder.
 DATA, IMAGES = Path("data") / "results", Path("images") / "results"
+#: The competence sweep's table and figure in the data folder (``--suite competence --data``).
+COMPETENCE_CSV, COMPETENCE_FIGURE = "competence.csv", "competence.png"
 #: The page's own record in the data folder: the command that wrote it, the page's name.
 PAGE_JSON = "page.json"
 
@@ -115,8 +117,39 @@ def render(data: str | os.PathLike[str]) -> str:
     for model in report.teacher_models(summary):
         figures = [rel(root / IMAGES / name) for name in report.figure_names(model)]
         lines += _model_section(model, tables, figures)
+    lines += _intention_section(data, rel)
     lines += _every_job(summary, {name: rel(data / name) for name in report.TABLES})
     return "\n".join(lines)
+
+
+def _intention_section(data: Path, rel: Any) -> list[str]:
+    """The competence sweep's AUC20 and effort, where its data sits beside the study's."""
+    table, effort = data / COMPETENCE_CSV, data / "competence" / "effort.csv"
+    if not table.is_file():
+        return []
+    rows = [r for r in competence_page.read_table(table) if r["measure"] == "auc_20"]
+    lines = [
+        "## Intention teachers (one intention, two interfaces)",
+        "",
+        "The same intention (where the feedback coordinates should go, from the task's "
+        "expert) answers through both interfaces, on the same steps (only where the "
+        "agent's outcome is off) with the same gate and noise: the state interface "
+        "teaches TIPS, the action interface teaches D-COACH through a mental model of "
+        "declared competence c (0: a naive model that knows only the actions' labels; 1: "
+        "the exact inverse of the dynamics). These rows answer the paper's question with "
+        "teachers of equal knowledge; [The competence sweep](competence.md) has both "
+        "measures and how the naive models are chosen.",
+        "",
+        f"![TIPS − D-COACH against competence]({rel(data / COMPETENCE_FIGURE)})",
+        "",
+        "**AUC₂₀**, TIPS − D-COACH paired by seed (95 % interval):",
+        "",
+        *competence_page.comparison_table(rows),
+    ]
+    if effort.is_file():
+        lines += ["", competence_page.EFFORT_TEXT, "",
+                  *competence_page.effort_table(competence_page.read_table(effort))]  # fmt: skip
+    return [*lines, ""]
 
 
 def _read(path: Path) -> list[dict[str, str]]:
@@ -253,8 +286,7 @@ def _model_section(
         "have: *yes* when the interval lies on the claim's side of 0, *no* when it lies on "
         "the other, *not separated* when it holds 0; an equivalence claim is *yes* when "
         "the interval lies within the margin, *no* when wholly outside it, *not shown* "
-        "when it crosses an edge. `n/a`: one side has no value. "
-        + _comparison_count(claim_rows),
+        "when it crosses an edge. `n/a`: one side has no value. " + _comparison_count(claim_rows),
         "",
         report.format_claims(claim_rows, markdown=True) if claim_rows else "No claim applies.",
         "",
