@@ -18,6 +18,7 @@ from tips_gym.study import competence_sweep as sweep
 from tips_gym.study import reproduce as rp
 from tips_gym.study.competence_page import BEGIN, END, results_section
 from tips_gym.study.competence_sweep import CompetenceJob
+from tips_gym.study.paired import paired_difference
 
 DOCS = Path(__file__).resolve().parents[2] / "docs"
 PAGE, DATA = DOCS / "competence.md", DOCS / "data" / "results" / "competence"
@@ -59,3 +60,26 @@ def run_job(job: dict, folder: str) -> dict:
     """Run a sweep job from its dictionary; its status, error and :data:`MEASURES`."""
     result = sweep.run_job(CompetenceJob.from_dict(job), Path(folder))
     return {k: result.get(k) for k in ("status", "error", *MEASURES)}
+
+
+def test_the_page_s_before_and_after_on_lunarlander_is_what_the_kept_jobs_give() -> None:
+    # the page quotes TIPS's LunarLander jobs before and after the preset took the
+    # authors' rules, paired by seed; both sets of jobs are in docs/data
+    def results(folder: Path) -> dict[int, dict]:
+        found = {}
+        for path in folder.glob("tips-intention-seed*/result.json"):
+            result = json.loads(path.read_text())
+            found[int(result["job"]["seed"])] = result
+        return found
+
+    before = results(DOCS / "data" / "competence-lunarlander-before")
+    after = results(DATA / "jobs" / "LunarLanderContinuous-v3")
+    assert sorted(before) == sorted(after) == list(range(10))
+    page = PAGE.read_text()
+    for measure in ("auc_20", "final_normalised_return"):
+        d = paired_difference(
+            {s: r[measure] for s, r in before.items()}, {s: r[measure] for s, r in after.items()}
+        )
+        assert d is not None
+        quoted = f"{d.mean:+.3f} [{d.low:+.3f}, {d.high:+.3f}]".replace("-", "−").lstrip("+")
+        assert quoted in " ".join(page.split()), quoted
