@@ -251,14 +251,33 @@ def make_dcoach(
 
 
 def make_demonstrator(
-    env: gym.Env[Any, Any], env_id: str, noise: Any = "non_expert", seed: int | None = None
+    env: gym.Env[Any, Any],
+    env_id: str,
+    noise: Any = "non_expert",
+    seed: int | None = None,
+    model: str = "oracle",
 ) -> SimulatedDemonstrator:
     """The task's simulated action-space demonstrator for tele-operation.
 
     A :class:`~tips_gym.feedback.demonstrators.SimulatedDemonstrator` with the task's
-    expert, the action-space teacher's threshold (``action_threshold``) and the same
-    noise presets as the simulated teachers.
+    expert (``model="oracle"``), or with the action its intention's mental model
+    believes right (``model="intention[-<c>]"``,
+    :func:`tips_gym.tasks.intention.intention_demonstrator`), the action-space teacher's
+    threshold (``action_threshold``) and the same noise presets as the simulated
+    teachers.
+
+    Raises:
+        ValueError: ``model="fair"``: the fair teachers have no action demonstrator.
+
     """
+    competence = intended.competence_of(model)
+    if competence is not None:
+        return intended.intention_demonstrator(env, env_id, competence, noise, seed=seed)
+    if model != "oracle":
+        raise ValueError(
+            f"tele-operation in action space has the oracle demonstrator (the task's expert) "
+            f"and the intention's (intention or intention-<c>); got teacher_model {model!r}"
+        )
     preset = get(env_id)
     return SimulatedDemonstrator(
         _expert(preset, env),
@@ -302,8 +321,9 @@ def make_teleop(
         render_mode: Passed to ``gym.make``.
         wrap_env: Wraps the env under the tele-operation wrapper, after the simulated
             demonstrator is built on the bare env.
-        teacher_model: ``"oracle"`` or ``"fair"`` (state mode only: the action
-            demonstrator is the expert itself).
+        teacher_model: ``"oracle"``, ``"fair"`` (state mode only) or
+            ``"intention[-<c>]"`` (action mode: the demonstrator commands what the
+            intention's mental model of competence ``c`` believes right).
         **overrides: Replace wrapper settings (state mode: TIPS's, e.g.
             ``n_exploration_steps``; both: ``neutral_action``).
 
@@ -315,16 +335,19 @@ def make_teleop(
     if mode not in ("action", "state"):
         raise ValueError(f"mode must be 'action' or 'state', got {mode!r}")
     check_teacher_model(teacher_model)
-    if mode == "action" and feedback is None and teacher_model != "oracle":
+    if mode == "action" and feedback is None and teacher_model == "fair":
         raise ValueError(
-            "tele-operation in action space has only the oracle demonstrator (the task's "
-            f"expert); teacher_model {teacher_model!r} is for {', '.join(FAIR_METHODS)}"
+            "tele-operation in action space has the oracle demonstrator (the task's "
+            "expert) and the intention's (intention or intention-<c>); teacher_model "
+            f"'fair' is for {', '.join(FAIR_METHODS)}"
         )
     preset = get(env_id)
     env = preset.make_env(render_mode)
     if mode == "action":
         if feedback is None:
-            feedback = make_demonstrator(env, env_id, teacher, seed=seed + 7919)
+            feedback = make_demonstrator(
+                env, env_id, teacher, seed=seed + 7919, model=teacher_model
+            )
         inner = env if wrap_env is None else wrap_env(env)
         return ActionTeleopWrapper(inner, feedback, **overrides)
     if feedback is None:

@@ -447,3 +447,37 @@ def test_reacher_s_state_interface_is_competent_with_its_horizon_and_not_without
         True,
         True,
     ]
+
+
+@pytest.mark.parametrize(("competence", "agrees"), [(1.0, True), (0.0, False)])
+def test_the_intention_demonstrator_commands_what_its_model_believes(competence, agrees):
+    # tele-operation in action space through the intention: at competence 1 on CartPole
+    # it commands the expert's push on every state (the exact inverse, as --check says),
+    # below it the naive model's, which differs; no expert is reachable but the intention's
+    env = gym.make("CartPole-v1")
+    obs, info = env.reset(seed=3)
+    demonstrator = presets.make_demonstrator(
+        env, "CartPole-v1", "expert", seed=0, model=intended.intention_model(competence)
+    )
+    believed, expert = demonstrator.expert, CartPoleExpert(env)
+    assert isinstance(believed, intended.BelievedAction)
+    found = _reachable(demonstrator, skip=believed.intention)
+    assert not [o for o in found if isinstance(o, EXPERTS)]
+    same = []
+    for _ in range(60):
+        same.append(int(believed(obs)) == int(expert(obs)))
+        obs, _, terminated, truncated, _ = env.step(expert(obs))
+        if terminated or truncated:
+            break
+    assert all(same) if agrees else not all(same)
+
+
+def test_tele_operation_in_action_space_takes_the_intention_and_refuses_the_fair_model():
+    env = presets.make_teleop(
+        "CartPole-v1", "action", "expert", seed=0, teacher_model="intention-0.5"
+    )
+    assert isinstance(env.feedback.expert, intended.BelievedAction)
+    assert env.feedback.expert.model.competence == 0.5
+    env.close()
+    with pytest.raises(ValueError, match="teacher_model 'fair' is for"):
+        presets.make_teleop("CartPole-v1", "action", seed=0, teacher_model="fair")

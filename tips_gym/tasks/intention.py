@@ -42,6 +42,7 @@ import gymnasium as gym
 import numpy as np
 
 from tips_gym.core.protocol import FeedbackSource
+from tips_gym.feedback.demonstrators import SimulatedDemonstrator, neutral_action
 from tips_gym.feedback.intention import (
     ExpertIntention,
     IntentionActionTeacher,
@@ -58,9 +59,11 @@ __all__ = [
     "INTENTION",
     "INTENTION_TASKS",
     "LOOK_AHEAD",
+    "BelievedAction",
     "IntentionTask",
     "competence_of",
     "intention_action_teacher",
+    "intention_demonstrator",
     "intention_model",
     "intention_of",
     "intention_state_teacher",
@@ -255,3 +258,51 @@ def intention_action_teacher(
         seed=seed,
         action_space=env.action_space,
     )
+
+
+class BelievedAction:
+    """``obs -> action``: the action a mental model believes realises the intention.
+
+    Tele-operation in action space through the intention: a person commands the action
+    they believe takes the coordinates where they should go, judged from the neutral
+    action (what the task does with no key held), so the belief does not depend on what
+    they commanded before. It sees the task through the intention and its declared
+    model only, as the action interface does.
+
+    Args:
+        intention: The task's :class:`~tips_gym.feedback.intention.Intention`.
+        model: The declared :class:`~tips_gym.feedback.intention.MentalModel`.
+        reference: The action the moment is judged from (the neutral action).
+
+    """
+
+    def __init__(self, intention: ExpertIntention, model: MentalModel, reference: Any):
+        self.intention, self.model, self.reference = intention, model, reference
+
+    def __call__(self, obs: Any) -> Any:
+        """The believed action at ``obs`` (the env is at ``obs``)."""
+        moment = self.intention.moment(obs, self.reference)
+        return self.model.believe(moment, self.intention.outcomes)
+
+
+def intention_demonstrator(
+    env: gym.Env[Any, Any],
+    env_id: str,
+    competence: float,
+    noise: str | NoiseModel = "non_expert",
+    seed: int | None = None,
+) -> SimulatedDemonstrator:
+    """The task's tele-operating person in action space on ``env`` at ``competence``.
+
+    A :class:`~tips_gym.feedback.demonstrators.SimulatedDemonstrator` whose commands
+    come from :class:`BelievedAction` (the action interface's intention and mental
+    model) instead of the expert, with the same threshold and noise.
+    """
+    reference = neutral_action(env.action_space)
+    believed = BelievedAction(
+        intention_of(env, env_id), mental_model(env_id, competence), reference
+    )
+    return SimulatedDemonstrator(
+        believed, env.action_space, threshold=get(env_id).action_threshold, noise=noise,
+        seed=seed,
+    )  # fmt: skip
