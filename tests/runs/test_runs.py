@@ -500,7 +500,7 @@ def test_an_unknown_teacher_model_and_a_fair_action_demonstrator_are_refused(
 ) -> None:
     with pytest.raises(ValueError, match="unknown teacher model 'human'; choose from oracle, fair"):
         runs.teach("CartPole-v1", teacher_model="human", out=tmp_path / "a", quiet=True)
-    with pytest.raises(ValueError, match="teacher_model .fair. is for tips, dcoach, teleop-state"):
+    with pytest.raises(ValueError, match=r"teacher_model 'fair' is for tips, dcoach, teleop-state"):
         runs.teach(
             "CartPole-v1", method="teleop-action", teacher_model="fair", out=tmp_path / "b",
             quiet=True,
