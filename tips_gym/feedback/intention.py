@@ -414,7 +414,7 @@ class IntentionStateTeacher(_IntentionInterface):
         error = np.asarray(moment.error, dtype=np.float64).ravel()
         off = np.abs(error) > self._threshold
         if not off.any():
-            return np.where(off, error, 0.0)  # silent: no need to look ahead
+            return np.zeros_like(error)  # silent: no need to look ahead
         ahead = moment.looked_ahead()
         if ahead is None:
             return error

@@ -18,6 +18,7 @@ from typing import Any
 from tips_gym.core import atomic
 from tips_gym.study import reproduce as rp
 from tips_gym.study.effort import THRESHOLD
+from tips_gym.study.report import as_float
 
 __all__ = [
     "BEGIN",
@@ -91,7 +92,7 @@ def read_table(path: Path) -> list[dict[str, Any]]:
         if key in _COUNTS:
             return int(text)
         if key in _NUMBERS:
-            return None if text == "" else float(text)
+            return as_float(text)
         return text
 
     return [{k: value(k, v) for k, v in row.items()} for row in rows]

@@ -27,7 +27,7 @@ from tips_gym.study import reproduce as rp
 from tips_gym.study import suite
 from tips_gym.study.effort import until
 from tips_gym.study.paired import paired_difference
-from tips_gym.study.report import judge
+from tips_gym.study.report import as_float, judge, mean_se
 from tips_gym.tasks.intention import INTENTION, intention_model
 
 __all__ = [
@@ -277,21 +277,13 @@ def _signals(metrics: Path) -> dict[str, Any]:
     except (OSError, ValueError):
         return {"signals": None, "episodes_to_threshold": None, "signals_to_threshold": None}
     effort = [{"feedback_signals": int(e["feedback_steps"]), "key_presses": 0} for e in episodes]
-    curve = [_number(e.get("eval_normalised_return")) for e in episodes]
+    curve = [as_float(e.get("eval_normalised_return")) for e in episodes]
     reached = until(effort, curve)
     return {
         "signals": sum(e["feedback_signals"] for e in effort),
         "episodes_to_threshold": reached["episodes"],
         "signals_to_threshold": reached["feedback_signals"],
     }
-
-
-def _number(value: Any) -> float | None:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        return None
-    return number if math.isfinite(number) else None
 
 
 def _effort(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -319,7 +311,7 @@ def _effort(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def _mean(values: Sequence[float]) -> float | None:
-    return sum(values) / len(values) if values else None
+    return mean_se(values)[0]
 
 
 def _by_seed(
