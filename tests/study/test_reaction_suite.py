@@ -87,6 +87,16 @@ def test_zero_delay_is_compared_with_a_person_s_pace_alone(tmp_path: Path) -> No
     assert kept[0]["kept"] == pytest.approx(0.8 / 0.9)
 
 
+def test_the_page_shows_every_arm_s_mean_by_reaction_time(tmp_path: Path) -> None:
+    out = _study(tmp_path, {"zero": [0.8, 0.9, 1.0], "credit": [0.7, 0.9, 0.8],
+                            "none": [0.1, 0.2, 0.3]})  # fmt: skip
+    page = reaction.write_page(out, tmp_path / "docs" / "reaction.md", command="x")
+    lines = page.read_text().splitlines()
+    assert "| task | method | pace | credit | 0 ms | 300 ms |" in lines
+    assert "| CartPole-v1 | tips | control | yes | 0.900 | 0.800 |" in lines
+    assert "| CartPole-v1 | tips | control | no | 0.900 | 0.200 |" in lines
+
+
 def test_a_missing_job_is_listed_not_counted(tmp_path: Path) -> None:
     out = _study(tmp_path, {"zero": [0.8, 0.9, 1.0], "credit": [0.7, 0.9, 0.8],
                             "none": [0.1, 0.2, 0.3]})  # fmt: skip

@@ -58,12 +58,13 @@ EPISODES = 20
 QUICK = suite.QUICK
 SUITE = "reaction"
 #: Seconds of one 20-episode job per task and method (for the order and the projection):
-#: the medians of the study in ``docs/data/reaction``, on 2 cores running 2 workers.
+#: the medians of the 500 jobs that grew ``docs/data/reaction`` to the full grid, on 2
+#: cores running 2 workers and nothing else.
 COST = {
-    (CARTPOLE, "tips"): 95.0,
-    (CARTPOLE, "dcoach"): 50.0,
-    (REACHER, "tips"): 52.0,
-    (REACHER, "dcoach"): 30.0,
+    (CARTPOLE, "tips"): 26.0,
+    (CARTPOLE, "dcoach"): 15.0,
+    (REACHER, "tips"): 11.5,
+    (REACHER, "dcoach"): 7.5,
 }
 
 
@@ -408,6 +409,8 @@ def write_page(out: str | Path, page: str | Path, command: str) -> Path:
         "",
         f"![AUC20 against reaction time](images/reaction/{FIGURE})",
         "",
+        *_glance(built["summary"]),
+        "",
         "| task | method | pace | reaction time | comparison | AUC20 a | AUC20 b | b − a "
         "[95 % interval] | seeds | kept |",
         "|---|---|---|---|---|---|---|---|---|---|",
@@ -423,6 +426,36 @@ def write_page(out: str | Path, page: str | Path, command: str) -> Path:
         )
     atomic.write_text(page, "\n".join(lines) + "\n")
     return page
+
+
+def _glance(summary: Sequence[dict[str, Any]]) -> list[str]:
+    """The mean AUC20 of every arm, one row per task, method, pace and credit."""
+    times = sorted({r["reaction_time"] for r in summary})
+    zero = {(r["env_id"], r["method"]): r for r in summary if r["reaction_time"] == 0.0}
+    lines = [
+        "Mean AUC20 by the teacher's mean reaction time (the 0 ms column is the arm without "
+        "delay, shared by both paces; – : not run):",
+        "",
+        "| task | method | pace | credit | "
+        + " | ".join(f"{1000 * t:.0f} ms" for t in times)
+        + " |",
+        "|---|---|---|---|" + "---|" * len(times),
+    ]
+
+    def arm(r: dict[str, Any]) -> tuple[Any, ...]:
+        return r["env_id"], r["method"], r["pace"], r["credit"]
+
+    arms = sorted({arm(r) for r in summary if r["reaction_time"]},
+                  key=lambda a: (*a[:3], not a[3]))  # fmt: skip
+    for env_id, method, pace, credit in arms:
+        cells = {r["reaction_time"]: r for r in summary
+                 if arm(r) == (env_id, method, pace, credit)}  # fmt: skip
+        if (env_id, method) in zero:
+            cells[0.0] = zero[env_id, method]
+        values = [f"{cells[t]['auc_20_mean']:.3f}" if t in cells else "–" for t in times]
+        lines.append(f"| {env_id} | {method} | {pace} | {'yes' if credit else 'no'} | "
+                     + " | ".join(values) + " |")  # fmt: skip
+    return lines
 
 
 def _method_text(built: dict[str, Any]) -> str:
