@@ -102,6 +102,11 @@ def test_a_lost_page_pauses_the_session_and_the_token_holder_resumes_it(tmp_path
             finally:
                 session.process.send_signal(signal.SIGCONT)
             browser.wait_until(lambda: browser.page_state(driver) == "connected", 10)
+            # The session notes a stall, and the recovery, at its next look at the link,
+            # which may come after the page hears the server again: wait past its stall
+            # time until its last word is "connected".
+            time.sleep(1.5)
+            browser.wait_until(lambda: _connected(session), 10, "the session to see the page")
 
             # The page goes away mid-episode: the session waits where it was.
             left = time.time()
@@ -157,6 +162,12 @@ def test_key_to_action_latency_through_the_browser_is_within_one_period(tmp_path
     assert len(during) >= 5
     assert summary["round_trip_ms"] is not None
     assert median <= period + 10
+
+
+def _connected(session: browser.Session) -> bool:
+    """Whether the session's last ``connection`` entry says the page is connected."""
+    entries = [e for e in session.trace() if e["event"] == "connection"]
+    return bool(entries) and entries[-1]["connected"]
 
 
 def _connection(session: browser.Session, connected: bool, *, after: float) -> dict:
