@@ -442,17 +442,19 @@ def _glance(summary: Sequence[dict[str, Any]]) -> list[str]:
         "|---|---|---|---|" + "---|" * len(times),
     ]
 
-    def arm(r: dict[str, Any]) -> tuple[Any, ...]:
-        return r["env_id"], r["method"], r["pace"], r["credit"]
+    arms: dict[tuple[Any, ...], dict[float, float]] = {}
+    for r in summary:
+        if r["reaction_time"]:
+            arm = arms.setdefault((*_cell(r)[:3], r["credit"]), {})
+            arm[r["reaction_time"]] = r["auc_20_mean"]
 
-    arms = sorted({arm(r) for r in summary if r["reaction_time"]},
-                  key=lambda a: (*a[:3], not a[3]))  # fmt: skip
-    for env_id, method, pace, credit in arms:
-        cells = {r["reaction_time"]: r for r in summary
-                 if arm(r) == (env_id, method, pace, credit)}  # fmt: skip
+    def order(arm: tuple[Any, ...]) -> tuple[Any, ...]:
+        return (*arm[:3], not arm[3])  # credit first
+
+    for (env_id, method, pace, credit), means in sorted(arms.items(), key=lambda a: order(a[0])):
         if (env_id, method) in zero:
-            cells[0.0] = zero[env_id, method]
-        values = [f"{cells[t]['auc_20_mean']:.3f}" if t in cells else "–" for t in times]
+            means[0.0] = zero[env_id, method]["auc_20_mean"]
+        values = [f"{means[t]:.3f}" if t in means else "–" for t in times]
         lines.append(f"| {env_id} | {method} | {pace} | {'yes' if credit else 'no'} | "
                      + " | ".join(values) + " |")  # fmt: skip
     return lines
