@@ -114,6 +114,13 @@ def test_the_ensemble_and_the_horizons_change_only_their_setting() -> None:
     assert plan["horizon-5"] == [Arm(REACHER, REACHER, {"horizon": 5})]
 
 
+def test_a_held_option_asks_for_the_change_of_its_held_steps() -> None:
+    (arm,) = arms(["held-5"])["held-5"]
+    error = presets.get(REACHER).wrapper["error_constant"]
+    assert arm.overrides == {"horizon": 5, "error_constant": pytest.approx(5 * error)}
+    assert arm.name == f"error_constant={5 * error}-horizon=5"
+
+
 def test_the_agreement_is_weighted_by_the_checked_steps(tmp_path) -> None:
     assert label_agreement(tmp_path) is None  # no labels.csv: not checked
     (tmp_path / "labels.csv").write_text(

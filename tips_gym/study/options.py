@@ -70,6 +70,8 @@ LABEL_SHARE = 0.1
 ENSEMBLE = 5
 #: The horizons measured on Reacher's fingertip position (``horizon-<H>``).
 HORIZONS = (3, 5, 10)
+#: The held steps of the ``held-<H>`` options: the horizon, with ``e`` grown to match.
+HELD = (5,)
 #: Teaching episodes of every arm (the study's).
 EPISODES = 20
 #: The fair teacher's HOLD band on Reacher: 2 cm from the target in x and y.
@@ -186,6 +188,30 @@ def _ensemble(task: str) -> Arm:
 
 def _horizon(steps: int) -> Callable[[str], Arm]:
     return lambda task: Arm(task, task, {"horizon": steps})
+
+
+def _held(steps: int) -> Callable[[str], Arm]:
+    def arm(task: str) -> Arm:
+        error = presets.get(task).wrapper["error_constant"]
+        return Arm(task, task, {"horizon": steps, "error_constant": steps * error})
+
+    return arm
+
+
+def _held_option(steps: int) -> Option:
+    return Option(
+        f"held-{steps}",
+        f"the FDM rolled {steps} steps holding each candidate, toward {steps} times the "
+        f"preset's `e` (`horizon={steps}`, `error_constant` x {steps})",
+        (REACHER,),
+        _held(steps),
+        deviation="The paper scores each candidate by the FDM's one-step prediction "
+        "against `g(s) + h e`. The option asks what a person holding the key for "
+        f"{steps} steps asks: the change of {steps} steps, `g(s) + h ({steps} e)`, scored "
+        f"where the FDM ends after {steps} steps with the candidate held (the `horizon-H` "
+        "options keep `e`, a target that the arm's own motion over the held steps "
+        "passes).",
+    )
 
 
 def _horizon_option(steps: int) -> Option:
@@ -305,6 +331,7 @@ OPTIONS: dict[str, Option] = {
             "candidate by their mean prediction.",
         ),
         *(_horizon_option(steps) for steps in HORIZONS),
+        *(_held_option(steps) for steps in HELD),
     )
 }
 
