@@ -1,0 +1,53 @@
+"""The label-quality page's LunarLander table is what its recorded benches give.
+
+``docs/data/labels-lunarlander/`` holds the ``bench-labels.json`` of each run of
+``tips-gym bench --labels --envs LunarLanderContinuous-v3 --seed K`` (``preset-seedK``)
+and of the same with ``--settings '{"fdm_members": 5}'`` (``ensemble-seedK``); the
+rows on ``docs/labels.md`` are rebuilt from them here.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from statistics import mean
+
+from tips_gym.study.paired import paired_difference
+
+DOCS = Path(__file__).resolve().parents[2] / "docs"
+DATA = DOCS / "data" / "labels-lunarlander"
+ARMS = {"preset": "the preset's", "ensemble": "`fdm_members: 5`"}
+
+
+def _rows(arm: str) -> dict[int, dict]:
+    out = {}
+    for path in DATA.glob(f"{arm}-seed*.json"):
+        (row,) = json.loads(path.read_text())["rows"]
+        assert (row["env_id"], row["action_dims"]) == ("LunarLanderContinuous-v3", ["main", "side"])
+        out[int(path.stem.split("seed")[1])] = row
+    return out
+
+
+def _line(arm: str, rows: dict[int, dict]) -> str:
+    side = [r["agreement_dims"][1] for r in rows.values()]
+    cells = [
+        ARMS[arm], str(len(rows)), f"{mean(r['agreement'] for r in rows.values()):.3f}",
+        f"{mean(r['agreement_dims'][0] for r in rows.values()):.3f}", f"{mean(side):.3f}",
+        f"{min(side):.3f}-{max(side):.3f}",
+        f"{mean(r['label_distance_tips'] for r in rows.values()):.3f}",
+    ]  # fmt: skip
+    return "| " + " | ".join(cells) + " |"
+
+
+def test_the_page_s_lunarlander_rows_are_the_benches() -> None:
+    page = (DOCS / "labels.md").read_text()
+    arms = {arm: _rows(arm) for arm in ARMS}
+    assert [sorted(rows) for rows in arms.values()] == [list(range(10))] * 2
+    for arm, rows in arms.items():
+        assert rows[0]["overrides"] == ({} if arm == "preset" else {"fdm_members": 5})
+        assert _line(arm, rows) in page, f"docs/labels.md lacks {_line(arm, rows)}"
+    for dim, name in enumerate(("main", "side")):
+        before = {s: r["agreement_dims"][dim] for s, r in arms["preset"].items()}
+        after = {s: r["agreement_dims"][dim] for s, r in arms["ensemble"].items()}
+        quoted = f"{name} engine {paired_difference(before, after)}"
+        assert quoted in " ".join(page.split()), f"docs/labels.md lacks {quoted!r}"
