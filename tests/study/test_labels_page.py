@@ -3,11 +3,13 @@
 ``docs/data/labels-lunarlander/`` holds the ``bench-labels.json`` of each run of
 ``tips-gym bench --labels --envs LunarLanderContinuous-v3 --seed K`` (``preset-seedK``)
 and of the same with ``--settings '{"fdm_members": 5}'`` (``ensemble-seedK``); the
-rows on ``docs/labels.md`` are rebuilt from them here.
+rows on ``docs/labels.md`` are rebuilt from them here. The options study's LunarLander
+baseline, which the page compares with D-COACH, is the results page's TIPS runs.
 """
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 from statistics import mean
@@ -51,3 +53,16 @@ def test_the_page_s_lunarlander_rows_are_the_benches() -> None:
         after = {s: r["agreement_dims"][dim] for s, r in arms["ensemble"].items()}
         quoted = f"{name} engine {paired_difference(before, after)}"
         assert quoted in " ".join(page.split()), f"docs/labels.md lacks {quoted!r}"
+
+
+def test_the_options_lunarlander_baseline_is_the_results_page_s_tips() -> None:
+    def auc(path: Path, **match: str) -> dict[str, str]:
+        with path.open(newline="") as handle:
+            rows = [r for r in csv.DictReader(handle) if all(r[k] == v for k, v in match.items())]
+        return {r["seed"]: f"{float(r['auc_20']):.6f}" for r in rows}
+
+    lunar = "LunarLanderContinuous-v3"
+    data = DOCS / "data"
+    options = auc(data / "options/seeds.csv", teacher_model="oracle", task=lunar, arm="baseline")
+    results = auc(data / "results/summary.csv", method="tips", env_id=lunar, teacher_model="oracle")
+    assert len(options) == 10 and options == results
