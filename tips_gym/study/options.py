@@ -32,6 +32,8 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from tips_gym import presets, runs
 from tips_gym.core import atomic
 from tips_gym.core.config import TIPSConfig
@@ -192,8 +194,8 @@ def _horizon(steps: int) -> Callable[[str], Arm]:
 
 def _held(steps: int) -> Callable[[str], Arm]:
     def arm(task: str) -> Arm:
-        error = presets.get(task).wrapper["error_constant"]
-        return Arm(task, task, {"horizon": steps, "error_constant": steps * error})
+        error = np.multiply(steps, presets.get(task).wrapper["error_constant"]).tolist()
+        return Arm(task, task, {"horizon": steps, "error_constant": error})  # one e or a list
 
     return arm
 
