@@ -13,7 +13,9 @@ from tips_gym.cli.main import main
 from tips_gym.core.config import TIPSConfig
 from tips_gym.study.options import (
     OPTIONS,
+    PAPER_RULE,
     Arm,
+    arm_settings,
     arms,
     check,
     compare,
@@ -38,11 +40,12 @@ def test_every_option_changes_something_and_the_baseline_is_shared() -> None:
     for name, group in plan.items():
         if name != "baseline":
             assert all(arm.name != "baseline" and arm != Arm(arm.task, arm.task) for arm in group)
-    for name, group in plan.items():  # an override that the preset already has is no arm
+    for name, group in plan.items():  # an override that the baseline already has is no arm
         for arm in group:
             if arm.overrides:
+                wrapper = {**presets.get(arm.task).wrapper, **PAPER_RULE.get(arm.task, {})}
                 table = {k: list(v) if isinstance(v, tuple) else v
-                         for k, v in presets.get(arm.task).wrapper.items()}  # fmt: skip
+                         for k, v in wrapper.items()}  # fmt: skip
                 preset = {k: table.get(k, _default(k)) for k in arm.overrides}
                 assert preset != arm.overrides, (name, arm.task)
     assert plan["velocity"] == [Arm(REACHER, "TIPS/ReacherFixedTargetVelocity-v0")]
@@ -116,9 +119,23 @@ def test_the_ensemble_and_the_horizons_change_only_their_setting() -> None:
 
 def test_a_held_option_asks_for_the_change_of_its_held_steps() -> None:
     (arm,) = arms(["held-5"])["held-5"]
-    error = presets.get(REACHER).wrapper["error_constant"]
+    error = PAPER_RULE[REACHER]["error_constant"]  # one step's e
     assert arm.overrides == {"horizon": 5, "error_constant": pytest.approx(5 * error)}
     assert arm.name == f"error_constant={5 * error}-horizon=5"
+
+
+def test_reacher_s_arms_start_from_the_paper_s_one_step_rule() -> None:
+    preset = presets.get(REACHER).wrapper
+    assert arm_settings(Arm(REACHER, REACHER)) == {"error_constant": 0.008, "horizon": 1}
+    assert preset["horizon"] == 5  # the preset holds: measured as held-5 against the rule
+    (held,) = arms(["held-5"])["held-5"]
+    assert {k: preset[k] for k in held.overrides} == arm_settings(held)
+    assert OPTIONS["held-5"].preset == (REACHER,)
+    (ensemble,) = arms(["ensemble"], [REACHER])["ensemble"]
+    assert arm_settings(ensemble) == {"error_constant": 0.008, "horizon": 1, "fdm_members": 5}
+    (velocity,) = arms(["velocity"])["velocity"]
+    assert arm_settings(velocity) == {}  # the variant's own preset, one step
+    assert arm_settings(Arm(CARTPOLE, CARTPOLE)) == {}
 
 
 def test_the_agreement_is_weighted_by_the_checked_steps(tmp_path) -> None:

@@ -167,7 +167,8 @@ def test_an_entry_point_that_returns_another_preset_is_refused(
 @pytest.mark.parametrize(
     ("env_id", "n_e", "e", "n_a", "extra", "coordinates", "dcoach_e"),
     [
-        ("TIPS/ReacherFixedTarget-v0", 10_000, 0.008, 500, {"candidate_bounds": 0.4},
+        # Reacher holds 5 steps toward their change: 5 times one step's 8 mm
+        ("TIPS/ReacherFixedTarget-v0", 10_000, 0.04, 500, {"candidate_bounds": 0.4, "horizon": 5},
          ["fingertip_x", "fingertip_y"], 0.15),
         ("LunarLanderContinuous-v3", 20_000, 0.15, 500, {
             # the authors' code where the paper is silent (models/tips_lunarlandercont.py)
@@ -245,3 +246,14 @@ def test_reacher_torques_move_the_fingertip_within_one_step() -> None:
             a = np.array(torque, np.float32)
             apart = space(look(a)[None])[0] - space(look(-a)[None])[0]
             assert np.linalg.norm(apart) > 10 * preset.teacher_threshold
+
+
+def test_reacher_holds_five_steps_and_its_velocity_variant_one() -> None:
+    from tips_gym.tasks.reacher import HELD_STEPS, ONE_STEP, STEP_ERROR, VELOCITY_ID
+
+    position, velocity = presets.get("TIPS/ReacherFixedTarget-v0"), presets.get(VELOCITY_ID)
+    assert position.wrapper["horizon"] == HELD_STEPS == 5
+    assert position.wrapper["error_constant"] == pytest.approx(HELD_STEPS * STEP_ERROR)
+    assert ONE_STEP == {"error_constant": 0.008, "horizon": 1}
+    assert position.teacher_threshold == pytest.approx(STEP_ERROR / 10)  # a tenth of one step's
+    assert (velocity.wrapper["horizon"], velocity.wrapper["error_constant"]) == (1, 0.1)

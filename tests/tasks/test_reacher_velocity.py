@@ -29,8 +29,10 @@ def test_the_variant_is_the_same_env_with_other_feedback_coordinates() -> None:
     base, variant = presets.get("TIPS/ReacherFixedTarget-v0"), presets.get(VELOCITY_ID)
     assert variant.space().names == ("fingertip_vx", "fingertip_vy")
     assert variant.wrapper["error_constant"] == 0.1 and variant.teacher_threshold == 0.08
-    assert {k: v for k, v in variant.wrapper.items() if k != "error_constant"} == {
-        k: v for k, v in base.wrapper.items() if k != "error_constant"
+    assert variant.wrapper["horizon"] == 1  # a torque changes the velocity within one step
+    own = ("error_constant", "horizon")
+    assert {k: v for k, v in variant.wrapper.items() if k not in own} == {
+        k: v for k, v in base.wrapper.items() if k not in own
     }
     a, b = base.make_env(), variant.make_env()
     np.testing.assert_array_equal(a.reset(seed=4)[0], b.reset(seed=4)[0])

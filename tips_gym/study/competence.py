@@ -12,6 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 from gymnasium import spaces
 
 from tips_gym.feedback.competence import obey
@@ -51,6 +52,16 @@ def _teacher(env: gym.Env[Any, Any], env_id: str, kind: str, teacher: str, noise
     return make(env, env_id, noise, seed=0, model=teacher)
 
 
+def _step_error(wrapper: dict[str, Any]) -> Any:
+    """One step's ``e`` of a preset: its ``error_constant`` over its held steps (``horizon``).
+
+    The check realises each feedback one step ahead, so a preset that holds ``H`` steps
+    toward ``H`` steps' change (Reacher's) is checked with the change of one.
+    """
+    error, steps = wrapper["error_constant"], wrapper.get("horizon", 1)
+    return error if steps == 1 else np.divide(error, steps).tolist()
+
+
 def _silent(env: gym.Env[Any, Any], teacher: str) -> str:
     """What an obeying agent does on a silent step: ``"hold"`` its action or ``"idle"``.
 
@@ -76,11 +87,12 @@ def competent(
 
     Args:
         env_id: A task of :data:`~tips_gym.tasks.fair.GOALS`.
-        kind: ``"state"`` (realised through the preset's look-ahead, with the preset's
-            ``e`` and candidate bounds; without feedback the agent idles, or holds its
-            last action where the actions are Discrete or the teacher is an intention
-            teacher, silent where the agent's action is right) or ``"action"`` (``a + e·h`` with
-            D-COACH's ``e``; without feedback the agent holds its last action).
+        kind: ``"state"`` (realised through the preset's look-ahead, with one step of
+            the preset's ``e`` and its candidate bounds; without feedback the agent
+            idles, or holds its last action where the actions are Discrete or the
+            teacher is an intention teacher, silent where the agent's action is
+            right) or ``"action"`` (``a + e·h`` with D-COACH's ``e``; without feedback
+            the agent holds its last action).
         teacher: ``"fair"`` (:mod:`tips_gym.tasks.fair`), ``"oracle"`` (the presets'
             :func:`~tips_gym.presets.make_teacher` and
             :func:`~tips_gym.presets.make_action_teacher`) or ``"intention-<c>"``
@@ -104,7 +116,7 @@ def competent(
                 env,
                 source,
                 kind="state",
-                error_constant=preset.wrapper["error_constant"],
+                error_constant=_step_error(preset.wrapper),
                 space=preset.space(),
                 lookahead=None if preset.lookahead is None else preset.lookahead(env),
                 candidate_bounds=preset.wrapper.get("candidate_bounds"),

@@ -1,8 +1,9 @@
 """TIPS's options measured against the paper's rule: paired arms over the same seeds.
 
-Each :class:`Option` is a change to TIPS that its defaults leave off (a wrapper setting,
-a preset variant, a teacher's HOLD key). :func:`measure` teaches the baseline arm (the
-preset as it is) and each option's arm on the same tasks with the same seeds, and
+Each :class:`Option` is a change to TIPS that the paper's rule leaves off (a wrapper
+setting, a preset variant, a teacher's HOLD key). :func:`measure` teaches the baseline
+arm (the preset as it is, with the paper's rule where the preset departs from it:
+:data:`PAPER_RULE`) and each option's arm on the same tasks with the same seeds, and
 :func:`paired_difference` compares them seed by seed: AUC20 (the mean policy-alone
 normalised return over the 20 teaching episodes) and the final normalised return.
 
@@ -44,13 +45,16 @@ from tips_gym.study.paired import PairedDifference, paired_difference
 from tips_gym.study.reproduce import DEFAULT_EVAL_EPISODES, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED
 from tips_gym.tasks.fair import VELOCITY_ID, fair_state_teacher
 from tips_gym.tasks.lunar_lander import AUTHORS_RULES
+from tips_gym.tasks.reacher import HELD_STEPS, ONE_STEP
 
 __all__ = [
     "MEASURES",
     "OPTIONS",
+    "PAPER_RULE",
     "TEACHER_MODELS",
     "Arm",
     "Option",
+    "arm_settings",
     "arms",
     "check",
     "compare",
@@ -61,6 +65,10 @@ __all__ = [
 ]
 
 CARTPOLE, REACHER, LUNAR = "CartPole-v1", "TIPS/ReacherFixedTarget-v0", "LunarLanderContinuous-v3"
+#: The paper's rule where a preset departs from it: each arm on the task (the baseline
+#: too) starts from these settings, so that an option is measured against the paper.
+#: Reacher's preset holds 5 steps (``held-5``); its options keep the one-step rule.
+PAPER_RULE: dict[str, dict[str, Any]] = {REACHER: dict(ONE_STEP)}
 #: The simulated teachers an option is measured with (see :mod:`tips_gym.tasks.fair`).
 TEACHER_MODELS = ("fair", "oracle")
 #: The compared measures: result key -> label (``agreement``: the label agreement, the
@@ -123,6 +131,7 @@ class Option:
         arm: ``task -> Arm`` with the option on.
         teachers: The teacher models it can be measured with.
         deviation: What it changes relative to the paper or the authors' code.
+        preset: The tasks whose preset has it on (measured from :data:`PAPER_RULE`).
 
     """
 
@@ -132,6 +141,7 @@ class Option:
     arm: Callable[[str], Arm]
     teachers: tuple[str, ...] = TEACHER_MODELS
     deviation: str = ""
+    preset: tuple[str, ...] = ()
 
 
 def _velocity(task: str) -> Arm:
@@ -194,7 +204,8 @@ def _horizon(steps: int) -> Callable[[str], Arm]:
 
 def _held(steps: int) -> Callable[[str], Arm]:
     def arm(task: str) -> Arm:
-        error = np.multiply(steps, presets.get(task).wrapper["error_constant"]).tolist()
+        one_step = {**presets.get(task).wrapper, **PAPER_RULE.get(task, {})}
+        error = np.multiply(steps, one_step["error_constant"]).tolist()
         return Arm(task, task, {"horizon": steps, "error_constant": error})  # one e or a list
 
     return arm
@@ -203,10 +214,11 @@ def _held(steps: int) -> Callable[[str], Arm]:
 def _held_option(steps: int) -> Option:
     return Option(
         f"held-{steps}",
-        f"the FDM rolled {steps} steps holding each candidate, toward {steps} times the "
-        f"preset's `e` (`horizon={steps}`, `error_constant` x {steps})",
+        f"the FDM rolled {steps} steps holding each candidate, toward {steps} times one "
+        f"step's `e` (`horizon={steps}`, `error_constant` x {steps})",
         (REACHER,),
         _held(steps),
+        preset=(REACHER,) if steps == HELD_STEPS else (),
         deviation="The paper scores each candidate by the FDM's one-step prediction "
         "against `g(s) + h e`. The option asks what a person holding the key for "
         f"{steps} steps asks: the change of {steps} steps, `g(s) + h ({steps} e)`, scored "
@@ -403,10 +415,20 @@ def run_arm(
     return result
 
 
+def arm_settings(arm: Arm) -> dict[str, Any]:
+    """The wrapper settings ``arm`` replaces in its preset: the paper's rule, then its own.
+
+    A preset variant (``env_id`` other than ``task``) keeps its own settings.
+    """
+    if arm.env_id != arm.task:
+        return dict(arm.overrides)
+    return {**PAPER_RULE.get(arm.task, {}), **arm.overrides}
+
+
 def _teach_and_evaluate(
     arm: Arm, seed: int, teacher_model: str, run: Path, quick: bool
 ) -> dict[str, Any]:
-    overrides = dict(arm.overrides)
+    overrides = arm_settings(arm)
     if quick:
         overrides.update(n_exploration_steps=200, fdm_initial_updates=100)
     kwargs: dict[str, Any] = {"label_share": LABEL_SHARE}

@@ -132,8 +132,11 @@ _INTRO = [
     "",
     "Each option below is off by default: the presets keep the paper's rule, except",
     "LunarLander's, which follows the authors' code where the paper's text is silent",
-    "(its `paper-rules` option turns that off). Every",
-    "option was measured against the preset as it is (the *baseline*) with the same",
+    "(its `paper-rules` option turns that off), and Reacher's, which holds each",
+    "candidate for 5 steps (the `held-5` option). Every option was measured against",
+    "the preset as it is (the *baseline*); on Reacher every arm, the baseline too,",
+    "starts from the paper's one-step rule (`horizon=1`, `error_constant=0.008`:",
+    "`tips_gym.study.options.PAPER_RULE`). The arms ran with the same",
     "seeds, so each seed's difference removes what the seed itself contributes",
     "(`tips_gym.study.paired.paired_difference`: mean, 95 % Student-t interval, seeds",
     "better / worse). **AUC20** is the mean policy-alone normalised return over the 20",
@@ -171,7 +174,8 @@ def render_page(rows: Sequence[dict[str, Any]], commands: Sequence[str]) -> str:
     lines += [f"- **{option.name}**: {option.title}." for option in OPTIONS.values()]
     lines += ["", "## Deviations from the paper and from the authors' code", ""]
     for option in OPTIONS.values():
-        lines.append(f"- **{option.name}** (off by default). {option.deviation} "
+        state = f"on in {', '.join(option.preset)}'s preset" if option.preset else "off by default"
+        lines.append(f"- **{option.name}** ({state}). {option.deviation} "
                      f"Measured: {_effect(rows, option.name)}")  # fmt: skip
     return "\n".join(lines) + "\n"
 

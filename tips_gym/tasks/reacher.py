@@ -26,9 +26,12 @@ from tips_gym.tasks.scene import Anchor, Cue, Scene, gymnasium_scene, mujoco_anc
 from tips_gym.tasks.table1 import TABLE_1_CONTINUOUS
 
 __all__ = [
+    "HELD_STEPS",
+    "ONE_STEP",
     "ORACLE_HORIZON",
     "REACHER",
     "REACHER_VELOCITY",
+    "STEP_ERROR",
     "TARGET",
     "VELOCITY_ID",
     "ReacherFixedTargetEnv",
@@ -149,11 +152,23 @@ def _reacher_expert(env: gym.Env[Any, Any]) -> Callable[[Any], Any]:
 ORACLE_HORIZON = 25
 
 
+#: The change of the fingertip's x or y that one step of feedback asks for (8 mm).
+STEP_ERROR = 0.008
+#: Steps a feedback asks the FDM to hold each candidate for (``horizon``): a torque moves
+#: the fingertip through its velocity, so one step barely moves it.
+HELD_STEPS = 5
+#: The paper's one-step rule on Reacher: the FDM's one-step prediction scored against
+#: ``g(s) + h e`` with one step's ``e`` (the preset holds :data:`HELD_STEPS` instead).
+ONE_STEP = {"error_constant": STEP_ERROR, "horizon": 1}
+
+
 REACHER = Preset(
     env_id="TIPS/ReacherFixedTarget-v0",
     space=_reacher_space,
     wrapper={
-        "error_constant": 0.008,
+        # the change of the held steps: g(s) + h (HELD_STEPS e), scored after them
+        "error_constant": float(np.multiply(HELD_STEPS, STEP_ERROR)),
+        "horizon": HELD_STEPS,
         "n_action_samples": 500,
         "n_exploration_steps": 10_000,
         "max_exploration_steps": 0,  # the paper's fixed model-learning phase
@@ -171,12 +186,17 @@ REACHER = Preset(
     dcoach_error_constant=0.15,
     notes=(
         "Table 1 of the paper. Feedback on the fingertip's x-y (target position plus the "
-        "observed fingertip offset). As in the authors' implementation, candidates (and "
+        "observed fingertip offset). A feedback asks for the change of 5 held steps, "
+        "as a person holding the key for them does: the FDM is rolled 5 steps with each "
+        "candidate held (horizon 5) toward g(s) + h e with e = 0.04, five times one "
+        "step's 8 mm (the paper's one-step rule, ONE_STEP, learns the position far "
+        "less: docs/labels.md). As in the authors' implementation, candidates (and "
         "so the exploration, the labels and the TIPS policy's actions) lie in "
         "[-0.4, 0.4]^2, and D-COACH's error constant is 0.15. "
         "Return range: -7.4 is the mean return of leaving the arm alone (zero torque, "
         "50 seeds), -2.5 that of the expert (ReacherExpert, 50 seeds: -2.45). The "
-        "teacher's threshold is a tenth of e: one step moves the fingertip by a few mm. "
+        "teacher's threshold is a tenth of one step's e (0.8 mm): one step moves the "
+        "fingertip by a few mm. "
         "The state-space oracle compares the expert's fingertip 25 steps ahead with the "
         "current one: a one-step comparison fails the competence check. A person "
         "teaches at 10 steps a second (people_fps), a fifth of the task's 50: a reaction "
@@ -189,7 +209,7 @@ REACHER = Preset(
 REACHER_VELOCITY = Preset(
     env_id=VELOCITY_ID,
     space=_velocity_space,
-    wrapper={**REACHER.wrapper, "error_constant": 0.1},
+    wrapper={**REACHER.wrapper, "error_constant": 0.1, "horizon": 1},
     return_range=REACHER.return_range,
     expert=_reacher_expert,
     teacher_threshold=0.08,
@@ -203,7 +223,8 @@ REACHER_VELOCITY = Preset(
         "feedback coordinates are the fingertip's velocity (m/s, the arm's kinematic "
         "Jacobian times the joint velocities), which a torque changes within one step, "
         "where the paper's fingertip position barely moves in one: e = 0.1 m/s, teacher "
-        "threshold 0.08 m/s. Paced for people as the position variant (10 steps a second)."
+        "threshold 0.08 m/s, scored one step ahead (horizon 1). Paced for people as the "
+        "position variant (10 steps a second)."
     ),
 )
 
