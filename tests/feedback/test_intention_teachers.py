@@ -435,7 +435,7 @@ def test_reacher_s_state_interface_is_competent_with_its_horizon_and_not_without
             intention, threshold=intended.state_threshold(env_id), noise="expert", seed=0, k=2
         )
         runs_ = obey(
-            env, teacher, kind="state", error_constant=preset.wrapper["error_constant"],
+            env, teacher, kind="state", error_constant=preset.step_error,
             space=preset.space(), candidate_bounds=preset.wrapper["candidate_bounds"],
             silent="hold", episodes=3, seed=0,
         )  # fmt: skip

@@ -255,5 +255,8 @@ def test_reacher_holds_five_steps_and_its_velocity_variant_one() -> None:
     assert position.wrapper["horizon"] == HELD_STEPS == 5
     assert position.wrapper["error_constant"] == pytest.approx(HELD_STEPS * STEP_ERROR)
     assert ONE_STEP == {"error_constant": 0.008, "horizon": 1}
+    assert position.step_error == STEP_ERROR  # what the teachers and the checks look at
     assert position.teacher_threshold == pytest.approx(STEP_ERROR / 10)  # a tenth of one step's
+    cartpole = presets.get("CartPole-v1")
+    assert cartpole.step_error == cartpole.wrapper["error_constant"]  # one step: as it is
     assert (velocity.wrapper["horizon"], velocity.wrapper["error_constant"]) == (1, 0.1)

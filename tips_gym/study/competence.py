@@ -12,7 +12,6 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 from gymnasium import spaces
 
 from tips_gym.feedback.competence import obey
@@ -50,16 +49,6 @@ def fails(env_id: str, method: str, teacher: str) -> bool:
 def _teacher(env: gym.Env[Any, Any], env_id: str, kind: str, teacher: str, noise: Any) -> Any:
     make = make_teacher if kind == "state" else make_action_teacher
     return make(env, env_id, noise, seed=0, model=teacher)
-
-
-def _step_error(wrapper: dict[str, Any]) -> Any:
-    """One step's ``e`` of a preset: its ``error_constant`` over its held steps (``horizon``).
-
-    The check realises each feedback one step ahead, so a preset that holds ``H`` steps
-    toward ``H`` steps' change (Reacher's) is checked with the change of one.
-    """
-    error, steps = wrapper["error_constant"], wrapper.get("horizon", 1)
-    return error if steps == 1 else np.divide(error, steps).tolist()
 
 
 def _silent(env: gym.Env[Any, Any], teacher: str) -> str:
@@ -116,7 +105,7 @@ def competent(
                 env,
                 source,
                 kind="state",
-                error_constant=_step_error(preset.wrapper),
+                error_constant=preset.step_error,
                 space=preset.space(),
                 lookahead=None if preset.lookahead is None else preset.lookahead(env),
                 candidate_bounds=preset.wrapper.get("candidate_bounds"),

@@ -200,7 +200,7 @@ def intention_of(env: gym.Env[Any, Any], env_id: str) -> ExpertIntention:
 
 
 def _error_constant(env_id: str) -> float:
-    return float(get(env_id).wrapper["error_constant"])
+    return float(get(env_id).step_error)  # one step's: the models look one step ahead
 
 
 def mental_model(env_id: str, competence: float) -> MentalModel:
@@ -221,7 +221,7 @@ class _Naive:
 
 
 def state_threshold(env_id: str) -> float:
-    """The state interface's threshold: a tenth of the task's error constant."""
+    """The state interface's threshold: a tenth of the task's error constant (one step's)."""
     return 0.1 * _error_constant(env_id)
 
 

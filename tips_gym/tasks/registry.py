@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 from tips_gym.core.protocol import FeedbackSource
 from tips_gym.core.spaces import FeedbackSpace
@@ -83,6 +84,17 @@ class Preset:
         if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
             raise ValueError(f"people_fps must be a number of steps per second > 0, got {value!r}")
         object.__setattr__(self, "people_fps", float(value))
+
+    @property
+    def step_error(self) -> Any:
+        """The change one step of feedback asks for: ``error_constant`` over the held steps.
+
+        A preset that holds each candidate for ``horizon`` steps (Reacher's) asks for
+        ``horizon`` steps' worth of change; the teachers' thresholds and the competence
+        check, which look one step at a time, use one step's.
+        """
+        error, steps = self.wrapper["error_constant"], self.wrapper.get("horizon", 1)
+        return error if steps == 1 else np.divide(error, steps).tolist()
 
     def make_env(self, render_mode: str | None = None, **env_kwargs: Any) -> gym.Env[Any, Any]:
         """``gym.make`` of the task with the preset's keyword arguments (and ``env_kwargs``)."""
