@@ -66,3 +66,19 @@ def test_the_options_lunarlander_baseline_is_the_results_page_s_tips() -> None:
     options = auc(data / "options/seeds.csv", teacher_model="oracle", task=lunar, arm="baseline")
     results = auc(data / "results/summary.csv", method="tips", env_id=lunar, teacher_model="oracle")
     assert len(options) == 10 and options == results
+
+
+def test_the_reacher_bench_row_is_its_recorded_json() -> None:
+    (row,) = json.loads((DATA.parent / "labels-reacher" / "preset-seed0.json").read_text())["rows"]
+    assert row["env_id"] == "TIPS/ReacherFixedTarget-v0"
+    cells = (
+        f"{row['steps']:>5}  {row['agreement']:.3f}  {row['agreement_at']['0']:.3f}",
+        " ".join(f"{a:.2f}" for a in row["agreement_dims"]),
+        f"{row['realised_error']:.4f}    {row['best_error']:.4f}  {row['best_progress_e']:.3f}",
+        f"{row['label_distance_tips']:.3f}  {row['label_distance_true']:.3f}  "
+        f"{row['label_distance_dcoach']:.3f}   {row['label_distance_agent']:.3f}",
+    )
+    (line,) = [x for x in (DOCS / "labels.md").read_text().splitlines()
+               if x.startswith("TIPS/ReacherFixedTarget-v0") and "0.629" in x]  # fmt: skip
+    for cell in cells:
+        assert cell in line, (cell, line)

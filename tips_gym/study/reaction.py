@@ -59,11 +59,12 @@ QUICK = suite.QUICK
 SUITE = "reaction"
 #: Seconds of one 20-episode job per task and method (for the order and the projection):
 #: the medians of the 500 jobs that grew ``docs/data/reaction`` to the full grid, on 2
-#: cores running 2 workers and nothing else.
+#: cores running 2 workers and nothing else (Reacher's TIPS: of its 170 jobs run again
+#: with the preset's 5 held steps).
 COST = {
     (CARTPOLE, "tips"): 26.0,
     (CARTPOLE, "dcoach"): 15.0,
-    (REACHER, "tips"): 11.5,
+    (REACHER, "tips"): 16.0,
     (REACHER, "dcoach"): 7.5,
 }
 
