@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -36,6 +37,15 @@ def wait_for_lock(process: subprocess.Popen[str], run: Path) -> dict[str, object
     raise AssertionError("the first process took no lock within 180 s")
 
 
+def wait_for(process: subprocess.Popen[str], path: Path) -> None:
+    """Return once ``path`` exists, while ``process`` runs (<= 180 s)."""
+    deadline = time.monotonic() + 180
+    while not path.exists():
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline, f"{path} was not written within 180 s"
+        time.sleep(0.01)
+
+
 def test_a_second_writer_of_a_run_folder_exits_2_naming_the_first(
     tmp_path: Path, taught_run: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -45,6 +55,11 @@ def test_a_second_writer_of_a_run_folder_exits_2_naming_the_first(
     )
     try:
         holder = wait_for_lock(first, run)
+        # stopped once its run folder has a config (what --resume reads first), the holder
+        # keeps its lock for as long as the checks below take, however busy the machine
+        # (a 3-episode teach holds it for a few seconds only)
+        wait_for(first, run / "config.json")
+        first.send_signal(signal.SIGSTOP)
         assert holder["pid"] == first.pid and holder["operation"] == "teach"
         assert "teach CartPole-v1" in str(holder["command"])
 
@@ -66,6 +81,7 @@ def test_a_second_writer_of_a_run_folder_exits_2_naming_the_first(
             err = capsys.readouterr().err.strip().splitlines()
             assert len(err) == 1 and f"pid {first.pid}" in err[0], (argv, err)
 
+        first.send_signal(signal.SIGCONT)
         out, err = first.communicate(timeout=600)
     finally:
         if first.poll() is None:
