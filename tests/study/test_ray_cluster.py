@@ -19,6 +19,7 @@ import time
 import types
 from collections.abc import Iterator
 from pathlib import Path
+from secrets import token_hex
 from typing import Any
 
 import pytest
@@ -135,13 +136,20 @@ def _stop(processes: list[subprocess.Popen[bytes]]) -> None:
 
 
 @pytest.fixture
-def two_node_cluster() -> Iterator[str]:
-    """A head and a second node, one CPU each, as separate processes; yields the address."""
+def two_node_cluster() -> Iterator[dict[str, str]]:
+    """A head and a second node, one CPU each, as separate processes.
+
+    Yields what a client needs in its environment: ``RAY_ADDRESS`` and the cluster's
+    token. Ray 2.61 starts every cluster with token authentication, and ``ray start``
+    refuses to start without a token (there is none in a fresh home folder); the cluster
+    gets its own (``RAY_AUTH_TOKEN``), which older Rays, without authentication, ignore.
+    """
     pytest.importorskip("ray")
     temp = Path(tempfile.mkdtemp(prefix="tips-ray-"))  # short: Ray's socket paths are limited
-    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
-    env.pop("RAY_ADDRESS", None)
     address = f"127.0.0.1:{_free_port()}"
+    client = {"RAY_ADDRESS": address, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": token_hex(32)}
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0", **client}
+    env.pop("RAY_ADDRESS")
     started: list[subprocess.Popen[bytes]] = []
     try:
         head = _ray_start(
@@ -153,17 +161,17 @@ def two_node_cluster() -> Iterator[str]:
         node = _ray_start([f"--address={address}"], temp / "node.log", env)
         started.append(node)
         _wait_started(node, temp / "node.log")
-        yield address
+        yield client
     finally:
         _stop(started)
         shutil.rmtree(temp, ignore_errors=True)
 
 
 def test_reproduce_quick_runs_on_both_nodes_of_a_cluster_named_by_ray_address(
-    two_node_cluster: str, tmp_path: Path
+    two_node_cluster: dict[str, str], tmp_path: Path
 ) -> None:
     env = {
-        **os.environ, "RAY_ADDRESS": two_node_cluster, "MPLBACKEND": "Agg",
+        **os.environ, **two_node_cluster, "MPLBACKEND": "Agg",
         "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
     }  # fmt: skip
     out = tmp_path / "study"
