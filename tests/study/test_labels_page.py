@@ -82,3 +82,20 @@ def test_the_reacher_bench_row_is_its_recorded_json() -> None:
                if x.startswith("TIPS/ReacherFixedTarget-v0") and "0.629" in x]  # fmt: skip
     for cell in cells:
         assert cell in line, (cell, line)
+
+
+def test_the_held_ensemble_against_the_preset_is_quoted_from_the_options_seeds() -> None:
+    with (DOCS / "data" / "options" / "seeds.csv").open(newline="") as handle:
+        rows = [r for r in csv.DictReader(handle) if r["teacher_model"] == "oracle"]
+
+    def arm(name: str, key: str) -> dict[int, float]:
+        return {int(r["seed"]): float(r[key]) for r in rows if r["arm"] == name and r[key]}
+
+    held, ensemble = "error_constant=0.04-horizon=5", "error_constant=0.04-fdm_members=5-horizon=5"
+    page = " ".join((DOCS / "labels.md").read_text().split())
+    for key, label in (("label_agreement", "agreement"), ("auc_20", "AUC20"),
+                       ("final_normalised_return", "final")):  # fmt: skip
+        before, after = arm(held, key), arm(ensemble, key)
+        assert sorted(before) == sorted(after) == list(range(10))
+        quoted = f"{label} {paired_difference(before, after)}"
+        assert quoted in page, f"docs/labels.md lacks {quoted!r}"

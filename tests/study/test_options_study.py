@@ -124,6 +124,13 @@ def test_a_held_option_asks_for_the_change_of_its_held_steps() -> None:
     assert arm.name == f"error_constant={5 * error}-horizon=5"
 
 
+def test_the_held_ensemble_is_the_preset_s_held_steps_with_the_ensemble() -> None:
+    (arm,) = arms(["held-5-ensemble"])["held-5-ensemble"]
+    (held,) = arms(["held-5"])["held-5"]
+    assert arm.overrides == {**held.overrides, "fdm_members": 5}
+    assert OPTIONS["held-5-ensemble"].teachers == ("oracle",)
+
+
 def test_reacher_s_arms_start_from_the_paper_s_one_step_rule() -> None:
     preset = presets.get(REACHER).wrapper
     assert arm_settings(Arm(REACHER, REACHER)) == {"error_constant": 0.008, "horizon": 1}

@@ -202,11 +202,12 @@ def _horizon(steps: int) -> Callable[[str], Arm]:
     return lambda task: Arm(task, task, {"horizon": steps})
 
 
-def _held(steps: int) -> Callable[[str], Arm]:
+def _held(steps: int, members: int = 1) -> Callable[[str], Arm]:
     def arm(task: str) -> Arm:
         one_step = {**presets.get(task).wrapper, **PAPER_RULE.get(task, {})}
         error = np.multiply(steps, one_step["error_constant"]).tolist()
-        return Arm(task, task, {"horizon": steps, "error_constant": error})  # one e or a list
+        held = {"horizon": steps, "error_constant": error}  # one e or a list
+        return Arm(task, task, held if members == 1 else {**held, "fdm_members": members})
 
     return arm
 
@@ -346,6 +347,17 @@ OPTIONS: dict[str, Option] = {
         ),
         *(_horizon_option(steps) for steps in HORIZONS),
         *(_held_option(steps) for steps in HELD),
+        Option(
+            f"held-{HELD_STEPS}-ensemble",
+            f"`held-{HELD_STEPS}` (Reacher's preset) with an ensemble of {ENSEMBLE} FDMs, "
+            f"the candidate scored by their mean (`fdm_members={ENSEMBLE}`)",
+            (REACHER,),
+            _held(HELD_STEPS, ENSEMBLE),
+            teachers=("oracle",),
+            deviation=f"The `ensemble` option on top of the `held-{HELD_STEPS}` rule that "
+            "Reacher's preset follows: whether a model that chooses more often what the "
+            "true dynamics would also teaches better where the preset already holds.",
+        ),
     )
 }
 
