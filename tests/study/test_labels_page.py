@@ -99,3 +99,21 @@ def test_the_held_ensemble_against_the_preset_is_quoted_from_the_options_seeds()
         assert sorted(before) == sorted(after) == list(range(10))
         quoted = f"{label} {paired_difference(before, after)}"
         assert quoted in page, f"docs/labels.md lacks {quoted!r}"
+
+
+def test_the_held_rates_against_the_preset_are_quoted_from_the_options_seeds() -> None:
+    with (DOCS / "data" / "options" / "seeds.csv").open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    held = "error_constant=0.04-horizon=5"
+    rates = "error_constant=0.04-fdm_learning_rate=0.001-horizon=5-learning_rate=0.001"
+    page = " ".join((DOCS / "labels.md").read_text().split())
+    for model in ("oracle", "fair"):
+        for key, label in (("auc_20", "AUC20"), ("final_normalised_return", "final")):
+            before, after = (
+                {int(r["seed"]): float(r[key]) for r in rows
+                 if r["teacher_model"] == model and r["arm"] == name}
+                for name in (held, rates)
+            )  # fmt: skip
+            assert sorted(before) == sorted(after) == list(range(10))
+            quoted = f"{label} {paired_difference(before, after)}"
+            assert quoted in page, f"docs/labels.md lacks {quoted!r} ({model})"

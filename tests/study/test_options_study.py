@@ -129,6 +129,8 @@ def test_the_held_ensemble_is_the_preset_s_held_steps_with_the_ensemble() -> Non
     (held,) = arms(["held-5"])["held-5"]
     assert arm.overrides == {**held.overrides, "fdm_members": 5}
     assert OPTIONS["held-5-ensemble"].teachers == ("oracle",)
+    (rates,) = arms(["held-5-rates"])["held-5-rates"]
+    assert rates.overrides == {**held.overrides, "learning_rate": 1e-3, "fdm_learning_rate": 1e-3}
 
 
 def test_reacher_s_arms_start_from_the_paper_s_one_step_rule() -> None:

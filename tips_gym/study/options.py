@@ -202,12 +202,14 @@ def _horizon(steps: int) -> Callable[[str], Arm]:
     return lambda task: Arm(task, task, {"horizon": steps})
 
 
-def _held(steps: int, members: int = 1) -> Callable[[str], Arm]:
+def _held(steps: int, **more: Any) -> Callable[[str], Arm]:
+    """The ``held-<steps>`` arm, with ``more`` settings on top (another option's)."""
+
     def arm(task: str) -> Arm:
         one_step = {**presets.get(task).wrapper, **PAPER_RULE.get(task, {})}
         error = np.multiply(steps, one_step["error_constant"]).tolist()
-        held = {"horizon": steps, "error_constant": error}  # one e or a list
-        return Arm(task, task, held if members == 1 else {**held, "fdm_members": members})
+        held = {"horizon": steps, "error_constant": error}  # e: one number or a list
+        return Arm(task, task, {**held, **more})
 
     return arm
 
@@ -352,11 +354,25 @@ OPTIONS: dict[str, Option] = {
             f"`held-{HELD_STEPS}` (Reacher's preset) with an ensemble of {ENSEMBLE} FDMs, "
             f"the candidate scored by their mean (`fdm_members={ENSEMBLE}`)",
             (REACHER,),
-            _held(HELD_STEPS, ENSEMBLE),
+            _held(HELD_STEPS, fdm_members=ENSEMBLE),
             teachers=("oracle",),
             deviation=f"The `ensemble` option on top of the `held-{HELD_STEPS}` rule that "
             "Reacher's preset follows: whether a model that chooses more often what the "
             "true dynamics would also teaches better where the preset already holds.",
+        ),
+        Option(
+            f"held-{HELD_STEPS}-rates",
+            f"`held-{HELD_STEPS}` (Reacher's preset) with the authors' learning rate, "
+            f"{AUTHORS_LEARNING_RATE:g} for the policy and the FDM",
+            (REACHER,),
+            _held(
+                HELD_STEPS,
+                learning_rate=AUTHORS_LEARNING_RATE,
+                fdm_learning_rate=AUTHORS_LEARNING_RATE,
+            ),
+            deviation=f"The `rates` option on top of the `held-{HELD_STEPS}` rule that "
+            "Reacher's preset follows. Table 1's policy rate is 0.005; the FDM's is "
+            "already 0.001, so only the policy learns more slowly.",
         ),
     )
 }
