@@ -167,7 +167,7 @@ REACHER = Preset(
     space=_reacher_space,
     wrapper={
         # the change of the held steps: g(s) + h (HELD_STEPS e), scored after them
-        "error_constant": float(np.multiply(HELD_STEPS, STEP_ERROR)),
+        "error_constant": HELD_STEPS * STEP_ERROR,
         "horizon": HELD_STEPS,
         "n_action_samples": 500,
         "n_exploration_steps": 10_000,
