@@ -27,6 +27,12 @@ feedback it measures a record before the wrapper acts on the feedback, and chang
 nothing the run computes: the env, the wrapper's random generators and the source's
 answers are left as they were (predictions the wrapper made ahead of the step are made
 again, to the same numbers, so its ``prepared_ahead`` count is lower).
+
+:class:`TrueDynamicsSelector` is the other use of the same look-ahead: TIPS with a
+perfect model. It draws the candidates the wrapper would, and chooses the one that the
+true dynamics bring nearest ``g_des`` (``LabelProbe(perfect_model=True)`` puts it in the
+wrapper): the rule carried out without model error, the most that a better FDM can
+bring by realising ``g_des`` better.
 """
 
 from __future__ import annotations
@@ -38,11 +44,20 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
+from tips_gym.core.credit import declared
 from tips_gym.core.realiser import Realiser, zero_mask
-from tips_gym.core.selection import UniformSelector
+from tips_gym.core.selection import Predictions, Selection, UniformSelector, member_mean
 from tips_gym.feedback.lookahead import Lookahead
 
-__all__ = ["TOLERANCES", "LabelCheck", "LabelProbe", "LabelRecord", "agrees", "summarise"]
+__all__ = [
+    "TOLERANCES",
+    "LabelCheck",
+    "LabelProbe",
+    "LabelRecord",
+    "TrueDynamicsSelector",
+    "agrees",
+    "summarise",
+]
 
 #: The tolerances :func:`summarise` reports the agreement at (``agreement_at``).
 TOLERANCES = (0.0, 0.05, 0.1, 0.25, 0.5)
@@ -162,7 +177,7 @@ class LabelCheck:
         chosen = int(np.argmin(predicted))
         raws = [codec.from_encoded(row) for row in encoded]
         scored = self._scored(len(raws), chosen)
-        errors = self._true_errors([raws[i] for i in scored], desired)
+        errors = self.true_errors([raws[i] for i in scored], desired)
         at = scored.index(chosen)
         best = int(np.argmin(errors))
         start = self._norm(realiser.coordinates(realiser.flat[None])[0] - desired)
@@ -215,7 +230,8 @@ class LabelCheck:
             return list(range(n))
         return sorted({*range(cap), chosen})
 
-    def _true_errors(self, raws: Sequence[np.ndarray], desired: np.ndarray) -> np.ndarray:
+    def true_errors(self, raws: Sequence[np.ndarray], desired: np.ndarray) -> np.ndarray:
+        """The true error, in the selection's norm, of each raw action held from here."""
         realiser = self.realiser
         flats = np.stack([realiser.flatten(self._ahead(raw)) for raw in raws])
         g = np.asarray(realiser.coordinates(flats), dtype=np.float64)
@@ -239,7 +255,7 @@ class LabelCheck:
             raw = best.copy()
             raw[j] = chosen[j]
             mixed.append(raw)
-        return tuple(float(err) for err in self._true_errors(mixed, desired))
+        return tuple(float(err) for err in self.true_errors(mixed, desired))
 
     def _distances(
         self, record: LabelRecord, obs: Any, action: Any, tips: np.ndarray, true: np.ndarray
@@ -284,6 +300,43 @@ class LabelCheck:
         return float(np.linalg.norm(x))
 
 
+class TrueDynamicsSelector(UniformSelector):
+    """The paper's selector with a perfect model: candidates scored by the true dynamics.
+
+    It draws the candidates that the realiser's own selector would (its generator, its
+    number of candidates) and chooses the one whose true feedback coordinates, after
+    the candidate held for the realiser's ``horizon`` steps through ``check``'s
+    look-ahead, lie nearest ``g_des`` in the selection's norm. The FDM still predicts
+    them (its spread warns of feedback it cannot realise) and still learns; only the
+    choice is the physics'. The look-ahead starts from the env's current state, so the
+    selector scores the current state only: credit assignment, which labels past
+    states, is refused by :meth:`LabelProbe.attach`.
+
+    Args:
+        check: A :class:`LabelCheck` on the wrapper's realiser and the env's look-ahead.
+
+    """
+
+    def __init__(self, check: LabelCheck) -> None:
+        realiser, settings = check.realiser, check.realiser.settings
+        super().__init__(
+            realiser.codec, settings.n_action_samples, realiser.coordinates,
+            realiser.generator, horizon=settings.horizon, norm=settings.selection_norm,
+        )  # fmt: skip
+        self.check = check
+
+    @torch.inference_mode()
+    def finish(
+        self, predictions: Predictions, desired: np.ndarray, reference: Any = None
+    ) -> Selection:
+        """The candidate the true dynamics bring nearest ``desired``."""
+        encoded, g = predictions
+        raws = [self.codec.from_encoded(row) for row in encoded]
+        errors = self.check.true_errors(raws, np.asarray(desired, dtype=np.float64))
+        best = int(np.argmin(errors))
+        return Selection(raws[best], float(errors[best]), np.ptp(member_mean(g), axis=0), 0.0)
+
+
 class LabelProbe:
     """A feedback source that measures label quality on its feedback steps.
 
@@ -299,6 +352,9 @@ class LabelProbe:
         share: The share of feedback steps measured, in ``(0, 1]``.
         limit: Measure at most this many steps; ``None``: no limit.
         seed: Seeds the draw of the measured steps (its own generator).
+        perfect_model: At :meth:`attach`, make the wrapper choose with the true dynamics
+            (:class:`TrueDynamicsSelector`, the wrapper's uniform candidates); the
+            records still measure what the FDM would have chosen.
         **check: :class:`LabelCheck`'s keyword arguments (``tolerance``,
             ``max_candidates``, ``expert``, ``action_teacher``, ``dcoach_error``).
 
@@ -317,8 +373,11 @@ class LabelProbe:
         share: float = 1.0,
         limit: int | None = None,
         seed: int = 0,
+        perfect_model: bool = False,
         **check: Any,
     ) -> None:
+        if not isinstance(perfect_model, bool):
+            raise TypeError(f"perfect_model must be True or False, got {perfect_model!r}")
         if not (isinstance(share, int | float) and 0 < share <= 1):
             raise ValueError(f"share must be a number in (0, 1], got {share!r}")
         if limit is not None and not (isinstance(limit, int) and limit >= 0):
@@ -327,6 +386,7 @@ class LabelProbe:
         self.share, self.limit = float(share), limit
         self._rng = np.random.default_rng(seed)
         self._check_kwargs = check
+        self.perfect_model = perfect_model
         self.check: LabelCheck | None = None
         self.records: list[LabelRecord] = []
         self.episode = -1
@@ -336,9 +396,25 @@ class LabelProbe:
         """Measure with ``realiser`` (``wrapper.realiser``) from now on; ``self``.
 
         ``first_episode``: the number of the next episode (a resumed run's episodes done).
+        With ``perfect_model``, the realiser's selector becomes a
+        :class:`TrueDynamicsSelector` from here on.
+
+        Raises:
+            ValueError: ``perfect_model`` with a source that answers late (its
+                ``reaction_time``): credit assignment would label past states, which
+                the look-ahead cannot start from.
+
         """
         self.check = LabelCheck(realiser, self.lookahead, **self._check_kwargs)
         self.episode = int(first_episode) - 1
+        if self.perfect_model:
+            if not declared(self.source).none:
+                raise ValueError(
+                    "perfect_model scores candidates from the env's current state; a "
+                    f"source with a reaction time ({declared(self.source)}) has its "
+                    "feedback credited to past states: use a source that answers at once"
+                )
+            realiser.selector = TrueDynamicsSelector(self.check)
         return self
 
     def reset(self, obs: Any, info: dict[str, Any]) -> None:

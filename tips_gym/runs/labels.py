@@ -89,6 +89,7 @@ def probed_wrapper(
     wrap_env: Callable[[gym.Env[Any, Any]], gym.Env[Any, Any]] | None = None,
     teacher_model: str = "oracle",
     source: FeedbackSource | None = None,
+    perfect_model: bool = False,
     **overrides: Any,
 ) -> TIPSWrapper:
     """:func:`~tips_gym.presets.make_wrapper` with the teacher inside a label probe.
@@ -100,6 +101,9 @@ def probed_wrapper(
     noise and seed as the state teacher's) with D-COACH's error constant. With
     ``source`` (a person's keyboard or gamepad, a feedback source of one's own) that
     source is probed instead of a simulated teacher (:func:`probe_source`).
+    ``perfect_model``: the wrapper chooses with the true dynamics instead of its FDM
+    (:class:`~tips_gym.feedback.labels.TrueDynamicsSelector`), the probe still
+    measuring what the FDM would have chosen.
 
     Raises:
         ValueError: An unknown env id, bad probe settings, or a task without an expert.
@@ -108,7 +112,10 @@ def probed_wrapper(
     """
     preset = presets.get(env_id)
     env = preset.make_env(render_mode)
-    check = {"limit": limit, "tolerance": tolerance, "max_candidates": max_candidates}
+    check = {
+        "limit": limit, "tolerance": tolerance, "max_candidates": max_candidates,
+        "perfect_model": perfect_model,
+    }  # fmt: skip
     if source is None:
         teacher_source = presets.make_teacher(
             env, env_id, teacher, seed=seed + 7919, model=teacher_model
@@ -136,8 +143,8 @@ def probe_teacher(
 
     The label distances use the task's expert and its action-space teacher (noise
     ``teacher``, seed ``seed + 7919`` as the state teacher's) with D-COACH's error
-    constant; ``check`` holds ``limit`` and :class:`~tips_gym.feedback.labels.LabelCheck`'s
-    keyword arguments.
+    constant; ``check`` holds ``limit``, ``perfect_model`` and
+    :class:`~tips_gym.feedback.labels.LabelCheck`'s keyword arguments.
     """
     preset = presets.get(env_id)
     action_teacher = presets.make_action_teacher(env, env_id, teacher, seed=seed + 7919)

@@ -97,6 +97,7 @@ def teach(
     figure: bool = True,
     practice: int = 0,
     label_share: float | None = None,
+    perfect_model: bool = False,
 ) -> Path:
     """Teach ``env_id`` with its preset and a simulated teacher, writing a run folder.
 
@@ -156,6 +157,12 @@ def teach(
             callbacks' row and the window's model readings (Tab). TIPS only, with a
             simulated teacher or a person's ``feedback``; ``None``: off. Recorded in
             ``config.json``; :func:`resume` keeps checking.
+        perfect_model: With ``label_share``: TIPS chooses each label with the true
+            dynamics instead of its FDM
+            (:class:`~tips_gym.feedback.labels.TrueDynamicsSelector`): the rule without
+            model error; the label checks still measure the FDM's choice. A simulated
+            teacher that answers at once. Recorded in ``config.json``; :func:`resume`
+            keeps it.
 
     Returns:
         The run folder. Every finished episode is also recorded in
@@ -172,7 +179,7 @@ def teach(
         eval_episodes=eval_episodes, feedback=feedback, window=window, method=method,
         quiet=quiet, echo=echo, overrides=overrides, preset=preset, callbacks=callbacks,
         tensorboard=tensorboard, teacher_model=teacher_model, figure=figure, practice=practice,
-        label_share=label_share,
+        label_share=label_share, perfect_model=perfect_model,
     )  # fmt: skip
 
 
@@ -198,6 +205,7 @@ def _teach(
     figure: bool = True,
     practice: int = 0,
     label_share: float | None = None,
+    perfect_model: bool = False,
 ) -> Path:
     """:func:`teach`; a replay names the run it replays (its earlier folder is replaced)."""
     check_positive("episodes", episodes)
@@ -215,6 +223,11 @@ def _teach(
     overrides = _check_overrides(method, overrides)
     presets.check_teacher_model(teacher_model)
     check_label_share(label_share, method, feedback)
+    if perfect_model and (label_share is None or feedback is not None):
+        raise ValueError(
+            "perfect_model chooses with the task's exact look-ahead, which the label "
+            "checks set up: give label_share (e.g. 0.1) and a simulated teacher, not feedback"
+        )
     if feedback is not None:
         teacher_model = "oracle"  # no simulated teacher: nothing to record
     if preset is not None:
@@ -233,7 +246,7 @@ def _teach(
         render_mode = "rgb_array" if window is not None else None
         wrapper = _make_wrapper(
             method, env_id, teacher, seed, feedback, render_mode, quiet, overrides, teacher_model,
-            label_share,
+            label_share, perfect_model,
         )  # fmt: skip
         config = {
             "env_id": env_id,
@@ -259,6 +272,8 @@ def _teach(
             config["replay_of"] = replay_of
         if label_share is not None:
             config["label_share"] = label_share
+            if perfect_model:
+                config["perfect_model"] = True
             labels = LabelsFile(run / LABELS_FILE)
             hooks = _callbacks([*(callbacks or ()), labels], tensorboard, run.resolve())
         write_json(run / CONFIG, config)
@@ -430,8 +445,9 @@ def _resumed_wrapper(
     make = (method, env_id, teacher, config["seed"], feedback, render_mode, quiet)
     model = str(config.get("teacher_model", "oracle"))  # 0.1.0 runs: the oracle
     share = config.get("label_share")
+    perfect = bool(config.get("perfect_model", False))
     if saved is None:
-        return _make_wrapper(*make, overrides, model, share)
+        return _make_wrapper(*make, overrides, model, share, perfect)
     feedback_state = saved.get("run", {}).get("feedback_state")
     if not spec.has_model:
         rebuilt = _make_wrapper(*make, overrides, model)
@@ -447,9 +463,11 @@ def _resumed_wrapper(
         if feedback_state is not None:
             feedback.load_state_dict(feedback_state)  # type: ignore[attr-defined]
         if share is not None:
-            feedback = probe_teacher(feedback, env, env_id, teacher, config["seed"], share)
+            feedback = probe_teacher(
+                feedback, env, env_id, teacher, config["seed"], share, perfect_model=perfect
+            )
     elif share is not None:
-        feedback = probe_source(feedback, env, env_id, config["seed"], share)
+        feedback = probe_source(feedback, env, env_id, config["seed"], share, perfect_model=perfect)
     wrapper = spec.wrapper.load(
         run / CHECKPOINT,
         TrajectoryRecorder(env),
@@ -782,6 +800,7 @@ def _make_wrapper(
     overrides: dict[str, Any] | None = None,
     teacher_model: str = "oracle",
     label_share: float | None = None,
+    perfect_model: bool = False,
 ) -> Any:
     """The method's wrapper with the task's preset (and its simulated teacher).
 
@@ -794,7 +813,7 @@ def _make_wrapper(
         return probed_wrapper(
             env_id, teacher, seed=seed, share=label_share, render_mode=render_mode,
             wrap_env=TrajectoryRecorder, teacher_model=teacher_model, progress=not quiet,
-            source=feedback, **(overrides or {}),
+            source=feedback, perfect_model=perfect_model, **(overrides or {}),
         )  # fmt: skip
     common: dict[str, Any] = {
         "seed": seed,
