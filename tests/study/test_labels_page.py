@@ -117,3 +117,53 @@ def test_the_held_rates_against_the_preset_are_quoted_from_the_options_seeds() -
             assert sorted(before) == sorted(after) == list(range(10))
             quoted = f"{label} {paired_difference(before, after)}"
             assert quoted in page, f"docs/labels.md lacks {quoted!r} ({model})"
+
+
+def test_the_perfect_model_comparisons_are_quoted_from_the_recorded_seeds() -> None:
+    with (DOCS / "data" / "options" / "seeds.csv").open(newline="") as handle:
+        rows = [r for r in csv.DictReader(handle) if r["teacher_model"] == "oracle"]
+    with (DOCS / "data" / "results" / "summary.csv").open(newline="") as handle:
+        results = [r for r in csv.DictReader(handle) if r["teacher_model"] == "oracle"]
+    reacher = "TIPS/ReacherFixedTarget-v0"
+
+    def arm(name: str, key: str) -> dict[int, float]:
+        return {
+            int(r["seed"]): float(r[key]) for r in rows if r["task"] == reacher and r["arm"] == name
+        }
+
+    held = "error_constant=0.04-horizon=5"
+    page = " ".join((DOCS / "labels.md").read_text().split())
+    for name in ("perfect_model", held + "-perfect_model"):
+        for key, label in (("auc_20", "AUC20"), ("final_normalised_return", "final")):
+            before, after = arm(held, key), arm(name, key)
+            assert sorted(before) == sorted(after) == list(range(10))
+            quoted = f"{label} {paired_difference(before, after)}"
+            assert quoted in page, f"docs/labels.md lacks {quoted!r} ({name})"
+    dcoach = {
+        int(r["seed"]): float(r["final_normalised_return"])
+        for r in results
+        if r["method"] == "dcoach" and r["env_id"] == reacher
+    }
+    perfect = arm("perfect_model", "final_normalised_return")
+    quoted = f"final {paired_difference(dcoach, perfect)}"
+    assert quoted in page, f"docs/labels.md lacks {quoted!r} (against D-COACH)"
+    assert f"against D-COACH's {mean(dcoach.values()):.3f}" in page
+
+
+def test_the_lunarlander_perfect_model_against_d_coach_is_quoted_from_the_seeds() -> None:
+    lunar = "LunarLanderContinuous-v3"
+    with (DOCS / "data" / "options" / "seeds.csv").open(newline="") as handle:
+        rows = [r for r in csv.DictReader(handle)
+                if r["teacher_model"] == "oracle" and r["task"] == lunar]  # fmt: skip
+    with (DOCS / "data" / "results" / "summary.csv").open(newline="") as handle:
+        dcoach = [r for r in csv.DictReader(handle) if r["teacher_model"] == "oracle"
+                  and r["env_id"] == lunar and r["method"] == "dcoach"]  # fmt: skip
+    page = " ".join((DOCS / "labels.md").read_text().split())
+    quotes = [("perfect_model", "auc_20", "AUC20"), ("perfect_model", "final_normalised_return",
+              "final"), ("baseline", "auc_20", "AUC20")]  # fmt: skip
+    for name, key, label in quotes:
+        ours = {int(r["seed"]): float(r[key]) for r in rows if r["arm"] == name}
+        theirs = {int(r["seed"]): float(r[key]) for r in dcoach}
+        assert sorted(ours) == sorted(theirs) == list(range(10))
+        quoted = f"{label} {paired_difference(theirs, ours)}"
+        assert quoted in page, f"docs/labels.md lacks {quoted!r} ({name})"

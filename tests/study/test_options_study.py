@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ from tips_gym import presets
 from tips_gym.cli.main import main
 from tips_gym.core.config import TIPSConfig
 from tips_gym.study.options import (
+    LABEL_SHARE,
     OPTIONS,
     PAPER_RULE,
     Arm,
@@ -21,6 +23,7 @@ from tips_gym.study.options import (
     compare,
     job_folder,
     label_agreement,
+    run_arm,
 )
 from tips_gym.study.options import _todo as todo
 from tips_gym.study.options_page import page_from_data, read_commands, render_page, write_outputs
@@ -131,6 +134,21 @@ def test_the_held_ensemble_is_the_preset_s_held_steps_with_the_ensemble() -> Non
     assert OPTIONS["held-5-ensemble"].teachers == ("oracle",)
     (rates,) = arms(["held-5-rates"])["held-5-rates"]
     assert rates.overrides == {**held.overrides, "learning_rate": 1e-3, "fdm_learning_rate": 1e-3}
+
+
+def test_the_perfect_model_arms_change_the_choice_alone(tmp_path) -> None:
+    plan = arms(["perfect-model", "held-5-perfect-model", "held-5"])
+    lunar = "LunarLanderContinuous-v3"
+    assert plan["perfect-model"] == [Arm(t, t, perfect_model=True) for t in (REACHER, lunar)]
+    assert plan["perfect-model"][0].name == "perfect_model"
+    ((held,), (perfect,)) = plan["held-5"], plan["held-5-perfect-model"]
+    assert perfect == dataclasses.replace(held, perfect_model=True)
+    assert perfect.name == held.name + "-perfect_model"
+    assert {OPTIONS[o].teachers for o in ("perfect-model", "held-5-perfect-model")} == {("oracle",)}
+    result = run_arm(plan["perfect-model"][0], 0, "oracle", tmp_path / "run", quick=True)
+    assert result["status"] == "ok", result.get("traceback")
+    config = json.loads((tmp_path / "run" / "run" / "config.json").read_text())
+    assert config["perfect_model"] is True and config["label_share"] == LABEL_SHARE
 
 
 def test_reacher_s_arms_start_from_the_paper_s_one_step_rule() -> None:

@@ -97,6 +97,8 @@ class Arm:
         env_id: The preset taught (``task`` itself, or a preset variant of it).
         overrides: Wrapper settings replacing the preset's.
         hold: The fair state teacher's HOLD band (``None``: no HOLD key).
+        perfect_model: TIPS chooses with the true dynamics instead of its FDM
+            (``runs.teach(perfect_model=True)``).
 
     """
 
@@ -104,6 +106,7 @@ class Arm:
     env_id: str
     overrides: dict[str, Any] = field(default_factory=dict)
     hold: float | None = None
+    perfect_model: bool = False
 
     @property
     def name(self) -> str:
@@ -111,6 +114,7 @@ class Arm:
         parts = [] if self.env_id == self.task else [self.env_id.split("/")[-1]]
         parts += [f"{k}={_short(v)}" for k, v in sorted(self.overrides.items())]
         parts += [] if self.hold is None else [f"hold={self.hold:g}"]
+        parts += ["perfect_model"] if self.perfect_model else []
         return "-".join(parts) or "baseline"
 
 
@@ -202,16 +206,20 @@ def _horizon(steps: int) -> Callable[[str], Arm]:
     return lambda task: Arm(task, task, {"horizon": steps})
 
 
-def _held(steps: int, **more: Any) -> Callable[[str], Arm]:
+def _held(steps: int, perfect_model: bool = False, **more: Any) -> Callable[[str], Arm]:
     """The ``held-<steps>`` arm, with ``more`` settings on top (another option's)."""
 
     def arm(task: str) -> Arm:
         one_step = {**presets.get(task).wrapper, **PAPER_RULE.get(task, {})}
         error = np.multiply(steps, one_step["error_constant"]).tolist()
         held = {"horizon": steps, "error_constant": error}  # e: one number or a list
-        return Arm(task, task, {**held, **more})
+        return Arm(task, task, {**held, **more}, perfect_model=perfect_model)
 
     return arm
+
+
+def _perfect_model(task: str) -> Arm:
+    return Arm(task, task, perfect_model=True)
 
 
 def _held_option(steps: int) -> Option:
@@ -374,6 +382,28 @@ OPTIONS: dict[str, Option] = {
             "Reacher's preset follows. Table 1's policy rate is 0.005; the FDM's is "
             "already 0.001, so only the policy learns more slowly.",
         ),
+        Option(
+            "perfect-model",
+            "TIPS with a perfect model: each label chosen by the true dynamics among the "
+            "same candidates (`runs.teach(perfect_model=True)`)",
+            (REACHER, LUNAR),
+            _perfect_model,
+            teachers=("oracle",),
+            deviation="Not a way to teach: the rule carried out without model error. The "
+            "candidates are scored by the simulator's exact look-ahead instead of the FDM "
+            "(the baseline's rule, the same candidates): what a better model can bring at "
+            "most, as far as it brings the realised change nearer `g(s) + h e`. Its "
+            "agreement is that of the FDM it does not use.",
+        ),
+        Option(
+            f"held-{HELD_STEPS}-perfect-model",
+            f"`held-{HELD_STEPS}` (Reacher's preset) with a perfect model: each label "
+            f"chosen by the true dynamics over the {HELD_STEPS} held steps",
+            (REACHER,),
+            _held(HELD_STEPS, perfect_model=True),
+            teachers=("oracle",),
+            deviation="`perfect-model` on the rule that Reacher's preset follows.",
+        ),
     )
 }
 
@@ -472,7 +502,7 @@ def _teach_and_evaluate(
     path = runs.teach(
         arm.env_id, method="tips", teacher="non_expert", episodes=episodes, seed=seed, out=run,
         eval_episodes=1 if quick else DEFAULT_EVAL_EPISODES.get(arm.task, 5), quiet=True,
-        overrides=overrides or None, figure=False, **kwargs,
+        overrides=overrides or None, figure=False, perfect_model=arm.perfect_model, **kwargs,
     )  # fmt: skip
     rows, _ = read_metrics(path / METRICS_FILE)
     curve = [float(r["eval_normalised_return"]) for r in rows]
