@@ -9,6 +9,7 @@ import pytest
 
 from tips_gym import runs
 from tips_gym.core.credit import ReactionTime
+from tips_gym.feedback import NoFeedback
 from tips_gym.feedback.labels import LabelProbe, TrueDynamicsSelector
 from tips_gym.feedback.lookahead import SimulatorLookahead
 from tips_gym.runs.labels import probed_wrapper
@@ -51,6 +52,8 @@ def test_a_perfect_model_run_records_it_and_keeps_it_when_resumed(tmp_path) -> N
         figure=False,
     )  # fmt: skip
     assert json.loads((run / "config.json").read_text())["perfect_model"] is True
+    with pytest.raises(ValueError, match=r"perfect model .* resume it without feedback"):
+        runs.resume(run, episodes=2, quiet=True, feedback=NoFeedback(1))
     runs.resume(run, episodes=2, quiet=True, callbacks=[Selectors()])
     assert Selectors.seen == ["TrueDynamicsSelector", "TrueDynamicsSelector"]
 

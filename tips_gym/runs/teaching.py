@@ -446,6 +446,11 @@ def _resumed_wrapper(
     model = str(config.get("teacher_model", "oracle"))  # 0.1.0 runs: the oracle
     share = config.get("label_share")
     perfect = bool(config.get("perfect_model", False))
+    if perfect and feedback is not None:
+        raise ValueError(
+            f"{run} chooses with a perfect model (config.json's perfect_model), which needs "
+            "its simulated teacher: resume it without feedback"
+        )
     if saved is None:
         return _make_wrapper(*make, overrides, model, share, perfect)
     feedback_state = saved.get("run", {}).get("feedback_state")
@@ -467,7 +472,7 @@ def _resumed_wrapper(
                 feedback, env, env_id, teacher, config["seed"], share, perfect_model=perfect
             )
     elif share is not None:
-        feedback = probe_source(feedback, env, env_id, config["seed"], share, perfect_model=perfect)
+        feedback = probe_source(feedback, env, env_id, config["seed"], share)
     wrapper = spec.wrapper.load(
         run / CHECKPOINT,
         TrajectoryRecorder(env),
